@@ -1,0 +1,129 @@
+"""The controlled system: bang-bang reference slew, output feedback, and the ODE vector field."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from ._dynamics import FlexibleSpacecraft
+from ._fea import BeamModel, beam_model
+from ._scenario import Scenario
+
+
+class StateLayout(eqx.Module):
+    """Where each quantity lives in the flat ODE state (length `2 (3 + nu) + 9`).
+
+    `[R, Phi, Theta, eta(nu), dR, dPhi, dTheta, deta(nu)]` of the flexible spacecraft,
+    then `[R, Phi, Theta, dR, dPhi, dTheta]` of its rigid reference, then the three
+    running integrals of the performance index `[Q, R, S]` (unweighted).
+    """
+
+    n_modes: int = eqx.field(static=True)
+
+    @property
+    def n_dof(self) -> int:
+        return 3 + self.n_modes
+
+    @property
+    def flex(self) -> slice:
+        return slice(0, 2 * self.n_dof)
+
+    @property
+    def reference(self) -> slice:
+        return slice(2 * self.n_dof, 2 * self.n_dof + 6)
+
+    @property
+    def costs(self) -> slice:
+        return slice(2 * self.n_dof + 6, 2 * self.n_dof + 9)
+
+    @property
+    def size(self) -> int:
+        return 2 * self.n_dof + 9
+
+    def split(self, y):
+        """`(q, u, q_ref, u_ref, costs)` from a state vector."""
+        n = self.n_dof
+        ref = y[..., self.reference]
+        return y[..., :n], y[..., n : 2 * n], ref[..., :3], ref[..., 3:], y[..., self.costs]
+
+
+def spacecraft(beam: BeamModel, scenario: Scenario) -> FlexibleSpacecraft:
+    """The [`csid_jax.FlexibleSpacecraft`][] of a beam model in a scenario."""
+    return FlexibleSpacecraft(
+        beam=beam,
+        mu=scenario.mu,
+        hub_mass=scenario.hub_mass,
+        hub_inertia=scenario.hub_inertia,
+        hub_radius=scenario.hub_radius,
+        beam_length=scenario.beam_length,
+    )
+
+
+def rigid_inertia(beam: BeamModel, scenario: Scenario) -> Float[Array, ""]:
+    """In-plane inertia of the undeformed spacecraft about its mass centre, kg m^2."""
+    arm = scenario.hub_radius + beam.point_x
+    total_mass = scenario.hub_mass + beam.mass
+    first = jnp.sum(beam.point_mass * arm)
+    second = jnp.sum(beam.point_mass * arm**2)
+    return scenario.hub_inertia + second - first**2 / total_mass
+
+
+def reference_torque_amplitude(scenario: Scenario) -> Float[Array, ""]:
+    """T* = 4 dTheta I* / t_m^2 (N m), I* of the *nominal uniform* rigid spacecraft.
+
+    Computed once per scenario and identical for every design (paper Sec. V-B).
+    """
+    uniform = beam_model(jnp.ones(scenario.n_sections), scenario)
+    return 4 * scenario.slew_angle * rigid_inertia(uniform, scenario) / scenario.slew_time**2
+
+
+def reference_torque(t, amplitude, slew_time):
+    """Bang-bang T_rb(t): +T* on [0, t_m/2), -T* on [t_m/2, t_m), 0 after; N m."""
+    return jnp.where(t < 0.5 * slew_time, amplitude, jnp.where(t < slew_time, -amplitude, 0.0))
+
+
+class ClosedLoop(eqx.Module):
+    """Vector field `(t, y, args) -> dy/dt` of the flexible spacecraft, its rigid reference
+    and the integrand of J, under the reference torque and output feedback:
+
+        T = T_rb - G1 (Theta - Theta_ref) - G2 (dTheta - dTheta_ref),
+        F = -G3 w(L) - G4 dw(L)/dt.
+
+    `gains` are [G1 (N m/rad), G2 (N m s/rad), G3 (N/m), G4 (N s/m)].
+    """
+
+    flexible: FlexibleSpacecraft
+    gains: Float[Array, " 4"]
+    torque_amplitude: Float[Array, ""]
+    slew_time: Float[Array, ""]
+    lever_arm: Float[Array, ""]
+    layout: StateLayout
+    control_cost: Literal["feedback", "total"] = eqx.field(static=True)
+
+    def controls(self, t, y):
+        """`(T, T_rb, F)` at time t (s) and state y: torques N m, force N."""
+        q, u, q_ref, u_ref, _ = self.layout.split(y)
+        beam = self.flexible.beam
+        g1, g2, g3, g4 = self.gains
+        t_rb = reference_torque(t, self.torque_amplitude, self.slew_time)
+        torque = t_rb - g1 * (q[2] - q_ref[2]) - g2 * (u[2] - u_ref[2])
+        force = -g3 * (beam.tip_shape @ q[3:]) - g4 * (beam.tip_shape @ u[3:])
+        return torque, t_rb, force
+
+    def __call__(self, t, y, args):
+        del args
+        q, u, q_ref, u_ref, _ = self.layout.split(y)
+        torque, t_rb, force = self.controls(t, y)
+        accel = self.flexible.accelerations(q, u, torque, force)
+        accel_ref = self.flexible.accelerations(q_ref, u_ref, t_rb, jnp.zeros(()), rigid=True)
+
+        eta, eta_dot = q[3:], u[3:]
+        omega = self.flexible.beam.omega
+        q_rate = eta_dot @ eta_dot + jnp.sum((omega * eta) ** 2)
+        t_cost = torque - t_rb if self.control_cost == "feedback" else torque
+        r_rate = t_cost**2 + (self.lever_arm * force) ** 2
+        s_rate = (q[2] - q_ref[2]) ** 2 + (u[2] - u_ref[2]) ** 2
+        return jnp.concatenate([u, accel, u_ref, accel_ref, jnp.stack([q_rate, r_rate, s_rate])])

@@ -1,0 +1,202 @@
+"""Equations of motion of the orbiting hub + flexible beam (Kane's method, planar).
+
+Coordinates q = [R, Phi, Theta, eta_1..eta_nu] and speeds u = dq/dt (MODEL.md section 1).
+A beam point at undeformed distance x from the root is at
+
+    p(x) = R e_r + X(x) a1 + Y(x) a2,   X = r_h + x - s(x),   Y = w(x) = Psi(x) . eta,
+
+with the foreshortening s(x) = 1/2 eta^T G(x) eta (geometric stiffening).
+
+Kane's equations are formed with the auxiliary generalized speeds (v_A, dpsi, deta), where
+v_A is the inertial velocity of the hub centre A* and psi = Phi + Theta is the inertial
+attitude; their mass matrix is O(1) to O(10^3) instead of O(R^2) = O(10^13) for
+(dR, dPhi, dTheta). The translational unknown is the hub's acceleration *relative to its
+own free fall*, a_A - g(A*), so the uniform part of gravity, ~8.7 m/s^2, never enters a
+linear solve; only the tidal difference g(p) - g(A*), ~1e-5 m/s^2, does, computed without
+cancellation. The result is mapped back exactly to d^2(R, Phi, Theta)/dt^2.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from ._fea import BeamModel
+
+
+def relative_gravity(
+    mu: Float[Array, ""], r: Float[Array, " 2"], rho: Float[Array, "points 2"]
+) -> Float[Array, "points 2"]:
+    """g(r + rho) - g(r) for inverse-square gravity g(p) = -mu p / |p|^3, m/s^2.
+
+    Written so that no term of size |g| is subtracted from another: accurate to machine
+    precision *relative to the difference* even for |rho| / |r| ~ 1e-6.
+    """
+    d = r + rho
+    r2 = jnp.dot(r, r)
+    d2 = jnp.sum(d * d, axis=-1)
+    r1, d1 = jnp.sqrt(r2), jnp.sqrt(d2)
+    r_minus_d = -(2 * rho @ r + jnp.sum(rho * rho, axis=-1)) / (r1 + d1)
+    cube_diff = r_minus_d * (r2 + r1 * d1 + d2)  # r^3 - d^3
+    inv_cube_diff = cube_diff / (r2 * r1 * d2 * d1)  # 1/d^3 - 1/r^3
+    return -mu * (rho / (d2 * d1)[:, None] + r[None, :] * inv_cube_diff[:, None])
+
+
+def small_spd_solve(matrix: Float[Array, "n n"], rhs: Float[Array, " n"]) -> Float[Array, " n"]:
+    """Solve a small symmetric positive definite system by an unrolled Cholesky.
+
+    For n <= ~10 this fuses into one XLA kernel, about twice as fast on CPU as the LAPACK
+    call, which matters inside a vector field evaluated ~10^4 times per solve.
+    """
+    n = matrix.shape[0]
+    low = [[None] * n for _ in range(n)]
+    for j in range(n):
+        low[j][j] = jnp.sqrt(matrix[j, j] - sum(low[j][k] ** 2 for k in range(j)))
+        for i in range(j + 1, n):
+            low[i][j] = (matrix[i, j] - sum(low[i][k] * low[j][k] for k in range(j))) / low[j][j]
+    y = [None] * n
+    for i in range(n):
+        y[i] = (rhs[i] - sum(low[i][k] * y[k] for k in range(i))) / low[i][i]
+    x = [None] * n
+    for i in reversed(range(n)):
+        x[i] = (y[i] - sum(low[k][i] * x[k] for k in range(i + 1, n))) / low[i][i]
+    return jnp.stack(x)
+
+
+class BodyKinematics(eqx.Module):
+    """Positions and velocities of the beam points relative to A*, in hub axes (a1, a2).
+
+    Also the partial velocities P (`(points, 2, 3 + modes)`): d(velocity)/d(v_A, dpsi,
+    deta), and the velocity-dependent part `bias` of each point's relative acceleration.
+    """
+
+    rho: Float[Array, "points 2"]
+    rho_dot: Float[Array, "points 2"]
+    partial: Float[Array, "points 2 dof"]
+    bias: Float[Array, "points 2"]
+
+
+def body_kinematics(
+    hub_radius: Float[Array, ""],
+    x: Float[Array, " points"],
+    shape: Float[Array, "points modes"],
+    stiffening: Float[Array, "points modes modes"],
+    eta: Float[Array, " modes"],
+    eta_dot: Float[Array, " modes"],
+    psi_dot: Float[Array, ""],
+) -> BodyKinematics:
+    """Kinematics of points with undeformed root distances `x` (m); see the module doc."""
+    g_eta = stiffening @ eta  # (points, modes)
+    s = 0.5 * g_eta @ eta
+    big_x = hub_radius + x - s
+    big_y = shape @ eta
+    x_dot = -(g_eta @ eta_dot)
+    y_dot = shape @ eta_dot
+    rho = jnp.stack([big_x, big_y], -1)
+    rho_dot = jnp.stack([x_dot - psi_dot * big_y, y_dot + psi_dot * big_x], -1)
+    n = x.shape[0]
+    eye = jnp.broadcast_to(jnp.eye(2), (n, 2, 2))
+    v_psi = jnp.stack([-big_y, big_x], -1)[:, :, None]
+    v_eta = jnp.stack([-g_eta, shape], 1)  # (points, 2, modes)
+    partial = jnp.concatenate([eye, v_psi, v_eta], axis=-1)
+    quad = jnp.einsum("pmn,m,n->p", stiffening, eta_dot, eta_dot)
+    bias = jnp.stack(
+        [
+            -quad - 2 * psi_dot * y_dot - psi_dot**2 * big_x,
+            2 * psi_dot * x_dot - psi_dot**2 * big_y,
+        ],
+        -1,
+    )
+    return BodyKinematics(rho=rho, rho_dot=rho_dot, partial=partial, bias=bias)
+
+
+class FlexibleSpacecraft(eqx.Module):
+    """The planar hub + flexible beam in orbit: masses, stiffness and gravity.
+
+    Fields are arrays (pytree leaves), so every parameter can be differentiated.
+    `accelerations` returns d^2 q/dt^2 for given hub torque and tip force; the
+    closed-loop vector field that diffrax integrates is [`csid_jax.ClosedLoop`][].
+    """
+
+    beam: BeamModel
+    mu: Float[Array, ""]
+    hub_mass: Float[Array, ""]
+    hub_inertia: Float[Array, ""]
+    hub_radius: Float[Array, ""]
+    beam_length: Float[Array, ""]
+
+    @property
+    def n_modes(self) -> int:
+        return self.beam.omega.shape[0]
+
+    def tip_point(self, eta, eta_dot, psi_dot):
+        """Tip kinematics: `(BodyKinematics of the tip, slope dw/dx at the tip (rad))`."""
+        b = self.beam
+        kin = body_kinematics(
+            self.hub_radius,
+            self.beam_length[None],
+            b.tip_shape[None],
+            b.tip_stiffening[None],
+            eta,
+            eta_dot,
+            psi_dot,
+        )
+        return kin, b.tip_slope @ eta
+
+    def accelerations(
+        self,
+        q: Float[Array, " dof"],
+        u: Float[Array, " dof"],
+        torque: Float[Array, ""],
+        tip_force: Float[Array, ""],
+        *,
+        rigid: bool = False,
+    ) -> Float[Array, " dof"]:
+        """d^2 q / dt^2 from Kane's equations.
+
+        **Arguments:**
+
+        - `q`, `u`: coordinates [R (m), Phi (rad), Theta (rad), eta] and their rates.
+            With `rigid=True` only [R, Phi, Theta] (eta held at 0).
+        - `torque`: hub torque T about a3, N m. `tip_force`: F along b2 at the tip, N.
+
+        **Returns:** d^2 q/dt^2, same shape as `q`.
+        """
+        b = self.beam
+        nu = 0 if rigid else self.n_modes
+        big_r, theta = q[0], q[2]
+        r_dot, phi_dot, theta_dot = u[0], u[1], u[2]
+        eta = q[3:] if not rigid else jnp.zeros(self.n_modes)
+        eta_dot = u[3:] if not rigid else jnp.zeros(self.n_modes)
+        psi_dot = phi_dot + theta_dot
+        dof = 3 + nu
+
+        kin = body_kinematics(
+            self.hub_radius, b.point_x, b.point_shape, b.point_stiffening, eta, eta_dot, psi_dot
+        )
+        partial = kin.partial[:, :, :dof]
+        cos_t, sin_t = jnp.cos(theta), jnp.sin(theta)
+        r_body = big_r * jnp.stack([cos_t, -sin_t])  # R e_r in (a1, a2)
+        tidal = relative_gravity(self.mu, r_body, kin.rho)
+
+        hub = jnp.concatenate([jnp.stack([self.hub_mass, self.hub_mass, self.hub_inertia]), jnp.zeros(nu)])
+        mass_matrix = jnp.diag(hub) + jnp.einsum("p,pai,paj->ij", b.point_mass, partial, partial)
+        forces = jnp.einsum("p,pai,pa->i", b.point_mass, partial, tidal - kin.bias)
+
+        tip_kin, tip_slope = self.tip_point(eta, eta_dot, psi_dot)
+        normal = tip_force * jnp.stack([-jnp.sin(tip_slope), jnp.cos(tip_slope)])
+        forces = forces + tip_kin.partial[0, :, :dof].T @ normal
+        forces = forces.at[2].add(torque)
+        if not rigid:
+            forces = forces.at[3:].add(-(b.omega**2) * eta)
+
+        z = small_spd_solve(mass_matrix, forces)
+        # z = [a_rel . a1, a_rel . a2, d2psi, d2eta]; a_rel = a_A - g(A*).
+        a_r = z[0] * cos_t - z[1] * sin_t
+        a_t = z[0] * sin_t + z[1] * cos_t
+        # d2R = e_r . a_A + R dPhi^2, with e_r . g(A*) = -mu/R^2.
+        r_ddot = a_r - self.mu / big_r**2 + big_r * phi_dot**2
+        phi_ddot = (a_t - 2 * r_dot * phi_dot) / big_r
+        theta_ddot = z[2] - phi_ddot
+        return jnp.concatenate([jnp.stack([r_ddot, phi_ddot, theta_ddot]), z[3:]])

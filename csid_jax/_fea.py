@@ -1,0 +1,191 @@
+"""Finite element model of the appendage: Hermite beam elements, modes, and quadrature data."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+import jax.scipy.linalg as jsl
+import numpy as np
+from jaxtyping import Array, Float
+
+from ._scenario import Scenario
+
+# Gauss-Legendre rule with 3 points on [0, 1]: exact for the quartic (dw/dx)^2 on one element.
+_SUB_NODES, _SUB_WEIGHTS = np.polynomial.legendre.leggauss(3)
+_SUB_NODES = 0.5 * (_SUB_NODES + 1.0)
+_SUB_WEIGHTS = 0.5 * _SUB_WEIGHTS
+
+
+def _hermite(s: np.ndarray, h: float | Array):
+    """Cubic Hermite shape functions and their x-derivatives at local coordinates s in [0, 1].
+
+    Returns `(N, dN)`, each shape `s.shape + (4,)`, for element DOFs (w_a, w'_a, w_b, w'_b).
+    """
+    s = np.asarray(s, dtype=np.float64)
+    n = np.stack([1 - 3 * s**2 + 2 * s**3, s - 2 * s**2 + s**3, 3 * s**2 - 2 * s**3, -(s**2) + s**3], -1)
+    dn = np.stack([-6 * s + 6 * s**2, 1 - 4 * s + 3 * s**2, 6 * s - 6 * s**2, -2 * s + 3 * s**2], -1)
+    scale_n = jnp.stack([1.0, h, 1.0, h])  # slope DOFs carry a length
+    scale_dn = jnp.stack([1.0 / h, 1.0, 1.0 / h, 1.0])
+    return jnp.asarray(n) * scale_n, jnp.asarray(dn) * scale_dn
+
+
+def _element_matrices(h):
+    """Unit-property element stiffness (times EI) and consistent mass (times rho A), (4, 4)."""
+    k = jnp.array(
+        [
+            [12.0, 6 * h, -12.0, 6 * h],
+            [6 * h, 4 * h**2, -6 * h, 2 * h**2],
+            [-12.0, -6 * h, 12.0, -6 * h],
+            [6 * h, 2 * h**2, -6 * h, 4 * h**2],
+        ]
+    ) / h**3
+    m = jnp.array(
+        [
+            [156.0, 22 * h, 54.0, -13 * h],
+            [22 * h, 4 * h**2, 13 * h, -3 * h**2],
+            [54.0, 13 * h, 156.0, -22 * h],
+            [-13 * h, -3 * h**2, -22 * h, 4 * h**2],
+        ]
+    ) * (h / 420.0)
+    return k, m
+
+
+def _element_dofs(n_elements: int) -> np.ndarray:
+    return 2 * np.arange(n_elements)[:, None] + np.arange(4)[None, :]
+
+
+def assemble(xi: Float[Array, " sections"], scenario: Scenario):
+    """Clamped-free stiffness and mass matrices, each `(2 n_elements, 2 n_elements)`.
+
+    DOFs are (w, dw/dx) at nodes 1..n_elements (the root node is clamped); N/m, kg.
+    Section i has rho A = rho A0 xi_i and EI = E I0 xi_i.
+    """
+    n_el = scenario.n_elements
+    h = scenario.beam_length / n_el
+    section = np.arange(n_el) // scenario.elements_per_section
+    ke, me = _element_matrices(h)
+    xi_el = xi[section]
+    k_all = (scenario.flexural_rigidity_ref * xi_el)[:, None, None] * ke
+    m_all = (scenario.mass_per_length_ref * xi_el)[:, None, None] * me
+    dofs = _element_dofs(n_el)
+    size = 2 * (n_el + 1)
+    rows, cols = dofs[:, :, None], dofs[:, None, :]
+    stiffness = jnp.zeros((size, size)).at[rows, cols].add(k_all)
+    mass = jnp.zeros((size, size)).at[rows, cols].add(m_all)
+    return stiffness[2:, 2:], mass[2:, 2:]
+
+
+def _check_areas(xi, scenario: Scenario):
+    xi = jnp.asarray(xi, dtype=jnp.float64)
+    if xi.shape != (scenario.n_sections,):
+        raise ValueError(f"xi must have shape ({scenario.n_sections},), got {xi.shape}.")
+    return xi
+
+
+def beam_modes(xi: Float[Array, " sections"], scenario: Scenario):
+    """Natural frequencies and mass-normalised mode shapes of the clamped beam.
+
+    Solves K phi = lambda M phi by Cholesky reduction (M = C C^T, eigh of C^-1 K C^-T),
+    differentiable in `xi` and in the material fields of `scenario`.
+
+    **Arguments:**
+
+    - `xi`: section area ratios A_i / A0, shape `(n_sections,)`, root first.
+    - `scenario`: a [`csid_jax.Scenario`][].
+
+    **Returns:** `(omega, shapes)`: `omega` in rad/s, shape `(n_modes,)`, ascending;
+    `shapes`, shape `(2 n_elements, n_modes)`, nodal (w, dw/dx) of nodes 1..n_elements,
+    with phi^T M phi = I and positive tip deflection.
+    """
+    xi = _check_areas(xi, scenario)
+    stiffness, mass = assemble(xi, scenario)
+    chol = jnp.linalg.cholesky(mass)
+    half = jsl.solve_triangular(chol, stiffness, lower=True)
+    reduced = jsl.solve_triangular(chol, half.T, lower=True)
+    reduced = 0.5 * (reduced + reduced.T)
+    eigenvalues, vectors = jnp.linalg.eigh(reduced)
+    nu = scenario.n_modes
+    shapes = jsl.solve_triangular(chol.T, vectors[:, :nu], lower=False)
+    shapes = shapes * jnp.sign(shapes[-2])  # tip deflection of each mode positive
+    return jnp.sqrt(eigenvalues[:nu]), shapes
+
+
+class BeamModel(eqx.Module):
+    """The modal beam as the dynamics sees it: mass points with mode shapes along the beam.
+
+    The beam's mass is lumped at `n_points = n_elements * quadrature_points` Gauss points,
+    which integrates the consistent mass exactly, so the modes stay mass-orthonormal.
+
+    - `omega`: natural frequencies, rad/s, `(modes,)`.
+    - `point_mass`: kg, `(points,)`. `point_x`: undeformed distance from the root, m.
+    - `point_shape`: Psi_j(x_k), `(points, modes)`.
+    - `point_stiffening`: G(x_k) = int_0^x_k Psi'^T Psi' dx, 1/m... `(points, modes, modes)`,
+        so that the foreshortening is s(x_k) = 1/2 eta^T G(x_k) eta.
+    - `tip_shape`, `tip_slope`: Psi(L), Psi'(L), `(modes,)`. `tip_stiffening`: G(L).
+    - `mass`: beam mass M_B, kg.
+    """
+
+    omega: Float[Array, " modes"]
+    point_mass: Float[Array, " points"]
+    point_x: Float[Array, " points"]
+    point_shape: Float[Array, "points modes"]
+    point_stiffening: Float[Array, "points modes modes"]
+    tip_shape: Float[Array, " modes"]
+    tip_slope: Float[Array, " modes"]
+    tip_stiffening: Float[Array, "modes modes"]
+    mass: Float[Array, ""]
+
+
+def beam_model(xi: Float[Array, " sections"], scenario: Scenario) -> BeamModel:
+    """Build the [`csid_jax.BeamModel`][] of design `xi` (FEA, then quadrature data)."""
+    xi = _check_areas(xi, scenario)
+    omega, shapes = beam_modes(xi, scenario)
+    n_el = scenario.n_elements
+    h = scenario.beam_length / n_el
+    nu = scenario.n_modes
+    full = jnp.concatenate([jnp.zeros((2, nu)), shapes])  # clamped root DOFs
+    phi_el = full[_element_dofs(n_el)]  # (elements, 4, modes)
+
+    gauss, weights = np.polynomial.legendre.leggauss(scenario.quadrature_points)
+    gauss, weights = 0.5 * (gauss + 1.0), 0.5 * weights
+    n_gauss, _ = _hermite(gauss, h)
+    point_shape = jnp.einsum("gd,edm->egm", n_gauss, phi_el).reshape(-1, nu)
+    section = np.arange(n_el) // scenario.elements_per_section
+    rho_a = scenario.mass_per_length_ref * xi[section]
+    point_mass = (rho_a[:, None] * h * weights[None, :]).reshape(-1)
+    x_start = h * jnp.arange(n_el)
+    point_x = (x_start[:, None] + h * gauss[None, :]).reshape(-1)
+
+    if scenario.geometric_stiffening:
+        # int_0^{s h} Psi'Psi'^T dx on each element for s = gauss points and s = 1.
+        ends = np.concatenate([gauss, [1.0]])
+        sub = ends[:, None] * _SUB_NODES[None, :]  # (ends, 3)
+        _, dn_sub = _hermite(sub, h)
+        slope = jnp.einsum("asd,edm->easm", dn_sub, phi_el)  # (elements, ends, 3, modes)
+        w_sub = h * ends[:, None] * _SUB_WEIGHTS[None, :]
+        partial = jnp.einsum("as,easm,easn->eamn", w_sub, slope, slope)
+        whole = partial[:, -1]
+        start = jnp.cumsum(whole, axis=0) - whole  # G at each element's root end
+        point_stiffening = (start[:, None] + partial[:, :-1]).reshape(-1, nu, nu)
+        tip_stiffening = jnp.sum(whole, axis=0)
+    else:
+        point_stiffening = jnp.zeros((n_el * scenario.quadrature_points, nu, nu))
+        tip_stiffening = jnp.zeros((nu, nu))
+
+    return BeamModel(
+        omega=omega,
+        point_mass=point_mass,
+        point_x=point_x,
+        point_shape=point_shape,
+        point_stiffening=point_stiffening,
+        tip_shape=full[-2],
+        tip_slope=full[-1],
+        tip_stiffening=tip_stiffening,
+        mass=jnp.sum(point_mass),
+    )
+
+
+def beam_mass(xi: Float[Array, " sections"], scenario: Scenario) -> Float[Array, ""]:
+    """M_B = rho A0 L sum(xi) / n_sections, kg."""
+    xi = _check_areas(xi, scenario)
+    return scenario.mass_per_length_ref * scenario.beam_length * jnp.sum(xi) / scenario.n_sections

@@ -1,0 +1,118 @@
+"""The performance index J(gamma) (paper Eq. 8, MODEL.md section 5) and its calibration."""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Bool, Float, Int
+
+from ._fea import beam_mass
+from ._scenario import Scenario, initial_design, split_design
+from ._simulate import check_solution, closed_loop, solve
+
+PAPER_J0_CASE1 = 111.73
+
+
+class CostBreakdown(eqx.Module):
+    """The terms of J. `total = mass + q + r + s`; `mass = a M_B`; `q`, `r`, `s` are the
+    weighted halves 1/2 w int(...) dt; `q_integral`, `r_integral`, `s_integral` are the
+    unweighted integrals int(...) dt; `beam_mass` M_B in kg; `num_steps`, `succeeded` of
+    the solve."""
+
+    total: Float[Array, ""]
+    mass: Float[Array, ""]
+    q: Float[Array, ""]
+    r: Float[Array, ""]
+    s: Float[Array, ""]
+    q_integral: Float[Array, ""]
+    r_integral: Float[Array, ""]
+    s_integral: Float[Array, ""]
+    beam_mass: Float[Array, ""]
+    num_steps: Int[Array, ""]
+    succeeded: Bool[Array, ""]
+
+
+def cost_breakdown(
+    gamma: Float[Array, " 14"],
+    scenario: Scenario,
+    *,
+    adjoint: diffrax.AbstractAdjoint | None = None,
+    throw: bool = True,
+) -> CostBreakdown:
+    """J and its terms for design `gamma`; see [`csid_jax.performance_index`][]."""
+    xi, _ = split_design(gamma, scenario)
+    field = closed_loop(gamma, scenario)
+    sol = solve(field, scenario, diffrax.SaveAt(t1=True), adjoint)
+    integrals, succeeded = check_solution(sol.ys[-1, field.layout.costs], sol, throw)
+    q_int, r_int, s_int = integrals
+    m_b = beam_mass(xi, scenario)
+    mass = scenario.mass_weight * m_b
+    q = 0.5 * scenario.w_q * q_int
+    r = 0.5 * scenario.w_r * r_int
+    s = 0.5 * scenario.w_s * s_int
+    total = mass + q + r + s
+    if not throw:
+        total = jnp.where(succeeded, total, jnp.nan)
+    return CostBreakdown(
+        total=total,
+        mass=mass,
+        q=q,
+        r=r,
+        s=s,
+        q_integral=q_int,
+        r_integral=r_int,
+        s_integral=s_int,
+        beam_mass=m_b,
+        num_steps=sol.stats["num_steps"],
+        succeeded=succeeded,
+    )
+
+
+def performance_index(
+    gamma: Float[Array, " 14"],
+    scenario: Scenario,
+    *,
+    adjoint: diffrax.AbstractAdjoint | None = None,
+    throw: bool = True,
+) -> Float[Array, ""]:
+    """The performance index
+
+        J = a M_B + 1/2 int_0^tf [ w_Q (deta.deta + eta^T Omega^2 eta)
+                                 + w_R (T_fb^2 + (l F)^2)
+                                 + w_S ((Theta - Theta_ref)^2 + (dTheta - dTheta_ref)^2) ] dt,
+
+    the integrand integrated as extra ODE states. A pure JAX function: `jax.grad`,
+    `jax.jit` and `jax.vmap` apply to it.
+
+    **Arguments:**
+
+    - `gamma`: design `(n_sections + 4,)`: area ratios xi_1..xi_10, then G1..G4.
+    - `scenario`: a [`csid_jax.Scenario`][] (weights, a, solver settings).
+    - `adjoint`: how to differentiate through the solve. Default (`None`):
+        `diffrax.RecursiveCheckpointAdjoint()`, reverse mode, for `jax.grad`/`jax.vjp`.
+        `diffrax.ForwardMode()` for forward mode (`jax.jvp`, `jax.jacfwd`).
+    - `throw`: raise on a failed solve; with `throw=False` a failed solve returns NaN.
+
+    **Returns:** J, a scalar (dimensionless).
+    """
+    return cost_breakdown(gamma, scenario, adjoint=adjoint, throw=throw).total
+
+
+def calibrate_weights(
+    scenario: Scenario, gamma: Float[Array, " 14"] | None = None, target: float = PAPER_J0_CASE1
+) -> Scenario:
+    """Weights making each integral term of J equal `target / 3` at design `gamma`.
+
+    MODEL.md section 5: the paper chose w_Q, w_R, w_S "to yield roughly equal magnitude
+    contributions"; here they are fixed once at the uniform initial design (case 1 start)
+    of the nominal scenario, so that J0(case 1) = 111.73 with a = 0. The trajectory does
+    not depend on the weights, so one simulation suffices.
+
+    **Returns:** `scenario` with `w_q`, `w_r`, `w_s` replaced.
+    """
+    gamma = initial_design("uniform") if gamma is None else gamma
+    terms = cost_breakdown(gamma, scenario)
+    share = target / 3.0
+    weights = [2 * share / terms.q_integral, 2 * share / terms.r_integral, 2 * share / terms.s_integral]
+    return eqx.tree_at(lambda s: (s.w_q, s.w_r, s.w_s), scenario, tuple(weights))

@@ -1,0 +1,234 @@
+"""Integrating the closed loop with diffrax: `simulate` and its trajectory."""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Bool, Float, Int
+
+from ._closed_loop import ClosedLoop, StateLayout, reference_torque_amplitude, spacecraft
+from ._dynamics import FlexibleSpacecraft, body_kinematics
+from ._fea import beam_model
+from ._scenario import Scenario, split_design
+
+
+_SOLVERS = {"dopri8": diffrax.Dopri8, "tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5}
+
+
+def initial_state(scenario: Scenario) -> Float[Array, " state"]:
+    """The ODE state at t = 0 (see [`csid_jax.StateLayout`][]): circular orbit, or at
+    rest in inertial space when `mu = 0`."""
+    s = scenario
+    orbit_rate = jnp.sqrt(s.mu / s.orbit_radius**3)
+    rigid_q = jnp.stack([s.orbit_radius, jnp.zeros(()), s.theta0])
+    rigid_u = jnp.stack([jnp.zeros(()), orbit_rate, s.theta_rate0])
+    return jnp.concatenate(
+        [rigid_q, s.eta0, rigid_u, s.eta_rate0, rigid_q, rigid_u, jnp.zeros(3)]
+    )
+
+
+def state_scales(scenario: Scenario) -> Float[Array, " state"]:
+    """Characteristic size of each state component; `atol * state_scales` is the
+    absolute tolerance of each. Lengths m, angles rad, rates per s; the cost integrals
+    are scaled by 1/weight so their tolerance is in units of J."""
+    s = scenario
+    nu = s.n_modes
+    rigid_q = jnp.stack([s.orbit_radius, jnp.ones(()), jnp.ones(())])
+    rigid_u = jnp.array([1e-3, 1e-3, 1e-2])
+    eta = jnp.full(nu, 1e-3)
+    weights = jnp.stack([s.w_q, s.w_r, s.w_s])
+    positive = weights > 0
+    cost = jnp.where(positive, 1.0 / jnp.where(positive, weights, 1.0), 1e30)
+    return jnp.concatenate([rigid_q, eta, rigid_u, eta, rigid_q, rigid_u, cost])
+
+
+class Trajectory(eqx.Module):
+    """A simulated manoeuvre, every field an array over the save times `t` (s).
+
+    `R` (m), `phi`, `theta`, `theta_ref` (rad), `theta_rate`, `theta_ref_rate` (rad/s),
+    `eta` `(times, modes)`, `eta_rate`, `tip_deflection` w(L) (m), `torque` T (N m),
+    `reference_torque` T_rb (N m), `force` F (N), `energy` (J: kinetic + elastic +
+    gravitational), `angular_momentum` (kg m^2/s, about the Earth's centre, normal to
+    the orbit plane), `costs` `(times, 3)` running unweighted integrals [Q, R, S];
+    `num_steps` and `succeeded` of the solve.
+    """
+
+    t: Float[Array, " times"]
+    R: Float[Array, " times"]
+    phi: Float[Array, " times"]
+    theta: Float[Array, " times"]
+    theta_ref: Float[Array, " times"]
+    theta_rate: Float[Array, " times"]
+    theta_ref_rate: Float[Array, " times"]
+    eta: Float[Array, "times modes"]
+    eta_rate: Float[Array, "times modes"]
+    tip_deflection: Float[Array, " times"]
+    torque: Float[Array, " times"]
+    reference_torque: Float[Array, " times"]
+    force: Float[Array, " times"]
+    energy: Float[Array, " times"]
+    angular_momentum: Float[Array, " times"]
+    costs: Float[Array, "times 3"]
+    num_steps: Int[Array, ""]
+    succeeded: Bool[Array, ""]
+
+
+def closed_loop(gamma, scenario: Scenario) -> ClosedLoop:
+    """The [`csid_jax.ClosedLoop`][] vector field of design `gamma` `(14,)`."""
+    xi, gains = split_design(gamma, scenario)
+    xi = eqx.error_if(xi, ~jnp.all(xi > 0), "gamma: every area ratio xi must be positive.")
+    gains = eqx.error_if(gains, ~jnp.all(jnp.isfinite(gains)), "gamma: gains must be finite.")
+    return ClosedLoop(
+        flexible=spacecraft(beam_model(xi, scenario), scenario),
+        gains=gains,
+        torque_amplitude=reference_torque_amplitude(scenario),
+        slew_time=scenario.slew_time,
+        lever_arm=scenario.lever_arm,
+        layout=StateLayout(scenario.n_modes),
+        control_cost=scenario.control_cost,
+    )
+
+
+def solve(
+    field: ClosedLoop,
+    scenario: Scenario,
+    saveat: diffrax.SaveAt,
+    adjoint: diffrax.AbstractAdjoint | None = None,
+) -> diffrax.Solution:
+    """Integrate `field` from 0 to t_final with `scenario.solver`, the adaptive controller told of
+    the torque switches at t_m/2 and t_m. Never throws: check `sol.result`."""
+    controller = diffrax.ClipStepSizeController(
+        diffrax.PIDController(rtol=scenario.rtol, atol=scenario.atol * state_scales(scenario)),
+        jump_ts=jnp.stack([0.5 * scenario.slew_time, scenario.slew_time]),
+    )
+    return diffrax.diffeqsolve(
+        diffrax.ODETerm(field),
+        _SOLVERS[scenario.solver](),
+        t0=0.0,
+        t1=scenario.t_final,
+        dt0=None,
+        y0=initial_state(scenario),
+        saveat=saveat,
+        stepsize_controller=controller,
+        adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
+        max_steps=scenario.max_steps,
+        throw=False,
+    )
+
+
+def check_solution(value, sol: diffrax.Solution, throw: bool):
+    """`(value, succeeded)`; with `throw`, a failed or non-finite solve raises."""
+    finite = jnp.all(jnp.isfinite(sol.ys))
+    succeeded = (sol.result == diffrax.RESULTS.successful) & finite
+    if throw:
+        value = eqx.error_if(
+            value,
+            sol.result == diffrax.RESULTS.max_steps_reached,
+            "csid_jax: the ODE solve reached Scenario.max_steps; increase it or loosen rtol/atol.",
+        )
+        value = eqx.error_if(
+            value,
+            ~succeeded,
+            "csid_jax: the ODE solve failed (non-finite state or solver error).",
+        )
+    return value, succeeded
+
+
+def mechanical_energy_and_momentum(sc: FlexibleSpacecraft, q, u):
+    """`(energy J, angular momentum about the Earth's centre kg m^2/s)` of one state."""
+    b = sc.beam
+    big_r, theta = q[0], q[2]
+    r_dot, phi_dot, theta_dot = u[0], u[1], u[2]
+    eta, eta_dot = q[3:], u[3:]
+    psi_dot = phi_dot + theta_dot
+    kin = body_kinematics(
+        sc.hub_radius, b.point_x, b.point_shape, b.point_stiffening, eta, eta_dot, psi_dot
+    )
+    cos_t, sin_t = jnp.cos(theta), jnp.sin(theta)
+    r_body = big_r * jnp.stack([cos_t, -sin_t])
+    v_hub = r_dot * jnp.stack([cos_t, -sin_t]) + big_r * phi_dot * jnp.stack([sin_t, cos_t])
+    v_points = v_hub + kin.rho_dot
+    p_points = r_body + kin.rho
+    kinetic = 0.5 * (
+        sc.hub_mass * v_hub @ v_hub
+        + sc.hub_inertia * psi_dot**2
+        + jnp.sum(b.point_mass * jnp.sum(v_points**2, -1))
+    )
+    elastic = 0.5 * jnp.sum((b.omega * eta) ** 2)
+    gravity = -sc.mu * (
+        sc.hub_mass / big_r + jnp.sum(b.point_mass / jnp.linalg.norm(p_points, axis=-1))
+    )
+
+    def cross(a, c):
+        return a[..., 0] * c[..., 1] - a[..., 1] * c[..., 0]
+
+    momentum = (
+        sc.hub_mass * cross(r_body, v_hub)
+        + sc.hub_inertia * psi_dot
+        + jnp.sum(b.point_mass * cross(p_points, v_points))
+    )
+    return kinetic + elastic + gravity, momentum
+
+
+def simulate(
+    gamma: Float[Array, " 14"],
+    scenario: Scenario,
+    ts: Float[Array, " times"] | None = None,
+    *,
+    adjoint: diffrax.AbstractAdjoint | None = None,
+    throw: bool = True,
+) -> Trajectory:
+    """Simulate the manoeuvre of design `gamma`.
+
+    **Arguments:**
+
+    - `gamma`: design `(n_sections + 4,)`: area ratios xi (root first), then G1..G4.
+    - `scenario`: a [`csid_jax.Scenario`][].
+    - `ts`: save times in [0, t_final], s, increasing; default 361 points.
+    - `adjoint`: a diffrax adjoint; default `RecursiveCheckpointAdjoint()` (reverse mode),
+        `diffrax.ForwardMode()` for `jax.jvp`/`jacfwd`.
+    - `throw`: raise if the solve fails (step limit, non-finite state). With
+        `throw=False` check `Trajectory.succeeded`.
+
+    **Returns:** a [`csid_jax.Trajectory`][].
+    """
+    if ts is None:
+        ts = jnp.linspace(0.0, 1.0, 361) * scenario.t_final
+    ts = jnp.asarray(ts, dtype=jnp.float64)
+    if ts.ndim != 1 or ts.shape[0] < 1:
+        raise ValueError(f"ts must be a non-empty 1-D array of times, got shape {ts.shape}.")
+    if not isinstance(ts, jax.core.Tracer) and not isinstance(scenario.t_final, jax.core.Tracer):
+        t_np = np.asarray(ts)
+        if np.any(np.diff(t_np) < 0) or t_np[0] < 0 or t_np[-1] > float(scenario.t_final) * (1 + 1e-12):
+            raise ValueError("ts must be non-decreasing and lie within [0, scenario.t_final].")
+    field = closed_loop(gamma, scenario)
+    sol = solve(field, scenario, diffrax.SaveAt(ts=ts), adjoint)
+    ys, succeeded = check_solution(sol.ys, sol, throw)
+    q, u, q_ref, u_ref, costs = field.layout.split(ys)
+    torque, t_rb, force = jax.vmap(field.controls)(ts, ys)
+    energy, momentum = jax.vmap(lambda a, b: mechanical_energy_and_momentum(field.flexible, a, b))(
+        q, u
+    )
+    return Trajectory(
+        t=ts,
+        R=q[:, 0],
+        phi=q[:, 1],
+        theta=q[:, 2],
+        theta_ref=q_ref[:, 2],
+        theta_rate=u[:, 2],
+        theta_ref_rate=u_ref[:, 2],
+        eta=q[:, 3:],
+        eta_rate=u[:, 3:],
+        tip_deflection=q[:, 3:] @ field.flexible.beam.tip_shape,
+        torque=torque,
+        reference_torque=t_rb,
+        force=force,
+        energy=energy,
+        angular_momentum=momentum,
+        costs=costs,
+        num_steps=sol.stats["num_steps"],
+        succeeded=succeeded,
+    )
