@@ -16,7 +16,7 @@ from ._closed_loop import (
     rigid_inertia as rigid_inertia,
 )
 from ._dynamics import FlexibleSpacecraft as FlexibleSpacecraft, relative_gravity as relative_gravity
-from ._fea import BeamModel as BeamModel, beam_mass as beam_mass, beam_model as beam_model, beam_modes as beam_modes
+from ._fea import BeamModel as BeamModel, assemble as assemble, beam_mass as beam_mass, beam_model as beam_model, beam_modes as beam_modes
 from ._performance import (
     CostBreakdown as CostBreakdown,
     calibrate_weights as calibrate_weights,

@@ -54,10 +54,11 @@ def _element_dofs(n_elements: int) -> np.ndarray:
     return 2 * np.arange(n_elements)[:, None] + np.arange(4)[None, :]
 
 
-def assemble(xi: Float[Array, " sections"], scenario: Scenario):
-    """Clamped-free stiffness and mass matrices, each `(2 n_elements, 2 n_elements)`.
+def assemble(xi: Float[Array, " sections"], scenario: Scenario, clamped: bool = True):
+    """Stiffness and consistent mass matrices of the beam, N/m and kg.
 
-    DOFs are (w, dw/dx) at nodes 1..n_elements (the root node is clamped); N/m, kg.
+    DOFs are (w, dw/dx) at each node; with `clamped` (default) the root node's two DOFs
+    are removed, giving `(2 n_elements, 2 n_elements)`, else `(2 n_elements + 2, ...)`.
     Section i has rho A = rho A0 xi_i and EI = E I0 xi_i.
     """
     n_el = scenario.n_elements
@@ -72,6 +73,8 @@ def assemble(xi: Float[Array, " sections"], scenario: Scenario):
     rows, cols = dofs[:, :, None], dofs[:, None, :]
     stiffness = jnp.zeros((size, size)).at[rows, cols].add(k_all)
     mass = jnp.zeros((size, size)).at[rows, cols].add(m_all)
+    if not clamped:
+        return stiffness, mass
     return stiffness[2:, 2:], mass[2:, 2:]
 
 
