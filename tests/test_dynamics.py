@@ -1,0 +1,120 @@
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import csid_jax as cj
+
+from .helpers import simulate
+
+FREE = jnp.array([1.0] * 10 + [0.0, 0.0, 0.0, 0.0])  # uniform beam, feedback off
+
+
+def test_relative_gravity_keeps_the_tidal_digits():
+    mu, r = 3.986004418e14, np.array([6_778_137.0, 1234.5])
+    rho = np.array([[1.0, 0.0], [10.0, -3.0], [21.0, 0.02], [-5.0, 7.0]])
+
+    def g(p):
+        p = p.astype(np.longdouble)
+        return -np.longdouble(mu) * p / np.linalg.norm(p, axis=-1, keepdims=True) ** 3
+
+    exact = (g(r[None] + rho) - g(r[None])).astype(np.float64)
+    got = np.asarray(cj.relative_gravity(mu, jnp.asarray(r), jnp.asarray(rho)))
+    np.testing.assert_allclose(got, exact, rtol=1e-12, atol=1e-12 * np.abs(exact).max())
+    naive = np.asarray(g(r[None] + rho) - g(r[None]), dtype=np.float64)
+    assert np.abs(naive).max() > 1e-6  # the tidal term is ~1e-6 of |g| ~ 8.7 m/s^2
+
+
+def test_mass_matrix_symmetric_positive_definite(nominal):
+    gamma = cj.initial_design("tailored")
+    field = cj.closed_loop(gamma, nominal)
+    sc = field.flexible
+    eta = jnp.array([0.05, -0.01, 0.003])
+    kin = cj._dynamics.body_kinematics(
+        sc.hub_radius, sc.beam.point_x, sc.beam.point_shape, sc.beam.point_stiffening,
+        eta, 0.1 * eta, 0.02,
+    )
+    hub = jnp.array([sc.hub_mass, sc.hub_mass, sc.hub_inertia, 0, 0, 0])
+    m = jnp.diag(hub) + jnp.einsum("p,pai,paj->ij", sc.beam.point_mass, kin.partial, kin.partial)
+    np.testing.assert_allclose(m, m.T, atol=1e-12)
+    assert float(jnp.linalg.eigvalsh(m).min()) > 0
+    x = jax.random.normal(jax.random.PRNGKey(0), (6,))
+    np.testing.assert_allclose(cj._dynamics.small_spd_solve(m, x), jnp.linalg.solve(m, x), rtol=1e-10)
+
+
+@pytest.mark.parametrize("mu", [3.986004418e14, 0.0])
+def test_energy_and_angular_momentum_conserved_without_control(mu):
+    sc = cj.Scenario(
+        mu=mu, slew_angle=0.0, t_final=60.0, theta_rate0=0.01,
+        eta0=jnp.array([0.05, 0.01, 0.002]), eta_rate0=jnp.array([0.0, 0.02, 0.0]),
+        rtol=1e-11, atol=1e-11,
+    )
+    tr = simulate(FREE, sc, jnp.linspace(0.0, 60.0, 61))
+    assert bool(tr.succeeded)
+    e, h = np.asarray(tr.energy), np.asarray(tr.angular_momentum)
+    # The motion is not trivial: energy flows between beam, attitude and orbit.
+    elastic = 0.5 * np.sum((np.asarray(cj.beam_modes(jnp.ones(10), sc)[0]) * np.asarray(tr.eta)) ** 2, -1)
+    assert np.ptp(elastic) > 1e-4
+    assert np.ptp(np.asarray(tr.theta)) > 0.1
+    # Conserved to round-off of the state size (|E| ~ 4e9 J in orbit).
+    scale_e = max(abs(e[0]), 1.0)
+    assert np.abs(e - e[0]).max() < 1e-11 * scale_e + 1e-9, np.abs(e - e[0]).max()
+    assert np.abs(h - h[0]).max() < 1e-11 * max(abs(h[0]), 1.0) + 1e-9
+
+
+def test_hub_torque_changes_angular_momentum_by_its_impulse():
+    """mu = 0, feedback off: dH/dt = T_rb exactly, so H rises by T* t_m/2 then returns."""
+    sc = cj.Scenario(mu=0.0, t_final=80.0, rtol=1e-11, atol=1e-11)
+    t_m = float(sc.slew_time)
+    tr = simulate(FREE, sc, jnp.array([0.0, 0.25 * t_m, 0.5 * t_m, 0.75 * t_m, t_m, 80.0]))
+    amp = float(cj.reference_torque_amplitude(sc))
+    dh = np.asarray(tr.angular_momentum - tr.angular_momentum[0])
+    np.testing.assert_allclose(dh, amp * np.array([0, 0.25, 0.5, 0.25, 0, 0]) * t_m, atol=1e-8)
+    # The reference rigid slew is rest-to-rest through 45 deg (to O(d/R) ~ 1e-7: Theta is
+    # measured from e_r, which turns as A* circles the mass centre by d = 0.35 m).
+    np.testing.assert_allclose(tr.theta_ref[-1] - tr.theta_ref[0], sc.slew_angle, atol=1e-7)
+    np.testing.assert_allclose(tr.theta_ref_rate[-1], 0.0, atol=1e-9)
+
+
+def test_gravity_gradient_torque_on_the_rigid_body(nominal):
+    """Initial angular acceleration of the rigid reference = -(3/2) n^2 (I*-J3)/I* sin 2Theta."""
+    field = cj.closed_loop(FREE, nominal)
+    y0 = cj.initial_state(nominal)
+    q, u = y0[:3], y0[6:9]
+    acc = field.flexible.accelerations(q, u, jnp.zeros(()), jnp.zeros(()), rigid=True)
+    i_star = float(cj.rigid_inertia(field.flexible.beam, nominal))
+    n2 = float(nominal.mu / nominal.orbit_radius**3)
+    expected = -1.5 * n2 * (i_star - float(nominal.hub_inertia)) / i_star * np.sin(2 * float(nominal.theta0))
+    np.testing.assert_allclose(acc[2], expected, rtol=1e-4)
+    # Circular orbit to O(offset / R): no radial acceleration of note.
+    assert abs(float(acc[0])) < 1e-5
+
+
+def test_geometric_stiffening_keeps_a_spinning_beam_stable():
+    """Spinning at 1.5 rad/s (> omega_1 = 0.62): the foreshortening term stiffens the
+    beam (bounded vibration); the classic linear model without it diverges."""
+    kwargs = dict(mu=0.0, slew_angle=0.0, theta_rate0=1.5, t_final=20.0, eta0=jnp.array([1e-3, 0.0, 0.0]))
+    peaks = []
+    for stiffening in (True, False):
+        sc = cj.Scenario(geometric_stiffening=stiffening, **kwargs)
+        tr = cj.simulate(FREE, sc, jnp.linspace(0.0, 20.0, 201))
+        peaks.append(float(jnp.abs(tr.eta[:, 0]).max()))
+    assert peaks[0] < 2e-3, peaks
+    assert peaks[1] > 1e-2, peaks
+
+
+def test_scenario_rejects_bad_values():
+    with pytest.raises(ValueError, match="beam_length"):
+        cj.Scenario(beam_length=-1.0)
+    with pytest.raises(ValueError, match="hub_mass"):
+        cj.Scenario(hub_mass=0.0)
+    with pytest.raises(ValueError, match="t_final"):
+        cj.Scenario(t_final=float("nan"))
+    with pytest.raises(ValueError, match="eta0"):
+        cj.Scenario(eta0=jnp.zeros(2))
+    with pytest.raises(ValueError, match="area_ref"):
+        cj.Scenario(area_ref=0.0)
+    with pytest.raises(ValueError, match="control_cost"):
+        cj.Scenario(control_cost="all")
+    with pytest.raises(ValueError, match="n_modes"):
+        cj.Scenario(n_modes=0)
