@@ -88,8 +88,12 @@ def _check_areas(xi, scenario: Scenario):
 def beam_modes(xi: Float[Array, " sections"], scenario: Scenario):
     """Natural frequencies and mass-normalised mode shapes of the clamped beam.
 
-    Solves K phi = lambda M phi by Cholesky reduction (M = C C^T, eigh of C^-1 K C^-T),
-    differentiable in `xi` and in the material fields of `scenario`.
+    Solves K phi = lambda M phi by Cholesky reduction on the stiffness, K = C C^T:
+    the flexibility eigenproblem (C^-1 M C^-T) v = (1 / lambda) v is solved by `eigh`,
+    whose lowest modes are then its *largest* eigenvalues. `eigh` is accurate relative
+    to the largest eigenvalue, so this keeps the fundamental frequency to ~1e-15
+    relative, where reducing on M would lose ~7 digits to the mesh's highest mode.
+    Differentiable in `xi` and in the material fields of `scenario`.
 
     **Arguments:**
 
@@ -102,15 +106,16 @@ def beam_modes(xi: Float[Array, " sections"], scenario: Scenario):
     """
     xi = _check_areas(xi, scenario)
     stiffness, mass = assemble(xi, scenario)
-    chol = jnp.linalg.cholesky(mass)
-    half = jsl.solve_triangular(chol, stiffness, lower=True)
-    reduced = jsl.solve_triangular(chol, half.T, lower=True)
-    reduced = 0.5 * (reduced + reduced.T)
-    eigenvalues, vectors = jnp.linalg.eigh(reduced)
+    chol = jnp.linalg.cholesky(stiffness)
+    half = jsl.solve_triangular(chol, mass, lower=True)
+    flexibility = jsl.solve_triangular(chol, half.T, lower=True)
+    flexibility = 0.5 * (flexibility + flexibility.T)
+    compliance, vectors = jnp.linalg.eigh(flexibility)
     nu = scenario.n_modes
-    shapes = jsl.solve_triangular(chol.T, vectors[:, :nu], lower=False)
+    compliance, vectors = compliance[::-1][:nu], vectors[:, ::-1][:, :nu]
+    shapes = jsl.solve_triangular(chol.T, vectors, lower=False) / jnp.sqrt(compliance)
     shapes = shapes * jnp.sign(shapes[-2])  # tip deflection of each mode positive
-    return jnp.sqrt(eigenvalues[:nu]), shapes
+    return 1.0 / jnp.sqrt(compliance), shapes
 
 
 class BeamModel(eqx.Module):

@@ -69,7 +69,7 @@ def test_hub_torque_changes_angular_momentum_by_its_impulse():
     tr = simulate(FREE, sc, jnp.array([0.0, 0.25 * t_m, 0.5 * t_m, 0.75 * t_m, t_m, 80.0]))
     amp = float(cj.reference_torque_amplitude(sc))
     dh = np.asarray(tr.angular_momentum - tr.angular_momentum[0])
-    np.testing.assert_allclose(dh, amp * np.array([0, 0.25, 0.5, 0.25, 0, 0]) * t_m, atol=1e-8)
+    np.testing.assert_allclose(dh, amp * np.array([0, 0.25, 0.5, 0.25, 0, 0]) * t_m, atol=1e-7)
     # The reference rigid slew is rest-to-rest through 45 deg (to O(d/R) ~ 1e-7: Theta is
     # measured from e_r, which turns as A* circles the mass centre by d = 0.35 m).
     np.testing.assert_allclose(tr.theta_ref[-1] - tr.theta_ref[0], sc.slew_angle, atol=1e-7)

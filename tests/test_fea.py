@@ -76,16 +76,16 @@ def test_modes_depend_on_areas_and_are_differentiable(nominal):
     omega_fn = lambda x: cj.beam_modes(x, nominal)[0]
     jac = jax.jacrev(omega_fn)(xi)
     for i in (0, 4, 9):
-        # The eigensolver's round-off (~1e-10 rad/s) rules out small steps: Richardson-
+        # The eigensolver's round-off (~1e-13 rad/s) limits the step: Richardson-
         # extrapolated central differences at h = 2e-3 and 1e-3 instead.
         d = [
             (omega_fn(xi.at[i].add(h)) - omega_fn(xi.at[i].add(-h))) / (2 * h)
             for h in (2e-3, 1e-3)
         ]
         fd = (4 * d[1] - d[0]) / 3
-        np.testing.assert_allclose(jac[:, i], fd, rtol=1e-4, atol=1e-6)
+        np.testing.assert_allclose(jac[:, i], fd, rtol=1e-6, atol=1e-9)
     # Stiffness and mass scale together: uniform xi leaves omega unchanged.
-    np.testing.assert_allclose(omega_fn(2 * jnp.ones(10)), omega_fn(jnp.ones(10)), rtol=1e-8)
+    np.testing.assert_allclose(omega_fn(2 * jnp.ones(10)), omega_fn(jnp.ones(10)), rtol=1e-11)
     assert float(jnp.abs(jac).max()) > 1e-3
 
 
