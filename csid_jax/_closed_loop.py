@@ -118,7 +118,7 @@ class ClosedLoop(eqx.Module):
         q, u, q_ref, u_ref, _ = self.layout.split(y)
         torque, t_rb, force = self.controls(t, y)
         accel = self.flexible.accelerations(q, u, torque, force)
-        accel_ref = self.flexible.accelerations(q_ref, u_ref, t_rb, jnp.zeros(()), rigid=True)
+        accel_ref = self.flexible.rigid_accelerations(q_ref, u_ref, t_rb)
 
         eta, eta_dot = q[3:], u[3:]
         omega = self.flexible.beam.omega

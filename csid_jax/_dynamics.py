@@ -150,53 +150,80 @@ class FlexibleSpacecraft(eqx.Module):
         u: Float[Array, " dof"],
         torque: Float[Array, ""],
         tip_force: Float[Array, ""],
-        *,
-        rigid: bool = False,
     ) -> Float[Array, " dof"]:
         """d^2 q / dt^2 from Kane's equations.
 
         **Arguments:**
 
         - `q`, `u`: coordinates [R (m), Phi (rad), Theta (rad), eta] and their rates.
-            With `rigid=True` only [R, Phi, Theta] (eta held at 0).
         - `torque`: hub torque T about a3, N m. `tip_force`: F along b2 at the tip, N.
 
         **Returns:** d^2 q/dt^2, same shape as `q`.
         """
         b = self.beam
-        nu = 0 if rigid else self.n_modes
         big_r, theta = q[0], q[2]
         r_dot, phi_dot, theta_dot = u[0], u[1], u[2]
-        eta = q[3:] if not rigid else jnp.zeros(self.n_modes)
-        eta_dot = u[3:] if not rigid else jnp.zeros(self.n_modes)
+        eta, eta_dot = q[3:], u[3:]
         psi_dot = phi_dot + theta_dot
-        dof = 3 + nu
 
         kin = body_kinematics(
             self.hub_radius, b.point_x, b.point_shape, b.point_stiffening, eta, eta_dot, psi_dot
         )
-        partial = kin.partial[:, :, :dof]
+        partial = kin.partial
         cos_t, sin_t = jnp.cos(theta), jnp.sin(theta)
         r_body = big_r * jnp.stack([cos_t, -sin_t])  # R e_r in (a1, a2)
         tidal = relative_gravity(self.mu, r_body, kin.rho)
 
-        hub = jnp.concatenate([jnp.stack([self.hub_mass, self.hub_mass, self.hub_inertia]), jnp.zeros(nu)])
+        hub = jnp.concatenate([jnp.stack([self.hub_mass, self.hub_mass, self.hub_inertia]), jnp.zeros(self.n_modes)])
         mass_matrix = jnp.diag(hub) + jnp.einsum("p,pai,paj->ij", b.point_mass, partial, partial)
         forces = jnp.einsum("p,pai,pa->i", b.point_mass, partial, tidal - kin.bias)
 
         tip_kin, tip_slope = self.tip_point(eta, eta_dot, psi_dot)
         normal = tip_force * jnp.stack([-jnp.sin(tip_slope), jnp.cos(tip_slope)])
-        forces = forces + tip_kin.partial[0, :, :dof].T @ normal
+        forces = forces + tip_kin.partial[0].T @ normal
         forces = forces.at[2].add(torque)
-        if not rigid:
-            forces = forces.at[3:].add(-(b.omega**2) * eta)
+        forces = forces.at[3:].add(-(b.omega**2) * eta)
 
         z = small_spd_solve(mass_matrix, forces)
-        # z = [a_rel . a1, a_rel . a2, d2psi, d2eta]; a_rel = a_A - g(A*).
-        a_r = z[0] * cos_t - z[1] * sin_t
-        a_t = z[0] * sin_t + z[1] * cos_t
+        rigid = self._rigid_coordinates(q, u, z[0], z[1], z[2])
+        return jnp.concatenate([rigid, z[3:]])
+
+    def rigid_accelerations(
+        self, q: Float[Array, " 3"], u: Float[Array, " 3"], torque: Float[Array, ""]
+    ) -> Float[Array, " 3"]:
+        """d^2 [R, Phi, Theta]/dt^2 of the same spacecraft flown rigid (eta = 0).
+
+        Its mass matrix in (a_rel, d2psi) is constant, [[m, 0, 0], [0, m, S1],
+        [0, S1, J3 + S2]] with S1, S2 the beam's first and second moments about A*, so
+        the 3x3 solve is written out. `torque`: hub torque, N m.
+        """
+        b = self.beam
+        big_r, theta = q[0], q[2]
+        psi_dot = u[1] + u[2]
+        arm = self.hub_radius + b.point_x
+        cos_t, sin_t = jnp.cos(theta), jnp.sin(theta)
+        r_body = big_r * jnp.stack([cos_t, -sin_t])
+        rho = jnp.stack([arm, jnp.zeros_like(arm)], -1)
+        tidal = relative_gravity(self.mu, r_body, rho)
+        total = self.hub_mass + b.mass
+        first, second = b.point_mass @ arm, b.point_mass @ arm**2
+        f1 = b.point_mass @ tidal[:, 0] + psi_dot**2 * first  # centripetal pull of the beam
+        f2 = b.point_mass @ tidal[:, 1]
+        f3 = (b.point_mass * arm) @ tidal[:, 1] + torque
+        inertia = self.hub_inertia + second
+        det = total * inertia - first**2
+        a2 = (inertia * f2 - first * f3) / det
+        psi_ddot = (total * f3 - first * f2) / det
+        return self._rigid_coordinates(q, u, f1 / total, a2, psi_ddot)
+
+    def _rigid_coordinates(self, q, u, a1, a2, psi_ddot):
+        """Map (a_A - g(A*)) in hub axes and d2psi to d^2 [R, Phi, Theta]/dt^2."""
+        big_r, theta = q[0], q[2]
+        r_dot, phi_dot = u[0], u[1]
+        cos_t, sin_t = jnp.cos(theta), jnp.sin(theta)
+        a_r = a1 * cos_t - a2 * sin_t
+        a_t = a1 * sin_t + a2 * cos_t
         # d2R = e_r . a_A + R dPhi^2, with e_r . g(A*) = -mu/R^2.
         r_ddot = a_r - self.mu / big_r**2 + big_r * phi_dot**2
         phi_ddot = (a_t - 2 * r_dot * phi_dot) / big_r
-        theta_ddot = z[2] - phi_ddot
-        return jnp.concatenate([jnp.stack([r_ddot, phi_ddot, theta_ddot]), z[3:]])
+        return jnp.stack([r_ddot, phi_ddot, psi_ddot - phi_ddot])

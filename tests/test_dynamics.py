@@ -62,6 +62,25 @@ def test_energy_and_angular_momentum_conserved_without_control(mu):
     assert np.abs(h - h[0]).max() < 1e-11 * max(abs(h[0]), 1.0) + 1e-9
 
 
+def test_rigid_reference_conserves_energy_and_momentum():
+    """The rigid reference (closed-form 3x3 solve) checked on its own invariants."""
+    import diffrax
+
+    from csid_jax._simulate import mechanical_energy_and_momentum, solve
+
+    sc = cj.Scenario(slew_angle=0.0, t_final=60.0, theta_rate0=0.01, rtol=1e-11, atol=1e-11)
+    field = cj.closed_loop(FREE, sc)
+    sol = solve(field, sc, diffrax.SaveAt(ts=jnp.linspace(0.0, 60.0, 31)))
+    _, _, q_ref, u_ref, _ = field.layout.split(sol.ys)
+    pad = jnp.zeros((31, 3))
+    e, h = jax.vmap(lambda q, u: mechanical_energy_and_momentum(field.flexible, q, u))(
+        jnp.concatenate([q_ref, pad], -1), jnp.concatenate([u_ref, pad], -1)
+    )
+    assert np.ptp(np.asarray(q_ref[:, 2])) > 0.1  # it librates under gravity gradient
+    assert np.abs(np.asarray(e - e[0])).max() < 1e-11 * abs(float(e[0]))
+    assert np.abs(np.asarray(h - h[0])).max() < 1e-11 * abs(float(h[0]))
+
+
 def test_hub_torque_changes_angular_momentum_by_its_impulse():
     """mu = 0, feedback off: dH/dt = T_rb exactly, so H rises by T* t_m/2 then returns."""
     sc = cj.Scenario(mu=0.0, t_final=80.0, rtol=1e-11, atol=1e-11)
@@ -81,7 +100,7 @@ def test_gravity_gradient_torque_on_the_rigid_body(nominal):
     field = cj.closed_loop(FREE, nominal)
     y0 = cj.initial_state(nominal)
     q, u = y0[:3], y0[6:9]
-    acc = field.flexible.accelerations(q, u, jnp.zeros(()), jnp.zeros(()), rigid=True)
+    acc = field.flexible.rigid_accelerations(q, u, jnp.zeros(()))
     i_star = float(cj.rigid_inertia(field.flexible.beam, nominal))
     n2 = float(nominal.mu / nominal.orbit_radius**3)
     expected = -1.5 * n2 * (i_star - float(nominal.hub_inertia)) / i_star * np.sin(2 * float(nominal.theta0))

@@ -1,0 +1,134 @@
+"""Cost of one J evaluation against the integrator floor, compile times, and scaling.
+
+    python -m benchmarks.simulation [--quick] [--json PATH] [--plot PATH]
+
+The floor is the same diffrax solver taking the same number of steps (constant step
+size) on the trivial vector field dy/dt = -y of the same state size.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+import csid_jax as cj
+from csid_jax._simulate import _SOLVERS
+
+from ._timing import best_time, compile_time
+
+
+def integrator_floor(scenario: cj.Scenario, num_steps: int, size: int):
+    """Jitted trivial solve with the same solver, steps and state size."""
+
+    @jax.jit
+    def floor(y0, t1):
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(lambda t, y, args: -y),
+            _SOLVERS[scenario.solver](),
+            0.0,
+            t1,
+            t1 / num_steps,
+            y0,
+            saveat=diffrax.SaveAt(t1=True),
+            stepsize_controller=diffrax.ConstantStepSize(),
+            max_steps=num_steps + 2,
+        )
+        return sol.ys
+
+    return floor, (jnp.ones(size), scenario.t_final)
+
+
+def measure(scenario: cj.Scenario, gamma, repeats: int, with_grad: bool = True) -> dict:
+    J = eqx.filter_jit(cj.performance_index)
+    steps = eqx.filter_jit(lambda g, s: cj.cost_breakdown(g, s).num_steps)
+    out = {"compile_J_s": compile_time(J, gamma, scenario)}
+    out["J_s"] = best_time(J, gamma, scenario, repeats=repeats)
+    out["num_steps"] = int(steps(gamma, scenario))
+    size = cj.StateLayout(scenario.n_modes).size
+    floor, args = integrator_floor(scenario, out["num_steps"], size)
+    jax.block_until_ready(floor(*args))
+    out["floor_s"] = best_time(floor, *args, repeats=repeats)
+    out["J_over_floor"] = out["J_s"] / out["floor_s"]
+    if with_grad:
+        grad = eqx.filter_jit(jax.grad(cj.performance_index))
+        out["compile_grad_s"] = compile_time(grad, gamma, scenario)
+        out["grad_s"] = best_time(grad, gamma, scenario, repeats=repeats)
+        out["grad_over_J"] = out["grad_s"] / out["J_s"]
+    return out
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true", help="nominal figures only, 3 repeats")
+    parser.add_argument("--json", type=str, default=None, help="write every figure to this file")
+    parser.add_argument("--plot", type=str, default=None, help="log-log scaling plot (PNG)")
+    args = parser.parse_args(argv)
+    repeats = 3 if args.quick else 5
+    gamma = cj.initial_design("uniform")
+    nominal = cj.Scenario()
+    result = {"device": str(jax.devices()[0]), "nominal": measure(nominal, gamma, repeats)}
+    n = result["nominal"]
+    print(f"nominal: {n['num_steps']} steps ({nominal.solver}, rtol={float(nominal.rtol):g})")
+    print(f"  J {n['J_s'] * 1e3:.1f} ms, floor {n['floor_s'] * 1e3:.1f} ms, J/floor {n['J_over_floor']:.2f}")
+    print(f"  grad {n['grad_s'] * 1e3:.1f} ms, grad/J {n['grad_over_J']:.2f}")
+    print(f"  compile: J {n['compile_J_s']:.1f} s, grad {n['compile_grad_s']:.1f} s")
+
+    if not args.quick:
+        sweeps = {
+            "n_modes": [dict(n_modes=k) for k in (3, 5, 10)],
+            "elements_per_section": [dict(elements_per_section=k) for k in (2, 4, 8)],
+            "t_final": [dict(t_final=t) for t in (180.0, 360.0, 720.0)],
+        }
+        result["scaling"] = {}
+        for name, variants in sweeps.items():
+            rows = []
+            for kw in variants:
+                sc = cj.Scenario(**kw)
+                m = measure(sc, gamma, repeats=2, with_grad=False)
+                rows.append({"value": list(kw.values())[0], **m})
+                print(f"{name}={rows[-1]['value']}: J {m['J_s'] * 1e3:.1f} ms, {m['num_steps']} steps, J/floor {m['J_over_floor']:.2f}")
+            result["scaling"][name] = rows
+        batch_rows = []
+        batched = eqx.filter_jit(jax.vmap(cj.performance_index, in_axes=(0, None)))
+        key = jax.random.PRNGKey(0)
+        for batch in (1, 4, 16):
+            xi = jax.random.uniform(key, (batch, 10), minval=0.5, maxval=1.5)
+            gammas = jnp.concatenate([xi, jnp.tile(gamma[10:], (batch, 1))], axis=1)
+            jax.block_until_ready(batched(gammas, nominal))
+            t = best_time(batched, gammas, nominal, repeats=2)
+            batch_rows.append({"value": batch, "total_s": t, "per_design_s": t / batch})
+            print(f"vmap batch={batch}: {t * 1e3:.0f} ms total, {t / batch * 1e3:.1f} ms per design")
+        result["scaling"]["vmap_batch"] = batch_rows
+        if args.plot:
+            _plot(result["scaling"], args.plot)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(result, f, indent=2)
+    return result
+
+
+def _plot(scaling: dict, path: str):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 4, figsize=(14, 3.2))
+    for ax, (name, rows) in zip(axes, scaling.items()):
+        x = [r["value"] for r in rows]
+        y = [r.get("J_s", r.get("per_design_s")) for r in rows]
+        ax.loglog(x, y, "o-")
+        ax.set_xlabel(name)
+        ax.set_ylabel("s per J")
+        ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
+if __name__ == "__main__":
+    main()
