@@ -15,6 +15,7 @@ from ._closed_loop import (
     reference_torque_amplitude as reference_torque_amplitude,
     rigid_inertia as rigid_inertia,
 )
+from ._constraints import ConstraintSet as ConstraintSet, project_design as project_design
 from ._dynamics import FlexibleSpacecraft as FlexibleSpacecraft, relative_gravity as relative_gravity
 from ._fea import BeamModel as BeamModel, assemble as assemble, beam_mass as beam_mass, beam_model as beam_model, beam_modes as beam_modes
 from ._performance import (

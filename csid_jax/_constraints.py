@@ -1,0 +1,99 @@
+"""The paper's four constraint sets on the areas (Table 1) as exact Euclidean projections."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+_LABELS = ("CU", "UC", "CC", "UU")
+
+
+class ConstraintSet(eqx.Module):
+    """Feasible set of the area ratios xi; the gains are unconstrained.
+
+    - `label`: `"CU"` box xi_min <= xi <= xi_max, mass free; `"UC"` mass M_B = M_B0,
+        xi free; `"CC"` both; `"UU"` neither (MODEL.md section 6).
+    - `xi_min`, `xi_max`: the box (paper: 0.5, 1.5).
+    - `xi_floor`: lower bound for "free" areas, since a beam cannot have zero area.
+    - `area_sum`: sum(xi) fixed by the mass equality (M_B is proportional to sum(xi)
+        for equal-length sections); ignored by CU and UU.
+    """
+
+    label: Literal["CU", "UC", "CC", "UU"] = eqx.field(static=True)
+    xi_min: Float[Array, ""]
+    xi_max: Float[Array, ""]
+    xi_floor: Float[Array, ""]
+    area_sum: Float[Array, ""]
+
+    def __init__(self, label, area_sum=10.0, xi_min=0.5, xi_max=1.5, xi_floor=0.05):
+        if label not in _LABELS:
+            raise ValueError(f"ConstraintSet label must be one of {_LABELS}, got {label!r}.")
+        if not 0 < xi_floor <= xi_min < xi_max:
+            raise ValueError("ConstraintSet needs 0 < xi_floor <= xi_min < xi_max.")
+        self.label = label
+        self.xi_min = jnp.asarray(xi_min, dtype=jnp.float64)
+        self.xi_max = jnp.asarray(xi_max, dtype=jnp.float64)
+        self.xi_floor = jnp.asarray(xi_floor, dtype=jnp.float64)
+        self.area_sum = jnp.asarray(area_sum, dtype=jnp.float64)
+
+    @property
+    def boxed(self) -> bool:
+        return self.label[0] == "C"
+
+    @property
+    def mass_fixed(self) -> bool:
+        return self.label[1] == "C"
+
+    def bounds(self):
+        """`(lower, upper)` on each xi (upper may be +inf)."""
+        if self.boxed:
+            return self.xi_min, self.xi_max
+        return self.xi_floor, jnp.asarray(jnp.inf)
+
+    def project(self, xi: Float[Array, " n"]) -> Float[Array, " n"]:
+        """The nearest feasible xi (Euclidean norm).
+
+        With the mass equality the solution is clip(xi - lam, lower, upper), the sum of
+        which falls monotonically in the one multiplier lam, found by bisection to
+        machine precision (a fixed 200 halvings, so it traces once and is jit/vmap-safe).
+        """
+        lower, upper = self.bounds()
+        if not self.mass_fixed:
+            return jnp.clip(xi, lower, upper)
+        n = xi.shape[0]
+        target = self.area_sum
+        if not any(isinstance(v, jax.core.Tracer) for v in (lower, upper, target)):
+            low, up, tot = (float(v) for v in (lower, upper, target))
+            if not low * n <= tot <= up * n:
+                raise ValueError(
+                    f"Mass equality sum(xi) = {tot:g} is infeasible with bounds "
+                    f"[{low:g}, {up:g}] on {n} sections."
+                )
+        # Bracket: at lam_lo every xi is at its upper bound (or the sum exceeds target),
+        # at lam_hi every xi is at its lower bound.
+        span = jnp.abs(target) + jnp.sum(jnp.abs(xi)) + 1.0
+        lam_lo = jnp.min(xi) - span
+        lam_hi = jnp.max(xi) - lower
+
+        def halve(_, bracket):
+            lo, hi = bracket
+            mid = 0.5 * (lo + hi)
+            too_big = jnp.sum(jnp.clip(xi - mid, lower, upper)) > target
+            return jnp.where(too_big, mid, lo), jnp.where(too_big, hi, mid)
+
+        lo, hi = jax.lax.fori_loop(0, 200, halve, (lam_lo, lam_hi))
+        lam = 0.5 * (lo + hi)
+        projected = jnp.clip(xi - lam, lower, upper)
+        # Remove the last rounding of the sum on the free components.
+        free = (projected > lower) & (projected < upper)
+        n_free = jnp.maximum(jnp.sum(free), 1)
+        return projected + free * (target - jnp.sum(projected)) / n_free
+
+
+def project_design(gamma: Float[Array, " m"], constraint: ConstraintSet, n_sections: int = 10):
+    """Project the areas of `gamma` (first `n_sections` entries); gains pass unchanged."""
+    return jnp.concatenate([constraint.project(gamma[:n_sections]), gamma[n_sections:]])
