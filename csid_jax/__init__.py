@@ -18,6 +18,16 @@ from ._closed_loop import (
 from ._constraints import ConstraintSet as ConstraintSet, project_design as project_design
 from ._dynamics import FlexibleSpacecraft as FlexibleSpacecraft, relative_gravity as relative_gravity
 from ._fea import BeamModel as BeamModel, assemble as assemble, beam_mass as beam_mass, beam_model as beam_model, beam_modes as beam_modes
+from ._optimizers import (
+    OPTIMIZERS as OPTIMIZERS,
+    OptaxProjected as OptaxProjected,
+    PaperDescent as PaperDescent,
+    Problem as Problem,
+    SpectralProjectedGradient as SpectralProjectedGradient,
+    from_scaled as from_scaled,
+    minimize as minimize,
+    to_scaled as to_scaled,
+)
 from ._performance import (
     CostBreakdown as CostBreakdown,
     calibrate_weights as calibrate_weights,

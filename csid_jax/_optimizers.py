@@ -1,0 +1,315 @@
+"""Optimizers for the design problem, one interface, resumable state.
+
+All work on scaled variables z = [xi_1..xi_n, log G1..log G4]: the areas are O(1) and the
+gains span four decades. The areas are kept feasible by the exact projection of a
+[`csid_jax.ConstraintSet`][]; the gains are unconstrained (and positive by construction).
+
+- [`csid_jax.SpectralProjectedGradient`][]: projected gradient with Barzilai-Borwein steps
+    and a non-monotone Armijo line search (Birgin, Martinez and Raydan, 2000).
+- [`csid_jax.PaperDescent`][]: the paper's normalised gradient descent, Eq. 11.
+- [`csid_jax.OptaxProjected`][]: any optax transform followed by the projection.
+
+An optimizer's state is a dict of JSON-serialisable values, so a run can be checkpointed
+and resumed to the bit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from ._constraints import ConstraintSet
+from ._performance import performance_index
+from ._scenario import Scenario
+
+
+def to_scaled(gamma, n_sections: int) -> np.ndarray:
+    """gamma = [xi, G] -> z = [xi, log G]."""
+    gamma = np.asarray(gamma, dtype=np.float64)
+    if np.any(gamma[n_sections:] <= 0):
+        raise ValueError("Gains must be positive to be optimised in log variables.")
+    return np.concatenate([gamma[:n_sections], np.log(gamma[n_sections:])])
+
+
+def from_scaled(z, n_sections: int):
+    """z = [xi, log G] -> gamma = [xi, G] (works on numpy and JAX arrays)."""
+    xp = jnp if isinstance(z, jax.Array) else np
+    return xp.concatenate([z[:n_sections], xp.exp(z[n_sections:])])
+
+
+def _scaled_objective(z, scenario):
+    return performance_index(from_scaled(z, scenario.n_sections), scenario, throw=False)
+
+
+_value = eqx.filter_jit(_scaled_objective)
+_value_and_grad = eqx.filter_jit(jax.value_and_grad(_scaled_objective))
+
+
+class Problem:
+    """min J(z) over the scaled design z with the areas in a constraint set.
+
+    Counts evaluations (`n_values`, `n_gradients`); a failed simulation is a value of
+    +inf (and counted in `n_failures`), never an exception.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        constraint: ConstraintSet,
+        value: Callable | None = None,
+        value_and_grad: Callable | None = None,
+    ):
+        self.scenario = scenario
+        self.constraint = constraint
+        self.n_sections = scenario.n_sections
+        self._value = value or (lambda z: _value(jnp.asarray(z), scenario))
+        self._value_and_grad = value_and_grad or (lambda z: _value_and_grad(jnp.asarray(z), scenario))
+        self.n_values = 0
+        self.n_gradients = 0
+        self.n_failures = 0
+
+    def project(self, z) -> np.ndarray:
+        z = np.asarray(z, dtype=np.float64)
+        xi = np.asarray(self.constraint.project(jnp.asarray(z[: self.n_sections])))
+        return np.concatenate([xi, z[self.n_sections :]])
+
+    def value(self, z) -> float:
+        self.n_values += 1
+        f = float(self._value(z))
+        if not math.isfinite(f):
+            self.n_failures += 1
+            return math.inf
+        return f
+
+    def value_and_grad(self, z):
+        self.n_gradients += 1
+        f, g = self._value_and_grad(z)
+        f, g = float(f), np.asarray(g, dtype=np.float64)
+        if not (math.isfinite(f) and np.all(np.isfinite(g))):
+            self.n_failures += 1
+            return math.inf, np.full_like(g, np.nan)
+        return f, g
+
+    def projected_gradient_norm(self, z, g) -> float:
+        """|P(z - g) - z|_inf: zero exactly at a KKT point of the constrained problem."""
+        return float(np.max(np.abs(self.project(np.asarray(z) - g) - z)))
+
+
+def _floats(x):
+    return [float(v) for v in np.asarray(x).ravel()]
+
+
+@dataclasses.dataclass
+class SpectralProjectedGradient:
+    """Spectral projected gradient (SPG2 of Birgin, Martinez and Raydan, 2000).
+
+    Direction d = P(z - alpha g) - z with the Barzilai-Borwein step alpha; a
+    non-monotone Armijo backtracking over the last `memory` values accepts
+    J(z + t d) <= max(recent J) + `armijo` t g.d. A failed simulation (inf) is a
+    rejected trial: the step shrinks, the run goes on.
+    """
+
+    alpha_min: float = 1e-8
+    alpha_max: float = 1e3
+    first_step: float = 0.05  # largest change of any scaled variable in the first trial
+    memory: int = 5
+    armijo: float = 1e-4
+    max_backtracks: int = 30
+    name: str = "spg"
+
+    def init(self, problem: Problem, z, f, g) -> dict:
+        alpha = self.first_step / max(float(np.max(np.abs(g))), 1e-300)
+        return {"z": _floats(z), "f": f, "g": _floats(g), "alpha": alpha, "recent": [f]}
+
+    def step(self, problem: Problem, state: dict) -> tuple[dict, str | None]:
+        z, g, f = np.array(state["z"]), np.array(state["g"]), state["f"]
+        alpha = min(max(state["alpha"], self.alpha_min), self.alpha_max)
+        d = problem.project(z - alpha * g) - z
+        slope = float(g @ d)
+        reference = max(state["recent"])
+        t = 1.0
+        for _ in range(self.max_backtracks):
+            trial = z + t * d
+            f_trial = problem.value(trial)
+            if f_trial <= reference + self.armijo * t * slope:
+                break
+            t *= 0.5
+        else:
+            return state, "line search failed"
+        f_new, g_new = problem.value_and_grad(trial)
+        if not math.isfinite(f_new):
+            return state, "simulation failed at the accepted point"
+        s, y = trial - z, g_new - g
+        sy = float(s @ y)
+        alpha = float(s @ s) / sy if sy > 0 else self.alpha_max
+        recent = (state["recent"] + [f_new])[-self.memory :]
+        return {"z": _floats(trial), "f": f_new, "g": _floats(g_new), "alpha": alpha, "recent": recent}, None
+
+
+@dataclasses.dataclass
+class PaperDescent:
+    """The paper's update, Eq. 11: gamma_i <- gamma_i - step * (dJ/dgamma_i / sum_j
+    |dJ/dgamma_j|) * sigma_i, in the scaled variables, then the projection.
+
+    `step` is the paper's Delta gamma (here one value for all scaled variables); the
+    paper's sigma_i ("scaling so the constraints hold") is realised exactly by the
+    projection, so sigma_i = 1. Every step is accepted, as in the paper, unless the
+    simulation fails, which halves the step.
+    """
+
+    step_size: float = 0.05
+    name: str = "paper"
+
+    def init(self, problem: Problem, z, f, g) -> dict:
+        return {"z": _floats(z), "f": f, "g": _floats(g), "scale": 1.0}
+
+    def step(self, problem: Problem, state: dict) -> tuple[dict, str | None]:
+        z, g = np.array(state["z"]), np.array(state["g"])
+        scale = state["scale"]
+        for _ in range(30):
+            trial = problem.project(z - self.step_size * scale * g / np.sum(np.abs(g)))
+            f_new, g_new = problem.value_and_grad(trial)
+            if math.isfinite(f_new):
+                return {"z": _floats(trial), "f": f_new, "g": _floats(g_new), "scale": scale}, None
+            scale *= 0.5
+        return state, "simulation failed"
+
+
+@dataclasses.dataclass
+class OptaxProjected:
+    """An optax gradient transform (default Adam) followed by the projection.
+
+    Steps are accepted unconditionally (optax's convention); a failed simulation
+    rejects the step and halves all later updates.
+    """
+
+    learning_rate: float = 0.02
+    transform: str = "adam"
+    name: str = "adam"
+
+    def _optimizer(self):
+        return getattr(optax, self.transform)(self.learning_rate)
+
+    def init(self, problem: Problem, z, f, g) -> dict:
+        opt_state = self._optimizer().init(jnp.asarray(z))
+        leaves = jax.tree_util.tree_leaves(opt_state)
+        return {
+            "z": _floats(z),
+            "f": f,
+            "g": _floats(g),
+            "scale": 1.0,
+            "opt_state": [np.asarray(x).tolist() for x in leaves],
+        }
+
+    def step(self, problem: Problem, state: dict) -> tuple[dict, str | None]:
+        opt = self._optimizer()
+        z, g = np.array(state["z"]), np.array(state["g"])
+        treedef = jax.tree_util.tree_structure(opt.init(jnp.asarray(z)))
+        template = jax.tree_util.tree_leaves(opt.init(jnp.asarray(z)))
+        leaves = [jnp.asarray(v, dtype=t.dtype) for v, t in zip(state["opt_state"], template)]
+        opt_state = jax.tree_util.tree_unflatten(treedef, leaves)
+        updates, opt_state = opt.update(jnp.asarray(g), opt_state, jnp.asarray(z))
+        scale = state["scale"]
+        for _ in range(30):
+            trial = problem.project(z + scale * np.asarray(updates))
+            f_new, g_new = problem.value_and_grad(trial)
+            if math.isfinite(f_new):
+                return {
+                    "z": _floats(trial),
+                    "f": f_new,
+                    "g": _floats(g_new),
+                    "scale": scale,
+                    "opt_state": [np.asarray(x).tolist() for x in jax.tree_util.tree_leaves(opt_state)],
+                }, None
+            scale *= 0.5
+        return state, "simulation failed"
+
+
+OPTIMIZERS = {"spg": SpectralProjectedGradient, "paper": PaperDescent, "adam": OptaxProjected}
+
+
+def minimize(
+    problem: Problem,
+    optimizer,
+    z0=None,
+    *,
+    max_iter: int = 200,
+    gtol: float = 1e-3,
+    state: dict | None = None,
+    callback: Callable[[dict], None] | None = None,
+) -> dict:
+    """Run `optimizer` on `problem` from scaled design `z0` (or from a saved `state`).
+
+    Stops when the projected-gradient norm |P(z - g) - z|_inf <= `gtol` (reason
+    "gradient tolerance"), after `max_iter` iterations ("iteration limit"), or when the
+    optimizer cannot make progress. `callback(record)` runs after every iteration with
+    the full resumable record: `iteration`, `state`, `history` (per iteration `f`,
+    `pg_norm`, `z`, elapsed `time`), evaluation counts and `reason` (None while running).
+
+    **Returns:** the final record.
+    """
+    if state is None:
+        start = time.perf_counter()
+        z = problem.project(z0)
+        f, g = problem.value_and_grad(z)
+        if not math.isfinite(f):
+            raise RuntimeError("The simulation of the initial design failed.")
+        opt_state = optimizer.init(problem, z, f, g)
+        record = {
+            "optimizer": optimizer.name,
+            "iteration": 0,
+            "state": opt_state,
+            "history": [
+                {"f": f, "pg_norm": problem.projected_gradient_norm(z, g), "z": _floats(z), "time": 0.0}
+            ],
+            "elapsed": time.perf_counter() - start,
+            "n_values": problem.n_values,
+            "n_gradients": problem.n_gradients,
+            "n_failures": problem.n_failures,
+            "reason": None,
+        }
+        if callback:
+            callback(record)
+    else:
+        record = state
+        problem.n_values = record["n_values"]
+        problem.n_gradients = record["n_gradients"]
+        problem.n_failures = record["n_failures"]
+    while record["reason"] is None:
+        last = record["history"][-1]
+        if last["pg_norm"] <= gtol:
+            record["reason"] = "gradient tolerance"
+        elif record["iteration"] >= max_iter:
+            record["reason"] = "iteration limit"
+        else:
+            start = time.perf_counter()
+            new_state, failure = optimizer.step(problem, record["state"])
+            record["elapsed"] += time.perf_counter() - start
+            if failure is not None:
+                record["reason"] = failure
+            else:
+                record["iteration"] += 1
+                record["state"] = new_state
+                z, g = np.array(new_state["z"]), np.array(new_state["g"])
+                record["history"].append(
+                    {
+                        "f": new_state["f"],
+                        "pg_norm": problem.projected_gradient_norm(z, g),
+                        "z": new_state["z"],
+                        "time": record["elapsed"],
+                    }
+                )
+        record["n_values"] = problem.n_values
+        record["n_gradients"] = problem.n_gradients
+        record["n_failures"] = problem.n_failures
+        if callback:
+            callback(record)
+    return record
