@@ -8,39 +8,38 @@ import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
-from ._closed_loop import (
-    ClosedLoop as ClosedLoop,
-    StateLayout as StateLayout,
-    reference_torque as reference_torque,
-    reference_torque_amplitude as reference_torque_amplitude,
-    rigid_inertia as rigid_inertia,
-)
-from ._constraints import ConstraintSet as ConstraintSet, project_design as project_design
-from ._dynamics import FlexibleSpacecraft as FlexibleSpacecraft, relative_gravity as relative_gravity
-from ._fea import BeamModel as BeamModel, assemble as assemble, beam_mass as beam_mass, beam_model as beam_model, beam_modes as beam_modes
-from ._optimizers import (
-    OPTIMIZERS as OPTIMIZERS,
-    OptaxProjected as OptaxProjected,
-    PaperDescent as PaperDescent,
-    Problem as Problem,
-    SpectralProjectedGradient as SpectralProjectedGradient,
-    from_scaled as from_scaled,
-    minimize as minimize,
-    to_scaled as to_scaled,
-)
-from ._performance import (
-    CostBreakdown as CostBreakdown,
-    calibrate_weights as calibrate_weights,
-    cost_breakdown as cost_breakdown,
-    performance_index as performance_index,
-)
-from ._scenario import Scenario as Scenario, initial_design as initial_design
-from ._simulate import (
-    Trajectory as Trajectory,
-    closed_loop as closed_loop,
-    initial_state as initial_state,
-    simulate as simulate,
-    state_scales as state_scales,
-)
+from ._closed_loop import ClosedLoop as ClosedLoop
+from ._closed_loop import StateLayout as StateLayout
+from ._closed_loop import reference_torque as reference_torque
+from ._closed_loop import reference_torque_amplitude as reference_torque_amplitude
+from ._closed_loop import rigid_inertia as rigid_inertia
+from ._constraints import ConstraintSet as ConstraintSet
+from ._constraints import project_design as project_design
+from ._dynamics import FlexibleSpacecraft as FlexibleSpacecraft
+from ._dynamics import relative_gravity as relative_gravity
+from ._fea import BeamModel as BeamModel
+from ._fea import assemble as assemble
+from ._fea import beam_mass as beam_mass
+from ._fea import beam_model as beam_model
+from ._fea import beam_modes as beam_modes
+from ._optimizers import OPTIMIZERS as OPTIMIZERS
+from ._optimizers import OptaxProjected as OptaxProjected
+from ._optimizers import PaperDescent as PaperDescent
+from ._optimizers import Problem as Problem
+from ._optimizers import SpectralProjectedGradient as SpectralProjectedGradient
+from ._optimizers import from_scaled as from_scaled
+from ._optimizers import minimize as minimize
+from ._optimizers import to_scaled as to_scaled
+from ._performance import CostBreakdown as CostBreakdown
+from ._performance import calibrate_weights as calibrate_weights
+from ._performance import cost_breakdown as cost_breakdown
+from ._performance import performance_index as performance_index
+from ._scenario import Scenario as Scenario
+from ._scenario import initial_design as initial_design
+from ._simulate import Trajectory as Trajectory
+from ._simulate import closed_loop as closed_loop
+from ._simulate import initial_state as initial_state
+from ._simulate import simulate as simulate
+from ._simulate import state_scales as state_scales
 
 __version__ = "0.1.0"

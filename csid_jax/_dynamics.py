@@ -162,7 +162,7 @@ class FlexibleSpacecraft(eqx.Module):
         """
         b = self.beam
         big_r, theta = q[0], q[2]
-        r_dot, phi_dot, theta_dot = u[0], u[1], u[2]
+        _r_dot, phi_dot, theta_dot = u[0], u[1], u[2]
         eta, eta_dot = q[3:], u[3:]
         psi_dot = phi_dot + theta_dot
 

@@ -130,7 +130,7 @@ class SpectralProjectedGradient:
         return {"z": _floats(z), "f": f, "g": _floats(g), "alpha": alpha, "recent": [f]}
 
     def step(self, problem: Problem, state: dict) -> tuple[dict, str | None]:
-        z, g, f = np.array(state["z"]), np.array(state["g"]), state["f"]
+        z, g, _f = np.array(state["z"]), np.array(state["g"]), state["f"]
         alpha = min(max(state["alpha"], self.alpha_min), self.alpha_max)
         d = problem.project(z - alpha * g) - z
         slope = float(g @ d)

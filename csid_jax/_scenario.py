@@ -244,7 +244,7 @@ class Scenario(eqx.Module):
         return self.hub_radius + self.beam_length
 
 
-def _check_field(name: str, value, shape: tuple[int, ...]) -> Float[Array, "..."]:
+def _check_field(name: str, value, shape: tuple[int, ...]) -> Float[Array, ...]:
     array = jnp.asarray(value, dtype=jnp.float64)
     if array.shape != shape:
         raise ValueError(f"Scenario.{name} must have shape {shape}, got {array.shape}.")

@@ -14,7 +14,6 @@ from ._dynamics import FlexibleSpacecraft, body_kinematics
 from ._fea import beam_model
 from ._scenario import Scenario, split_design
 
-
 _SOLVERS = {"dopri8": diffrax.Dopri8, "tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5}
 
 

@@ -73,7 +73,8 @@ def test_uniform_stiffening_matches_independent_integral(nominal):
 
 def test_modes_depend_on_areas_and_are_differentiable(nominal):
     xi = jnp.linspace(1.4, 0.6, 10)
-    omega_fn = lambda x: cj.beam_modes(x, nominal)[0]
+    def omega_fn(x):
+        return cj.beam_modes(x, nominal)[0]
     jac = jax.jacrev(omega_fn)(xi)
     for i in (0, 4, 9):
         # The eigensolver's round-off (~1e-13 rad/s) limits the step: Richardson-

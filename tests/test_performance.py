@@ -39,7 +39,8 @@ def test_every_design_variable_changes_j(short):
 def test_reverse_gradient_matches_central_differences(short):
     gamma = cj.initial_design("tailored")
     g = np.asarray(grad_J(gamma, short))
-    f = lambda x: float(J(x, short))
+    def f(x):
+        return float(J(x, short))
     fd = np.array([central_difference(f, gamma, i, rel_step=1e-4) for i in range(14)])
     scale = np.abs(g).max()
     np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-7 * scale)

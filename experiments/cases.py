@@ -1,0 +1,83 @@
+"""The eleven cases of the paper's Table 3 (MODEL.md sections 5-7), as runnable setups."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+import csid_jax as cj
+
+PAPER = json.loads((Path(__file__).parent / "paper_tables.json").read_text())
+CASE_IDS = [str(i) for i in range(1, 12)]
+HEADLINE_IDS = ["1-no-orbit", "10-no-orbit"]
+# Mass weight a (per kg): 0 for cases 1-8, 40 for case 9 (mass only), 0.1 for 10-11.
+MASS_WEIGHT = {"no_mass": 0.0, "mass_only": 40.0, "full": 0.1}
+
+
+@dataclasses.dataclass(frozen=True)
+class Case:
+    """One optimisation of the study: constraint set, start, index, orbit on or off."""
+
+    case_id: str
+    constraints: str
+    initial: str  # "uniform", "tailored" or "case5" (case 5's final areas, Table 2 gains)
+    index: str  # "no_mass", "mass_only" or "full"
+    orbit: bool = True
+
+    @property
+    def paper_case(self) -> str:
+        return self.case_id.split("-")[0]
+
+    @property
+    def depends_on(self) -> str | None:
+        return "5" if self.initial == "case5" else None
+
+    def scenario(self, **overrides) -> cj.Scenario:
+        sc = cj.Scenario(**overrides)
+        sc = eqx.tree_at(lambda s: s.mass_weight, sc, jnp.asarray(MASS_WEIGHT[self.index]))
+        if self.index == "mass_only":
+            zero = jnp.zeros(())
+            sc = eqx.tree_at(lambda s: (s.w_q, s.w_r, s.w_s), sc, (zero, zero, zero))
+        if not self.orbit:
+            sc = eqx.tree_at(lambda s: s.mu, sc, jnp.zeros(()))
+        return sc
+
+    def initial_design(self, finished: dict[str, dict]) -> np.ndarray:
+        if self.initial in ("uniform", "tailored"):
+            return np.array(cj.initial_design(self.initial))
+        source = finished.get(self.depends_on)
+        if source is None:
+            raise ValueError(f"Case {self.case_id} starts from case {self.depends_on}, which has not run.")
+        gamma = np.array(cj.initial_design("uniform"))
+        gamma[:10] = source["final"]["xi"]
+        return gamma
+
+    def constraint(self, gamma0) -> cj.ConstraintSet:
+        # The mass equality fixes M_B at the initial design's mass, M_B0.
+        return cj.ConstraintSet(self.constraints, area_sum=float(np.sum(gamma0[:10])))
+
+
+def get_case(case_id: str, orbit: bool = True) -> Case:
+    base = case_id.split("-")[0]
+    if base not in PAPER["table3_cases"]:
+        raise ValueError(f"Unknown case {case_id!r}; cases are 1..11 (and 1-no-orbit, 10-no-orbit).")
+    spec = PAPER["table3_cases"][base]
+    no_orbit = case_id.endswith("-no-orbit") or not orbit
+    return Case(case_id, spec["constraints"], spec["initial"], spec["index"], orbit=not no_orbit)
+
+
+def run_order(case_ids: list[str]) -> list[str]:
+    """Case ids with their dependencies first (cases 9 and 11 need case 5)."""
+    ordered: list[str] = []
+    for cid in case_ids:
+        dep = get_case(cid).depends_on
+        if dep is not None and dep not in ordered:
+            ordered.append(dep)
+        if cid not in ordered:
+            ordered.append(cid)
+    return ordered
