@@ -50,6 +50,7 @@ def _scaled_objective(z, scenario):
 
 
 _value = eqx.filter_jit(_scaled_objective)
+_project = eqx.filter_jit(lambda constraint, xi: constraint.project(xi))
 _value_and_grad = eqx.filter_jit(jax.value_and_grad(_scaled_objective))
 
 
@@ -78,7 +79,7 @@ class Problem:
 
     def project(self, z) -> np.ndarray:
         z = np.asarray(z, dtype=np.float64)
-        xi = np.asarray(self.constraint.project(jnp.asarray(z[: self.n_sections])))
+        xi = np.asarray(_project(self.constraint, jnp.asarray(z[: self.n_sections])))
         return np.concatenate([xi, z[self.n_sections :]])
 
     def value(self, z) -> float:

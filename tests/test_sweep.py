@@ -1,0 +1,47 @@
+"""Smoke and resume tests of `python -m experiments.sweep` on a short horizon."""
+
+import json
+
+import numpy as np
+import pytest
+
+from experiments import sweep
+
+SHORT = ["--t-final", "20", "--rtol", "1e-7"]
+
+
+def test_sweep_cli_writes_results_report_and_figures(tmp_path):
+    sweep.main(["--cases", "1,9", "--max-iter", "2", "--out", str(tmp_path), *SHORT])
+    for cid in ("1", "5", "9", "1-no-orbit"):  # case 9 pulls in case 5; 1 its mu = 0 rerun
+        data = json.loads((tmp_path / f"case_{cid}.json").read_text())
+        rec = data["record"]
+        assert rec["reason"] in ("gradient tolerance", "iteration limit")
+        assert len(rec["history"]) == rec["iteration"] + 1
+        assert len(data["final"]["xi"]) == 10 and len(data["final"]["gains"]) == 4
+        assert data["final"]["beam_mass"] > 0 and rec["n_gradients"] >= 1
+    assert json.loads((tmp_path / "case_1-no-orbit.json").read_text())["orbit"] is False
+    # Case 9 (mass only) hits the lower bound at once: its gradient is the mass alone.
+    nine = json.loads((tmp_path / "case_9.json").read_text())
+    np.testing.assert_allclose(nine["final"]["xi"], 0.5)
+    assert nine["record"]["reason"] == "gradient tolerance"
+    report = (tmp_path / "report.md").read_text()
+    for needle in ("Table 4", "Table 6", "Findings", "Headline, case 1", "fig06_tip_case1.png"):
+        assert needle in report
+    for fig in ("fig04_J_cases_1_2.png", "fig06_tip_case1.png", "fig10_tip_case9.png"):
+        assert (tmp_path / fig).stat().st_size > 1000
+
+
+def test_resume_after_interrupt_gives_the_same_result(tmp_path):
+    overrides = {"t_final": 20.0, "slew_time": 20.0 / 3, "rtol": 1e-7, "atol": 1e-7}
+    kwargs = dict(max_iter=4, scenario_overrides=overrides, progress=False)
+    whole = sweep.run_case("1", tmp_path / "whole", **kwargs)
+    with pytest.raises(KeyboardInterrupt):
+        sweep.run_case("1", tmp_path / "cut", interrupt_after=2, **kwargs)
+    saved = json.loads((tmp_path / "cut" / "case_1.json").read_text())
+    assert saved["record"]["iteration"] == 2 and saved["record"]["reason"] is None
+    resumed = sweep.run_case("1", tmp_path / "cut", resume=True, **kwargs)
+    a, b = whole["record"], resumed["record"]
+    assert a["reason"] == b["reason"] and a["iteration"] == b["iteration"]
+    assert [h["f"] for h in a["history"]] == [h["f"] for h in b["history"]]
+    assert a["state"]["z"] == b["state"]["z"]
+    assert (a["n_values"], a["n_gradients"]) == (b["n_values"], b["n_gradients"])
