@@ -26,6 +26,7 @@ from ._optimizers import OPTIMIZERS as OPTIMIZERS
 from ._optimizers import OptaxProjected as OptaxProjected
 from ._optimizers import PaperDescent as PaperDescent
 from ._optimizers import Problem as Problem
+from ._optimizers import ProjectedBFGS as ProjectedBFGS
 from ._optimizers import SpectralProjectedGradient as SpectralProjectedGradient
 from ._optimizers import from_scaled as from_scaled
 from ._optimizers import minimize as minimize

@@ -5,7 +5,9 @@ gains span four decades. The areas are kept feasible by the exact projection of 
 [`csid_jax.ConstraintSet`][]; the gains are unconstrained (and positive by construction).
 
 - [`csid_jax.SpectralProjectedGradient`][]: projected gradient with Barzilai-Borwein steps
-    and a non-monotone Armijo line search (Birgin, Martinez and Raydan, 2000).
+    and a non-monotone Armijo line search (Birgin, Martinez and Raydan, 2000); the
+    sweep's default.
+- [`csid_jax.ProjectedBFGS`][]: projected quasi-Newton with an epsilon-active set.
 - [`csid_jax.PaperDescent`][]: the paper's normalised gradient descent, Eq. 11.
 - [`csid_jax.OptaxProjected`][]: any optax transform followed by the projection.
 
@@ -156,6 +158,75 @@ class SpectralProjectedGradient:
 
 
 @dataclasses.dataclass
+class ProjectedBFGS:
+    """Projected quasi-Newton (Bertsekas' two-metric projection with a BFGS metric).
+
+    Areas within epsilon of a bound whose gradient pushes outward are held fixed; on the remaining
+    free subspace (intersected with the tangent space of the mass equality, when the
+    set has one) the step is d = -N (N^T H N)^-1 N^T g with H a BFGS approximation
+    of the Hessian. The trial points z(t) = P(z + t d) are accepted by an Armijo test
+    along the projection arc; if d is not a descent direction the step falls back to
+    the projected gradient. A failed simulation (inf) is a rejected trial.
+    """
+
+    first_step: float = 0.05
+    armijo: float = 1e-4
+    max_backtracks: int = 30
+    active_tol: float = 1e-2
+    name: str = "bfgs"
+
+    def init(self, problem: Problem, z, f, g) -> dict:
+        scale = max(float(np.max(np.abs(g))), 1e-300) / self.first_step
+        return {"z": _floats(z), "f": f, "g": _floats(g), "hessian": (scale * np.eye(len(z))).tolist()}
+
+    def _free_basis(self, problem: Problem, z, g):
+        n, m = problem.n_sections, len(z)
+        lower, upper = (float(b) for b in problem.constraint.bounds())
+        xi, gx = z[:n], g[:n]
+        # Bertsekas' epsilon-active set: near a bound and pushed towards it.
+        eps = min(self.active_tol, problem.projected_gradient_norm(z, g))
+        active = ((xi <= lower + eps) & (gx > 0)) | ((xi >= upper - eps) & (gx < 0))
+        free = np.concatenate([~active, np.ones(m - n, dtype=bool)])
+        basis = np.eye(m)[:, free]
+        if problem.constraint.mass_fixed:
+            # Remove the direction that changes sum(xi) over the free areas.
+            normal = np.concatenate([~active, np.zeros(m - n, dtype=bool)]).astype(float)
+            if normal.sum() > 0:
+                normal /= np.linalg.norm(normal)
+                basis = basis - np.outer(normal, normal @ basis)
+                u, sv, _ = np.linalg.svd(basis, full_matrices=False)
+                basis = u[:, sv > 1e-10]
+        return basis
+
+    def step(self, problem: Problem, state: dict) -> tuple[dict, str | None]:
+        z, g, f = np.array(state["z"]), np.array(state["g"]), state["f"]
+        hessian = np.array(state["hessian"])
+        basis = self._free_basis(problem, z, g)
+        reduced = basis.T @ hessian @ basis
+        d = -basis @ np.linalg.solve(reduced, basis.T @ g) if basis.size else np.zeros_like(z)
+        if not float(g @ d) < 0:
+            d = problem.project(z - g / np.max(np.abs(np.diag(hessian)))) - z
+        t = 1.0
+        for _ in range(self.max_backtracks):
+            trial = problem.project(z + t * d)
+            f_trial = problem.value(trial)
+            if f_trial <= f + self.armijo * float(g @ (trial - z)):
+                break
+            t *= 0.5
+        else:
+            return state, "line search failed"
+        f_new, g_new = problem.value_and_grad(trial)
+        if not math.isfinite(f_new):
+            return state, "simulation failed at the accepted point"
+        s, y = trial - z, g_new - g
+        sy = float(s @ y)
+        if sy > 1e-12 * float(np.linalg.norm(s) * np.linalg.norm(y)):
+            hs = hessian @ s
+            hessian = hessian - np.outer(hs, hs) / float(s @ hs) + np.outer(y, y) / sy
+        return {"z": _floats(trial), "f": f_new, "g": _floats(g_new), "hessian": hessian.tolist()}, None
+
+
+@dataclasses.dataclass
 class PaperDescent:
     """The paper's update, Eq. 11: gamma_i <- gamma_i - step * (dJ/dgamma_i / sum_j
     |dJ/dgamma_j|) * sigma_i, in the scaled variables, then the projection.
@@ -234,7 +305,12 @@ class OptaxProjected:
         return state, "simulation failed"
 
 
-OPTIMIZERS = {"spg": SpectralProjectedGradient, "paper": PaperDescent, "adam": OptaxProjected}
+OPTIMIZERS = {
+    "bfgs": ProjectedBFGS,
+    "spg": SpectralProjectedGradient,
+    "paper": PaperDescent,
+    "adam": OptaxProjected,
+}
 
 
 def minimize(
@@ -281,6 +357,8 @@ def minimize(
             callback(record)
     else:
         record = state
+        if record["reason"] == "iteration limit" and record["iteration"] < max_iter:
+            record["reason"] = None  # resumed with a larger iteration budget
         problem.n_values = record["n_values"]
         problem.n_gradients = record["n_gradients"]
         problem.n_failures = record["n_failures"]

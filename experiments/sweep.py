@@ -3,6 +3,9 @@
     python -m experiments.sweep [--cases 1,2,...] [--optimizer spg|paper|adam]
         [--max-iter N] [--gtol TOL] [--out DIR] [--no-orbit] [--resume]
 
+--resume also continues a case that stopped on the iteration limit when --max-iter is
+now larger.
+
 Writes into --out: case_<id>.json per case (history of J and gamma, final design,
 mass, stopping reason, timing, evaluation counts), report.md, and fig*.png. The
 headline comparison reruns cases 1 and 10 with orbital dynamics unmodeled (mu = 0)
@@ -66,7 +69,7 @@ def run_case(
     out: Path,
     *,
     optimizer: str = "spg",
-    max_iter: int = 200,
+    max_iter: int = 1000,
     gtol: float = 1e-3,
     orbit: bool = True,
     resume: bool = False,
@@ -82,8 +85,10 @@ def run_case(
     scenario = case.scenario(**overrides)
     path = out / f"case_{case_id}.json"
     saved = json.loads(path.read_text()) if (resume and path.exists()) else None
-    if saved is not None and saved["record"]["reason"] is not None:
-        return saved
+    if saved is not None:
+        done = saved["record"]["reason"]
+        if done is not None and not (done == "iteration limit" and saved["record"]["iteration"] < max_iter):
+            return saved
     gamma0 = case.initial_design(finished)
     constraint = case.constraint(gamma0)
     problem = cj.Problem(scenario, constraint)
@@ -126,7 +131,7 @@ def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--cases", default=",".join(CASE_IDS), help="comma-separated case ids (default: 1..11)")
     p.add_argument("--optimizer", default="spg", choices=sorted(cj.OPTIMIZERS))
-    p.add_argument("--max-iter", type=int, default=200, help="iteration limit per case")
+    p.add_argument("--max-iter", type=int, default=1000, help="iteration limit per case")
     p.add_argument("--gtol", type=float, default=1e-3, help="projected-gradient norm tolerance")
     p.add_argument("--out", default="results", help="output folder")
     p.add_argument("--no-orbit", action="store_true", help="orbital dynamics unmodeled (mu = 0)")

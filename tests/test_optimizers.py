@@ -50,26 +50,28 @@ def known_minimum(label):
 
 
 @pytest.mark.parametrize("label", ["CU", "CC"])
-@pytest.mark.parametrize("name", ["spg", "paper", "adam"])
+@pytest.mark.parametrize("name", ["bfgs", "spg", "paper", "adam"])
 def test_optimizers_reach_the_known_minimum(label, name):
     problem = quadratic_problem(label, CENTER, WEIGHTS)
-    options = {"spg": {}, "paper": {"step_size": 0.02}, "adam": {"learning_rate": 0.05}}[name]
+    options = {"bfgs": {}, "spg": {}, "paper": {"step_size": 0.02}, "adam": {"learning_rate": 0.05}}[name]
     optimizer = cj.OPTIMIZERS[name](**options)
     z0 = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0])
     # The paper's fixed-length normalised steps and Adam only settle near the minimum.
-    record = cj.minimize(problem, optimizer, z0, max_iter=1500, gtol=1e-5 if name == "spg" else 2e-3)
+    exact = name in ("bfgs", "spg")
+    record = cj.minimize(problem, optimizer, z0, max_iter=1500, gtol=1e-5 if exact else 2e-3)
     z = np.array(record["state"]["z"])
     expected = known_minimum(label)
-    tol = 1e-5 if name == "spg" else 3e-2
+    tol = 3e-5 if exact else 3e-2  # gtol / (2 min weight) for the exact methods
     np.testing.assert_allclose(z, expected, atol=tol)
-    if name == "spg":
+    if exact:
         assert record["reason"] == "gradient tolerance"
-        assert record["iteration"] < 100
+        assert record["iteration"] < (30 if name == "bfgs" else 100)
     if label == "CC":
         np.testing.assert_allclose(z[:3].sum(), 3.0, atol=1e-10)
 
 
-def test_failed_simulation_rejects_the_step_and_the_run_goes_on():
+@pytest.mark.parametrize("name", ["bfgs", "spg"])
+def test_failed_simulation_rejects_the_step_and_the_run_goes_on(name):
     """J = NaN (a failed solve) for log G2 > 2.5: the long first step lands there; SPG
     must back off and still reach the minimum (log G2 = 2), not crash."""
     c, w = jnp.asarray(CENTER), jnp.asarray(WEIGHTS)
@@ -81,7 +83,7 @@ def test_failed_simulation_rejects_the_step_and_the_run_goes_on():
         FakeScenario(), cj.ConstraintSet("CU"), value=jax.jit(f), value_and_grad=jax.jit(jax.value_and_grad(f))
     )
     z0 = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0])
-    record = cj.minimize(problem, cj.SpectralProjectedGradient(first_step=5.0), z0, max_iter=200, gtol=1e-6)
+    record = cj.minimize(problem, cj.OPTIMIZERS[name](first_step=5.0), z0, max_iter=200, gtol=1e-6)
     assert record["n_failures"] > 0
     assert record["reason"] == "gradient tolerance"
     np.testing.assert_allclose(record["state"]["z"], known_minimum("CU"), atol=1e-5)

@@ -1,0 +1,153 @@
+"""Gradient of J over all 14 design variables: autodiff against finite differences.
+
+    python -m benchmarks.gradients [--quick] [--json PATH]
+
+Methods: reverse mode (jax.grad, the default RecursiveCheckpointAdjoint), forward mode
+(jax.jacfwd through diffrax.ForwardMode), forward differences (15 solves, as the paper)
+and central differences (28 solves) at several relative steps. Accuracy is measured
+against a reference gradient: Richardson-extrapolated central differences at tightened
+solver tolerances (rtol = atol = 1e-12), which removes the O(h^2) truncation error and
+most of the solver noise; the table also shows how far autodiff at those tolerances is
+from it. J's noise floor is the scatter of J about a straight line under perturbations
+of 1e-9 relative; it sets the best FD steps (sqrt(noise) forward, noise^(1/3) central).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import csid_jax as cj
+
+from ._timing import best_time, compile_time
+
+_J = eqx.filter_jit(cj.performance_index)
+_grad = eqx.filter_jit(jax.grad(cj.performance_index))
+_jacfwd = eqx.filter_jit(jax.jacfwd(lambda g, s: cj.performance_index(g, s, adjoint=diffrax.ForwardMode())))
+
+
+def _steps(gamma, rel):
+    return rel * np.maximum(np.abs(np.asarray(gamma)), 1e-2)
+
+
+def forward_difference(gamma, scenario, rel):
+    h = _steps(gamma, rel)
+    j0 = float(_J(gamma, scenario))
+    return np.array([(float(_J(gamma.at[i].add(h[i]), scenario)) - j0) / h[i] for i in range(gamma.size)])
+
+
+def central_difference(gamma, scenario, rel):
+    h = _steps(gamma, rel)
+    return np.array(
+        [
+            (float(_J(gamma.at[i].add(h[i]), scenario)) - float(_J(gamma.at[i].add(-h[i]), scenario))) / (2 * h[i])
+            for i in range(gamma.size)
+        ]
+    )
+
+
+def reference_gradient(gamma, scenario, rel=1e-3):
+    tight = eqx.tree_at(lambda s: (s.rtol, s.atol), scenario, (jnp.asarray(1e-12), jnp.asarray(1e-12)))
+    coarse = central_difference(gamma, tight, 2 * rel)
+    fine = central_difference(gamma, tight, rel)
+    return (4 * fine - coarse) / 3, tight
+
+
+def noise_floor(gamma, scenario, n=11, rel=1e-9):
+    """Relative scatter of J about its linear trend along a random direction."""
+    direction = np.asarray(jax.random.normal(jax.random.PRNGKey(1), gamma.shape))
+    direction = rel * direction * np.maximum(np.abs(np.asarray(gamma)), 1e-2)
+    ks = np.arange(n) - n // 2
+    values = np.array([float(_J(gamma + k * direction, scenario)) for k in ks])
+    residual = values - np.polyval(np.polyfit(ks, values, 1), ks)
+    return float(np.std(residual) / abs(values[n // 2]))
+
+
+def _timed(fn, *args):
+    start = time.perf_counter()
+    out = fn(*args)
+    return out, time.perf_counter() - start
+
+
+def _error(g, ref):
+    g, ref = np.asarray(g), np.asarray(ref)
+    return {
+        "rel_norm_error": float(np.linalg.norm(g - ref) / np.linalg.norm(ref)),
+        "max_component_rel_error": float(np.max(np.abs(g - ref) / np.maximum(np.abs(ref), 1e-3 * np.abs(ref).max()))),
+    }
+
+
+def benchmark_design(gamma, scenario, steps, repeats) -> dict:
+    out = {"gamma": [float(v) for v in gamma]}
+    out["compile_J_s"] = compile_time(_J, gamma, scenario)
+    out["J_s"] = best_time(_J, gamma, scenario, repeats=repeats)
+    out["J"] = float(_J(gamma, scenario))
+    out["compile_reverse_s"] = compile_time(_grad, gamma, scenario)
+    out["compile_forward_s"] = compile_time(_jacfwd, gamma, scenario)
+    reverse = np.asarray(_grad(gamma, scenario))
+    forward = np.asarray(_jacfwd(gamma, scenario))
+    ref, tight = reference_gradient(gamma, scenario)
+    out["reference_gradient"] = [float(v) for v in ref]
+    out["autodiff_at_tight_tolerance_vs_reference"] = _error(_grad(gamma, tight), ref)
+    methods = {
+        "reverse": (reverse, best_time(_grad, gamma, scenario, repeats=repeats)),
+        "forward": (forward, best_time(_jacfwd, gamma, scenario, repeats=repeats)),
+    }
+    for rel in steps:
+        methods[f"forward_fd_{rel:g}"] = _timed(forward_difference, gamma, scenario, rel)
+        methods[f"central_fd_{rel:g}"] = _timed(central_difference, gamma, scenario, rel)
+    out["methods"] = {
+        name: {"time_s": t, "time_over_J": t / out["J_s"], **_error(g, ref), "gradient": [float(v) for v in g]}
+        for name, (g, t) in methods.items()
+    }
+    rev_t = out["methods"]["reverse"]["time_s"]
+    for name in out["methods"]:
+        out["methods"][name]["time_over_reverse"] = out["methods"][name]["time_s"] / rev_t
+    noise = noise_floor(gamma, scenario)
+    out["noise_floor_rel"] = noise
+    out["best_forward_step_rel"] = float(np.sqrt(noise))
+    out["best_central_step_rel"] = float(np.cbrt(noise))
+    return out
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true", help="nominal design only, two FD steps")
+    parser.add_argument("--json", default=None, help="write every figure to this file")
+    args = parser.parse_args(argv)
+    scenario = cj.Scenario()
+    designs = {"uniform": cj.initial_design("uniform")}
+    if not args.quick:
+        k1, k2 = jax.random.split(jax.random.PRNGKey(0))
+        xi = jax.random.uniform(k1, (10,), minval=0.5, maxval=1.5)
+        gains = cj.initial_design("uniform")[10:] * jnp.exp(jax.random.uniform(k2, (4,), minval=-0.5, maxval=0.5))
+        designs["random"] = jnp.concatenate([xi, gains])
+    steps = (1e-3, 1e-6) if args.quick else (1e-2, 1e-3, 1e-4, 1e-6, 1e-8)
+    result = {"device": str(jax.devices()[0]), "rtol": float(scenario.rtol), "designs": {}}
+    for name, gamma in designs.items():
+        r = benchmark_design(gamma, scenario, steps, repeats=2 if args.quick else 3)
+        result["designs"][name] = r
+        print(f"\n{name} design: J = {r['J']:.6f}, J time {r['J_s'] * 1e3:.0f} ms, noise floor {r['noise_floor_rel']:.1e} "
+              f"(best step: forward {r['best_forward_step_rel']:.0e}, central {r['best_central_step_rel']:.0e})")
+        a = r["autodiff_at_tight_tolerance_vs_reference"]
+        print(f"autodiff at rtol=1e-12 vs reference: rel error {a['rel_norm_error']:.1e}")
+        print(f"{'method':<22}{'time (s)':>10}{'/ J':>8}{'/ reverse':>11}{'rel error':>12}{'max comp err':>14}")
+        for m, v in r["methods"].items():
+            print(f"{m:<22}{v['time_s']:>10.3f}{v['time_over_J']:>8.1f}{v['time_over_reverse']:>11.2f}"
+                  f"{v['rel_norm_error']:>12.1e}{v['max_component_rel_error']:>14.1e}")
+        print(f"compile: J {r['compile_J_s']:.1f} s, reverse {r['compile_reverse_s']:.1f} s, forward {r['compile_forward_s']:.1f} s")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(result, f, indent=2)
+    return result
+
+
+if __name__ == "__main__":
+    main()
