@@ -6,7 +6,7 @@ Methods: reverse mode (jax.grad, the default RecursiveCheckpointAdjoint), forwar
 (jax.jacfwd through diffrax.ForwardMode), forward differences (15 solves, as the paper)
 and central differences (28 solves) at several relative steps. Accuracy is measured
 against a reference gradient: Richardson-extrapolated central differences at tightened
-solver tolerances (rtol = atol = 1e-12), which removes the O(h^2) truncation error and
+solver tolerances (rtol = atol = 1e-12; 1e-10 with --quick), which removes the O(h^2) truncation error and
 most of the solver noise; the table also shows how far autodiff at those tolerances is
 from it. J's noise floor is the scatter of J about a straight line under perturbations
 of 1e-9 relative; it sets the best FD steps (sqrt(noise) forward, noise^(1/3) central).
@@ -53,8 +53,8 @@ def central_difference(gamma, scenario, rel):
     )
 
 
-def reference_gradient(gamma, scenario, rel=1e-3):
-    tight = eqx.tree_at(lambda s: (s.rtol, s.atol), scenario, (jnp.asarray(1e-12), jnp.asarray(1e-12)))
+def reference_gradient(gamma, scenario, rel=1e-3, tol=1e-12):
+    tight = eqx.tree_at(lambda s: (s.rtol, s.atol), scenario, (jnp.asarray(tol), jnp.asarray(tol)))
     coarse = central_difference(gamma, tight, 2 * rel)
     fine = central_difference(gamma, tight, rel)
     return (4 * fine - coarse) / 3, tight
@@ -84,7 +84,7 @@ def _error(g, ref):
     }
 
 
-def benchmark_design(gamma, scenario, steps, repeats) -> dict:
+def benchmark_design(gamma, scenario, steps, repeats, reference_tol=1e-12) -> dict:
     out = {"gamma": [float(v) for v in gamma]}
     out["compile_J_s"] = compile_time(_J, gamma, scenario)
     out["J_s"] = best_time(_J, gamma, scenario, repeats=repeats)
@@ -93,7 +93,8 @@ def benchmark_design(gamma, scenario, steps, repeats) -> dict:
     out["compile_forward_s"] = compile_time(_jacfwd, gamma, scenario)
     reverse = np.asarray(_grad(gamma, scenario))
     forward = np.asarray(_jacfwd(gamma, scenario))
-    ref, tight = reference_gradient(gamma, scenario)
+    ref, tight = reference_gradient(gamma, scenario, tol=reference_tol)
+    out["reference_tol"] = reference_tol
     out["reference_gradient"] = [float(v) for v in ref]
     out["autodiff_at_tight_tolerance_vs_reference"] = _error(_grad(gamma, tight), ref)
     methods = {
@@ -117,6 +118,26 @@ def benchmark_design(gamma, scenario, steps, repeats) -> dict:
     return out
 
 
+def peer_speed(scenario, gamma, reverse_s, j_s, full: bool) -> dict:
+    """The NumPy/SciPy peer's J and central-FD gradient against csid_jax's J and adjoint."""
+    from .peer import peer_cost, peer_fd_gradient, scenario_numbers
+
+    p = scenario_numbers(scenario)
+    rtol = float(scenario.rtol)
+    (j_peer, steps), t_j = _timed(lambda: peer_cost(np.asarray(gamma), p, rtol=rtol, atol=rtol, return_steps=True))
+    out = {"peer_J": j_peer, "peer_steps": steps, "peer_J_s": t_j, "csid_J_s": j_s, "csid_reverse_s": reverse_s}
+    if full:
+        _, t_g = _timed(lambda: peer_fd_gradient(np.asarray(gamma), p, rtol=rtol, atol=rtol))
+        out["peer_fd_gradient_measured"] = True
+    else:
+        t_g = 28 * t_j  # 28 solves of the same cost
+        out["peer_fd_gradient_measured"] = False
+    out["peer_fd_gradient_s"] = t_g
+    out["peer_J_over_csid_J"] = t_j / j_s
+    out["peer_fd_gradient_over_csid_reverse"] = t_g / reverse_s
+    return out
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="nominal design only, two FD steps")
@@ -132,17 +153,31 @@ def main(argv=None):
     steps = (1e-3, 1e-6) if args.quick else (1e-2, 1e-3, 1e-4, 1e-6, 1e-8)
     result = {"device": str(jax.devices()[0]), "rtol": float(scenario.rtol), "designs": {}}
     for name, gamma in designs.items():
-        r = benchmark_design(gamma, scenario, steps, repeats=2 if args.quick else 3)
+        r = benchmark_design(
+            gamma, scenario, steps, repeats=2 if args.quick else 3, reference_tol=1e-10 if args.quick else 1e-12
+        )
         result["designs"][name] = r
         print(f"\n{name} design: J = {r['J']:.6f}, J time {r['J_s'] * 1e3:.0f} ms, noise floor {r['noise_floor_rel']:.1e} "
               f"(best step: forward {r['best_forward_step_rel']:.0e}, central {r['best_central_step_rel']:.0e})")
         a = r["autodiff_at_tight_tolerance_vs_reference"]
-        print(f"autodiff at rtol=1e-12 vs reference: rel error {a['rel_norm_error']:.1e}")
+        print(f"autodiff at rtol={r['reference_tol']:g} vs reference: rel error {a['rel_norm_error']:.1e}")
         print(f"{'method':<22}{'time (s)':>10}{'/ J':>8}{'/ reverse':>11}{'rel error':>12}{'max comp err':>14}")
         for m, v in r["methods"].items():
             print(f"{m:<22}{v['time_s']:>10.3f}{v['time_over_J']:>8.1f}{v['time_over_reverse']:>11.2f}"
                   f"{v['rel_norm_error']:>12.1e}{v['max_component_rel_error']:>14.1e}")
         print(f"compile: J {r['compile_J_s']:.1f} s, reverse {r['compile_reverse_s']:.1f} s, forward {r['compile_forward_s']:.1f} s")
+    nominal = result["designs"]["uniform"]
+    peer = peer_speed(scenario, designs["uniform"], nominal["methods"]["reverse"]["time_s"], nominal["J_s"], not args.quick)
+    result["peer"] = peer
+    print(
+        f"\npeer (NumPy + solve_ivp DOP853, rtol {float(scenario.rtol):g}): J = {peer['peer_J']:.6f} in "
+        f"{peer['peer_J_s']:.2f} s ({peer['peer_steps']} steps); FD gradient {peer['peer_fd_gradient_s']:.1f} s"
+        f" ({'measured' if peer['peer_fd_gradient_measured'] else '28 x J'})"
+    )
+    print(
+        f"peer J / csid_jax J = {peer['peer_J_over_csid_J']:.1f}; peer FD gradient / csid_jax adjoint gradient = "
+        f"{peer['peer_fd_gradient_over_csid_reverse']:.0f}"
+    )
     if args.json:
         with open(args.json, "w") as f:
             json.dump(result, f, indent=2)
