@@ -25,6 +25,8 @@ def _gamma(result, which="final"):
 def _fmt(v, digits=3):
     if v is None:
         return "-"
+    if abs(v) < 0.1:
+        return f"{v:.{digits}g}"
     return f"{v:.{digits}f}" if abs(v) < 1e4 else f"{v:.3g}"
 
 
@@ -53,15 +55,17 @@ def _side_by_side(results: dict, cases: list[str], title: str) -> list[str]:
 
 def _convergence_table(results: dict) -> list[str]:
     lines = [
-        "| case | set | optimizer | iterations | gradients | values | failed sims | stop | pg norm | wall (s) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| case | set | optimizer | iterations | gradients | values | failed sims | stop | pg norm | lowest J seen (iteration) | wall (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for cid, r in results.items():
         rec = r["record"]
+        values = [h["f"] for h in rec["history"]]
+        best = int(np.argmin(values))
         lines.append(
             f"| {cid} | {r['constraints']} | {r['optimizer']} | {rec['iteration']} | {rec['n_gradients']} | "
             f"{rec['n_values']} | {rec['n_failures']} | {rec['reason']} | {rec['history'][-1]['pg_norm']:.2e} | "
-            f"{rec['elapsed']:.0f} |"
+            f"{values[best]:.4f} ({best}) | {rec['elapsed']:.0f} |"
         )
     return lines + [""]
 
