@@ -125,6 +125,23 @@ def _findings(results: dict, scenarios: dict) -> list[str]:
             + ", ".join(f"case {c} {f[c]['beam_mass_initial']:.3f} -> {f[c]['beam_mass']:.3f} kg" for c in uu)
             + f". *... and reach the lowest J of cases 1-8*: {verdict(lowest)}."
         )
+        # Why does mass help? Scale the areas (mass) of the final design, same gains.
+        c = uu[0]
+        g = np.asarray(_gamma(results[c]))
+        rows = []
+        for k in (1.0, 2.0, 4.0, 8.0):
+            gk = g.copy()
+            gk[:10] *= k
+            tr = _simulate(jnp.asarray(gk), scenarios[c], jnp.stack([jnp.zeros(()), scenarios[c].t_final]))
+            rows.append((k, float(_J(jnp.asarray(gk), scenarios[c])), float(np.degrees(tr.theta_ref[-1]))))
+        lines.append(
+            f"- *Why UU gains mass*: case {c}'s final design with every area scaled by k (same gains): "
+            + "; ".join(f"k = {k:g}: J = {j:.4f}, Theta_ref(t_f) = {th:.1f} deg" for k, j, th in rows)
+            + ". The reference torque is fixed, so a heavier spacecraft is turned through a smaller angle "
+            "(the target is 0 deg), less structure is excited, and J, which measures tracking of the design's "
+            "own rigid reference, does not charge for the missed slew. The paper's explanation (extra inertia "
+            "reduces the control effort) is the same mechanism seen from the control side."
+        )
         if len(uu) == 2:
             dxi = np.max(np.abs(np.subtract(f["7"]["xi"], f["8"]["xi"])))
             lines.append(f"- *UU designs depend on the start*: {verdict(dxi > 0.02)}. max |xi(7) - xi(8)| = {dxi:.3f}.")
