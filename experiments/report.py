@@ -119,11 +119,17 @@ def _findings(results: dict, scenarios: dict) -> list[str]:
     uu = [c for c in ("7", "8") if c in f]
     if uu:
         grew = all(f[c]["beam_mass"] > f[c]["beam_mass_initial"] for c in uu)
-        lowest = all(f[c]["Jf"] <= min(v["Jf"] for k, v in f.items() if k in ("1", "2", "3", "4", "5", "6")) for c in uu)
+        others = [v["Jf"] for k, v in f.items() if k in ("1", "2", "3", "4", "5", "6")]
         lines.append(
             f"- *UU cases gain mass*: {verdict(grew)}. M_B: "
             + ", ".join(f"case {c} {f[c]['beam_mass_initial']:.3f} -> {f[c]['beam_mass']:.3f} kg" for c in uu)
-            + f". *... and reach the lowest J of cases 1-8*: {verdict(lowest)}."
+            + "."
+            + (
+                f" *... and reach the lowest J of cases 1-8*: {verdict(all(f[c]['Jf'] <= min(others) for c in uu))}"
+                f" (UU: {_jf_list(f, uu)}; lowest of 1-6: {min(others):.3f})."
+                if others
+                else ""
+            )
         )
         # Why does mass help? Scale the areas (mass) of the final design, same gains.
         c = uu[0]
