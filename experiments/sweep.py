@@ -131,7 +131,7 @@ def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--cases", default=",".join(CASE_IDS), help="comma-separated case ids (default: 1..11)")
     p.add_argument("--optimizer", default="spg", choices=sorted(cj.OPTIMIZERS))
-    p.add_argument("--max-iter", type=int, default=1000, help="iteration limit per case")
+    p.add_argument("--max-iter", type=int, default=500, help="iteration limit per case")
     p.add_argument("--gtol", type=float, default=1e-3, help="projected-gradient norm tolerance")
     p.add_argument("--out", default="results", help="output folder")
     p.add_argument("--no-orbit", action="store_true", help="orbital dynamics unmodeled (mu = 0)")
