@@ -110,6 +110,26 @@ def _floats(x):
     return [float(v) for v in np.asarray(x).ravel()]
 
 
+def _armijo_backtrack(problem: Problem, z, g, reference: float, path, armijo: float, max_backtracks: int):
+    """Halve t from 1 until J(path(t)) <= reference + armijo g.(path(t) - z).
+
+    A failed simulation (inf) counts as a rejected trial. **Returns:** `(z_new, J, grad)`
+    at the accepted point, or a string saying why no point was accepted.
+    """
+    t = 1.0
+    for _ in range(max_backtracks):
+        trial = path(t)
+        if problem.value(trial) <= reference + armijo * float(g @ (trial - z)):
+            break
+        t *= 0.5
+    else:
+        return "line search failed"
+    f_new, g_new = problem.value_and_grad(trial)
+    if not math.isfinite(f_new):
+        return "simulation failed at the accepted point"
+    return trial, f_new, g_new
+
+
 @dataclasses.dataclass
 class SpectralProjectedGradient:
     """Spectral projected gradient (SPG2 of Birgin, Martinez and Raydan, 2000).
@@ -133,23 +153,15 @@ class SpectralProjectedGradient:
         return {"z": _floats(z), "f": f, "g": _floats(g), "alpha": alpha, "recent": [f]}
 
     def step(self, problem: Problem, state: dict) -> tuple[dict, str | None]:
-        z, g, _f = np.array(state["z"]), np.array(state["g"]), state["f"]
+        z, g = np.array(state["z"]), np.array(state["g"])
         alpha = min(max(state["alpha"], self.alpha_min), self.alpha_max)
         d = problem.project(z - alpha * g) - z
-        slope = float(g @ d)
-        reference = max(state["recent"])
-        t = 1.0
-        for _ in range(self.max_backtracks):
-            trial = z + t * d
-            f_trial = problem.value(trial)
-            if f_trial <= reference + self.armijo * t * slope:
-                break
-            t *= 0.5
-        else:
-            return state, "line search failed"
-        f_new, g_new = problem.value_and_grad(trial)
-        if not math.isfinite(f_new):
-            return state, "simulation failed at the accepted point"
+        accepted = _armijo_backtrack(
+            problem, z, g, max(state["recent"]), lambda t: z + t * d, self.armijo, self.max_backtracks
+        )
+        if isinstance(accepted, str):
+            return state, accepted
+        trial, f_new, g_new = accepted
         s, y = trial - z, g_new - g
         sy = float(s @ y)
         alpha = float(s @ s) / sy if sy > 0 else self.alpha_max
@@ -206,18 +218,12 @@ class ProjectedBFGS:
         d = -basis @ np.linalg.solve(reduced, basis.T @ g) if basis.size else np.zeros_like(z)
         if not float(g @ d) < 0:
             d = problem.project(z - g / np.max(np.abs(np.diag(hessian)))) - z
-        t = 1.0
-        for _ in range(self.max_backtracks):
-            trial = problem.project(z + t * d)
-            f_trial = problem.value(trial)
-            if f_trial <= f + self.armijo * float(g @ (trial - z)):
-                break
-            t *= 0.5
-        else:
-            return state, "line search failed"
-        f_new, g_new = problem.value_and_grad(trial)
-        if not math.isfinite(f_new):
-            return state, "simulation failed at the accepted point"
+        accepted = _armijo_backtrack(
+            problem, z, g, f, lambda t: problem.project(z + t * d), self.armijo, self.max_backtracks
+        )
+        if isinstance(accepted, str):
+            return state, accepted
+        trial, f_new, g_new = accepted
         s, y = trial - z, g_new - g
         sy = float(s @ y)
         if sy > 1e-12 * float(np.linalg.norm(s) * np.linalg.norm(y)):
