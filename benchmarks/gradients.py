@@ -140,7 +140,7 @@ def peer_speed(scenario, gamma, reverse_s, j_s, full: bool) -> dict:
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--quick", action="store_true", help="nominal design only, two FD steps")
+    parser.add_argument("--quick", action="store_true", help="nominal design only, one FD step, reference at rtol 1e-10")
     parser.add_argument("--json", default=None, help="write every figure to this file")
     args = parser.parse_args(argv)
     scenario = cj.Scenario()
@@ -150,7 +150,7 @@ def main(argv=None):
         xi = jax.random.uniform(k1, (10,), minval=0.5, maxval=1.5)
         gains = cj.initial_design("uniform")[10:] * jnp.exp(jax.random.uniform(k2, (4,), minval=-0.5, maxval=0.5))
         designs["random"] = jnp.concatenate([xi, gains])
-    steps = (1e-3, 1e-6) if args.quick else (1e-2, 1e-3, 1e-4, 1e-6, 1e-8)
+    steps = (1e-3,) if args.quick else (1e-2, 1e-3, 1e-4, 1e-6, 1e-8)
     result = {"device": str(jax.devices()[0]), "rtol": float(scenario.rtol), "designs": {}}
     for name, gamma in designs.items():
         r = benchmark_design(
