@@ -126,8 +126,8 @@ class BeamModel(eqx.Module):
 
     - `omega`: natural frequencies, rad/s, `(modes,)`.
     - `point_mass`: kg, `(points,)`. `point_x`: undeformed distance from the root, m.
-    - `point_shape`: Psi_j(x_k), `(points, modes)`.
-    - `point_stiffening`: G(x_k) = int_0^x_k Psi'^T Psi' dx, 1/m... `(points, modes, modes)`,
+    - `point_shape`: Psi_j(x_k), kg^(-1/2) (mass-normalised), `(points, modes)`.
+    - `point_stiffening`: G(x_k) = int_0^x_k Psi'^T Psi' dx, 1/(m kg), `(points, modes, modes)`,
         so that the foreshortening is s(x_k) = 1/2 eta^T G(x_k) eta.
     - `tip_shape`, `tip_slope`: Psi(L), Psi'(L), `(modes,)`. `tip_stiffening`: G(L).
     - `mass`: beam mass M_B, kg.
