@@ -6,7 +6,7 @@ Methods: reverse mode (jax.grad, the default RecursiveCheckpointAdjoint), forwar
 (jax.jacfwd through diffrax.ForwardMode), forward differences (15 solves, as the paper)
 and central differences (28 solves) at several relative steps. Accuracy is measured
 against a reference gradient: Richardson-extrapolated central differences at tightened
-solver tolerances (rtol = atol = 1e-12; 1e-10 with --quick), which removes the O(h^2) truncation error and
+solver tolerances (rtol = atol = 1e-12; 1e-9 with --quick), which removes the O(h^2) truncation error and
 most of the solver noise; the table also shows how far autodiff at those tolerances is
 from it. J's noise floor is the scatter of J about a straight line under perturbations
 of 1e-9 relative; it sets the best FD steps (sqrt(noise) forward, noise^(1/3) central).
@@ -140,7 +140,7 @@ def peer_speed(scenario, gamma, reverse_s, j_s, full: bool) -> dict:
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--quick", action="store_true", help="nominal design only, one FD step, reference at rtol 1e-10")
+    parser.add_argument("--quick", action="store_true", help="nominal design only, one FD step, reference at rtol 1e-9")
     parser.add_argument("--json", default=None, help="write every figure to this file")
     args = parser.parse_args(argv)
     scenario = cj.Scenario()
@@ -154,7 +154,7 @@ def main(argv=None):
     result = {"device": str(jax.devices()[0]), "rtol": float(scenario.rtol), "designs": {}}
     for name, gamma in designs.items():
         r = benchmark_design(
-            gamma, scenario, steps, repeats=2 if args.quick else 3, reference_tol=1e-10 if args.quick else 1e-12
+            gamma, scenario, steps, repeats=1 if args.quick else 3, reference_tol=1e-9 if args.quick else 1e-12
         )
         result["designs"][name] = r
         print(f"\n{name} design: J = {r['J']:.6f}, J time {r['J_s'] * 1e3:.0f} ms, noise floor {r['noise_floor_rel']:.1e} "
@@ -166,8 +166,11 @@ def main(argv=None):
             print(f"{m:<22}{v['time_s']:>10.3f}{v['time_over_J']:>8.1f}{v['time_over_reverse']:>11.2f}"
                   f"{v['rel_norm_error']:>12.1e}{v['max_component_rel_error']:>14.1e}")
         print(f"compile: J {r['compile_J_s']:.1f} s, reverse {r['compile_reverse_s']:.1f} s, forward {r['compile_forward_s']:.1f} s")
+    if args.quick:  # the peer's solves alone take ~10 s per J; run it in the full benchmark
+        print("\npeer: skipped with --quick")
+        return _write(result, args.json)
     nominal = result["designs"]["uniform"]
-    peer = peer_speed(scenario, designs["uniform"], nominal["methods"]["reverse"]["time_s"], nominal["J_s"], not args.quick)
+    peer = peer_speed(scenario, designs["uniform"], nominal["methods"]["reverse"]["time_s"], nominal["J_s"], True)
     result["peer"] = peer
     print(
         f"\npeer (NumPy + solve_ivp DOP853, rtol {float(scenario.rtol):g}): J = {peer['peer_J']:.6f} in "
@@ -178,8 +181,12 @@ def main(argv=None):
         f"peer J / csid_jax J = {peer['peer_J_over_csid_J']:.1f}; peer FD gradient / csid_jax adjoint gradient = "
         f"{peer['peer_fd_gradient_over_csid_reverse']:.0f}"
     )
-    if args.json:
-        with open(args.json, "w") as f:
+    return _write(result, args.json)
+
+
+def _write(result, path):
+    if path:
+        with open(path, "w") as f:
             json.dump(result, f, indent=2)
     return result
 
