@@ -153,6 +153,14 @@ class FlexibleSpacecraft(eqx.Module):
     def n_modes(self) -> int:
         return self.beam.omega.shape[0]
 
+    def beam_kinematics(self, eta, eta_dot, psi_dot) -> BodyKinematics:
+        """[`BodyKinematics`][] of the beam's mass points for modal state (eta, deta) and
+        inertial attitude rate dpsi (rad/s)."""
+        b = self.beam
+        return body_kinematics(
+            self.hub_radius, b.point_x, b.point_shape, b.point_stiffening, eta, eta_dot, psi_dot
+        )
+
     def tip_point(self, eta, eta_dot, psi_dot):
         """Tip kinematics: `(BodyKinematics of the tip, slope dw/dx at the tip (rad))`."""
         b = self.beam
@@ -185,13 +193,9 @@ class FlexibleSpacecraft(eqx.Module):
         """
         b = self.beam
         big_r, theta = q[0], q[2]
-        _r_dot, phi_dot, theta_dot = u[0], u[1], u[2]
         eta, eta_dot = q[3:], u[3:]
-        psi_dot = phi_dot + theta_dot
-
-        kin = body_kinematics(
-            self.hub_radius, b.point_x, b.point_shape, b.point_stiffening, eta, eta_dot, psi_dot
-        )
+        psi_dot = u[1] + u[2]
+        kin = self.beam_kinematics(eta, eta_dot, psi_dot)
         partial = kin.partial
         cos_t, sin_t = jnp.cos(theta), jnp.sin(theta)
         r_body = big_r * jnp.stack([cos_t, -sin_t])  # R e_r in (a1, a2)

@@ -10,7 +10,7 @@ import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from ._closed_loop import ClosedLoop, StateLayout, reference_torque_amplitude, spacecraft
-from ._dynamics import FlexibleSpacecraft, body_kinematics
+from ._dynamics import FlexibleSpacecraft
 from ._fea import beam_model
 from ._scenario import Scenario, split_design
 
@@ -143,9 +143,7 @@ def mechanical_energy_and_momentum(sc: FlexibleSpacecraft, q, u):
     r_dot, phi_dot, theta_dot = u[0], u[1], u[2]
     eta, eta_dot = q[3:], u[3:]
     psi_dot = phi_dot + theta_dot
-    kin = body_kinematics(
-        sc.hub_radius, b.point_x, b.point_shape, b.point_stiffening, eta, eta_dot, psi_dot
-    )
+    kin = sc.beam_kinematics(eta, eta_dot, psi_dot)
     cos_t, sin_t = jnp.cos(theta), jnp.sin(theta)
     r_body = big_r * jnp.stack([cos_t, -sin_t])
     v_hub = r_dot * jnp.stack([cos_t, -sin_t]) + big_r * phi_dot * jnp.stack([sin_t, cos_t])
