@@ -15,6 +15,11 @@ import csid_jax as cj
 PAPER = json.loads((Path(__file__).parent / "paper_tables.json").read_text())
 CASE_IDS = [str(i) for i in range(1, 12)]
 HEADLINE_IDS = ["1-no-orbit", "10-no-orbit"]
+# Cases 7-8 as specified (a = 0) have no minimizer: J falls toward its infimum as the
+# root sections grow without bound (the fixed reference torque turns a heavier craft
+# less and J does not charge the missed slew). "-mass" reruns them with the paper's own
+# full-index mass weight a = 0.1 per kg, which makes UU well posed.
+WELL_POSED_UU_IDS = ["7-mass", "8-mass"]
 # Mass weight a (per kg): 0 for cases 1-8, 40 for case 9 (mass only), 0.1 for 10-11.
 MASS_WEIGHT = {"no_mass": 0.0, "mass_only": 40.0, "full": 0.1}
 
@@ -63,12 +68,19 @@ class Case:
 
 
 def get_case(case_id: str, orbit: bool = True) -> Case:
-    base = case_id.split("-")[0]
-    if base not in PAPER["table3_cases"]:
-        raise ValueError(f"Unknown case {case_id!r}; cases are 1..11 (and 1-no-orbit, 10-no-orbit).")
-    spec = PAPER["table3_cases"][base]
-    no_orbit = case_id.endswith("-no-orbit") or not orbit
-    return Case(case_id, spec["constraints"], spec["initial"], spec["index"], orbit=not no_orbit)
+    """Case `case_id`: "1".."11", optionally suffixed "-no-orbit" (mu = 0) or, for the UU
+    cases 7 and 8, "-mass" (full index, a = 0.1 per kg)."""
+    base, *suffixes = case_id.split("-", 1)
+    suffix = suffixes[0] if suffixes else ""
+    spec = PAPER["table3_cases"].get(base)
+    known = {"", "no-orbit"} | ({"mass"} if spec and spec["constraints"] == "UU" else set())
+    if spec is None or suffix not in known:
+        raise ValueError(
+            f"Unknown case {case_id!r}; cases are 1..11, <case>-no-orbit, and 7-mass, 8-mass (UU with a mass weight)."
+        )
+    index = "full" if suffix == "mass" else spec["index"]
+    no_orbit = suffix == "no-orbit" or not orbit
+    return Case(case_id, spec["constraints"], spec["initial"], index, orbit=not no_orbit)
 
 
 def run_order(case_ids: list[str]) -> list[str]:

@@ -31,6 +31,7 @@ def _fmt(v, digits=3):
 
 
 def _side_by_side(results: dict, cases: list[str], title: str) -> list[str]:
+    """Model against paper; a variant case ("7-mass") is set beside its paper case ("7")."""
     present = [c for c in cases if c in results]
     if not present:
         return []
@@ -47,7 +48,7 @@ def _side_by_side(results: dict, cases: list[str], title: str) -> list[str]:
     for name, get in rows:
         cells = []
         for c in present:
-            paper_v, model_v = get(PAPER["results"][c], results[c])
+            paper_v, model_v = get(PAPER["results"][c.split("-")[0]], results[c])
             cells.append(f" {_fmt(paper_v)} | {_fmt(model_v, 4)} ")
         lines.append(f"| {name} |" + "|".join(cells) + "|")
     return lines + [""]
@@ -131,26 +132,49 @@ def _findings(results: dict, scenarios: dict) -> list[str]:
                 else ""
             )
         )
-        # Why does mass help? Scale the areas (mass) of the final design, same gains.
-        c = uu[0]
-        g = np.asarray(_gamma(results[c]))
-        rows = []
-        for k in (1.0, 2.0, 4.0, 8.0):
-            gk = g.copy()
-            gk[:10] *= k
-            tr = _simulate(jnp.asarray(gk), scenarios[c], jnp.stack([jnp.zeros(()), scenarios[c].t_final]))
-            rows.append((k, float(_J(jnp.asarray(gk), scenarios[c])), float(np.degrees(tr.theta_ref[-1]))))
-        lines.append(
-            f"- *Why UU gains mass*: case {c}'s final design with every area scaled by k (same gains): "
-            + "; ".join(f"k = {k:g}: J = {j:.4f}, Theta_ref(t_f) = {th:.1f} deg" for k, j, th in rows)
-            + ". The reference torque is fixed, so a heavier spacecraft is turned through a smaller angle "
-            "(the target is 0 deg), less structure is excited, and J, which measures tracking of the design's "
-            "own rigid reference, does not charge for the missed slew. The paper's explanation (extra inertia "
-            "reduces the control effort) is the same mechanism seen from the control side."
-        )
+        # No minimizer: grow the root sections of the final design without bound.
+        for c in uu:
+            g = np.asarray(_gamma(results[c]))
+            rows = []
+            for k in (1.0, 4.0, 16.0, 64.0, 256.0, 1024.0, 4096.0):
+                gk = g.copy()
+                gk[:3] *= k
+                tr = _simulate(jnp.asarray(gk), scenarios[c], jnp.stack([jnp.zeros(()), scenarios[c].t_final]))
+                mass = float(cj.beam_mass(jnp.asarray(gk[:10]), scenarios[c]))
+                rows.append((k, mass, float(_J(jnp.asarray(gk), scenarios[c])), float(np.degrees(tr.theta_ref[-1]))))
+            lines.append(
+                f"- *Cases 7-8 as specified (a = 0) have no minimizer* (case {c}): its final design with the three "
+                "root areas scaled by k (same gains): "
+                + "; ".join(f"k = {k:g}: M_B = {m:.4g} kg, J = {j:.4f}, Theta_ref(t_f) = {th:.1f} deg" for k, m, j, th in rows)
+                + ". J is positive for every design and tends to 0 as the mass grows without bound: the "
+                "reference torque is fixed, so a heavier spacecraft is turned through a smaller angle (the target is "
+                "0 deg), less structure is excited, and J, which measures tracking of the design's own rigid "
+                "reference, does not charge for the missed slew. No optimizer can stop on the gradient tolerance "
+                "at a meaningful design; the paper's finite UU designs (7.2 and 6.9 kg) are where its fixed-step "
+                "descent stopped. The well-posed reruns 7-mass and 8-mass below add the paper's own mass weight."
+            )
         if len(uu) == 2:
             dxi = np.max(np.abs(np.subtract(f["7"]["xi"], f["8"]["xi"])))
             lines.append(f"- *UU designs depend on the start*: {verdict(dxi > 0.02)}. max |xi(7) - xi(8)| = {dxi:.3f}.")
+    wp = [c for c in ("7-mass", "8-mass") if c in f]
+    if wp:
+        lines.append(
+            "- *Well-posed UU (J with a = 0.1 per kg, the paper's full-index weight)*: "
+            + "; ".join(
+                f"case {c}: stop '{results[c]['record']['reason']}' after {results[c]['record']['iteration']} "
+                f"iterations, M_B {f[c]['beam_mass_initial']:.3f} -> {f[c]['beam_mass']:.3f} kg, "
+                f"Jf = {f[c]['Jf']:.4f} (of which a M_B = {float(scenarios[c].mass_weight) * f[c]['beam_mass']:.4f})"
+                for c in wp
+            )
+            + "."
+        )
+        if len(wp) == 2:
+            dxi = np.max(np.abs(np.subtract(f["7-mass"]["xi"], f["8-mass"]["xi"])))
+            dj = abs(f["7-mass"]["Jf"] - f["8-mass"]["Jf"]) / abs(f["7-mass"]["Jf"])
+            lines.append(
+                f"- *... and depend on the start*: {verdict(dxi > 0.02 or dj > 1e-3)}. "
+                f"max |xi(7-mass) - xi(8-mass)| = {dxi:.3f}, relative Jf difference {dj:.2e}."
+            )
     if "9" in f:
         at_low = np.max(np.abs(np.subtract(f["9"]["xi"], 0.5)))
         lines.append(
@@ -265,7 +289,11 @@ def _figures(results: dict, scenarios: dict, out: Path) -> list[str]:
         ax.grid(alpha=0.3)
         save(fig, "fig05_areas_cases_1_2.png", "Fig. 5: beam area ratios, cases 1 and 2, model against paper")
     time_plot("1", "fig06_tip_case1.png", "Fig. 6: tip deflection, case 1", _tip, "tip deflection (m)")
-    history_plot(["3", "4", "5", "6", "7", "8"], "fig07_J_cases_3_8.png", "Fig. 7: performance index, cases 3-8")
+    history_plot(
+        ["3", "4", "5", "6", "7", "8", "7-mass", "8-mass"],
+        "fig07_J_cases_3_8.png",
+        "Fig. 7: performance index, cases 3-8 (and the well-posed UU reruns)",
+    )
     time_plot("1", "fig08_attitude_case1.png", "Fig. 8: attitude, case 1", _attitude, "Theta (deg)")
     time_plot("1", "fig09_tracking_case1.png", "Fig. 9: attitude tracking error, case 1", _tracking, "Theta - Theta_ref (deg)")
     time_plot("9", "fig10_tip_case9.png", "Fig. 10: tip deflection, case 9", _tip, "tip deflection (m)")
@@ -288,8 +316,11 @@ def _tracking(tr):
     return np.degrees(np.asarray(tr.theta - tr.theta_ref))
 
 
-def write_report(results: dict, out: Path, *, overrides=None, figures=True, orbit=True) -> Path:
-    """Write `out/report.md` (and figures) from the finished case results."""
+def write_report(
+    results: dict, out: Path, *, overrides=None, figures=True, orbit=True, wall: float | None = None, jobs: int = 1
+) -> Path:
+    """Write `out/report.md` (and figures) from the finished case results; `wall` (s) is
+    the sweep's wall time with `jobs` cases at once."""
     from .sweep import write_atomic
 
     overrides = overrides or {}
@@ -304,12 +335,22 @@ def write_report(results: dict, out: Path, *, overrides=None, figures=True, orbi
         "",
         "## Convergence",
         "",
+        *(
+            [f"Sweep wall time {wall:.0f} s with {jobs} case(s) at once; per case below (optimizer time, compile included).", ""]
+            if wall is not None
+            else []
+        ),
         *_convergence_table(results),
         "## Tables side by side",
         "",
         *_side_by_side(results, ["1", "2"], "Table 4: cases 1-2"),
         *_side_by_side(results, ["3", "4", "5", "6", "7", "8"], "Table 5: cases 3-8"),
         *_side_by_side(results, ["9", "10", "11"], "Table 6: cases 9-11"),
+        *_side_by_side(
+            results,
+            ["7-mass", "8-mass"],
+            "Well-posed UU: cases 7 and 8 with the mass weight a = 0.1 per kg (paper: its cases 7 and 8, a = 0)",
+        ),
         *_findings(results, scenarios),
     ]
     if figures:

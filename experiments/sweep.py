@@ -1,7 +1,7 @@
 """Reproduce the paper's Section V: all eleven cases, tables side by side, figures.
 
-    python -m experiments.sweep [--cases 1,2,...] [--optimizer spg|paper|adam]
-        [--max-iter N] [--gtol TOL] [--out DIR] [--no-orbit] [--resume]
+    python -m experiments.sweep [--cases 1,2,...] [--optimizer spg|bfgs|paper|adam]
+        [--max-iter N] [--gtol TOL] [--out DIR] [--no-orbit] [--resume] [--jobs N]
 
 --resume also continues a case that stopped on the iteration limit when --max-iter is
 now larger.
@@ -9,7 +9,9 @@ now larger.
 Writes into --out: case_<id>.json per case (history of J and gamma, final design,
 mass, stopping reason, timing, evaluation counts), report.md, and fig*.png. The
 headline comparison reruns cases 1 and 10 with orbital dynamics unmodeled (mu = 0)
-unless --no-headline. Every file is written atomically; after a crash or Ctrl-C,
+unless --no-headline; the well-posed UU reruns 7-mass and 8-mass (mass weight 0.1 per
+kg) run with cases 7 and 8 unless --no-uu-mass. --jobs runs that many cases at once,
+each in its own process. Every file is written atomically; after a crash or Ctrl-C,
 --resume continues each case from its last completed iteration.
 """
 
@@ -17,10 +19,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import os
 import sys
 import tempfile
 import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +32,7 @@ from tqdm import tqdm
 
 import csid_jax as cj
 
-from .cases import CASE_IDS, HEADLINE_IDS, get_case, run_order
+from .cases import CASE_IDS, HEADLINE_IDS, WELL_POSED_UU_IDS, get_case, run_order
 
 
 def write_atomic(path: Path, text: str) -> None:
@@ -77,6 +81,7 @@ def run_case(
     scenario_overrides: dict | None = None,
     interrupt_after: int | None = None,
     progress: bool = True,
+    position: int | None = None,
 ) -> dict:
     """Optimise one case, checkpointing `out/case_<id>.json` after every iteration."""
     finished = {} if finished is None else finished
@@ -93,7 +98,7 @@ def run_case(
     constraint = case.constraint(gamma0)
     problem = cj.Problem(scenario, constraint)
     opt = make_optimizer(optimizer)
-    bar = tqdm(total=max_iter, desc=f"case {case_id}", disable=not progress, leave=True)
+    bar = tqdm(total=max_iter, desc=f"case {case_id}", disable=not progress, leave=True, position=position)
     meta = {
         "case": case_id,
         "constraints": case.constraints,
@@ -127,6 +132,63 @@ def run_case(
     return result
 
 
+_WORKER_SLOT: int | None = None
+
+
+def _init_worker(counter) -> None:
+    # Each worker process draws its own progress-bar row.
+    global _WORKER_SLOT
+    with counter.get_lock():
+        _WORKER_SLOT = counter.value
+        counter.value += 1
+
+
+def _run_in_worker(case_id: str, kwargs: dict) -> dict:
+    return run_case(case_id, position=_WORKER_SLOT, **kwargs)
+
+
+def _report_line(cid: str, result: dict, wall: float) -> str:
+    r = result["record"]
+    return (
+        f"case {cid}: J {result['final']['J0']:.4g} -> {result['final']['Jf']:.4g}, "
+        f"{r['iteration']} it, {r['n_gradients']} gradients + {r['n_values']} values, "
+        f"{r['reason']}, {wall:.0f} s"
+    )
+
+
+def run_cases(case_ids: list[str], jobs: int = 1, **kwargs) -> dict[str, dict]:
+    """Run `case_ids` (dependencies first) with [`run_case`][], `jobs` at a time.
+
+    With `jobs > 1` each case runs in its own spawned process (JAX does not survive a
+    fork); a case that starts from another case's result waits for it.
+    """
+    finished: dict[str, dict] = {}
+    order = run_order(case_ids)
+    if jobs <= 1:
+        for cid in order:
+            t0 = time.perf_counter()
+            finished[cid] = run_case(cid, finished=finished, **kwargs)
+            print(_report_line(cid, finished[cid], time.perf_counter() - t0), flush=True)
+        return finished
+    ctx = multiprocessing.get_context("spawn")
+    counter = ctx.Value("i", 0)
+    running: dict = {}
+    with ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_init_worker, initargs=(counter,)) as pool:
+        while order or running:
+            for cid in list(order):
+                dep = get_case(cid).depends_on
+                if len(running) < jobs and (dep is None or dep in finished):
+                    deps = {dep: finished[dep]} if dep else {}
+                    running[pool.submit(_run_in_worker, cid, {**kwargs, "finished": deps})] = (cid, time.perf_counter())
+                    order.remove(cid)
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in done:
+                cid, t0 = running.pop(future)
+                finished[cid] = future.result()
+                tqdm.write(_report_line(cid, finished[cid], time.perf_counter() - t0))
+    return {cid: finished[cid] for cid in run_order(case_ids)}
+
+
 def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--cases", default=",".join(CASE_IDS), help="comma-separated case ids (default: 1..11)")
@@ -136,11 +198,18 @@ def parse_args(argv=None):
     p.add_argument("--out", default="results", help="output folder")
     p.add_argument("--no-orbit", action="store_true", help="orbital dynamics unmodeled (mu = 0)")
     p.add_argument("--no-headline", action="store_true", help="skip the mu = 0 reruns of cases 1, 10")
+    p.add_argument("--no-uu-mass", action="store_true", help="skip the well-posed UU reruns 7-mass, 8-mass")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--resume", action="store_true", help="continue from the files in --out")
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="cases run at once (default: CPU count)")
     p.add_argument("--t-final", type=float, default=None, help="override t_f, s (smoke runs)")
     p.add_argument("--rtol", type=float, default=None, help="override the solver rtol and atol")
-    return p.parse_args(argv)
+    args = p.parse_args(argv)
+    if args.jobs < 1:
+        p.error("--jobs must be at least 1")
+    if args.max_iter < 0 or args.gtol < 0:
+        p.error("--max-iter and --gtol must be non-negative")
+    return args
 
 
 def main(argv=None):
@@ -149,41 +218,37 @@ def main(argv=None):
     case_ids = [c.strip() for c in args.cases.split(",") if c.strip()]
     for cid in case_ids:
         get_case(cid)  # validate early
+    extras = []
     if not args.no_headline and not args.no_orbit:
-        case_ids += [h for h in HEADLINE_IDS if h.split("-")[0] in case_ids and h not in case_ids]
+        extras += HEADLINE_IDS
+    if not args.no_uu_mass:
+        extras += WELL_POSED_UU_IDS
+    case_ids += [e for e in extras if e.split("-")[0] in case_ids and e not in case_ids]
     overrides = {}
     if args.t_final is not None:
         overrides["t_final"] = args.t_final
         overrides["slew_time"] = min(60.0, args.t_final / 3)
     if args.rtol is not None:
         overrides["rtol"] = overrides["atol"] = args.rtol
-    finished: dict[str, dict] = {}
     start = time.perf_counter()
-    for cid in run_order(case_ids):
-        t0 = time.perf_counter()
-        result = run_case(
-            cid,
-            out,
-            optimizer=args.optimizer,
-            max_iter=args.max_iter,
-            gtol=args.gtol,
-            orbit=not args.no_orbit,
-            resume=args.resume,
-            finished=finished,
-            scenario_overrides=overrides,
-        )
-        finished[cid] = result
-        r = result["record"]
-        print(
-            f"case {cid}: J {result['final']['J0']:.4g} -> {result['final']['Jf']:.4g}, "
-            f"{r['iteration']} it, {r['n_gradients']} gradients + {r['n_values']} values, "
-            f"{r['reason']}, {time.perf_counter() - t0:.0f} s",
-            flush=True,
-        )
+    finished = run_cases(
+        case_ids,
+        jobs=min(args.jobs, len(case_ids)),
+        out=out,
+        optimizer=args.optimizer,
+        max_iter=args.max_iter,
+        gtol=args.gtol,
+        orbit=not args.no_orbit,
+        resume=args.resume,
+        scenario_overrides=overrides,
+    )
+    wall = time.perf_counter() - start
     from .report import write_report
 
-    write_report(finished, out, overrides=overrides, figures=not args.no_figures, orbit=not args.no_orbit)
-    print(f"sweep done in {time.perf_counter() - start:.0f} s; report: {out / 'report.md'}")
+    write_report(
+        finished, out, overrides=overrides, figures=not args.no_figures, orbit=not args.no_orbit, wall=wall, jobs=args.jobs
+    )
+    print(f"sweep done in {wall:.0f} s; report: {out / 'report.md'}")
     return finished
 
 

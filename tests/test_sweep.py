@@ -6,13 +6,16 @@ import numpy as np
 import pytest
 
 from experiments import sweep
+from experiments.cases import get_case
 
 SHORT = ["--t-final", "20", "--rtol", "1e-7"]
 
 
 def test_sweep_cli_writes_results_report_and_figures(tmp_path):
-    sweep.main(["--cases", "1,9", "--max-iter", "2", "--out", str(tmp_path), *SHORT])
-    for cid in ("1", "5", "9", "1-no-orbit"):  # case 9 pulls in case 5; 1 its mu = 0 rerun
+    # Two processes: case 9 must wait for case 5, which it starts from.
+    sweep.main(["--cases", "1,7,9", "--max-iter", "2", "--jobs", "2", "--out", str(tmp_path), *SHORT])
+    # Case 9 pulls in case 5; case 1 its mu = 0 rerun; case 7 its well-posed rerun.
+    for cid in ("1", "5", "7", "9", "1-no-orbit", "7-mass"):
         data = json.loads((tmp_path / f"case_{cid}.json").read_text())
         rec = data["record"]
         assert rec["reason"] in ("gradient tolerance", "iteration limit")
@@ -20,12 +23,23 @@ def test_sweep_cli_writes_results_report_and_figures(tmp_path):
         assert len(data["final"]["xi"]) == 10 and len(data["final"]["gains"]) == 4
         assert data["final"]["beam_mass"] > 0 and rec["n_gradients"] >= 1
     assert json.loads((tmp_path / "case_1-no-orbit.json").read_text())["orbit"] is False
+    assert json.loads((tmp_path / "case_7-mass.json").read_text())["mass_weight"] == pytest.approx(0.1)
+    assert json.loads((tmp_path / "case_7.json").read_text())["mass_weight"] == 0.0
     # Case 9 (mass only) hits the lower bound at once: its gradient is the mass alone.
     nine = json.loads((tmp_path / "case_9.json").read_text())
     np.testing.assert_allclose(nine["final"]["xi"], 0.5)
     assert nine["record"]["reason"] == "gradient tolerance"
     report = (tmp_path / "report.md").read_text()
-    for needle in ("Table 4", "Table 6", "Findings", "Headline, case 1", "fig06_tip_case1.png"):
+    for needle in (
+        "Table 4",
+        "Table 6",
+        "Well-posed UU",
+        "Findings",
+        "no minimizer",
+        "Headline, case 1",
+        "fig06_tip_case1.png",
+        "Sweep wall time",
+    ):
         assert needle in report
     for fig in ("fig04_J_cases_1_2.png", "fig06_tip_case1.png", "fig10_tip_case9.png"):
         assert (tmp_path / fig).stat().st_size > 1000
@@ -45,3 +59,19 @@ def test_resume_after_interrupt_gives_the_same_result(tmp_path):
     assert [h["f"] for h in a["history"]] == [h["f"] for h in b["history"]]
     assert a["state"]["z"] == b["state"]["z"]
     assert (a["n_values"], a["n_gradients"]) == (b["n_values"], b["n_gradients"])
+
+
+def test_case_ids_and_their_variants():
+    assert get_case("7-mass").index == "full" and get_case("7-mass").constraints == "UU"
+    assert float(get_case("8-mass").scenario().mass_weight) == pytest.approx(0.1)
+    assert float(get_case("7").scenario().mass_weight) == 0.0
+    assert float(get_case("10-no-orbit").scenario().mu) == 0.0 and get_case("10-no-orbit").index == "full"
+    for bad in ("12", "1-mass", "7-foo", "x"):
+        with pytest.raises(ValueError, match="Unknown case"):
+            get_case(bad)
+
+
+def test_cli_rejects_bad_options():
+    for argv in (["--jobs", "0"], ["--max-iter", "-1"]):
+        with pytest.raises(SystemExit):
+            sweep.parse_args(argv)
