@@ -142,16 +142,24 @@ def _findings(results: dict, scenarios: dict) -> list[str]:
                 tr = _simulate(jnp.asarray(gk), scenarios[c], jnp.stack([jnp.zeros(()), scenarios[c].t_final]))
                 mass = float(cj.beam_mass(jnp.asarray(gk[:10]), scenarios[c]))
                 rows.append((k, mass, float(_J(jnp.asarray(gk), scenarios[c])), float(np.degrees(tr.theta_ref[-1]))))
+            # Evidence, not proof: J > 0 always, so J -> 0 along an unbounded ray means no minimizer.
+            falls = rows[-1][2] < 0.1 * min(r[2] for r in rows[:-1])
             lines.append(
-                f"- *Cases 7-8 as specified (a = 0) have no minimizer* (case {c}): its final design with the three "
-                "root areas scaled by k (same gains): "
-                + "; ".join(f"k = {k:g}: M_B = {m:.4g} kg, J = {j:.4f}, Theta_ref(t_f) = {th:.1f} deg" for k, m, j, th in rows)
-                + ". J is positive for every design and tends to 0 as the mass grows without bound: the "
-                "reference torque is fixed, so a heavier spacecraft is turned through a smaller angle (the target is "
-                "0 deg), less structure is excited, and J, which measures tracking of the design's own rigid "
-                "reference, does not charge for the missed slew. No optimizer can stop on the gradient tolerance "
-                "at a meaningful design; the paper's finite UU designs (7.2 and 6.9 kg) are where its fixed-step "
-                "descent stopped. The well-posed reruns 7-mass and 8-mass below add the paper's own mass weight."
+                f"- *Cases 7-8 as specified (a = 0) have no minimizer* (case {c}): {verdict(falls)}. Its final "
+                "design with the three root areas scaled by k (same gains): "
+                + "; ".join(f"k = {k:g}: M_B = {m:.4g} kg, J = {j:.4g}, Theta_ref(t_f) = {th:.1f} deg" for k, m, j, th in rows)
+                + "."
+                + (
+                    " J is positive for every design and tends to 0 as the mass grows without bound: the "
+                    "reference torque is fixed, so a heavier spacecraft is turned through a smaller angle (the "
+                    "target is 0 deg), less structure is excited, and J, which measures tracking of the design's "
+                    "own rigid reference, does not charge for the missed slew. No optimizer can stop on the "
+                    "gradient tolerance at a meaningful design; the paper's finite UU designs (7.2 and 6.9 kg) "
+                    "are where its fixed-step descent stopped. The well-posed reruns 7-mass and 8-mass add the "
+                    "paper's own mass weight."
+                    if falls
+                    else ""
+                )
             )
         if len(uu) == 2:
             dxi = np.max(np.abs(np.subtract(f["7"]["xi"], f["8"]["xi"])))

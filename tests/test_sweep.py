@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from experiments import sweep
+from experiments import compare, sweep
 from experiments.cases import get_case
 
 SHORT = ["--t-final", "20", "--rtol", "1e-7"]
@@ -43,6 +43,12 @@ def test_sweep_cli_writes_results_report_and_figures(tmp_path):
         assert needle in report
     for fig in ("fig04_J_cases_1_2.png", "fig06_tip_case1.png", "fig10_tip_case9.png"):
         assert (tmp_path / fig).stat().st_size > 1000
+    # The optimizer comparison reads the same files: one row per case, counts as saved.
+    rows = compare.load_rows([tmp_path])
+    assert [r["case"] for r in rows] == ["1", "1-no-orbit", "5", "7", "7-mass", "9"]
+    assert rows[-1]["gradients"] == nine["record"]["n_gradients"] and rows[-1]["optimizer"] == "spg"
+    table = compare.markdown_table(rows)
+    assert table.count("\n") == len(rows) + 2 and "| 7-mass | UU | spg |" in table
 
 
 def test_resume_after_interrupt_gives_the_same_result(tmp_path):

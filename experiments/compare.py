@@ -1,0 +1,82 @@
+"""Compare optimizers: one Markdown table of the cases found in several sweep folders.
+
+    python -m experiments.compare results results_bfgs results_paper [--out table.md]
+
+Each folder is the `--out` of a `python -m experiments.sweep --optimizer ...` run; every
+`case_<id>.json` in it becomes a row (iterations, J-only and J + gradient evaluations, stopping
+reason, final J and projected-gradient norm, optimizer wall time), sorted by case.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from .sweep import write_atomic
+
+
+def _case_key(row: dict):
+    base, _, suffix = row["case"].partition("-")
+    return (int(base), suffix, row["optimizer"])
+
+
+def load_rows(folders: list[Path]) -> list[dict]:
+    """One row per finished case file in `folders`."""
+    rows = []
+    for folder in folders:
+        files = sorted(folder.glob("case_*.json"))
+        if not files:
+            raise SystemExit(f"{folder}: no case_*.json files (is it a sweep's --out folder?)")
+        for path in files:
+            data = json.loads(path.read_text())
+            rec = data["record"]
+            rows.append(
+                {
+                    "case": data["case"],
+                    "constraints": data["constraints"],
+                    "optimizer": data["optimizer"],
+                    "iterations": rec["iteration"],
+                    "values": rec["n_values"],
+                    "gradients": rec["n_gradients"],
+                    "failures": rec["n_failures"],
+                    "reason": rec["reason"] or "running",
+                    "J0": rec["history"][0]["f"],
+                    "Jf": rec["history"][-1]["f"],
+                    "pg_norm": rec["history"][-1]["pg_norm"],
+                    "wall": rec["elapsed"],
+                    "gtol": data["gtol"],
+                }
+            )
+    return sorted(rows, key=_case_key)
+
+
+def markdown_table(rows: list[dict]) -> str:
+    lines = [
+        "| case | set | optimizer | iterations | J-only evaluations | J + gradient evaluations | failed sims | stop | J0 | Jf | pg norm (gtol) | wall (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['case']} | {r['constraints']} | {r['optimizer']} | {r['iterations']} | {r['values']} | "
+            f"{r['gradients']} | {r['failures']} | {r['reason']} | {r['J0']:.4f} | {r['Jf']:.4f} | "
+            f"{r['pg_norm']:.2e} ({r['gtol']:g}) | {r['wall']:.0f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("folders", nargs="+", type=Path, help="sweep output folders")
+    p.add_argument("--out", type=Path, default=None, help="write the table here (default: print it)")
+    args = p.parse_args(argv)
+    table = markdown_table(load_rows(args.folders))
+    if args.out is None:
+        print(table, end="")
+    else:
+        write_atomic(args.out, table)
+    return table
+
+
+if __name__ == "__main__":
+    main()
