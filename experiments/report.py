@@ -154,9 +154,9 @@ def _findings(results: dict, scenarios: dict) -> list[str]:
                     "reference torque is fixed, so a heavier spacecraft is turned through a smaller angle (the "
                     "target is 0 deg), less structure is excited, and J, which measures tracking of the design's "
                     "own rigid reference, does not charge for the missed slew. No optimizer can stop on the "
-                    "gradient tolerance at a meaningful design; the paper's finite UU designs (7.2 and 6.9 kg) "
-                    "are where its fixed-step descent stopped. The well-posed reruns 7-mass and 8-mass add the "
-                    "paper's own mass weight."
+                    "gradient tolerance at a meaningful design, and in this model the paper's finite UU designs "
+                    "(7.2 and 6.9 kg) cannot be minima: a descent that stops there stops on its budget. The "
+                    "well-posed reruns 7-mass and 8-mass add the paper's own mass weight."
                     if falls
                     else ""
                 )

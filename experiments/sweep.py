@@ -170,6 +170,8 @@ def run_cases(case_ids: list[str], jobs: int = 1, **kwargs) -> dict[str, dict]:
             finished[cid] = run_case(cid, finished=finished, **kwargs)
             print(_report_line(cid, finished[cid], time.perf_counter() - t0), flush=True)
         return finished
+    # Slowest constraint sets first, so the short cases fill the gaps at the end.
+    order.sort(key=lambda cid: "UU UC CC CU".split().index(get_case(cid).constraints))
     ctx = multiprocessing.get_context("spawn")
     counter = ctx.Value("i", 0)
     running: dict = {}
