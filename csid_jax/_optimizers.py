@@ -177,8 +177,9 @@ class ProjectedBFGS:
     free subspace (intersected with the tangent space of the mass equality, when the
     set has one) the step is d = -N (N^T H N)^-1 N^T g with H a BFGS approximation
     of the Hessian. The trial points z(t) = P(z + t d) are accepted by an Armijo test
-    along the projection arc; if d is not a descent direction the step falls back to
-    the projected gradient. A failed simulation (inf) is a rejected trial.
+    along the projection arc; if d is not a descent direction or its line search fails,
+    the metric restarts from a scaled identity with a projected-gradient step. A failed
+    simulation (inf) is a rejected trial.
     """
 
     first_step: float = 0.05
@@ -187,9 +188,12 @@ class ProjectedBFGS:
     active_tol: float = 1e-2
     name: str = "bfgs"
 
+    def _identity_metric(self, g, n: int) -> np.ndarray:
+        # Scaled so the first trial changes no scaled variable by more than first_step.
+        return max(float(np.max(np.abs(g))), 1e-300) / self.first_step * np.eye(n)
+
     def init(self, problem: Problem, z, f, g) -> dict:
-        scale = max(float(np.max(np.abs(g))), 1e-300) / self.first_step
-        return {"z": _floats(z), "f": f, "g": _floats(g), "hessian": (scale * np.eye(len(z))).tolist()}
+        return {"z": _floats(z), "f": f, "g": _floats(g), "hessian": self._identity_metric(g, len(z)).tolist()}
 
     def _free_basis(self, problem: Problem, z, g):
         n, m = problem.n_sections, len(z)
@@ -216,11 +220,17 @@ class ProjectedBFGS:
         basis = self._free_basis(problem, z, g)
         reduced = basis.T @ hessian @ basis
         d = -basis @ np.linalg.solve(reduced, basis.T @ g) if basis.size else np.zeros_like(z)
-        if not float(g @ d) < 0:
-            d = problem.project(z - g / np.max(np.abs(np.diag(hessian)))) - z
-        accepted = _armijo_backtrack(
-            problem, z, g, f, lambda t: problem.project(z + t * d), self.armijo, self.max_backtracks
-        )
+        accepted = "not a descent direction"
+        if float(g @ d) < 0:
+            accepted = _armijo_backtrack(
+                problem, z, g, f, lambda t: problem.project(z + t * d), self.armijo, self.max_backtracks
+            )
+        if isinstance(accepted, str):
+            # The metric has gone bad (or the active set changed under it): restart from
+            # a scaled identity with a projected-gradient step.
+            hessian = self._identity_metric(g, len(z))
+            d = problem.project(z - g / hessian[0, 0]) - z
+            accepted = _armijo_backtrack(problem, z, g, f, lambda t: z + t * d, self.armijo, self.max_backtracks)
         if isinstance(accepted, str):
             return state, accepted
         trial, f_new, g_new = accepted

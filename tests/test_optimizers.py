@@ -95,3 +95,17 @@ def test_scaled_variables_round_trip():
     np.testing.assert_allclose(cj.from_scaled(z, 10), gamma, rtol=1e-15)
     with pytest.raises(ValueError, match="positive"):
         cj.to_scaled(gamma.at[12].set(-1.0), 10)
+
+
+def test_bfgs_restarts_its_metric_when_the_quasi_newton_step_fails():
+    # A metric 1e-12 times too small proposes a step far past the minimum that 30
+    # halvings cannot bring back: the step must restart from the projected gradient.
+    problem = quadratic_problem("CU", CENTER, WEIGHTS)
+    optimizer = cj.ProjectedBFGS()
+    z = problem.project(np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0]))
+    f, g = problem.value_and_grad(z)
+    state = optimizer.init(problem, z, f, g)
+    state["hessian"] = (1e-12 * np.eye(len(z))).tolist()
+    new_state, failure = optimizer.step(problem, state)
+    assert failure is None and new_state["f"] < f
+    assert np.min(np.linalg.eigvalsh(np.array(new_state["hessian"]))) > 1e-3
