@@ -1,6 +1,6 @@
 """Compare optimizers: one Markdown table of the cases found in several sweep folders.
 
-    python -m experiments.compare results results_bfgs results_paper [--out table.md]
+    python -m experiments.compare results results_bfgs results_paper [--cases 1,3] [--out table.md]
 
 Each folder is the `--out` of a `python -m experiments.sweep --optimizer ...` run; every
 `case_<id>.json` in it becomes a row (iterations, J-only and J + gradient evaluations, stopping
@@ -21,8 +21,8 @@ def _case_key(row: dict):
     return (int(base), suffix, row["optimizer"])
 
 
-def load_rows(folders: list[Path]) -> list[dict]:
-    """One row per finished case file in `folders`."""
+def load_rows(folders: list[Path], cases: set[str] | None = None) -> list[dict]:
+    """One row per case file in `folders` (only `cases`, when given)."""
     rows = []
     for folder in folders:
         files = sorted(folder.glob("case_*.json"))
@@ -30,6 +30,8 @@ def load_rows(folders: list[Path]) -> list[dict]:
             raise SystemExit(f"{folder}: no case_*.json files (is it a sweep's --out folder?)")
         for path in files:
             data = json.loads(path.read_text())
+            if cases is not None and data["case"] not in cases:
+                continue
             rec = data["record"]
             rows.append(
                 {
@@ -68,9 +70,11 @@ def markdown_table(rows: list[dict]) -> str:
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("folders", nargs="+", type=Path, help="sweep output folders")
+    p.add_argument("--cases", default=None, help="comma-separated case ids to keep (default: all)")
     p.add_argument("--out", type=Path, default=None, help="write the table here (default: print it)")
     args = p.parse_args(argv)
-    table = markdown_table(load_rows(args.folders))
+    cases = None if args.cases is None else {c.strip() for c in args.cases.split(",") if c.strip()}
+    table = markdown_table(load_rows(args.folders, cases))
     if args.out is None:
         print(table, end="")
     else:
