@@ -203,7 +203,9 @@ def parse_args(argv=None):
     p.add_argument("--no-uu-mass", action="store_true", help="skip the well-posed UU reruns 7-mass, 8-mass")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--resume", action="store_true", help="continue from the files in --out")
-    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="cases run at once (default: CPU count)")
+    p.add_argument(
+        "--jobs", type=int, default=os.cpu_count() or 1, help="cases run at once, ~1 GB memory each (default: CPU count)"
+    )
     p.add_argument("--t-final", type=float, default=None, help="override t_f, s (smoke runs)")
     p.add_argument("--rtol", type=float, default=None, help="override the solver rtol and atol")
     args = p.parse_args(argv)
