@@ -173,10 +173,10 @@ class SpectralProjectedGradient:
 class ProjectedBFGS:
     """Projected quasi-Newton (Bertsekas' two-metric projection with a BFGS metric).
 
-    Areas within epsilon of a bound whose gradient pushes outward are held fixed; on the remaining
-    free subspace (intersected with the tangent space of the mass equality, when the
-    set has one) the step is d = -N (N^T H N)^-1 N^T g with H a BFGS approximation
-    of the Hessian. The trial points z(t) = P(z + t d) are accepted by an Armijo test
+    Areas within epsilon of a bound whose gradient pushes outward take a diagonally scaled
+    gradient step (the projection then puts them on the bound); on the remaining free
+    subspace (intersected with the tangent space of the mass equality, when the set has
+    one) the step is d = -N (N^T H N)^-1 N^T g with H a BFGS approximation of the Hessian. The trial points z(t) = P(z + t d) are accepted by an Armijo test
     along the projection arc; if d is not a descent direction or its line search fails,
     the metric restarts from a scaled identity with a projected-gradient step. A failed
     simulation (inf) is a rejected trial.
@@ -212,14 +212,19 @@ class ProjectedBFGS:
                 basis = basis - np.outer(normal, normal @ basis)
                 u, sv, _ = np.linalg.svd(basis, full_matrices=False)
                 basis = u[:, sv > 1e-10]
-        return basis
+        return basis, active
 
     def step(self, problem: Problem, state: dict) -> tuple[dict, str | None]:
         z, g, f = np.array(state["z"]), np.array(state["g"]), state["f"]
         hessian = np.array(state["hessian"])
-        basis = self._free_basis(problem, z, g)
+        basis, active = self._free_basis(problem, z, g)
         reduced = basis.T @ hessian @ basis
         d = -basis @ np.linalg.solve(reduced, basis.T @ g) if basis.size else np.zeros_like(z)
+        # Epsilon-active areas take a diagonally scaled gradient step, so the projection
+        # puts them on their bound (Bertsekas' two-metric method); held still they stall.
+        n = problem.n_sections
+        diagonal = np.maximum(np.diag(hessian)[:n], 1e-12 * np.max(np.abs(np.diag(hessian))))
+        d[:n] = np.where(active, -g[:n] / diagonal, d[:n])
         accepted = "not a descent direction"
         if float(g @ d) < 0:
             accepted = _armijo_backtrack(

@@ -109,3 +109,14 @@ def test_bfgs_restarts_its_metric_when_the_quasi_newton_step_fails():
     new_state, failure = optimizer.step(problem, state)
     assert failure is None and new_state["f"] < f
     assert np.min(np.linalg.eigvalsh(np.array(new_state["hessian"]))) > 1e-3
+
+
+def test_bfgs_moves_areas_that_are_near_a_bound_onto_it():
+    # CC, sum xi = 3: xi1 starts just inside its upper bound and xi3 on its lower bound,
+    # both pushed outward, so the mass equality leaves no free direction among the areas;
+    # the epsilon-active areas must still reach their bounds.
+    problem = quadratic_problem("CC", CENTER, WEIGHTS)
+    z0 = np.array([1.495, 1.005, 0.5, 0.0, 0.0, 0.0, 0.0])
+    record = cj.minimize(problem, cj.ProjectedBFGS(), z0, max_iter=20, gtol=1e-8)
+    assert record["reason"] == "gradient tolerance", record["reason"]
+    np.testing.assert_allclose(record["state"]["z"], known_minimum("CC"), atol=1e-8)
