@@ -56,7 +56,7 @@ def _side_by_side(results: dict, cases: list[str], title: str) -> list[str]:
 
 def _convergence_table(results: dict) -> list[str]:
     lines = [
-        "| case | set | optimizer | iterations | gradients | values | failed sims | stop | pg norm | lowest J seen (iteration) | wall (s) |",
+        "| case | set | optimizer | iterations | J + gradient evaluations | J-only evaluations | failed sims | stop | pg norm | lowest J seen (iteration) | wall (s) |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for cid, r in results.items():
