@@ -208,11 +208,20 @@ def parse_args(argv=None):
     )
     p.add_argument("--t-final", type=float, default=None, help="override t_f, s (smoke runs)")
     p.add_argument("--rtol", type=float, default=None, help="override the solver rtol and atol")
+    p.add_argument(
+        "--max-steps",
+        type=int,
+        default=20_000,
+        help="solver step limit; a trial design that needs more is rejected as failed (default: 20000, "
+        "13x the nominal 1570)",
+    )
     args = p.parse_args(argv)
     if args.jobs < 1:
         p.error("--jobs must be at least 1")
     if args.max_iter < 0 or args.gtol < 0:
         p.error("--max-iter and --gtol must be non-negative")
+    if args.max_steps < 1:
+        p.error("--max-steps must be at least 1")
     return args
 
 
@@ -228,7 +237,8 @@ def main(argv=None):
     if not args.no_uu_mass:
         extras += WELL_POSED_UU_IDS
     case_ids += [e for e in extras if e.split("-")[0] in case_ids and e not in case_ids]
-    overrides = {}
+    # A failing line-search trial (absurd gains, say) runs to the step limit: keep it cheap.
+    overrides = {"max_steps": args.max_steps}
     if args.t_final is not None:
         overrides["t_final"] = args.t_final
         overrides["slew_time"] = min(60.0, args.t_final / 3)
