@@ -23,6 +23,7 @@ import multiprocessing
 import os
 import sys
 import tempfile
+import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
@@ -135,12 +136,21 @@ def run_case(
 _WORKER_SLOT: int | None = None
 
 
-def _init_worker(counter) -> None:
-    # Each worker process draws its own progress-bar row.
+def _exit_with_parent(parent: int) -> None:
+    # A worker whose sweep was killed (not Ctrl-C'd) would go on writing case files.
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    os._exit(1)
+
+
+def _init_worker(counter, parent: int) -> None:
+    # Each worker process draws its own progress-bar row and dies with the sweep
+    # (`parent` is passed in: by the time this runs the sweep may already be gone).
     global _WORKER_SLOT
     with counter.get_lock():
         _WORKER_SLOT = counter.value
         counter.value += 1
+    threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
 
 
 def _run_in_worker(case_id: str, kwargs: dict) -> dict:
@@ -175,7 +185,7 @@ def run_cases(case_ids: list[str], jobs: int = 1, **kwargs) -> dict[str, dict]:
     ctx = multiprocessing.get_context("spawn")
     counter = ctx.Value("i", 0)
     running: dict = {}
-    with ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_init_worker, initargs=(counter,)) as pool:
+    with ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_init_worker, initargs=(counter, os.getpid())) as pool:
         while order or running:
             for cid in list(order):
                 dep = get_case(cid).depends_on
