@@ -139,15 +139,23 @@ def _findings(results: dict, scenarios: dict) -> list[str]:
             for k in (1.0, 4.0, 16.0, 64.0, 256.0, 1024.0, 4096.0):
                 gk = g.copy()
                 gk[:3] *= k
-                tr = _simulate(jnp.asarray(gk), scenarios[c], jnp.stack([jnp.zeros(()), scenarios[c].t_final]))
+                ends = jnp.stack([jnp.zeros(()), scenarios[c].t_final])
+                tr = _simulate(jnp.asarray(gk), scenarios[c], ends, throw=False)
                 mass = float(cj.beam_mass(jnp.asarray(gk[:10]), scenarios[c]))
-                rows.append((k, mass, float(_J(jnp.asarray(gk), scenarios[c])), float(np.degrees(tr.theta_ref[-1]))))
+                j = float(_J(jnp.asarray(gk), scenarios[c], throw=False))  # NaN: solve failed
+                rows.append((k, mass, j, float(np.degrees(tr.theta_ref[-1]))))
             # Evidence, not proof: J > 0 always, so J -> 0 along an unbounded ray means no minimizer.
-            falls = rows[-1][2] < 0.1 * min(r[2] for r in rows[:-1])
+            finite = [r for r in rows if np.isfinite(r[2])]
+            falls = len(finite) > 2 and finite[-1][2] < 0.1 * min(r[2] for r in finite[:-1])
             lines.append(
                 f"- *Cases 7-8 as specified (a = 0) have no minimizer* (case {c}): {verdict(falls)}. Its final "
                 "design with the three root areas scaled by k (same gains): "
-                + "; ".join(f"k = {k:g}: M_B = {m:.4g} kg, J = {j:.4g}, Theta_ref(t_f) = {th:.1f} deg" for k, m, j, th in rows)
+                + "; ".join(
+                    f"k = {k:g}: M_B = {m:.4g} kg, "
+                    + (f"J = {j:.4g}" if np.isfinite(j) else "solve failed (step limit)")
+                    + f", Theta_ref(t_f) = {th:.1f} deg"
+                    for k, m, j, th in rows
+                )
                 + "."
                 + (
                     " J is positive for every design and tends to 0 as the mass grows without bound: the "
