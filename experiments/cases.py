@@ -15,8 +15,8 @@ import csid_jax as cj
 PAPER = json.loads((Path(__file__).parent / "paper_tables.json").read_text())
 CASE_IDS = [str(i) for i in range(1, 12)]
 HEADLINE_IDS = ["1-no-orbit", "10-no-orbit"]
-# Cases 7-8 as specified (a = 0) have no minimizer: J falls toward its infimum as the
-# root sections grow without bound (the fixed reference torque turns a heavier craft
+# Cases 7-8 as specified (a = 0) reward mass far past any sensible design: J keeps
+# falling as the root sections grow (the fixed reference torque turns a heavier craft
 # less and J does not charge the missed slew). "-mass" reruns them with the paper's own
 # full-index mass weight a = 0.1 per kg, which makes UU well posed.
 WELL_POSED_UU_IDS = ["7-mass", "8-mass"]

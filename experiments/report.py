@@ -132,7 +132,7 @@ def _findings(results: dict, scenarios: dict) -> list[str]:
                 else ""
             )
         )
-        # No minimizer: grow the root sections of the final design without bound.
+        # Does J keep rewarding mass? Grow the root sections of the final design.
         for c in uu:
             g = np.asarray(_gamma(results[c]))
             rows = []
@@ -144,12 +144,13 @@ def _findings(results: dict, scenarios: dict) -> list[str]:
                 mass = float(cj.beam_mass(jnp.asarray(gk[:10]), scenarios[c]))
                 j = float(_J(jnp.asarray(gk), scenarios[c], throw=False))  # NaN: solve failed
                 rows.append((k, mass, j, float(np.degrees(tr.theta_ref[-1]))))
-            # Evidence, not proof: J > 0 always, so J -> 0 along an unbounded ray means no minimizer.
-            finite = [r for r in rows if np.isfinite(r[2])]
-            falls = len(finite) > 2 and finite[-1][2] < 0.1 * min(r[2] for r in finite[:-1])
+            finite = [r for r in rows[1:] if np.isfinite(r[2])]
+            best = min(finite, key=lambda r: r[2]) if finite else None
+            rewards_mass = best is not None and best[2] < 0.5 * rows[0][2]
             lines.append(
-                f"- *Cases 7-8 as specified (a = 0) have no minimizer* (case {c}): {verdict(falls)}. Its final "
-                "design with the three root areas scaled by k (same gains): "
+                f"- *Cases 7-8 as specified (a = 0) end far from any minimum: J keeps falling as mass is added* "
+                f"(case {c}): {verdict(rewards_mass)}. Its final design with the three root areas scaled by k "
+                "(same gains): "
                 + "; ".join(
                     f"k = {k:g}: M_B = {m:.4g} kg, "
                     + (f"J = {j:.4g}" if np.isfinite(j) else "solve failed (step limit)")
@@ -158,14 +159,16 @@ def _findings(results: dict, scenarios: dict) -> list[str]:
                 )
                 + "."
                 + (
-                    " J is positive for every design and tends to 0 as the mass grows without bound: the "
-                    "reference torque is fixed, so a heavier spacecraft is turned through a smaller angle (the "
-                    "target is 0 deg), less structure is excited, and J, which measures tracking of the design's "
-                    "own rigid reference, does not charge for the missed slew. No optimizer can stop on the "
-                    "gradient tolerance at a meaningful design, and in this model the paper's finite UU designs "
-                    "(7.2 and 6.9 kg) cannot be minima: a descent that stops there stops on its budget. The "
-                    "well-posed reruns 7-mass and 8-mass add the paper's own mass weight."
-                    if falls
+                    f" The lowest J on this ray is {best[2]:.4g} at k = {best[0]:g} (M_B = {best[1]:.4g} kg), "
+                    f"{100 * (1 - best[2] / rows[0][2]):.0f} % below the optimizer's final design. The reference "
+                    "torque is fixed, so a heavier spacecraft is turned through a smaller angle (the target is "
+                    "0 deg), less structure is excited, and J, which measures tracking of the design's own rigid "
+                    "reference, does not charge the missed slew: the index rewards mass far past any sensible "
+                    "spacecraft, and in this model the paper's UU designs (7.2 and 6.9 kg) cannot be minima. "
+                    "Whether a finite minimizer exists out there this probe does not settle (with the gains fixed, "
+                    "J is not monotone in k). The reruns 7-mass and 8-mass add the paper's own mass weight, which "
+                    "makes UU well posed."
+                    if rewards_mass
                     else ""
                 )
             )

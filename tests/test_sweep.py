@@ -35,7 +35,7 @@ def test_sweep_cli_writes_results_report_and_figures(tmp_path):
         "Table 6",
         "Well-posed UU",
         "Findings",
-        "no minimizer",
+        "J keeps falling as mass is added",
         "Headline, case 1",
         "fig06_tip_case1.png",
         "Sweep wall time",
