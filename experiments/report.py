@@ -355,7 +355,12 @@ def write_report(
         "## Convergence",
         "",
         *(
-            [f"Sweep wall time {wall:.0f} s with {jobs} case(s) at once; per case below (optimizer time, compile included).", ""]
+            [
+                f"Sweep wall time of this invocation {wall:.0f} s with {jobs} case(s) at once (after --resume it "
+                "counts only what this invocation ran); per case below, the optimizer's time summed over "
+                "invocations (compile included).",
+                "",
+            ]
             if wall is not None
             else []
         ),
