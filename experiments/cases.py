@@ -39,6 +39,13 @@ class Case:
         return self.case_id.split("-")[0]
 
     @property
+    def default_optimizer(self) -> str:
+        # Measured (docs/optimizer_comparison.md): spectral projected gradient is fastest on
+        # CU and CC but did not reach the tolerance on the well-posed UU reruns in 500
+        # iterations; projected BFGS stops on it there in 93-176.
+        return "bfgs" if self.case_id in WELL_POSED_UU_IDS else "spg"
+
+    @property
     def depends_on(self) -> str | None:
         return "5" if self.initial == "case5" else None
 

@@ -73,7 +73,7 @@ def run_case(
     case_id: str,
     out: Path,
     *,
-    optimizer: str = "spg",
+    optimizer: str | None = None,
     max_iter: int = 1000,
     gtol: float = 1e-3,
     orbit: bool = True,
@@ -95,9 +95,15 @@ def run_case(
         done = saved["record"]["reason"]
         if done is not None and not (done == "iteration limit" and saved["record"]["iteration"] < max_iter):
             return saved
+        if saved["optimizer"] != (optimizer or case.default_optimizer):
+            raise SystemExit(
+                f"{path} was run with --optimizer {saved['optimizer']}; resume it with the same optimizer "
+                "or use another --out."
+            )
     gamma0 = case.initial_design(finished)
     constraint = case.constraint(gamma0)
     problem = cj.Problem(scenario, constraint)
+    optimizer = optimizer or case.default_optimizer
     opt = make_optimizer(optimizer)
     bar = tqdm(total=max_iter, desc=f"case {case_id}", disable=not progress, leave=True, position=position)
     meta = {
@@ -204,7 +210,12 @@ def run_cases(case_ids: list[str], jobs: int = 1, **kwargs) -> dict[str, dict]:
 def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--cases", default=",".join(CASE_IDS), help="comma-separated case ids (default: 1..11)")
-    p.add_argument("--optimizer", default="spg", choices=sorted(cj.OPTIMIZERS))
+    p.add_argument(
+        "--optimizer",
+        default=None,
+        choices=sorted(cj.OPTIMIZERS),
+        help="for every case (default: spg, and bfgs for the well-posed UU reruns 7-mass, 8-mass)",
+    )
     p.add_argument("--max-iter", type=int, default=500, help="iteration limit per case")
     p.add_argument("--gtol", type=float, default=1e-3, help="projected-gradient norm tolerance")
     p.add_argument("--out", default="results", help="output folder")
