@@ -176,10 +176,11 @@ class ProjectedBFGS:
     Areas within epsilon of a bound whose gradient pushes outward take a diagonally scaled
     gradient step (the projection then puts them on the bound); on the remaining free
     subspace (intersected with the tangent space of the mass equality, when the set has
-    one) the step is d = -N (N^T H N)^-1 N^T g with H a BFGS approximation of the Hessian. The trial points z(t) = P(z + t d) are accepted by an Armijo test
-    along the projection arc; if d is not a descent direction or its line search fails,
-    the metric restarts from a scaled identity with a projected-gradient step. A failed
-    simulation (inf) is a rejected trial.
+    one) the step is d = -N (N^T H N)^-1 N^T g with H a BFGS approximation of the Hessian.
+    The trial points z(t) = P(z + t d) are accepted by an Armijo test along the projection
+    arc; if d is not a descent direction or its line search fails, the metric restarts
+    from a scaled identity with a projected-gradient step. A failed simulation (inf) is a
+    rejected trial.
     """
 
     first_step: float = 0.05

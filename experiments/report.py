@@ -10,7 +10,7 @@ import numpy as np
 
 import csid_jax as cj
 
-from .cases import PAPER, get_case
+from .cases import PAPER, WELL_POSED_UU_IDS, get_case
 
 _simulate = eqx.filter_jit(cj.simulate)
 _J = eqx.filter_jit(cj.performance_index)
@@ -175,7 +175,7 @@ def _findings(results: dict, scenarios: dict) -> list[str]:
         if len(uu) == 2:
             dxi = np.max(np.abs(np.subtract(f["7"]["xi"], f["8"]["xi"])))
             lines.append(f"- *UU designs depend on the start*: {verdict(dxi > 0.02)}. max |xi(7) - xi(8)| = {dxi:.3f}.")
-    wp = [c for c in ("7-mass", "8-mass") if c in f]
+    wp = [c for c in WELL_POSED_UU_IDS if c in f]
     if wp:
         lines.append(
             "- *Well-posed UU (J with a = 0.1 per kg, the paper's full-index weight)*: "
@@ -188,11 +188,12 @@ def _findings(results: dict, scenarios: dict) -> list[str]:
             + "."
         )
         if len(wp) == 2:
-            dxi = np.max(np.abs(np.subtract(f["7-mass"]["xi"], f["8-mass"]["xi"])))
-            dj = abs(f["7-mass"]["Jf"] - f["8-mass"]["Jf"]) / abs(f["7-mass"]["Jf"])
+            a, b = wp
+            dxi = np.max(np.abs(np.subtract(f[a]["xi"], f[b]["xi"])))
+            dj = abs(f[a]["Jf"] - f[b]["Jf"]) / abs(f[a]["Jf"])
             lines.append(
                 f"- *... and depend on the start*: {verdict(dxi > 0.02 or dj > 1e-3)}. "
-                f"max |xi(7-mass) - xi(8-mass)| = {dxi:.3f}, relative Jf difference {dj:.2e}."
+                f"max |xi({a}) - xi({b})| = {dxi:.3f}, relative Jf difference {dj:.2e}."
             )
     if "9" in f:
         at_low = np.max(np.abs(np.subtract(f["9"]["xi"], 0.5)))
@@ -309,7 +310,7 @@ def _figures(results: dict, scenarios: dict, out: Path) -> list[str]:
         save(fig, "fig05_areas_cases_1_2.png", "Fig. 5: beam area ratios, cases 1 and 2, model against paper")
     time_plot("1", "fig06_tip_case1.png", "Fig. 6: tip deflection, case 1", _tip, "tip deflection (m)")
     history_plot(
-        ["3", "4", "5", "6", "7", "8", "7-mass", "8-mass"],
+        ["3", "4", "5", "6", "7", "8", *WELL_POSED_UU_IDS],
         "fig07_J_cases_3_8.png",
         "Fig. 7: performance index, cases 3-8 (and the well-posed UU reruns)",
     )
@@ -372,7 +373,7 @@ def write_report(
         *_side_by_side(results, ["9", "10", "11"], "Table 6: cases 9-11"),
         *_side_by_side(
             results,
-            ["7-mass", "8-mass"],
+            WELL_POSED_UU_IDS,
             "Well-posed UU: cases 7 and 8 with the mass weight a = 0.1 per kg (paper: its cases 7 and 8, a = 0)",
         ),
         *_findings(results, scenarios),

@@ -87,6 +87,7 @@ def run_case(
     """Optimise one case, checkpointing `out/case_<id>.json` after every iteration."""
     finished = {} if finished is None else finished
     case = get_case(case_id, orbit=orbit)
+    optimizer = optimizer or case.default_optimizer
     overrides = scenario_overrides or {}
     scenario = case.scenario(**overrides)
     path = out / f"case_{case_id}.json"
@@ -95,7 +96,7 @@ def run_case(
         done = saved["record"]["reason"]
         if done is not None and not (done == "iteration limit" and saved["record"]["iteration"] < max_iter):
             return saved
-        if saved["optimizer"] != (optimizer or case.default_optimizer):
+        if saved["optimizer"] != optimizer:
             raise SystemExit(
                 f"{path} was run with --optimizer {saved['optimizer']}; resume it with the same optimizer "
                 "or use another --out."
@@ -103,7 +104,6 @@ def run_case(
     gamma0 = case.initial_design(finished)
     constraint = case.constraint(gamma0)
     problem = cj.Problem(scenario, constraint)
-    optimizer = optimizer or case.default_optimizer
     opt = make_optimizer(optimizer)
     bar = tqdm(total=max_iter, desc=f"case {case_id}", disable=not progress, leave=True, position=position)
     meta = {
