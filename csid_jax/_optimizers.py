@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import time
 from collections.abc import Callable
 
@@ -56,11 +57,28 @@ _project = eqx.filter_jit(lambda constraint, xi: constraint.project(xi))
 _value_and_grad = eqx.filter_jit(jax.value_and_grad(_scaled_objective))
 
 
+# Largest finite log of a float64: a gain exp(z) past it overflows to inf.
+_LOG_MAX = math.log(np.finfo(np.float64).max)
+
+
+def _describe(error: Exception) -> str:
+    """One line naming an exception: JAX wraps a check that raised inside a compiled
+    function in a runtime error whose message holds the original `Type: message` line."""
+    lines = [line.strip() for line in str(error).splitlines() if line.strip()]
+    inner = [line for line in lines if re.match(r"^[\w.]*(Error|Exception): ", line)]
+    if not inner:
+        return f"{type(error).__name__}: {lines[0] if lines else ''}"
+    name, message = inner[-1].split(": ", 1)
+    return f"{name.rsplit('.', 1)[-1].lstrip('_')}: {message}"
+
+
 class Problem:
     """min J(z) over the scaled design z with the areas in a constraint set.
 
-    Counts evaluations (`n_values`, `n_gradients`); a failed simulation is a value of
-    +inf (and counted in `n_failures`), never an exception.
+    Counts evaluations (`n_values`, `n_gradients`). Any failure of an evaluation (a
+    non-finite design, a check that raises, a failed simulation) is a value of +inf,
+    counted in `n_failures` and described in `last_failure`, never an exception: the
+    optimizers treat it as a rejected trial.
     """
 
     def __init__(
@@ -78,26 +96,47 @@ class Problem:
         self.n_values = 0
         self.n_gradients = 0
         self.n_failures = 0
+        self.last_failure: str | None = None
 
     def project(self, z) -> np.ndarray:
         z = np.asarray(z, dtype=np.float64)
         xi = np.asarray(_project(self.constraint, jnp.asarray(z[: self.n_sections])))
         return np.concatenate([xi, z[self.n_sections :]])
 
+    def _fail(self, why: str) -> None:
+        self.n_failures += 1
+        self.last_failure = why
+
+    def _evaluate(self, function, z):
+        """`function(z)`, or None (a counted failure) if z or the evaluation is not usable."""
+        z = np.asarray(z, dtype=np.float64)
+        if not np.all(np.isfinite(z)) or np.any(z[self.n_sections :] >= _LOG_MAX):
+            self._fail("non-finite design (a gain exp(log G) overflows)")
+            return None
+        try:
+            return function(z)
+        except Exception as error:  # an eqx.error_if check, an XLA runtime error, ...
+            self._fail(_describe(error))
+            return None
+
     def value(self, z) -> float:
         self.n_values += 1
-        f = float(self._value(z))
+        out = self._evaluate(self._value, z)
+        f = math.nan if out is None else float(out)
         if not math.isfinite(f):
-            self.n_failures += 1
+            if out is not None:
+                self._fail("non-finite J (failed simulation)")
             return math.inf
         return f
 
     def value_and_grad(self, z):
         self.n_gradients += 1
-        f, g = self._value_and_grad(z)
-        f, g = float(f), np.asarray(g, dtype=np.float64)
+        out = self._evaluate(self._value_and_grad, z)
+        if out is None:
+            return math.inf, np.full(np.shape(z), np.nan)
+        f, g = float(out[0]), np.asarray(out[1], dtype=np.float64)
         if not (math.isfinite(f) and np.all(np.isfinite(g))):
-            self.n_failures += 1
+            self._fail("non-finite J or gradient (failed simulation)")
             return math.inf, np.full_like(g, np.nan)
         return f, g
 
@@ -108,6 +147,14 @@ class Problem:
 
 def _floats(x):
     return [float(v) for v in np.asarray(x).ravel()]
+
+
+def _bounded(d, max_step: float):
+    """`d` scaled down so no scaled variable changes by more than `max_step` (gains by more
+    than a factor e^max_step): a long Barzilai-Borwein or quasi-Newton step cannot
+    propose an overflowing design."""
+    size = float(np.max(np.abs(d))) if np.size(d) else 0.0
+    return d * (max_step / size) if size > max_step else d
 
 
 def _armijo_backtrack(problem: Problem, z, g, reference: float, path, armijo: float, max_backtracks: int):
@@ -136,8 +183,9 @@ class SpectralProjectedGradient:
 
     Direction d = P(z - alpha g) - z with the Barzilai-Borwein step alpha; a
     non-monotone Armijo backtracking over the last `memory` values accepts
-    J(z + t d) <= max(recent J) + `armijo` t g.d. A failed simulation (inf) is a
-    rejected trial: the step shrinks, the run goes on.
+    J(z + t d) <= max(recent J) + `armijo` t g.d. d is shortened so that no scaled
+    variable moves by more than `max_step`. A failed evaluation (inf) is a rejected
+    trial: the step shrinks, the run goes on.
     """
 
     alpha_min: float = 1e-8
@@ -146,6 +194,7 @@ class SpectralProjectedGradient:
     memory: int = 5
     armijo: float = 1e-4
     max_backtracks: int = 30
+    max_step: float = 2.0  # largest change of any scaled variable in one trial
     name: str = "spg"
 
     def init(self, problem: Problem, z, f, g) -> dict:
@@ -155,7 +204,8 @@ class SpectralProjectedGradient:
     def step(self, problem: Problem, state: dict) -> tuple[dict, str | None]:
         z, g = np.array(state["z"]), np.array(state["g"])
         alpha = min(max(state["alpha"], self.alpha_min), self.alpha_max)
-        d = problem.project(z - alpha * g) - z
+        # Shrinking d keeps z + t d feasible: it stays on the segment to P(z - alpha g).
+        d = _bounded(problem.project(z - alpha * g) - z, self.max_step)
         accepted = _armijo_backtrack(
             problem, z, g, max(state["recent"]), lambda t: z + t * d, self.armijo, self.max_backtracks
         )
@@ -179,7 +229,8 @@ class ProjectedBFGS:
     one) the step is d = -N (N^T H N)^-1 N^T g with H a BFGS approximation of the Hessian.
     The trial points z(t) = P(z + t d) are accepted by an Armijo test along the projection
     arc; if d is not a descent direction or its line search fails, the metric restarts
-    from a scaled identity with a projected-gradient step. A failed simulation (inf) is a
+    from a scaled identity with a projected-gradient step. d is shortened so that no
+    scaled variable moves by more than `max_step`; a failed evaluation (inf) is a
     rejected trial.
     """
 
@@ -187,6 +238,7 @@ class ProjectedBFGS:
     armijo: float = 1e-4
     max_backtracks: int = 30
     active_tol: float = 1e-2
+    max_step: float = 2.0  # largest change of any scaled variable in one trial
     name: str = "bfgs"
 
     def _identity_metric(self, g, n: int) -> np.ndarray:
@@ -221,8 +273,10 @@ class ProjectedBFGS:
         basis, active = self._free_basis(problem, z, g)
         reduced = basis.T @ hessian @ basis
         d = -basis @ np.linalg.solve(reduced, basis.T @ g) if basis.size else np.zeros_like(z)
+        d = _bounded(d, self.max_step)
         # Epsilon-active areas take a diagonally scaled gradient step, so the projection
         # puts them on their bound (Bertsekas' two-metric method); held still they stall.
+        # (Unbounded: the projection stops them at the bound.)
         n = problem.n_sections
         diagonal = np.maximum(np.diag(hessian)[:n], 1e-12 * np.max(np.abs(np.diag(hessian))))
         d[:n] = np.where(active, -g[:n] / diagonal, d[:n])
@@ -235,7 +289,7 @@ class ProjectedBFGS:
             # The metric has gone bad (or the active set changed under it): restart from
             # a scaled identity with a projected-gradient step.
             hessian = self._identity_metric(g, len(z))
-            d = problem.project(z - g / hessian[0, 0]) - z
+            d = _bounded(problem.project(z - g / hessian[0, 0]) - z, self.max_step)
             accepted = _armijo_backtrack(problem, z, g, f, lambda t: z + t * d, self.armijo, self.max_backtracks)
         if isinstance(accepted, str):
             return state, accepted
@@ -360,7 +414,7 @@ def minimize(
         z = problem.project(z0)
         f, g = problem.value_and_grad(z)
         if not math.isfinite(f):
-            raise RuntimeError("The simulation of the initial design failed.")
+            raise RuntimeError(f"The evaluation of the initial design failed: {problem.last_failure}")
         opt_state = optimizer.init(problem, z, f, g)
         record = {
             "optimizer": optimizer.name,

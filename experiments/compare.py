@@ -30,8 +30,8 @@ def load_rows(folders: list[Path], cases: set[str] | None = None) -> list[dict]:
             raise SystemExit(f"{folder}: no case_*.json files (is it a sweep's --out folder?)")
         for path in files:
             data = json.loads(path.read_text())
-            if cases is not None and data["case"] not in cases:
-                continue
+            if (cases is not None and data["case"] not in cases) or "record" not in data:
+                continue  # not asked for, or failed before its first iteration
             rec = data["record"]
             rows.append(
                 {
@@ -42,7 +42,7 @@ def load_rows(folders: list[Path], cases: set[str] | None = None) -> list[dict]:
                     "values": rec["n_values"],
                     "gradients": rec["n_gradients"],
                     "failures": rec["n_failures"],
-                    "reason": rec["reason"] or "running",
+                    "reason": ("failed: " + data["failure"]["error"]) if "failure" in data else (rec["reason"] or "running"),
                     "J0": rec["history"][0]["f"],
                     "Jf": rec["history"][-1]["f"],
                     "pg_norm": rec["history"][-1]["pg_norm"],

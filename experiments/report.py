@@ -336,11 +336,38 @@ def _tracking(tr):
     return np.degrees(np.asarray(tr.theta - tr.theta_ref))
 
 
+def _failures(failed: dict) -> list[str]:
+    if not failed:
+        return []
+    lines = [
+        "## Failed cases",
+        "",
+        f"{len(failed)} case(s) failed and are missing from every table below: "
+        + ", ".join(failed)
+        + ". Their case files keep the last completed iteration; `--resume` continues them.",
+        "",
+    ]
+    for cid, r in failed.items():
+        lines += [f"- **case {cid}**: {r['failure']['error']}", ""]
+        if r["failure"]["traceback"]:
+            lines += ["  ```", *("  " + t for t in r["failure"]["traceback"].rstrip().splitlines()), "  ```", ""]
+    return lines
+
+
 def write_report(
-    results: dict, out: Path, *, overrides=None, figures=True, orbit=True, wall: float | None = None, jobs: int = 1
+    results: dict,
+    out: Path,
+    *,
+    overrides=None,
+    figures=True,
+    orbit=True,
+    wall: float | None = None,
+    jobs: int = 1,
+    failed: dict | None = None,
 ) -> Path:
     """Write `out/report.md` (and figures) from the finished case results; `wall` (s) is
-    the sweep's wall time with `jobs` cases at once."""
+    the sweep's wall time with `jobs` cases at once; `failed` (case id -> `{"failure":
+    {"error", "traceback"}}`) are named with their reason."""
     from .sweep import write_atomic
 
     overrides = overrides or {}
@@ -353,6 +380,7 @@ def write_report(
         "Paper values are from `experiments/paper_tables.json`; 'model' is this package. "
         "The weights are calibrated only so that J0(case 1) = 111.73; every other number is a prediction.",
         "",
+        *_failures(failed or {}),
         "## Convergence",
         "",
         *(

@@ -25,7 +25,9 @@ import sys
 import tempfile
 import threading
 import time
+import traceback
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 import numpy as np
@@ -91,7 +93,14 @@ def run_case(
     overrides = scenario_overrides or {}
     scenario = case.scenario(**overrides)
     path = out / f"case_{case_id}.json"
-    saved = json.loads(path.read_text()) if (resume and path.exists()) else None
+    saved = None
+    if resume and path.exists():
+        try:
+            saved = json.loads(path.read_text())
+        except ValueError as error:
+            raise ValueError(f"{path} is not a readable case file ({error}); move it away to rerun the case.") from None
+    if saved is not None and "record" not in saved:
+        saved = None  # it failed before its first iteration: start again
     if saved is not None:
         done = saved["record"]["reason"]
         if done is not None and not (done == "iteration limit" and saved["record"]["iteration"] < max_iter):
@@ -139,6 +148,31 @@ def run_case(
     return result
 
 
+def run_case_guarded(case_id: str, out: Path, **kwargs) -> dict:
+    """[`run_case`][], but a case that fails comes back as `{"case", "failure": {"error",
+    "traceback"}}` (plain strings, so it always crosses a process boundary) and is
+    recorded in its case file beside the last completed iteration; Ctrl-C still stops."""
+    try:
+        return run_case(case_id, out, **kwargs)
+    except (Exception, SystemExit) as error:
+        return record_failure(out, case_id, f"{type(error).__name__}: {error}", traceback.format_exc())
+
+
+def record_failure(out: Path, case_id: str, error: str, trace: str) -> dict:
+    """Add `failure` to `out/case_<id>.json` (kept: `--resume` continues from its record)."""
+    path = out / f"case_{case_id}.json"
+    failure = {"error": error, "traceback": trace}
+    if not path.exists():
+        write_atomic(path, json.dumps({"case": case_id, "failure": failure}))
+        return {"case": case_id, "failure": failure}
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {"case": case_id, "failure": failure}  # unreadable: left as it is, for inspection
+    write_atomic(path, json.dumps({**data, "failure": failure}))
+    return {"case": case_id, "failure": failure}
+
+
 _WORKER_SLOT: int | None = None
 
 
@@ -160,10 +194,12 @@ def _init_worker(counter, parent: int) -> None:
 
 
 def _run_in_worker(case_id: str, kwargs: dict) -> dict:
-    return run_case(case_id, position=_WORKER_SLOT, **kwargs)
+    return run_case_guarded(case_id, position=_WORKER_SLOT, **kwargs)
 
 
 def _report_line(cid: str, result: dict, wall: float) -> str:
+    if "failure" in result:
+        return f"case {cid}: FAILED after {wall:.0f} s: {result['failure']['error']}"
     r = result["record"]
     return (
         f"case {cid}: J {result['final']['J0']:.4g} -> {result['final']['Jf']:.4g}, "
@@ -172,39 +208,94 @@ def _report_line(cid: str, result: dict, wall: float) -> str:
     )
 
 
-def run_cases(case_ids: list[str], jobs: int = 1, **kwargs) -> dict[str, dict]:
-    """Run `case_ids` (dependencies first) with [`run_case`][], `jobs` at a time.
+def _dependency_failure(out: Path, cid: str, dep: str) -> dict:
+    return record_failure(out, cid, f"starts from case {dep}, which failed", "")
+
+
+def run_cases(case_ids: list[str], jobs: int = 1, **kwargs) -> tuple[dict[str, dict], dict[str, dict]]:
+    """Run `case_ids` (dependencies first) with [`run_case_guarded`][], `jobs` at a time.
 
     With `jobs > 1` each case runs in its own spawned process (JAX does not survive a
-    fork); a case that starts from another case's result waits for it.
+    fork); a case that starts from another case's result waits for it. A case that
+    fails (or whose worker dies) fails alone: the others finish.
+
+    **Returns:** `(finished, failed)`, each by case id; `failed[cid]["failure"]` holds
+    `error` and `traceback`.
     """
-    finished: dict[str, dict] = {}
+    results: dict[str, dict] = {}
     order = run_order(case_ids)
+
+    def finish(cid: str, result: dict, wall: float) -> None:
+        results[cid] = result
+        tqdm.write(_report_line(cid, result, wall))
+
+    def failed_dependency(cid: str) -> str | None:
+        dep = get_case(cid).depends_on
+        return dep if dep is not None and dep in results and "failure" in results[dep] else None
+
     if jobs <= 1:
         for cid in order:
             t0 = time.perf_counter()
-            finished[cid] = run_case(cid, finished=finished, **kwargs)
-            print(_report_line(cid, finished[cid], time.perf_counter() - t0), flush=True)
-        return finished
+            dep = failed_dependency(cid)
+            if dep is not None:
+                finish(cid, _dependency_failure(kwargs["out"], cid, dep), 0.0)
+                continue
+            finish(cid, run_case_guarded(cid, finished=results, **kwargs), time.perf_counter() - t0)
+    else:
+        _run_pool(order, jobs, kwargs, results, finish, failed_dependency)
+    ordered = {cid: results[cid] for cid in run_order(case_ids)}
+    finished = {c: r for c, r in ordered.items() if "failure" not in r}
+    failed = {c: r for c, r in ordered.items() if "failure" in r}
+    return finished, failed
+
+
+def _run_pool(order, jobs, kwargs, results, finish, failed_dependency) -> None:
     # Slowest constraint sets first, so the short cases fill the gaps at the end.
-    order.sort(key=lambda cid: "UU UC CC CU".split().index(get_case(cid).constraints))
+    order = sorted(order, key=lambda cid: "UU UC CC CU".split().index(get_case(cid).constraints))
     ctx = multiprocessing.get_context("spawn")
     counter = ctx.Value("i", 0)
+
+    def new_pool():
+        return ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_init_worker, initargs=(counter, os.getpid()))
+
+    pool = new_pool()
     running: dict = {}
-    with ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_init_worker, initargs=(counter, os.getpid())) as pool:
+    try:
         while order or running:
             for cid in list(order):
                 dep = get_case(cid).depends_on
-                if len(running) < jobs and (dep is None or dep in finished):
-                    deps = {dep: finished[dep]} if dep else {}
-                    running[pool.submit(_run_in_worker, cid, {**kwargs, "finished": deps})] = (cid, time.perf_counter())
+                if failed_dependency(cid) is not None:
                     order.remove(cid)
+                    finish(cid, _dependency_failure(kwargs["out"], cid, dep), 0.0)
+                elif len(running) < jobs and (dep is None or dep in results):
+                    deps = {dep: results[dep]} if dep else {}
+                    future = pool.submit(_run_in_worker, cid, {**kwargs, "finished": deps})
+                    running[future] = (cid, time.perf_counter())
+                    order.remove(cid)
+            if not running:
+                continue
             done, _ = wait(running, return_when=FIRST_COMPLETED)
+            broken = False
             for future in done:
                 cid, t0 = running.pop(future)
-                finished[cid] = future.result()
-                tqdm.write(_report_line(cid, finished[cid], time.perf_counter() - t0))
-    return {cid: finished[cid] for cid in run_order(case_ids)}
+                error = future.exception()
+                if error is None:
+                    result = future.result()
+                else:  # the worker died (killed, out of memory) or the result did not arrive
+                    trace = "".join(traceback.format_exception(error))
+                    result = record_failure(kwargs["out"], cid, f"{type(error).__name__}: {error}", trace)
+                    broken |= isinstance(error, BrokenProcessPool)
+                finish(cid, result, time.perf_counter() - t0)
+            if broken:
+                # Every case of a broken pool fails with it; the rest get a new pool.
+                for future, (cid, t0) in list(running.items()):
+                    running.pop(future)
+                    error = "BrokenProcessPool: a worker process died while this case ran"
+                    finish(cid, record_failure(kwargs["out"], cid, error, ""), time.perf_counter() - t0)
+                pool.shutdown(wait=False, cancel_futures=True)
+                pool = new_pool()
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def parse_args(argv=None):
@@ -266,7 +357,7 @@ def main(argv=None):
     if args.rtol is not None:
         overrides["rtol"] = overrides["atol"] = args.rtol
     start = time.perf_counter()
-    finished = run_cases(
+    finished, failed = run_cases(
         case_ids,
         jobs=min(args.jobs, len(case_ids)),
         out=out,
@@ -281,11 +372,21 @@ def main(argv=None):
     from .report import write_report
 
     write_report(
-        finished, out, overrides=overrides, figures=not args.no_figures, orbit=not args.no_orbit, wall=wall, jobs=args.jobs
+        finished,
+        out,
+        overrides=overrides,
+        figures=not args.no_figures,
+        orbit=not args.no_orbit,
+        wall=wall,
+        jobs=args.jobs,
+        failed=failed,
     )
     print(f"sweep done in {wall:.0f} s; report: {out / 'report.md'}")
-    return finished
+    if failed:
+        print(f"{len(failed)} case(s) failed: " + "; ".join(f"case {c}: {r['failure']['error']}" for c, r in failed.items()))
+        return 1
+    return 0
 
 
 if __name__ == "__main__":
-    sys.exit(0 if main() is not None else 1)
+    sys.exit(main())

@@ -1,5 +1,6 @@
 """Each optimizer on small problems with known minima (no simulation involved)."""
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -70,23 +71,69 @@ def test_optimizers_reach_the_known_minimum(label, name):
         np.testing.assert_allclose(z[:3].sum(), 3.0, atol=1e-10)
 
 
-@pytest.mark.parametrize("name", ["bfgs", "spg"])
-def test_failed_simulation_rejects_the_step_and_the_run_goes_on(name):
-    """J = NaN (a failed solve) for log G2 > 2.5: the long first step lands there; SPG
-    must back off and still reach the minimum (log G2 = 2), not crash."""
+def failing_problem(mode):
+    """The quadratic of CENTER/WEIGHTS whose evaluation fails far from the minimum:
+    `overflow`: the gains exp(log G) overflow for log G > 709, and J refuses them as
+    `closed_loop` does; `raises`: J raises (an `eqx.error_if` check) for log G1 > 100."""
     c, w = jnp.asarray(CENTER), jnp.asarray(WEIGHTS)
 
     def f(z):
-        return jnp.where(z[5] > 2.5, jnp.nan, jnp.sum(w * (z - c) ** 2))
+        if mode == "overflow":
+            gains = jnp.exp(z[3:])
+            z = eqx.error_if(z, ~jnp.all(jnp.isfinite(gains)), "gamma: gains must be finite.")
+        else:
+            z = eqx.error_if(z, z[3] > 100.0, "J: this design is refused.")
+        return jnp.sum(w * (z - c) ** 2)
 
-    problem = cj.Problem(
+    return cj.Problem(
         FakeScenario(), cj.ConstraintSet("CU"), value=jax.jit(f), value_and_grad=jax.jit(jax.value_and_grad(f))
     )
+
+
+# Steps long enough that the first trial moves log G1 by ~1000: past the overflow of
+# exp and past the region where J raises.
+RECKLESS = {
+    "spg": {"first_step": 1000.0, "max_step": 1000.0},
+    "bfgs": {"first_step": 1000.0, "max_step": 1000.0},
+    "paper": {"step_size": 5000.0},
+    "adam": {"learning_rate": 1000.0},
+}
+
+
+@pytest.mark.parametrize("mode", ["overflow", "raises"])
+@pytest.mark.parametrize("name", ["bfgs", "spg", "paper", "adam"])
+def test_a_failed_trial_is_rejected_and_the_run_goes_on(name, mode):
+    problem = failing_problem(mode)
     z0 = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0])
-    record = cj.minimize(problem, cj.OPTIMIZERS[name](first_step=5.0), z0, max_iter=200, gtol=1e-6)
+    record = cj.minimize(problem, cj.OPTIMIZERS[name](**RECKLESS[name]), z0, max_iter=30, gtol=1e-6)
     assert record["n_failures"] > 0
-    assert record["reason"] == "gradient tolerance"
-    np.testing.assert_allclose(record["state"]["z"], known_minimum("CU"), atol=1e-5)
+    expected = "non-finite design" if mode == "overflow" else "EquinoxRuntimeError: J: this design is refused."
+    assert expected in problem.last_failure, problem.last_failure
+    assert all(np.isfinite(h["f"]) for h in record["history"])
+    if name in ("spg", "bfgs"):
+        assert record["reason"] == "gradient tolerance"
+        np.testing.assert_allclose(record["state"]["z"], known_minimum("CU"), atol=1e-5)
+    else:  # fixed-length steps: no convergence, but every iteration is taken
+        assert record["reason"] == "iteration limit" and record["iteration"] == 30
+
+
+@pytest.mark.parametrize("name", ["bfgs", "spg"])
+def test_bounded_steps_propose_no_failing_design(name):
+    # The same reckless first step, with the default bound on the scaled step.
+    problem = failing_problem("overflow")
+    optimizer = cj.OPTIMIZERS[name](first_step=1000.0)
+    z0 = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+    record = cj.minimize(problem, optimizer, z0, max_iter=200, gtol=1e-6)
+    assert record["n_failures"] == 0 and record["reason"] == "gradient tolerance"
+    # No gain (unbounded variable) moves further than the bound in one iteration.
+    steps = np.diff([h["z"] for h in record["history"]], axis=0)
+    assert np.max(np.abs(steps[:, 3:])) <= optimizer.max_step + 1e-12
+
+
+def test_a_failed_initial_design_raises_with_the_reason():
+    problem = failing_problem("raises")
+    with pytest.raises(RuntimeError, match="initial design failed: EquinoxRuntimeError: J: this design is refused"):
+        cj.minimize(problem, cj.SpectralProjectedGradient(), np.array([1.0, 1.0, 1.0, 200.0, 0.0, 0.0, 0.0]))
 
 
 def test_scaled_variables_round_trip():
@@ -98,14 +145,14 @@ def test_scaled_variables_round_trip():
 
 
 def test_bfgs_restarts_its_metric_when_the_quasi_newton_step_fails():
-    # A metric 1e-12 times too small proposes a step far past the minimum that 30
-    # halvings cannot bring back: the step must restart from the projected gradient.
+    # A metric gone indefinite proposes an ascent direction: the step must restart
+    # from the projected gradient with a positive definite metric.
     problem = quadratic_problem("CU", CENTER, WEIGHTS)
     optimizer = cj.ProjectedBFGS()
     z = problem.project(np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0]))
     f, g = problem.value_and_grad(z)
     state = optimizer.init(problem, z, f, g)
-    state["hessian"] = (1e-12 * np.eye(len(z))).tolist()
+    state["hessian"] = (-np.eye(len(z))).tolist()
     new_state, failure = optimizer.step(problem, state)
     assert failure is None and new_state["f"] < f
     assert np.min(np.linalg.eigvalsh(np.array(new_state["hessian"]))) > 1e-3
@@ -120,3 +167,19 @@ def test_bfgs_moves_areas_that_are_near_a_bound_onto_it():
     record = cj.minimize(problem, cj.ProjectedBFGS(), z0, max_iter=20, gtol=1e-8)
     assert record["reason"] == "gradient tolerance", record["reason"]
     np.testing.assert_allclose(record["state"]["z"], known_minimum("CC"), atol=1e-8)
+
+
+def test_the_real_problem_turns_a_refused_design_into_a_failed_trial():
+    # Sweep case 8's crash: exp(log G) overflowed and closed_loop's check raised out of
+    # the optimizer. Both a non-finite design and a raising check are now failed trials.
+    problem = cj.Problem(cj.Scenario(), cj.ConstraintSet("UU"))
+    z = cj.to_scaled(cj.initial_design("uniform"), 10)
+    overflow = z.copy()
+    overflow[12] = 800.0
+    assert problem.value(overflow) == np.inf and "non-finite design" in problem.last_failure
+    negative = z.copy()
+    negative[0] = -1.0  # not projected: closed_loop refuses it with an eqx.error_if
+    f, g = problem.value_and_grad(negative)
+    assert f == np.inf and np.all(np.isnan(g))
+    assert "area ratio xi must be positive" in problem.last_failure
+    assert problem.n_failures == 2

@@ -82,3 +82,20 @@ def test_cli_rejects_bad_options():
     for argv in (["--jobs", "0"], ["--max-iter", "-1"]):
         with pytest.raises(SystemExit):
             sweep.parse_args(argv)
+
+
+def test_a_failing_case_fails_alone(tmp_path):
+    # A truncated case file makes case 5 fail on --resume; case 9 starts from case 5 and
+    # fails with it; case 1 (in the other process) still finishes.
+    (tmp_path / "case_5.json").write_text('{"case": "5", "rec')
+    argv = ["--cases", "1,9", "--resume", "--max-iter", "1", "--jobs", "2", "--no-headline", "--no-figures"]
+    status = sweep.main([*argv, "--out", str(tmp_path), *SHORT])
+    assert status == 1
+    assert json.loads((tmp_path / "case_1.json").read_text())["record"]["reason"] == "iteration limit"
+    assert (tmp_path / "case_5.json").read_text() == '{"case": "5", "rec'  # left for inspection
+    nine = json.loads((tmp_path / "case_9.json").read_text())
+    assert nine["failure"]["error"] == "starts from case 5, which failed"
+    report = (tmp_path / "report.md").read_text()
+    assert "## Failed cases" in report and "case_5.json is not a readable case file" in report
+    assert "Traceback" in report and "**case 9**: starts from case 5, which failed" in report
+    assert "| 1 | CU |" in report  # the finished case is still reported
