@@ -22,7 +22,10 @@ from ._fea import assemble as assemble
 from ._fea import beam_mass as beam_mass
 from ._fea import beam_model as beam_model
 from ._fea import beam_modes as beam_modes
+from ._integrals import ModalIntegrals as ModalIntegrals
+from ._integrals import modal_integrals as modal_integrals
 from ._optimizers import OPTIMIZERS as OPTIMIZERS
+from ._optimizers import MassRayStop as MassRayStop
 from ._optimizers import OptaxProjected as OptaxProjected
 from ._optimizers import PaperDescent as PaperDescent
 from ._optimizers import Problem as Problem

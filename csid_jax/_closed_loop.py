@@ -9,7 +9,8 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ._dynamics import FlexibleSpacecraft
-from ._fea import BeamModel, beam_model
+from ._fea import BeamModel
+from ._integrals import modal_integrals
 from ._scenario import Scenario
 
 
@@ -54,11 +55,13 @@ def spacecraft(beam: BeamModel, scenario: Scenario) -> FlexibleSpacecraft:
     """The [`csid_jax.FlexibleSpacecraft`][] of a beam model in a scenario."""
     return FlexibleSpacecraft(
         beam=beam,
+        integrals=modal_integrals(beam, scenario.hub_radius),
         mu=scenario.mu,
         hub_mass=scenario.hub_mass,
         hub_inertia=scenario.hub_inertia,
         hub_radius=scenario.hub_radius,
         beam_length=scenario.beam_length,
+        gravity=scenario.gravity,
     )
 
 
@@ -74,10 +77,16 @@ def rigid_inertia(beam: BeamModel, scenario: Scenario) -> Float[Array, ""]:
 def reference_torque_amplitude(scenario: Scenario) -> Float[Array, ""]:
     """T* = 4 dTheta I* / t_m^2 (N m), I* of the *nominal uniform* rigid spacecraft.
 
-    Computed once per scenario and identical for every design (paper Sec. V-B).
+    Identical for every design (paper Sec. V-B), so it depends on the scenario alone:
+    the uniform beam of mass M = rho A0 L has moments M (r_h + L/2) and
+    M (r_h^2 + r_h L + L^2/3) about A* (no eigensolve).
     """
-    uniform = beam_model(jnp.ones(scenario.n_sections), scenario)
-    return 4 * scenario.slew_angle * rigid_inertia(uniform, scenario) / scenario.slew_time**2
+    s = scenario
+    beam = s.mass_per_length_ref * s.beam_length
+    first = beam * (s.hub_radius + 0.5 * s.beam_length)
+    second = beam * (s.hub_radius**2 + s.hub_radius * s.beam_length + s.beam_length**2 / 3)
+    inertia = s.hub_inertia + second - first**2 / (s.hub_mass + beam)
+    return 4 * s.slew_angle * inertia / s.slew_time**2
 
 
 def reference_torque(t, amplitude, slew_time):

@@ -73,6 +73,11 @@ class ConstraintSet(eqx.Module):
                     f"Mass equality sum(xi) = {tot:g} is infeasible with bounds "
                     f"[{low:g}, {up:g}] on {n} sections."
                 )
+        else:  # traced (inside jit): the same check, at run time
+            infeasible = (target < lower * n) | (target > upper * n)
+            xi = eqx.error_if(
+                xi, infeasible, "ConstraintSet: the mass equality sum(xi) = area_sum is infeasible with the bounds."
+            )
         # Bracket: at lam_lo every xi is at its upper bound (or the sum exceeds target),
         # at lam_hi every xi is at its lower bound.
         span = jnp.abs(target) + jnp.sum(jnp.abs(xi)) + 1.0

@@ -18,12 +18,15 @@ cancellation. The result is mapped back exactly to d^2(R, Phi, Theta)/dt^2.
 
 from __future__ import annotations
 
+from typing import Literal
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ._fea import BeamModel
+from ._integrals import ModalIntegrals
 
 
 def relative_gravity(
@@ -87,6 +90,34 @@ def _small_spd_solve_jvp(primals, tangents):
     return x, _cholesky_solve(low, d_rhs - d_matrix @ x)
 
 
+def _inverse3(a: Float[Array, "3 3"]) -> Float[Array, "3 3"]:
+    """Inverse of a 3x3 matrix by its adjugate: one division and no chain of pivots."""
+    rows = [jnp.roll(jnp.arange(3), -k) for k in (1, 2)]
+    i1, i2 = rows
+    cof = a[i1][:, i1] * a[i2][:, i2] - a[i1][:, i2] * a[i2][:, i1]  # cofactors
+    return cof.T / jnp.sum(a[0] * cof[0])
+
+
+def block_spd_solve(matrix: Float[Array, "n n"], rhs: Float[Array, " n"]) -> Float[Array, " n"]:
+    """Solve Kane's SPD system (hub speeds first, then at most 3 modal speeds) by the
+    Schur complement on the 3x3 hub block, each 3x3 block inverted by its adjugate.
+
+    XLA compiles the sequential pivots of a factorisation into one small kernel each;
+    this has two divisions in all. Differentiable (plain JAX operations).
+    """
+    a, b, c = matrix[:3, :3], matrix[:3, 3:], matrix[3:, 3:]
+    a_inv = _inverse3(a)
+    a_inv_b = a_inv @ b
+    a_inv_f = a_inv @ rhs[:3]
+    schur = c - b.T @ a_inv_b
+    reduced = rhs[3:] - b.T @ a_inv_f
+    if schur.shape[0] == 3:
+        z2 = _inverse3(schur) @ reduced
+    else:
+        z2 = small_spd_solve(schur, reduced)
+    return jnp.concatenate([a_inv_f - a_inv_b @ z2, z2])
+
+
 class BodyKinematics(eqx.Module):
     """Positions and velocities of the beam points relative to A*, in hub axes (a1, a2).
 
@@ -134,20 +165,43 @@ def body_kinematics(
     return BodyKinematics(rho=rho, rho_dot=rho_dot, partial=partial, bias=bias)
 
 
+def _tidal_tensor(mu, big_r, theta):
+    """`(k1, gamma, k2, tau)` of the expanded tidal field in hub axes, e = r/|r|:
+
+        g(r + rho) - g(r) = k1 gamma rho + k2 |rho|^2-order term + O(|rho|^3 / R^5),
+
+    with k1 = -mu/R^3, gamma = I - 3 e e^T, k2 = mu/R^4, and for rho = (a, 0) the second-
+    order term k2 a^2 tau, tau = 3 e_1 (1, 0) + (3/2 - 15/2 e_1^2) e."""
+    e = [jnp.cos(theta), -jnp.sin(theta)]
+    gamma = [[1 - 3 * e[0] * e[0], -3 * e[0] * e[1]], [-3 * e[1] * e[0], 1 - 3 * e[1] * e[1]]]
+    scale = 1.5 - 7.5 * e[0] ** 2
+    tau = [3 * e[0] + scale * e[0], scale * e[1]]
+    return -mu / big_r**3, gamma, mu / big_r**4, tau
+
+
 class FlexibleSpacecraft(eqx.Module):
     """The planar hub + flexible beam in orbit: masses, stiffness and gravity.
 
     Fields are arrays (pytree leaves), so every parameter can be differentiated.
     `accelerations` returns d^2 q/dt^2 for given hub torque and tip force; the
     closed-loop vector field that diffrax integrates is [`csid_jax.ClosedLoop`][].
+
+    The beam enters through its [`csid_jax.ModalIntegrals`][] (the mass matrix and the
+    velocity-dependent forces are exact polynomials in eta). `gravity` selects the tidal
+    force on the beam: `"expanded"` (default) expands g(p) - g(A*) about A* to second
+    order in |rho|/R ~ 3e-6 (the third order is ~1e-11 of the tidal force, itself ~1e-3
+    of the slew torque); `"exact"` sums the exact inverse-square field over the beam's
+    mass points, the reference the expansion is tested against.
     """
 
     beam: BeamModel
+    integrals: ModalIntegrals
     mu: Float[Array, ""]
     hub_mass: Float[Array, ""]
     hub_inertia: Float[Array, ""]
     hub_radius: Float[Array, ""]
     beam_length: Float[Array, ""]
+    gravity: Literal["expanded", "exact"] = eqx.field(static=True, default="expanded")
 
     @property
     def n_modes(self) -> int:
@@ -175,6 +229,83 @@ class FlexibleSpacecraft(eqx.Module):
         )
         return kin, b.tip_slope @ eta
 
+    def mass_matrix_and_forces(self, q, u):
+        """Kane's generalized mass matrix M `(3 + modes, 3 + modes)` in the speeds
+        (v_A, dpsi, deta) and the beam's velocity-dependent and tidal generalized forces
+        `(3 + modes,)`, from the modal integrals (no loop over the beam's points)."""
+        ig = self.integrals
+        big_r, theta = q[0], q[2]
+        eta, eta_dot = q[3:], u[3:]
+        w = u[1] + u[2]  # dpsi
+        # Point sums in hub axes, X = a - s and Y = psi.eta the point's coordinates:
+        g_eta = ig.g @ eta  # sum m G eta
+        a_g_eta = ig.a_g @ eta  # sum m a G eta
+        psi_psi_eta = ig.psi_psi @ eta  # sum m Y psi
+        psi_g_eta = jnp.einsum("jkl,j->kl", ig.psi_g, eta)  # sum m Y G
+        psi_g_eta_dot = jnp.einsum("jkl,j->kl", ig.psi_g, eta_dot)  # sum m dY G
+        psi_s = 0.5 * jnp.einsum("jkl,k,l->j", ig.psi_g, eta, eta)  # sum m s psi
+        s_g = 0.5 * jnp.einsum("klij,k,l->ij", ig.g_g, eta, eta)  # sum m s G
+        g_eta_g_eta = jnp.einsum("ikjl,k,l->ij", ig.g_g, eta, eta)  # sum m (G eta)(G eta)^T
+        s_g_eta = s_g @ eta
+        y_sum = ig.psi @ eta
+        x_sum = ig.first - 0.5 * eta @ g_eta
+        yy = eta @ psi_psi_eta
+        xy = ig.a_psi @ eta - eta @ psi_s
+        xx = ig.second - eta @ a_g_eta + 0.5 * eta @ s_g_eta
+        x_g_eta = a_g_eta - s_g_eta  # sum m X G eta
+        y_g_eta = psi_g_eta @ eta  # sum m Y G eta
+        x_psi = ig.a_psi - psi_s  # sum m X psi
+
+        hub = self.hub_mass + ig.mass
+        zero = jnp.zeros(())
+        top = jnp.stack(
+            [
+                jnp.stack([hub, zero, -y_sum]),
+                jnp.stack([zero, hub, x_sum]),
+                jnp.stack([-y_sum, x_sum, self.hub_inertia + xx + yy]),
+            ]
+        )
+        coupling = jnp.stack([-g_eta, ig.psi, y_g_eta + x_psi])  # (3, modes)
+        mass_matrix = jnp.block([[top, coupling], [coupling.T, g_eta_g_eta + ig.psi_psi]])
+
+        # -sum m P^T (velocity-dependent acceleration of each point).
+        inertial = jnp.concatenate(
+            [
+                jnp.stack(
+                    [
+                        eta_dot @ ig.g @ eta_dot + 2 * w * ig.psi @ eta_dot + w**2 * x_sum,
+                        2 * w * eta_dot @ g_eta + w**2 * y_sum,
+                        -eta_dot @ psi_g_eta @ eta_dot - 2 * w * (psi_psi_eta - x_g_eta) @ eta_dot,
+                    ]
+                ),
+                -jnp.einsum("ijkl,j,k,l->i", ig.g_g, eta, eta_dot, eta_dot)
+                - 2 * w * psi_g_eta_dot @ eta
+                - w**2 * x_g_eta
+                + 2 * w * jnp.einsum("ikl,k,l->i", ig.psi_g, eta, eta_dot)
+                + w**2 * psi_psi_eta,
+            ]
+        )
+
+        if self.gravity == "exact":
+            kin = self.beam_kinematics(eta, eta_dot, w)
+            r_body = big_r * jnp.stack([jnp.cos(theta), -jnp.sin(theta)])
+            tidal_points = relative_gravity(self.mu, r_body, kin.rho)
+            tidal = jnp.einsum("p,pai,pa->i", self.beam.point_mass, kin.partial, tidal_points)
+        else:
+            # n_ab = sum m P[a, :] rho_b, P the points' partial velocities.
+            k1, gamma, k2, tau = _tidal_tensor(self.mu, big_r, theta)
+            n00 = jnp.concatenate([jnp.stack([x_sum, zero, -xy]), -x_g_eta])
+            n01 = jnp.concatenate([jnp.stack([y_sum, zero, -yy]), -y_g_eta])
+            n10 = jnp.concatenate([jnp.stack([zero, x_sum, xx]), x_psi])
+            n11 = jnp.concatenate([jnp.stack([zero, y_sum, xy]), psi_psi_eta])
+            first_order = gamma[0][0] * n00 + gamma[0][1] * (n01 + n10) + gamma[1][1] * n11
+            # Second order with rho = (a, 0): its deflection terms are ~1e-3 of it.
+            second_order = jnp.concatenate(
+                [jnp.stack([tau[0] * ig.second, tau[1] * ig.second, tau[1] * ig.third]), tau[1] * ig.a2_psi]
+            )
+            tidal = k1 * first_order + k2 * second_order
+        return mass_matrix, inertial + tidal
+
     def accelerations(
         self,
         q: Float[Array, " dof"],
@@ -192,26 +323,22 @@ class FlexibleSpacecraft(eqx.Module):
         **Returns:** d^2 q/dt^2, same shape as `q`.
         """
         b = self.beam
-        big_r, theta = q[0], q[2]
-        eta, eta_dot = q[3:], u[3:]
-        psi_dot = u[1] + u[2]
-        kin = self.beam_kinematics(eta, eta_dot, psi_dot)
-        partial = kin.partial
-        cos_t, sin_t = jnp.cos(theta), jnp.sin(theta)
-        r_body = big_r * jnp.stack([cos_t, -sin_t])  # R e_r in (a1, a2)
-        tidal = relative_gravity(self.mu, r_body, kin.rho)
-
-        hub = jnp.concatenate([jnp.stack([self.hub_mass, self.hub_mass, self.hub_inertia]), jnp.zeros(self.n_modes)])
-        mass_matrix = jnp.diag(hub) + jnp.einsum("p,pai,paj->ij", b.point_mass, partial, partial)
-        forces = jnp.einsum("p,pai,pa->i", b.point_mass, partial, tidal - kin.bias)
-
-        tip_kin, tip_slope = self.tip_point(eta, eta_dot, psi_dot)
+        eta = q[3:]
+        mass_matrix, forces = self.mass_matrix_and_forces(q, u)
+        # The tip force acts along the deformed beam's normal at the tip; the tip's
+        # partial velocities are rows a1, a2 over (v_A, dpsi, deta).
+        tip_slope = b.tip_slope @ eta
         normal = tip_force * jnp.stack([-jnp.sin(tip_slope), jnp.cos(tip_slope)])
-        forces = forces + tip_kin.partial[0].T @ normal
-        forces = forces.at[2].add(torque)
-        forces = forces.at[3:].add(-(b.omega**2) * eta)
-
-        z = small_spd_solve(mass_matrix, forces)
+        tip_g_eta = b.tip_stiffening @ eta
+        tip_x = self.hub_radius + self.beam_length - 0.5 * eta @ tip_g_eta
+        tip_force_generalized = jnp.concatenate(
+            [
+                jnp.stack([normal[0], normal[1], -(b.tip_shape @ eta) * normal[0] + tip_x * normal[1]]),
+                -tip_g_eta * normal[0] + b.tip_shape * normal[1],
+            ]
+        )
+        elastic = jnp.concatenate([jnp.stack([0.0, 0.0, torque]), -(b.omega**2) * eta])
+        z = block_spd_solve(mass_matrix, forces + tip_force_generalized + elastic)
         rigid = self._rigid_coordinates(q, u, z[0], z[1], z[2])
         return jnp.concatenate([rigid, z[3:]])
 
@@ -222,21 +349,29 @@ class FlexibleSpacecraft(eqx.Module):
 
         Its mass matrix in (a_rel, d2psi) is constant, [[m, 0, 0], [0, m, S1],
         [0, S1, J3 + S2]] with S1, S2 the beam's first and second moments about A*, so
-        the 3x3 solve is written out. `torque`: hub torque, N m.
+        the 3x3 solve is written out. `torque`: hub torque, N m. Gravity as in
+        `accelerations` (`gravity`).
         """
-        b = self.beam
+        ig = self.integrals
         big_r, theta = q[0], q[2]
         psi_dot = u[1] + u[2]
-        arm = self.hub_radius + b.point_x
-        cos_t, sin_t = jnp.cos(theta), jnp.sin(theta)
-        r_body = big_r * jnp.stack([cos_t, -sin_t])
-        rho = jnp.stack([arm, jnp.zeros_like(arm)], -1)
-        tidal = relative_gravity(self.mu, r_body, rho)
-        total = self.hub_mass + b.mass
-        first, second = b.point_mass @ arm, b.point_mass @ arm**2
-        f1 = b.point_mass @ tidal[:, 0] + psi_dot**2 * first  # centripetal pull of the beam
-        f2 = b.point_mass @ tidal[:, 1]
-        f3 = (b.point_mass * arm) @ tidal[:, 1] + torque
+        if self.gravity == "exact":
+            b = self.beam
+            arm = self.hub_radius + b.point_x
+            r_body = big_r * jnp.stack([jnp.cos(theta), -jnp.sin(theta)])
+            rho = jnp.stack([arm, jnp.zeros_like(arm)], -1)
+            tidal = relative_gravity(self.mu, r_body, rho)
+            pull = b.point_mass @ tidal  # sum m (g(p) - g(A*))
+            moment = (b.point_mass * arm) @ tidal[:, 1]
+        else:
+            k1, gamma, k2, tau = _tidal_tensor(self.mu, big_r, theta)
+            pull = [k1 * ig.first * gamma[i][0] + k2 * ig.second * tau[i] for i in range(2)]
+            moment = k1 * ig.second * gamma[1][0] + k2 * ig.third * tau[1]
+        total = self.hub_mass + ig.mass
+        first, second = ig.first, ig.second
+        f1 = pull[0] + psi_dot**2 * first  # centripetal pull of the beam
+        f2 = pull[1]
+        f3 = moment + torque
         inertia = self.hub_inertia + second
         det = total * inertia - first**2
         a2 = (inertia * f2 - first * f3) / det

@@ -381,6 +381,35 @@ class OptaxProjected:
         return state, "simulation failed"
 
 
+@dataclasses.dataclass
+class MassRayStop:
+    """Stop a run whose problem has no finite minimizer in the direction of more mass.
+
+    Every `every` iterations, J is evaluated at the current design with all its areas
+    scaled by `factor` (gains unchanged). If that design, `factor` times heavier, has a
+    lower J than the current one, J is still falling along the mass ray: the optimizer
+    would go on adding mass, so the run stops with the reason "no finite minimizer: J
+    falls along the mass ray". Meant for unbounded area sets (UU) without a mass term,
+    where J need not be bounded below by any increasing function of the mass.
+    """
+
+    problem: Problem
+    every: int = 20
+    factor: float = 4.0
+    name = "no finite minimizer: J falls along the mass ray"
+
+    def __call__(self, record: dict) -> str | None:
+        if record["iteration"] % self.every:
+            return None
+        last = record["history"][-1]
+        z = np.array(last["z"])
+        heavier = z.copy()
+        heavier[: self.problem.n_sections] *= self.factor
+        probe = self.problem.value(heavier)
+        last["mass_ray"] = {"factor": self.factor, "f": probe}
+        return self.name if probe < last["f"] else None
+
+
 OPTIMIZERS = {
     "bfgs": ProjectedBFGS,
     "spg": SpectralProjectedGradient,
@@ -398,6 +427,7 @@ def minimize(
     gtol: float = 1e-3,
     state: dict | None = None,
     callback: Callable[[dict], None] | None = None,
+    stop: Callable[[dict], str | None] | None = None,
 ) -> dict:
     """Run `optimizer` on `problem` from scaled design `z0` (or from a saved `state`).
 
@@ -406,6 +436,8 @@ def minimize(
     optimizer cannot make progress. `callback(record)` runs after every iteration with
     the full resumable record: `iteration`, `state`, `history` (per iteration `f`,
     `pg_norm`, `z`, elapsed `time`), evaluation counts and `reason` (None while running).
+    `stop(record)`, if given, runs after every iteration too; a string it returns ends
+    the run with that reason (see [`csid_jax.MassRayStop`][]).
 
     **Returns:** the final record.
     """
@@ -462,6 +494,8 @@ def minimize(
                         "time": record["elapsed"],
                     }
                 )
+                if stop is not None:
+                    record["reason"] = stop(record)
         record["n_values"] = problem.n_values
         record["n_gradients"] = problem.n_gradients
         record["n_failures"] = problem.n_failures

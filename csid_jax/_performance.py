@@ -7,8 +7,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
-from ._fea import beam_mass
-from ._scenario import Scenario, initial_design, split_design
+from ._scenario import Scenario, initial_design
 from ._simulate import check_solution, closed_loop, solve
 
 PAPER_J0_CASE1 = 111.73
@@ -41,19 +40,20 @@ def cost_breakdown(
     throw: bool = True,
 ) -> CostBreakdown:
     """J and its terms for design `gamma`; see [`csid_jax.performance_index`][]."""
-    xi, _ = split_design(gamma, scenario)
+    scenario = scenario.checked()
     field = closed_loop(gamma, scenario)
     sol = solve(field, scenario, diffrax.SaveAt(t1=True), adjoint)
     integrals, succeeded = check_solution(sol.ys[-1, field.layout.costs], sol, throw)
     q_int, r_int, s_int = integrals
-    m_b = beam_mass(xi, scenario)
+    m_b = field.flexible.beam.mass
     mass = scenario.mass_weight * m_b
     q = 0.5 * scenario.w_q * q_int
     r = 0.5 * scenario.w_r * r_int
     s = 0.5 * scenario.w_s * s_int
     total = mass + q + r + s
     if not throw:
-        total = jnp.where(succeeded, total, jnp.nan)
+        # A factor, not a `where`: the gradient of a failed solve is NaN too, not zero.
+        total = total * jnp.where(succeeded, 1.0, jnp.nan)
     return CostBreakdown(
         total=total,
         mass=mass,
@@ -92,7 +92,8 @@ def performance_index(
     - `adjoint`: how to differentiate through the solve. Default (`None`):
         `diffrax.RecursiveCheckpointAdjoint()`, reverse mode, for `jax.grad`/`jax.vjp`.
         `diffrax.ForwardMode()` for forward mode (`jax.jvp`, `jax.jacfwd`).
-    - `throw`: raise on a failed solve; with `throw=False` a failed solve returns NaN.
+    - `throw`: raise on a failed solve; with `throw=False` a failed solve returns NaN
+        (and a NaN gradient).
 
     **Returns:** J, a scalar (dimensionless).
     """

@@ -33,6 +33,11 @@ _POSITIVE = (
     "atol",
 )
 _NON_NEGATIVE = ("mu", "hub_radius", "mass_weight", "w_q", "w_r", "w_s")
+_SCALARS = (
+    "mu", "orbit_radius", "hub_mass", "hub_inertia", "hub_radius", "beam_length", "area_ref",
+    "density", "youngs_modulus", "inertia_ref", "theta0", "theta_rate0", "slew_angle",
+    "slew_time", "t_final", "mass_weight", "w_q", "w_r", "w_s", "rtol", "atol",
+)  # fmt: skip
 
 
 def _is_concrete(x) -> bool:
@@ -86,7 +91,10 @@ class Scenario(eqx.Module):
     **Structure (static):** `n_sections` (design sections), `elements_per_section`,
     `n_modes` (modes kept), `quadrature_points` (Gauss points per element along the
     beam), `geometric_stiffening` (keep the foreshortening term; `False` gives the
-    classic linear model that is wrong for rotating beams).
+    classic linear model that is wrong for rotating beams), `gravity` (`"expanded"`,
+    default: the tidal force on the beam expanded to second order in |rho|/R about the hub
+    centre, from the modal integrals; `"exact"`: the exact inverse-square field summed
+    over the beam's mass points, the reference path).
     """
 
     mu: Float[Array, ""]
@@ -120,6 +128,7 @@ class Scenario(eqx.Module):
     control_cost: Literal["feedback", "total"] = eqx.field(static=True)
     max_steps: int = eqx.field(static=True)
     solver: Literal["dopri8", "tsit5", "dopri5"] = eqx.field(static=True)
+    gravity: Literal["expanded", "exact"] = eqx.field(static=True)
 
     def __init__(
         self,
@@ -155,6 +164,7 @@ class Scenario(eqx.Module):
         control_cost: Literal["feedback", "total"] = "feedback",
         max_steps: int = 100_000,
         solver: Literal["dopri8", "tsit5", "dopri5"] = "dopri8",
+        gravity: Literal["expanded", "exact"] = "expanded",
     ):
         for name, value, low in (
             ("n_sections", n_sections, 1),
@@ -178,7 +188,10 @@ class Scenario(eqx.Module):
             raise ValueError(
                 f"Scenario.solver must be 'dopri8', 'tsit5' or 'dopri5', got {solver!r}."
             )
+        if gravity not in ("expanded", "exact"):
+            raise ValueError(f"Scenario.gravity must be 'expanded' or 'exact', got {gravity!r}.")
         self.solver = solver
+        self.gravity = gravity
         self.n_sections = n_sections
         self.elements_per_section = elements_per_section
         self.n_modes = n_modes
@@ -217,6 +230,33 @@ class Scenario(eqx.Module):
         self.eta_rate0 = _check_field(
             "eta_rate0", zeros if eta_rate0 is None else eta_rate0, (n_modes,)
         )
+        if _is_concrete(self.t_final) and _is_concrete(self.slew_time):
+            if float(self.t_final) < float(self.slew_time):
+                raise ValueError(
+                    f"Scenario.t_final = {float(self.t_final):g} s must be at least slew_time = "
+                    f"{float(self.slew_time):g} s (the reference slew must finish)."
+                )
+
+    def checked(self) -> Scenario:
+        """This scenario with every value checked again, where it is used.
+
+        `eqx.tree_at` builds a Scenario without `__init__`, so a negative density set that
+        way would otherwise only surface as a failed solve. Concrete values raise
+        `ValueError` at once; traced ones (under `jit`) raise at run time, naming the field.
+        """
+        values = {name: _check_field(name, getattr(self, name), ()) for name in _SCALARS}
+        values["eta0"] = _check_field("eta0", self.eta0, (self.n_modes,))
+        values["eta_rate0"] = _check_field("eta_rate0", self.eta_rate0, (self.n_modes,))
+        t_final = values["t_final"]
+        if _is_concrete(t_final) and _is_concrete(values["slew_time"]):
+            if float(t_final) < float(values["slew_time"]):
+                raise ValueError("Scenario.t_final must be at least Scenario.slew_time.")
+        else:
+            values["t_final"] = eqx.error_if(
+                t_final, t_final < values["slew_time"], "Scenario.t_final must be at least Scenario.slew_time."
+            )
+        names = tuple(values)
+        return eqx.tree_at(lambda s: tuple(getattr(s, n) for n in names), self, tuple(values[n] for n in names))
 
     @property
     def n_elements(self) -> int:

@@ -78,6 +78,7 @@ class Trajectory(eqx.Module):
 def closed_loop(gamma, scenario: Scenario) -> ClosedLoop:
     """The [`csid_jax.ClosedLoop`][] vector field of design `gamma` `(14,)`."""
     xi, gains = split_design(gamma, scenario)
+    xi = eqx.error_if(xi, ~jnp.all(jnp.isfinite(xi)), "gamma: area ratios xi must be finite.")
     xi = eqx.error_if(xi, ~jnp.all(xi > 0), "gamma: every area ratio xi must be positive.")
     gains = eqx.error_if(gains, ~jnp.all(jnp.isfinite(gains)), "gamma: gains must be finite.")
     return ClosedLoop(
@@ -89,6 +90,22 @@ def closed_loop(gamma, scenario: Scenario) -> ClosedLoop:
         layout=StateLayout(scenario.n_modes),
         control_cost=scenario.control_cost,
     )
+
+
+# A checkpoint of the solve's carry is ~1 kB for SaveAt(t1=True): 16384 of them cost
+# ~16 MB and cover every step of any design seen in the study (nominal 1570 steps).
+_MAX_CHECKPOINTS = 16_384
+
+
+def default_adjoint(scenario: Scenario, saveat: diffrax.SaveAt) -> diffrax.AbstractAdjoint:
+    """Reverse mode with one checkpoint per step (up to `_MAX_CHECKPOINTS`) when only the
+    final state is saved: the backward pass then re-runs each step once, where the
+    default (binomial checkpointing for `max_steps`) re-runs steps several times
+    (measured grad/J 3.75 against 3.04 with 1600 checkpoints at 1570 steps). Saving
+    dense output keeps diffrax's default, whose checkpoints do not copy the save buffer."""
+    if saveat.subs.ts is None and not saveat.subs.steps and not saveat.dense:
+        return diffrax.RecursiveCheckpointAdjoint(checkpoints=min(scenario.max_steps, _MAX_CHECKPOINTS))
+    return diffrax.RecursiveCheckpointAdjoint()
 
 
 def solve(
@@ -112,7 +129,7 @@ def solve(
         y0=initial_state(scenario),
         saveat=saveat,
         stepsize_controller=controller,
-        adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
+        adjoint=default_adjoint(scenario, saveat) if adjoint is None else adjoint,
         max_steps=scenario.max_steps,
         throw=False,
     )
@@ -201,6 +218,7 @@ def simulate(
         t_np = np.asarray(ts)
         if np.any(np.diff(t_np) < 0) or t_np[0] < 0 or t_np[-1] > float(scenario.t_final) * (1 + 1e-12):
             raise ValueError("ts must be non-decreasing and lie within [0, scenario.t_final].")
+    scenario = scenario.checked()
     field = closed_loop(gamma, scenario)
     sol = solve(field, scenario, diffrax.SaveAt(ts=ts), adjoint)
     ys, succeeded = check_solution(sol.ys, sol, throw)

@@ -20,6 +20,11 @@ HEADLINE_IDS = ["1-no-orbit", "10-no-orbit"]
 # less and J does not charge the missed slew). "-mass" reruns them with the paper's own
 # full-index mass weight a = 0.1 per kg, which makes UU well posed.
 WELL_POSED_UU_IDS = ["7-mass", "8-mass"]
+# Chosen by measurement (docs/optimizer_comparison.md, iterations and evaluations to the
+# gradient tolerance): spectral projected gradient on the boxed sets (case 1: 45
+# iterations against BFGS's 60, case 5: 49 against 89), projected BFGS where the areas
+# are free (case 3: 118 against 487; 7-mass, 8-mass: 176 and 93, SPG no convergence).
+DEFAULT_OPTIMIZER = {"CU": "spg", "CC": "spg", "UC": "bfgs", "UU": "bfgs"}
 # Mass weight a (per kg): 0 for cases 1-8, 40 for case 9 (mass only), 0.1 for 10-11.
 MASS_WEIGHT = {"no_mass": 0.0, "mass_only": 40.0, "full": 0.1}
 
@@ -40,10 +45,12 @@ class Case:
 
     @property
     def default_optimizer(self) -> str:
-        # Measured (docs/optimizer_comparison.md): spectral projected gradient is fastest on
-        # CU and CC but did not reach the tolerance on the well-posed UU reruns in 500
-        # iterations; projected BFGS stops on it there in 93-176.
-        return "bfgs" if self.case_id in WELL_POSED_UU_IDS else "spg"
+        return DEFAULT_OPTIMIZER[self.constraints]
+
+    @property
+    def unbounded_mass(self) -> bool:
+        """No box and no mass term: J may keep falling as mass is added (cases 7-8)."""
+        return self.constraints == "UU" and MASS_WEIGHT[self.index] == 0.0
 
     @property
     def depends_on(self) -> str | None:

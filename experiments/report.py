@@ -149,7 +149,8 @@ def _findings(results: dict, scenarios: dict) -> list[str]:
             rewards_mass = best is not None and best[2] < 0.5 * rows[0][2]
             lines.append(
                 f"- *Cases 7-8 as specified (a = 0) end far from any minimum: J keeps falling as mass is added* "
-                f"(case {c}): {verdict(rewards_mass)}. Its final design with the three root areas scaled by k "
+                f"(case {c}, stopped after {results[c]['record']['iteration']} iterations: "
+                f"'{results[c]['record']['reason']}'): {verdict(rewards_mass)}. Its final design with the three root areas scaled by k "
                 "(same gains): "
                 + "; ".join(
                     f"k = {k:g}: M_B = {m:.4g} kg, "

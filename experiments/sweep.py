@@ -139,8 +139,18 @@ def run_case(
             raise KeyboardInterrupt
 
     state = saved["record"] if saved is not None else None
+    # Cases 7-8 have no finite minimizer at any sensible mass: stop them when J still
+    # falls along the mass ray (areas x4), checked every 20 iterations.
+    stop = cj.MassRayStop(problem) if case.unbounded_mass else None
     record = cj.minimize(
-        problem, opt, cj.to_scaled(gamma0, 10), max_iter=max_iter, gtol=gtol, state=state, callback=checkpoint
+        problem,
+        opt,
+        cj.to_scaled(gamma0, 10),
+        max_iter=max_iter,
+        gtol=gtol,
+        state=state,
+        callback=checkpoint,
+        stop=stop,
     )
     bar.close()
     result = {**meta, "record": record, "final": summarize(record, case, scenario)}
@@ -305,7 +315,7 @@ def parse_args(argv=None):
         "--optimizer",
         default=None,
         choices=sorted(cj.OPTIMIZERS),
-        help="for every case (default: spg, and bfgs for the well-posed UU reruns 7-mass, 8-mass)",
+        help="for every case (default: spg on the boxed sets CU, CC; bfgs on UC, UU)",
     )
     p.add_argument("--max-iter", type=int, default=500, help="iteration limit per case")
     p.add_argument("--gtol", type=float, default=1e-3, help="projected-gradient norm tolerance")

@@ -1,3 +1,6 @@
+import dataclasses
+
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -40,6 +43,55 @@ def test_mass_matrix_symmetric_positive_definite(nominal):
     assert float(jnp.linalg.eigvalsh(m).min()) > 0
     x = jax.random.normal(jax.random.PRNGKey(0), (6,))
     np.testing.assert_allclose(cj._dynamics.small_spd_solve(m, x), jnp.linalg.solve(m, x), rtol=1e-10)
+
+
+def _point_sums(sc, q, u):
+    """Kane's mass matrix and beam forces summed over the mass points (the definition)."""
+    eta, eta_dot, w = q[3:], u[3:], u[1] + u[2]
+    b = sc.beam
+    kin = cj._dynamics.body_kinematics(sc.hub_radius, b.point_x, b.point_shape, b.point_stiffening, eta, eta_dot, w)
+    hub = jnp.concatenate([jnp.stack([sc.hub_mass, sc.hub_mass, sc.hub_inertia]), jnp.zeros(3)])
+    m = jnp.diag(hub) + jnp.einsum("p,pai,paj->ij", b.point_mass, kin.partial, kin.partial)
+    r_body = q[0] * jnp.stack([jnp.cos(q[2]), -jnp.sin(q[2])])
+    tidal = cj.relative_gravity(sc.mu, r_body, kin.rho)
+    inertial = -jnp.einsum("p,pai,pa->i", b.point_mass, kin.partial, kin.bias)
+    return m, inertial, jnp.einsum("p,pai,pa->i", b.point_mass, kin.partial, tidal)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_modal_integrals_reproduce_the_point_sums(nominal, seed):
+    # Large deflections (tip ~1 m) so that every stiffening term matters.
+    gamma = cj.initial_design("tailored")
+    sc = cj.closed_loop(gamma, nominal).flexible
+    key = jax.random.split(jax.random.PRNGKey(seed), 3)
+    q = jnp.concatenate([jnp.array([nominal.orbit_radius, 0.3, 0.7]), 0.3 * jax.random.normal(key[0], (3,))])
+    u = jnp.concatenate([jnp.array([2.0, 1.1e-3, 0.05]), 0.5 * jax.random.normal(key[1], (3,))])
+    m_ref, inertial_ref, tidal_ref = _point_sums(sc, q, u)
+    m, forces = sc.mass_matrix_and_forces(q, u)
+    np.testing.assert_allclose(m, m_ref, rtol=1e-12, atol=1e-12 * float(jnp.abs(m_ref).max()))
+    exact = dataclasses.replace(sc, gravity="exact")
+    m_exact, forces_exact = exact.mass_matrix_and_forces(q, u)
+    np.testing.assert_array_equal(m_exact, m)
+    scale = float(jnp.abs(inertial_ref + tidal_ref).max())
+    np.testing.assert_allclose(forces_exact, inertial_ref + tidal_ref, rtol=1e-12, atol=1e-12 * scale)
+    # The expansion's error is third order in |rho|/R (~3e-6) relative to the tidal force.
+    tidal = forces - inertial_ref
+    err = float(jnp.abs(tidal - tidal_ref).max() / jnp.abs(tidal_ref).max())
+    # (rho = (a, 0) in the second-order term: its deflection part, ~Y/a, is dropped.)
+    assert err < 1e-6, err
+    # Without gravity the two paths are the same algebra.
+    free = eqx.tree_at(lambda s: s.mu, sc, jnp.zeros(()))
+    np.testing.assert_allclose(free.mass_matrix_and_forces(q, u)[1], inertial_ref, rtol=1e-12, atol=1e-12 * scale)
+
+
+def test_expanded_gravity_of_the_rigid_reference(nominal):
+    sc = cj.closed_loop(cj.initial_design("uniform"), nominal).flexible
+    q, u = jnp.array([nominal.orbit_radius, 0.2, 0.9]), jnp.array([1.0, 1.1e-3, 0.02])
+    exact = dataclasses.replace(sc, gravity="exact").rigid_accelerations(q, u, jnp.asarray(0.3))
+    expanded = sc.rigid_accelerations(q, u, jnp.asarray(0.3))
+    free = eqx.tree_at(lambda s: s.mu, sc, jnp.zeros(()))
+    tidal_part = np.abs(np.asarray(exact) - np.asarray(free.rigid_accelerations(q, u, jnp.asarray(0.3))))
+    np.testing.assert_allclose(expanded, exact, rtol=0, atol=1e-9 * tidal_part.max())
 
 
 @pytest.mark.parametrize("mu", [3.986004418e14, 0.0])

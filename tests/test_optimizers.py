@@ -183,3 +183,26 @@ def test_the_real_problem_turns_a_refused_design_into_a_failed_trial():
     assert f == np.inf and np.all(np.isnan(g))
     assert "area ratio xi must be positive" in problem.last_failure
     assert problem.n_failures == 2
+
+
+def test_mass_ray_stop_ends_a_run_without_finite_minimizer_and_only_that():
+    # J = 1/(1 + sum xi) + gains term: falls forever as the areas grow (no minimizer).
+    c = jnp.asarray(CENTER)
+
+    def falling(z):
+        return 1.0 / (1.0 + jnp.sum(z[:3])) + jnp.sum((z[3:] - c[3:]) ** 2)
+
+    problem = cj.Problem(
+        FakeScenario(), cj.ConstraintSet("UU"), value=jax.jit(falling), value_and_grad=jax.jit(jax.value_and_grad(falling))
+    )
+    z0 = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+    stop = cj.MassRayStop(problem, every=10)
+    record = cj.minimize(problem, cj.ProjectedBFGS(), z0, max_iter=500, gtol=1e-9, stop=stop)
+    assert record["reason"] == "no finite minimizer: J falls along the mass ray"
+    assert record["iteration"] == 10
+    probe = record["history"][-1]["mass_ray"]
+    assert probe["factor"] == 4.0 and probe["f"] < record["history"][-1]["f"]
+    # With a minimizer (the quadratic), the same check never fires.
+    bounded = quadratic_problem("UU", CENTER, WEIGHTS)
+    record = cj.minimize(bounded, cj.ProjectedBFGS(), z0, max_iter=200, gtol=1e-6, stop=cj.MassRayStop(bounded, every=2))
+    assert record["reason"] == "gradient tolerance"

@@ -106,3 +106,50 @@ def test_failed_solve_is_reported(short):
     terms = cj.cost_breakdown(gamma, starved, throw=False)
     assert not bool(terms.succeeded)
     assert np.isnan(float(terms.total))
+
+
+def test_values_set_by_tree_at_are_checked_where_they_are_used(short):
+    gamma = cj.initial_design("uniform")
+    negative = eqx.tree_at(lambda s: s.density, short, jnp.asarray(-2800.0))
+    with pytest.raises(ValueError, match="Scenario.density must be positive"):
+        cj.performance_index(gamma, negative)  # concrete: at once
+    with pytest.raises(Exception, match="Scenario.density is invalid"):
+        J(gamma, negative)  # traced: at run time, before any solve
+    early = eqx.tree_at(lambda s: s.t_final, short, jnp.asarray(10.0))
+    with pytest.raises(Exception, match="t_final must be at least Scenario.slew_time"):
+        J(gamma, early)
+    with pytest.raises(ValueError, match="t_final = 10 s must be at least slew_time"):
+        cj.Scenario(t_final=10.0, slew_time=30.0)
+    with pytest.raises(Exception, match="area ratios xi must be finite"):
+        J(gamma.at[4].set(jnp.inf), short)
+
+
+def test_infeasible_mass_equality_raises_under_jit():
+    project = jax.jit(lambda c, xi: c.project(xi))
+    with pytest.raises(Exception, match="mass equality sum"):
+        project(cj.ConstraintSet("CC", area_sum=20.0), jnp.ones(10))  # at most 10 x 1.5 = 15
+    np.testing.assert_allclose(jnp.sum(project(cj.ConstraintSet("CC", area_sum=12.0), jnp.ones(10))), 12.0)
+
+
+def test_failed_solve_without_throw_has_a_nan_gradient():
+    starved = cj.Scenario(t_final=40.0, slew_time=30.0, max_steps=20)
+    g = jax.grad(lambda x: cj.performance_index(x, starved, throw=False))(cj.initial_design("uniform"))
+    assert np.all(np.isnan(np.asarray(g)))
+
+
+def test_reference_torque_needs_no_eigensolve(nominal):
+    # The closed form of the uniform rigid spacecraft's inertia against its point sums.
+    uniform = cj.beam_model(jnp.ones(10), nominal)
+    inertia = cj.rigid_inertia(uniform, nominal)
+    expected = 4 * nominal.slew_angle * inertia / nominal.slew_time**2
+    np.testing.assert_allclose(cj.reference_torque_amplitude(nominal), expected, rtol=1e-13)
+
+
+def test_expanded_gravity_matches_the_exact_path_in_j_and_gradient(short):
+    # The default tidal expansion against the per-point exact field, in orbit, <= 1e-9.
+    gamma = cj.initial_design("tailored")
+    exact = cj.Scenario(t_final=40.0, slew_time=30.0, rtol=1e-10, atol=1e-10, gravity="exact")
+    j, j_exact = float(J(gamma, short)), float(J(gamma, exact))
+    assert abs(j - j_exact) <= 1e-9 * abs(j_exact)
+    g, g_exact = np.asarray(grad_J(gamma, short)), np.asarray(grad_J(gamma, exact))
+    assert np.linalg.norm(g - g_exact) <= 1e-9 * np.linalg.norm(g_exact)
