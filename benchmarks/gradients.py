@@ -120,7 +120,7 @@ def benchmark_design(gamma, scenario, steps, repeats, reference_tol=1e-12) -> di
 
 def peer_speed(scenario, gamma, reverse_s, j_s, full: bool) -> dict:
     """The NumPy/SciPy peer's J and central-FD gradient against csid_jax's J and adjoint."""
-    from .peer import peer_cost, peer_fd_gradient, scenario_numbers
+    from tests.peer import peer_cost, peer_fd_gradient, scenario_numbers
 
     p = scenario_numbers(scenario)
     rtol = float(scenario.rtol)

@@ -1,4 +1,4 @@
-"""The performance index J(gamma) (paper Eq. 8, MODEL.md section 5) and its calibration."""
+"""The performance index J(gamma) (paper Eq. 8, docs/model.md) and its calibration."""
 
 from __future__ import annotations
 
@@ -105,7 +105,7 @@ def calibrate_weights(
 ) -> Scenario:
     """Weights making each integral term of J equal `target / 3` at design `gamma`.
 
-    MODEL.md section 5: the paper chose w_Q, w_R, w_S "to yield roughly equal magnitude
+    docs/model.md: the paper chose w_Q, w_R, w_S "to yield roughly equal magnitude
     contributions"; here they are fixed once at the uniform initial design (case 1 start)
     of the nominal scenario, so that J0(case 1) = 111.73 with a = 0. The trajectory does
     not depend on the weights, so one simulation suffices.

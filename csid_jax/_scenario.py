@@ -12,7 +12,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 # Weights calibrated by `csid_jax.calibrate_weights(Scenario())` so that each integral
-# term of J equals 111.73 / 3 at the uniform initial design (MODEL.md section 5). They are
+# term of J equals 111.73 / 3 at the uniform initial design (docs/model.md). They are
 # frozen here; `tests/test_performance.py` re-runs the calibration and checks them.
 CALIBRATED_W_Q = 831.6683975732645
 CALIBRATED_W_R = 51.016800083609134

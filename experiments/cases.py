@@ -1,4 +1,4 @@
-"""The eleven cases of the paper's Table 3 (MODEL.md sections 5-7), as runnable setups."""
+"""The eleven cases of the paper's Table 3 (docs/model.md), as runnable setups."""
 
 from __future__ import annotations
 

@@ -377,7 +377,7 @@ def write_report(
         "# csid_jax: the paper's Section V redone",
         "",
         f"Orbital dynamics {'modeled' if orbit else 'unmodeled (mu = 0) for every case'}."
-        + (f" Scenario overrides: {overrides}." if overrides else " Nominal scenario of MODEL.md."),
+        + (f" Scenario overrides: {overrides}." if overrides else " Nominal scenario (docs/model.md)."),
         "Paper values are from `experiments/paper_tables.json`; 'model' is this package. "
         "The weights are calibrated only so that J0(case 1) = 111.73; every other number is a prediction.",
         "",

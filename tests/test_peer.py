@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import csid_jax as cj
-from benchmarks.peer import peer_cost, scenario_numbers
+from tests.peer import peer_cost, scenario_numbers
 
 from .helpers import J
 
