@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import math
 from typing import Literal
 
@@ -18,26 +19,45 @@ CALIBRATED_W_Q = 831.6683975732645
 CALIBRATED_W_R = 51.016800083609134
 CALIBRATED_W_S = 2721.254453883733
 
-_POSITIVE = (
-    "orbit_radius",
-    "hub_mass",
-    "hub_inertia",
-    "beam_length",
-    "area_ref",
-    "density",
-    "youngs_modulus",
-    "inertia_ref",
-    "slew_time",
-    "t_final",
-    "rtol",
-    "atol",
-)
-_NON_NEGATIVE = ("mu", "hub_radius", "mass_weight", "w_q", "w_r", "w_s")
-_SCALARS = (
-    "mu", "orbit_radius", "hub_mass", "hub_inertia", "hub_radius", "beam_length", "area_ref",
-    "density", "youngs_modulus", "inertia_ref", "theta0", "theta_rate0", "slew_angle",
-    "slew_time", "t_final", "mass_weight", "w_q", "w_r", "w_s", "rtol", "atol",
-)  # fmt: skip
+# Every float of a Scenario, declared once: name -> (default, rule). "modes" fields are
+# arrays of shape (n_modes,), default zeros; every other float is a scalar.
+_FLOATS: dict[str, tuple[object, str]] = {
+    "mu": (3.986004418e14, "non-negative"),
+    "orbit_radius": (6_778_137.0, "positive"),
+    "hub_mass": (120.0, "positive"),
+    "hub_inertia": (130.0, "positive"),
+    "hub_radius": (1.0, "non-negative"),
+    "beam_length": (20.0, "positive"),
+    "area_ref": (7.143e-5, "positive"),
+    "density": (2800.0, "positive"),
+    "youngs_modulus": (70e9, "positive"),
+    "inertia_ref": (1.4286e-8, "positive"),
+    "theta0": (math.pi / 4, "finite"),
+    "theta_rate0": (0.0, "finite"),
+    "eta0": (None, "modes"),
+    "eta_rate0": (None, "modes"),
+    "slew_angle": (-math.pi / 4, "finite"),
+    "slew_time": (60.0, "positive"),
+    "t_final": (180.0, "positive"),
+    "mass_weight": (0.0, "non-negative"),
+    "w_q": (CALIBRATED_W_Q, "non-negative"),
+    "w_r": (CALIBRATED_W_R, "non-negative"),
+    "w_s": (CALIBRATED_W_S, "non-negative"),
+    "rtol": (1e-8, "positive"),
+    "atol": (1e-8, "positive"),
+}
+# The static (structural) fields: name -> (default, allowed values or minimum int).
+_STATICS: dict[str, tuple[object, object]] = {
+    "n_sections": (10, 1),
+    "elements_per_section": (2, 1),
+    "n_modes": (3, 1),
+    "quadrature_points": (4, 2),
+    "geometric_stiffening": (True, (True, False)),
+    "control_cost": ("feedback", ("feedback", "total")),
+    "max_steps": (100_000, 1),
+    "solver": ("dopri8", ("dopri8", "tsit5", "dopri5")),
+    "gravity": ("expanded", ("expanded", "exact")),
+}
 
 
 def _is_concrete(x) -> bool:
@@ -130,112 +150,51 @@ class Scenario(eqx.Module):
     solver: Literal["dopri8", "tsit5", "dopri5"] = eqx.field(static=True)
     gravity: Literal["expanded", "exact"] = eqx.field(static=True)
 
-    def __init__(
-        self,
-        *,
-        mu=3.986004418e14,
-        orbit_radius=6_778_137.0,
-        hub_mass=120.0,
-        hub_inertia=130.0,
-        hub_radius=1.0,
-        beam_length=20.0,
-        area_ref=7.143e-5,
-        density=2800.0,
-        youngs_modulus=70e9,
-        inertia_ref=1.4286e-8,
-        theta0=math.pi / 4,
-        theta_rate0=0.0,
-        eta0=None,
-        eta_rate0=None,
-        slew_angle=-math.pi / 4,
-        slew_time=60.0,
-        t_final=180.0,
-        mass_weight=0.0,
-        w_q=CALIBRATED_W_Q,
-        w_r=CALIBRATED_W_R,
-        w_s=CALIBRATED_W_S,
-        rtol=1e-8,
-        atol=1e-8,
-        n_sections: int = 10,
-        elements_per_section: int = 2,
-        n_modes: int = 3,
-        quadrature_points: int = 4,
-        geometric_stiffening: bool = True,
-        control_cost: Literal["feedback", "total"] = "feedback",
-        max_steps: int = 100_000,
-        solver: Literal["dopri8", "tsit5", "dopri5"] = "dopri8",
-        gravity: Literal["expanded", "exact"] = "expanded",
-    ):
-        for name, value, low in (
-            ("n_sections", n_sections, 1),
-            ("elements_per_section", elements_per_section, 1),
-            ("n_modes", n_modes, 1),
-            ("quadrature_points", quadrature_points, 2),
-            ("max_steps", max_steps, 1),
-        ):
-            if not isinstance(value, int) or isinstance(value, bool) or value < low:
-                raise ValueError(f"Scenario.{name} must be an int >= {low}, got {value!r}.")
-        if n_modes > 2 * n_sections * elements_per_section:
-            raise ValueError(
-                f"Scenario.n_modes={n_modes} exceeds the {2 * n_sections * elements_per_section}"
-                " free degrees of freedom of the beam mesh."
-            )
-        if control_cost not in ("feedback", "total"):
-            raise ValueError(
-                f"Scenario.control_cost must be 'feedback' or 'total', got {control_cost!r}."
-            )
-        if solver not in ("dopri8", "tsit5", "dopri5"):
-            raise ValueError(
-                f"Scenario.solver must be 'dopri8', 'tsit5' or 'dopri5', got {solver!r}."
-            )
-        if gravity not in ("expanded", "exact"):
-            raise ValueError(f"Scenario.gravity must be 'expanded' or 'exact', got {gravity!r}.")
-        self.solver = solver
-        self.gravity = gravity
-        self.n_sections = n_sections
-        self.elements_per_section = elements_per_section
-        self.n_modes = n_modes
-        self.quadrature_points = quadrature_points
-        self.geometric_stiffening = bool(geometric_stiffening)
-        self.control_cost = control_cost
-        self.max_steps = max_steps
+    def __init__(self, **values):
+        unknown = sorted(set(values) - set(_FLOATS) - set(_STATICS))
+        if unknown:
+            raise TypeError(f"Scenario got unknown fields {unknown}; its fields are {sorted({**_FLOATS, **_STATICS})}.")
+        for name, (default, allowed) in _STATICS.items():
+            value = values.get(name, default)
+            if isinstance(allowed, int):
+                if not isinstance(value, int) or isinstance(value, bool) or value < allowed:
+                    raise ValueError(f"Scenario.{name} must be an int >= {allowed}, got {value!r}.")
+            elif value not in allowed or type(value) is not type(default):
+                raise ValueError(f"Scenario.{name} must be one of {allowed}, got {value!r}.")
+            setattr(self, name, value)
+        dofs = 2 * self.n_sections * self.elements_per_section
+        if self.n_modes > dofs:
+            raise ValueError(f"Scenario.n_modes={self.n_modes} exceeds the {dofs} free degrees of freedom of the beam mesh.")
+        for name, (default, _) in _FLOATS.items():
+            value = values.get(name, default)
+            setattr(self, name, np.zeros(self.n_modes) if value is None else value)
+        for name, value in self._checked_values().items():
+            setattr(self, name, value)
 
-        scalars = dict(
-            mu=mu,
-            orbit_radius=orbit_radius,
-            hub_mass=hub_mass,
-            hub_inertia=hub_inertia,
-            hub_radius=hub_radius,
-            beam_length=beam_length,
-            area_ref=area_ref,
-            density=density,
-            youngs_modulus=youngs_modulus,
-            inertia_ref=inertia_ref,
-            theta0=theta0,
-            theta_rate0=theta_rate0,
-            slew_angle=slew_angle,
-            slew_time=slew_time,
-            t_final=t_final,
-            mass_weight=mass_weight,
-            w_q=w_q,
-            w_r=w_r,
-            w_s=w_s,
-            rtol=rtol,
-            atol=atol,
-        )
-        for name, value in scalars.items():
-            setattr(self, name, _check_field(name, value, ()))
-        zeros = np.zeros(n_modes)
-        self.eta0 = _check_field("eta0", zeros if eta0 is None else eta0, (n_modes,))
-        self.eta_rate0 = _check_field(
-            "eta_rate0", zeros if eta_rate0 is None else eta_rate0, (n_modes,)
-        )
-        if _is_concrete(self.t_final) and _is_concrete(self.slew_time):
-            if float(self.t_final) < float(self.slew_time):
+    __init__.__signature__ = inspect.Signature(
+        [inspect.Parameter("self", inspect.Parameter.POSITIONAL_OR_KEYWORD)]
+        + [
+            inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=default)
+            for name, (default, _) in {**_FLOATS, **_STATICS}.items()
+        ]
+    )
+
+    def _checked_values(self) -> dict:
+        values = {
+            name: _check_field(name, getattr(self, name), (self.n_modes,) if rule == "modes" else (), rule)
+            for name, (_, rule) in _FLOATS.items()
+        }
+        t_final, slew_time = values["t_final"], values["slew_time"]
+        if _is_concrete(t_final) and _is_concrete(slew_time):
+            if float(t_final) < float(slew_time):
                 raise ValueError(
-                    f"Scenario.t_final = {float(self.t_final):g} s must be at least slew_time = "
-                    f"{float(self.slew_time):g} s (the reference slew must finish)."
+                    f"Scenario.t_final = {float(t_final):g} s must be at least slew_time = "
+                    f"{float(slew_time):g} s (the reference slew must finish)."
                 )
+        else:
+            message = "Scenario.t_final must be at least Scenario.slew_time."
+            values["t_final"] = eqx.error_if(t_final, t_final < slew_time, message)
+        return values
 
     def checked(self) -> Scenario:
         """This scenario with every value checked again, where it is used.
@@ -244,17 +203,7 @@ class Scenario(eqx.Module):
         way would otherwise only surface as a failed solve. Concrete values raise
         `ValueError` at once; traced ones (under `jit`) raise at run time, naming the field.
         """
-        values = {name: _check_field(name, getattr(self, name), ()) for name in _SCALARS}
-        values["eta0"] = _check_field("eta0", self.eta0, (self.n_modes,))
-        values["eta_rate0"] = _check_field("eta_rate0", self.eta_rate0, (self.n_modes,))
-        t_final = values["t_final"]
-        if _is_concrete(t_final) and _is_concrete(values["slew_time"]):
-            if float(t_final) < float(values["slew_time"]):
-                raise ValueError("Scenario.t_final must be at least Scenario.slew_time.")
-        else:
-            values["t_final"] = eqx.error_if(
-                t_final, t_final < values["slew_time"], "Scenario.t_final must be at least Scenario.slew_time."
-            )
+        values = self._checked_values()
         names = tuple(values)
         return eqx.tree_at(lambda s: tuple(getattr(s, n) for n in names), self, tuple(values[n] for n in names))
 
@@ -284,7 +233,7 @@ class Scenario(eqx.Module):
         return self.hub_radius + self.beam_length
 
 
-def _check_field(name: str, value, shape: tuple[int, ...]) -> Float[Array, ...]:
+def _check_field(name: str, value, shape: tuple[int, ...], rule: str) -> Float[Array, ...]:
     array = jnp.asarray(value, dtype=jnp.float64)
     if array.shape != shape:
         raise ValueError(f"Scenario.{name} must have shape {shape}, got {array.shape}.")
@@ -292,15 +241,15 @@ def _check_field(name: str, value, shape: tuple[int, ...]) -> Float[Array, ...]:
         concrete = np.asarray(array)
         if not np.all(np.isfinite(concrete)):
             raise ValueError(f"Scenario.{name} must be finite, got {concrete}.")
-        if name in _POSITIVE and not np.all(concrete > 0):
+        if rule == "positive" and not np.all(concrete > 0):
             raise ValueError(f"Scenario.{name} must be positive, got {concrete}.")
-        if name in _NON_NEGATIVE and not np.all(concrete >= 0):
+        if rule == "non-negative" and not np.all(concrete >= 0):
             raise ValueError(f"Scenario.{name} must be non-negative, got {concrete}.")
         return array
     bad = ~jnp.all(jnp.isfinite(array))
-    if name in _POSITIVE:
+    if rule == "positive":
         bad = bad | ~jnp.all(array > 0)
-    elif name in _NON_NEGATIVE:
+    elif rule == "non-negative":
         bad = bad | ~jnp.all(array >= 0)
     return eqx.error_if(array, bad, f"Scenario.{name} is invalid (NaN or out of range).")
 

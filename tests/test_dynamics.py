@@ -164,7 +164,7 @@ def test_gravity_gradient_torque_on_the_rigid_body(nominal):
 def test_geometric_stiffening_keeps_a_spinning_beam_stable():
     """Spinning at 1.5 rad/s (> omega_1 = 0.62): the foreshortening term stiffens the
     beam (bounded vibration); the classic linear model without it diverges."""
-    kwargs = dict(mu=0.0, slew_angle=0.0, theta_rate0=1.5, t_final=20.0, eta0=jnp.array([1e-3, 0.0, 0.0]))
+    kwargs = dict(mu=0.0, slew_angle=0.0, slew_time=20.0, theta_rate0=1.5, t_final=20.0, eta0=jnp.array([1e-3, 0.0, 0.0]))
     peaks = []
     for stiffening in (True, False):
         sc = cj.Scenario(geometric_stiffening=stiffening, **kwargs)

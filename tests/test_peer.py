@@ -1,4 +1,4 @@
-"""Cross-check against the independent NumPy/SciPy implementation in benchmarks/peer.py."""
+"""Cross-check against the independent NumPy/SciPy implementation in tests/peer.py."""
 
 import jax
 import jax.numpy as jnp
