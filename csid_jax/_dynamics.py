@@ -92,30 +92,58 @@ def _small_spd_solve_jvp(primals, tangents):
 
 def _inverse3(a: Float[Array, "3 3"]) -> Float[Array, "3 3"]:
     """Inverse of a 3x3 matrix by its adjugate: one division and no chain of pivots."""
-    rows = [jnp.roll(jnp.arange(3), -k) for k in (1, 2)]
-    i1, i2 = rows
-    cof = a[i1][:, i1] * a[i2][:, i2] - a[i1][:, i2] * a[i2][:, i1]  # cofactors
-    return cof.T / jnp.sum(a[0] * cof[0])
+    cof = [
+        [
+            a[(i + 1) % 3, (j + 1) % 3] * a[(i + 2) % 3, (j + 2) % 3]
+            - a[(i + 1) % 3, (j + 2) % 3] * a[(i + 2) % 3, (j + 1) % 3]
+            for j in range(3)
+        ]
+        for i in range(3)
+    ]
+    inv_det = 1.0 / (a[0, 0] * cof[0][0] + a[0, 1] * cof[0][1] + a[0, 2] * cof[0][2])
+    return jnp.stack([jnp.stack([cof[j][i] for j in range(3)]) for i in range(3)]) * inv_det
 
 
-def block_spd_solve(matrix: Float[Array, "n n"], rhs: Float[Array, " n"]) -> Float[Array, " n"]:
-    """Solve Kane's SPD system (hub speeds first, then at most 3 modal speeds) by the
-    Schur complement on the 3x3 hub block, each 3x3 block inverted by its adjugate.
-
-    XLA compiles the sequential pivots of a factorisation into one small kernel each;
-    this has two divisions in all. Differentiable (plain JAX operations).
-    """
+def _block_factor(matrix):
+    """What the Schur-complement solve needs of `matrix`: A^-1, A^-1 B, B, S^-1."""
     a, b, c = matrix[:3, :3], matrix[:3, 3:], matrix[3:, 3:]
     a_inv = _inverse3(a)
     a_inv_b = a_inv @ b
-    a_inv_f = a_inv @ rhs[:3]
     schur = c - b.T @ a_inv_b
-    reduced = rhs[3:] - b.T @ a_inv_f
     if schur.shape[0] == 3:
-        z2 = _inverse3(schur) @ reduced
+        schur_inv = _inverse3(schur)
     else:
-        z2 = small_spd_solve(schur, reduced)
+        schur_inv = jnp.linalg.inv(schur)
+    return a_inv, a_inv_b, b, schur_inv
+
+
+def _block_apply(factor, rhs):
+    """M^-1 rhs from `_block_factor(M)`: plain products, linear in `rhs`."""
+    a_inv, a_inv_b, b, schur_inv = factor
+    a_inv_f = a_inv @ rhs[:3]
+    z2 = schur_inv @ (rhs[3:] - b.T @ a_inv_f)
     return jnp.concatenate([a_inv_f - a_inv_b @ z2, z2])
+
+
+@jax.custom_jvp
+def block_spd_solve(matrix: Float[Array, "n n"], rhs: Float[Array, " n"]) -> Float[Array, " n"]:
+    """Solve Kane's SPD system (hub speeds first, then the modal speeds) by the Schur
+    complement on the 3x3 hub block, each 3x3 block inverted by its adjugate.
+
+    XLA compiles each sequential pivot of a factorisation into a small kernel of its
+    own; this has two divisions in all. The derivative reuses the factors,
+    dx = M^-1 (db - dM x), which keeps the reverse pass short.
+    """
+    return _block_apply(_block_factor(matrix), rhs)
+
+
+@block_spd_solve.defjvp
+def _block_spd_solve_jvp(primals, tangents):
+    matrix, rhs = primals
+    d_matrix, d_rhs = tangents
+    factor = _block_factor(matrix)
+    x = _block_apply(factor, rhs)
+    return x, _block_apply(factor, d_rhs - d_matrix @ x)
 
 
 class BodyKinematics(eqx.Module):
@@ -237,24 +265,36 @@ class FlexibleSpacecraft(eqx.Module):
         big_r, theta = q[0], q[2]
         eta, eta_dot = q[3:], u[3:]
         w = u[1] + u[2]  # dpsi
+        nu = eta.shape[0]
+        # Every contraction of the moments with eta and deta, as four matrix products
+        # (each small product compiled alone would cost a kernel launch of its own).
+        x = jnp.stack([eta, eta_dot], 1)  # (modes, 2)
+        pairs = jnp.stack(
+            [jnp.outer(a, b).ravel() for a, b in ((eta, eta), (eta, eta_dot), (eta_dot, eta), (eta_dot, eta_dot))], 1
+        )  # vec(a b^T), (modes^2, 4)
+        lin = ig.linear @ x
+        quad = ig.quadratic @ pairs
+        psi_rows, psi_k_rows = slice(3, 3 + nu), slice(3 + nu, 3 + 2 * nu)
+        d_rows, d_pair_rows = slice(3 + 2 * nu, 3 + 2 * nu + nu * nu), slice(3 + 2 * nu + nu * nu, None)
+        psi_s = 0.5 * quad[psi_rows, 0]  # sum m s psi
+        s_g = 0.5 * quad[d_rows, 0].reshape(nu, nu)  # sum m s G
+        r_g = quad[d_rows, 3].reshape(nu, nu)  # sum m G (deta^T G deta)
+        second = jnp.concatenate([psi_s[None], quad[psi_rows, 3][None], r_g, s_g]) @ x
+        s_g_pairs = s_g.reshape(1, -1) @ pairs[:, :2]  # eta^T s_g eta, eta^T s_g deta
         # Point sums in hub axes, X = a - s and Y = psi.eta the point's coordinates:
-        g_eta = ig.g @ eta  # sum m G eta
-        a_g_eta = ig.a_g @ eta  # sum m a G eta
-        psi_psi_eta = ig.psi_psi @ eta  # sum m Y psi
-        psi_g_eta = jnp.einsum("jkl,j->kl", ig.psi_g, eta)  # sum m Y G
-        psi_g_eta_dot = jnp.einsum("jkl,j->kl", ig.psi_g, eta_dot)  # sum m dY G
-        psi_s = 0.5 * jnp.einsum("jkl,k,l->j", ig.psi_g, eta, eta)  # sum m s psi
-        s_g = 0.5 * jnp.einsum("klij,k,l->ij", ig.g_g, eta, eta)  # sum m s G
-        g_eta_g_eta = jnp.einsum("ikjl,k,l->ij", ig.g_g, eta, eta)  # sum m (G eta)(G eta)^T
-        s_g_eta = s_g @ eta
-        y_sum = ig.psi @ eta
-        x_sum = ig.first - 0.5 * eta @ g_eta
-        yy = eta @ psi_psi_eta
-        xy = ig.a_psi @ eta - eta @ psi_s
-        xx = ig.second - eta @ a_g_eta + 0.5 * eta @ s_g_eta
+        y_sum = lin[0, 0]
+        g_eta = lin[2 : 2 + nu, 0]  # sum m G eta
+        a_g_eta = lin[2 + nu : 2 + 2 * nu, 0]  # sum m a G eta
+        psi_psi_eta = lin[2 + 2 * nu :, 0]  # sum m Y psi
+        s_g_eta = second[2 + nu :, 0]  # sum m s G eta
+        x_sum = ig.first - 0.5 * quad[0, 0]
+        yy = quad[2, 0]
+        xy = lin[1, 0] - second[0, 0]
+        xx = ig.second - quad[1, 0] + 0.5 * s_g_pairs[0, 0]
         x_g_eta = a_g_eta - s_g_eta  # sum m X G eta
-        y_g_eta = psi_g_eta @ eta  # sum m Y G eta
+        y_g_eta = quad[psi_k_rows, 0]  # sum m Y G eta
         x_psi = ig.a_psi - psi_s  # sum m X psi
+        g_eta_g_eta = quad[d_pair_rows, 0].reshape(nu, nu)  # sum m (G eta)(G eta)^T
 
         hub = self.hub_mass + ig.mass
         zero = jnp.zeros(())
@@ -269,19 +309,20 @@ class FlexibleSpacecraft(eqx.Module):
         mass_matrix = jnp.block([[top, coupling], [coupling.T, g_eta_g_eta + ig.psi_psi]])
 
         # -sum m P^T (velocity-dependent acceleration of each point).
+        x_g_eta_dot = quad[1, 1] - s_g_pairs[0, 1]  # (sum m X G eta) . deta
         inertial = jnp.concatenate(
             [
                 jnp.stack(
                     [
-                        eta_dot @ ig.g @ eta_dot + 2 * w * ig.psi @ eta_dot + w**2 * x_sum,
-                        2 * w * eta_dot @ g_eta + w**2 * y_sum,
-                        -eta_dot @ psi_g_eta @ eta_dot - 2 * w * (psi_psi_eta - x_g_eta) @ eta_dot,
+                        quad[0, 3] + 2 * w * lin[0, 1] + w**2 * x_sum,
+                        2 * w * quad[0, 1] + w**2 * y_sum,
+                        -second[1, 0] - 2 * w * (quad[2, 1] - x_g_eta_dot),
                     ]
                 ),
-                -jnp.einsum("ijkl,j,k,l->i", ig.g_g, eta, eta_dot, eta_dot)
-                - 2 * w * psi_g_eta_dot @ eta
+                -second[2 : 2 + nu, 0]
+                - 2 * w * quad[psi_k_rows, 2]
                 - w**2 * x_g_eta
-                + 2 * w * jnp.einsum("ikl,k,l->i", ig.psi_g, eta, eta_dot)
+                + 2 * w * quad[psi_rows, 1]
                 + w**2 * psi_psi_eta,
             ]
         )
