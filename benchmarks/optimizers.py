@@ -31,6 +31,8 @@ import scipy.optimize
 import csid_jax as cj
 from experiments.cases import get_case
 
+_SCIPY = {"slsqp": "SLSQP", "trust-constr": "trust-constr"}
+
 
 def _problem(case_id: str, max_steps: int):
     case = get_case(case_id)
@@ -127,16 +129,25 @@ def main(argv=None):
     parser.add_argument("--max-steps", type=int, default=20_000, help="solver step limit (default: %(default)s)")
     parser.add_argument("--json", default=None, help="write the results to this file")
     args = parser.parse_args(argv)
+    methods = args.methods.split(",")
+    unknown = [m for m in methods if m not in cj.OPTIMIZERS and m not in _SCIPY]
+    if unknown:
+        parser.error(f"--methods: unknown {unknown}; choose from {sorted(cj.OPTIMIZERS) + sorted(_SCIPY)}")
+    for case_id in args.cases.split(","):
+        try:
+            get_case(case_id)
+        except ValueError as error:
+            parser.error(f"--cases: {error}")
     results: dict = {}
     print("| case | method | iterations | J + gradient | J only | wall (s) | Jf | pg norm | stop |")
     print("|---|---|---|---|---|---|---|---|---|")
     for case_id in args.cases.split(","):
         results[case_id] = {}
-        for method in args.methods.split(","):
+        for method in methods:
             if method in cj.OPTIMIZERS:
                 row = run_csid(method, case_id, args.max_iter, args.gtol, args.max_steps)
             else:
-                row = run_scipy({"slsqp": "SLSQP", "trust-constr": "trust-constr"}[method], case_id, args.max_iter, args.max_steps)
+                row = run_scipy(_SCIPY[method], case_id, args.max_iter, args.max_steps)
             results[case_id][method] = row
             print(
                 f"| {case_id} | {method} | {row['iterations']} | {row['gradients']} | {row['values']} | "

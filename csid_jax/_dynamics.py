@@ -47,49 +47,6 @@ def relative_gravity(
     return -mu * (rho / (d2 * d1)[:, None] + r[None, :] * inv_cube_diff[:, None])
 
 
-def _cholesky(matrix):
-    """Unrolled Cholesky factor of a small SPD matrix, as nested lists of scalars."""
-    n = matrix.shape[0]
-    low = [[None] * n for _ in range(n)]
-    for j in range(n):
-        low[j][j] = jnp.sqrt(matrix[j, j] - sum(low[j][k] ** 2 for k in range(j)))
-        for i in range(j + 1, n):
-            low[i][j] = (matrix[i, j] - sum(low[i][k] * low[j][k] for k in range(j))) / low[j][j]
-    return low
-
-
-def _cholesky_solve(low, rhs):
-    n = len(low)
-    y = [None] * n
-    for i in range(n):
-        y[i] = (rhs[i] - sum(low[i][k] * y[k] for k in range(i))) / low[i][i]
-    x = [None] * n
-    for i in reversed(range(n)):
-        x[i] = (y[i] - sum(low[k][i] * x[k] for k in range(i + 1, n))) / low[i][i]
-    return jnp.stack(x)
-
-
-@jax.custom_jvp
-def small_spd_solve(matrix: Float[Array, "n n"], rhs: Float[Array, " n"]) -> Float[Array, " n"]:
-    """Solve a small symmetric positive definite system by an unrolled Cholesky.
-
-    For n <= ~10 this fuses into one XLA kernel, about twice as fast on CPU as the LAPACK
-    call, which matters inside a vector field evaluated ~10^4 times per solve. The
-    derivative reuses the factor (dx = M^-1 (db - dM x)) instead of differentiating
-    through the factorisation, which makes reverse mode ~25% cheaper.
-    """
-    return _cholesky_solve(_cholesky(matrix), rhs)
-
-
-@small_spd_solve.defjvp
-def _small_spd_solve_jvp(primals, tangents):
-    matrix, rhs = primals
-    d_matrix, d_rhs = tangents
-    low = _cholesky(matrix)
-    x = _cholesky_solve(low, rhs)
-    return x, _cholesky_solve(low, d_rhs - d_matrix @ x)
-
-
 def _inverse3(a: Float[Array, "3 3"]) -> Float[Array, "3 3"]:
     """Inverse of a 3x3 matrix by its adjugate: one division and no chain of pivots."""
     cof = [
@@ -366,18 +323,10 @@ class FlexibleSpacecraft(eqx.Module):
         b = self.beam
         eta = q[3:]
         mass_matrix, forces = self.mass_matrix_and_forces(q, u)
-        # The tip force acts along the deformed beam's normal at the tip; the tip's
-        # partial velocities are rows a1, a2 over (v_A, dpsi, deta).
-        tip_slope = b.tip_slope @ eta
+        # The tip force acts along the deformed beam's normal at the tip.
+        tip, tip_slope = self.tip_point(eta, u[3:], u[1] + u[2])
         normal = tip_force * jnp.stack([-jnp.sin(tip_slope), jnp.cos(tip_slope)])
-        tip_g_eta = b.tip_stiffening @ eta
-        tip_x = self.hub_radius + self.beam_length - 0.5 * eta @ tip_g_eta
-        tip_force_generalized = jnp.concatenate(
-            [
-                jnp.stack([normal[0], normal[1], -(b.tip_shape @ eta) * normal[0] + tip_x * normal[1]]),
-                -tip_g_eta * normal[0] + b.tip_shape * normal[1],
-            ]
-        )
+        tip_force_generalized = tip.partial[0].T @ normal
         elastic = jnp.concatenate([jnp.stack([0.0, 0.0, torque]), -(b.omega**2) * eta])
         z = block_spd_solve(mass_matrix, forces + tip_force_generalized + elastic)
         rigid = self._rigid_coordinates(q, u, z[0], z[1], z[2])

@@ -122,10 +122,11 @@ class Problem:
     def value(self, z) -> float:
         self.n_values += 1
         out = self._evaluate(self._value, z)
-        f = math.nan if out is None else float(out)
+        if out is None:
+            return math.inf
+        f = float(out)
         if not math.isfinite(f):
-            if out is not None:
-                self._fail("non-finite J (failed simulation)")
+            self._fail("non-finite J (failed simulation)")
             return math.inf
         return f
 
@@ -147,6 +148,11 @@ class Problem:
 
 def _floats(x):
     return [float(v) for v in np.asarray(x).ravel()]
+
+
+def _check_max_step(optimizer) -> None:
+    if not optimizer.max_step > 0:
+        raise ValueError(f"{type(optimizer).__name__}.max_step must be positive, got {optimizer.max_step!r}.")
 
 
 def _bounded(d, max_step: float):
@@ -197,6 +203,9 @@ class SpectralProjectedGradient:
     max_step: float = 2.0  # largest change of any scaled variable in one trial
     name: str = "spg"
 
+    def __post_init__(self):
+        _check_max_step(self)
+
     def init(self, problem: Problem, z, f, g) -> dict:
         alpha = self.first_step / max(float(np.max(np.abs(g))), 1e-300)
         return {"z": _floats(z), "f": f, "g": _floats(g), "alpha": alpha, "recent": [f]}
@@ -240,6 +249,9 @@ class ProjectedBFGS:
     active_tol: float = 1e-2
     max_step: float = 2.0  # largest change of any scaled variable in one trial
     name: str = "bfgs"
+
+    def __post_init__(self):
+        _check_max_step(self)
 
     def _identity_metric(self, g, n: int) -> np.ndarray:
         # Scaled so the first trial changes no scaled variable by more than first_step.
@@ -397,6 +409,12 @@ class MassRayStop:
     every: int = 20
     factor: float = 4.0
     name = "no finite minimizer: J falls along the mass ray"
+
+    def __post_init__(self):
+        if not (isinstance(self.every, int) and self.every >= 1):
+            raise ValueError(f"MassRayStop.every must be an int >= 1, got {self.every!r}.")
+        if not self.factor > 1:
+            raise ValueError(f"MassRayStop.factor must be > 1 (a heavier design), got {self.factor!r}.")
 
     def __call__(self, record: dict) -> str | None:
         if record["iteration"] % self.every:

@@ -42,7 +42,13 @@ def test_mass_matrix_symmetric_positive_definite(nominal):
     np.testing.assert_allclose(m, m.T, atol=1e-12)
     assert float(jnp.linalg.eigvalsh(m).min()) > 0
     x = jax.random.normal(jax.random.PRNGKey(0), (6,))
-    np.testing.assert_allclose(cj._dynamics.small_spd_solve(m, x), jnp.linalg.solve(m, x), rtol=1e-10)
+    np.testing.assert_allclose(cj._dynamics.block_spd_solve(m, x), jnp.linalg.solve(m, x), rtol=1e-10)
+    # Its custom JVP (dx = M^-1 (db - dM x)) against differentiating LAPACK's solve.
+    dm, dx = jax.random.normal(jax.random.PRNGKey(1), (6, 6)), jax.random.normal(jax.random.PRNGKey(2), (6,))
+    dm = dm + dm.T
+    _, tangent = jax.jvp(cj._dynamics.block_spd_solve, (m, x), (dm, dx))
+    _, expected = jax.jvp(jnp.linalg.solve, (m, x), (dm, dx))
+    np.testing.assert_allclose(tangent, expected, rtol=1e-9, atol=1e-12 * float(jnp.abs(expected).max()))
 
 
 def _point_sums(sc, q, u):

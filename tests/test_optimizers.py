@@ -206,3 +206,15 @@ def test_mass_ray_stop_ends_a_run_without_finite_minimizer_and_only_that():
     bounded = quadratic_problem("UU", CENTER, WEIGHTS)
     record = cj.minimize(bounded, cj.ProjectedBFGS(), z0, max_iter=200, gtol=1e-6, stop=cj.MassRayStop(bounded, every=2))
     assert record["reason"] == "gradient tolerance"
+
+
+def test_new_options_refuse_bad_values():
+    with pytest.raises(ValueError, match="SpectralProjectedGradient.max_step must be positive"):
+        cj.SpectralProjectedGradient(max_step=0.0)
+    with pytest.raises(ValueError, match="ProjectedBFGS.max_step must be positive"):
+        cj.ProjectedBFGS(max_step=-1.0)
+    problem = quadratic_problem("UU", CENTER, WEIGHTS)
+    with pytest.raises(ValueError, match="MassRayStop.every must be an int >= 1"):
+        cj.MassRayStop(problem, every=0)
+    with pytest.raises(ValueError, match="MassRayStop.factor must be > 1"):
+        cj.MassRayStop(problem, factor=1.0)
