@@ -22,3 +22,28 @@ def best_time(fn, *args, repeats: int = 5) -> float:
         jax.block_until_ready(fn(*args))
         best = min(best, time.perf_counter() - start)
     return best
+
+
+def add_runtime_argument(parser) -> None:
+    """`--xla-defaults`: measure with XLA's own CPU settings instead of `configure_cpu`."""
+    parser.add_argument(
+        "--xla-defaults",
+        action="store_true",
+        help="keep XLA's default CPU runtime settings (default: csid_jax.configure_cpu(core=0))",
+    )
+
+
+def apply_runtime(args) -> dict:
+    """Apply the runtime choice of `add_runtime_argument` before any JAX computation;
+    **returns** what was applied, for the benchmark's JSON."""
+    import os
+
+    import csid_jax as cj
+
+    from jax._src import xla_bridge
+
+    # Called from a process whose JAX has started (a test), leave it as it is.
+    if not args.xla_defaults and not xla_bridge.backends_are_initialized():
+        cj.configure_cpu(core=0)
+    cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
+    return {"xla_defaults": bool(args.xla_defaults), "XLA_FLAGS": os.environ.get("XLA_FLAGS", ""), "cores": cores}

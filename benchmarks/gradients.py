@@ -26,7 +26,7 @@ import numpy as np
 
 import csid_jax as cj
 
-from ._timing import best_time, compile_time
+from ._timing import add_runtime_argument, apply_runtime, best_time, compile_time
 
 _J = eqx.filter_jit(cj.performance_index)
 _grad = eqx.filter_jit(jax.grad(cj.performance_index))
@@ -142,7 +142,9 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="nominal design only, one FD step, reference at rtol 1e-9")
     parser.add_argument("--json", default=None, help="write every figure to this file")
+    add_runtime_argument(parser)
     args = parser.parse_args(argv)
+    runtime = apply_runtime(args)
     scenario = cj.Scenario()
     designs = {"uniform": cj.initial_design("uniform")}
     if not args.quick:
@@ -151,7 +153,7 @@ def main(argv=None):
         gains = cj.initial_design("uniform")[10:] * jnp.exp(jax.random.uniform(k2, (4,), minval=-0.5, maxval=0.5))
         designs["random"] = jnp.concatenate([xi, gains])
     steps = (1e-3,) if args.quick else (1e-2, 1e-3, 1e-4, 1e-6, 1e-8)
-    result = {"device": str(jax.devices()[0]), "rtol": float(scenario.rtol), "designs": {}}
+    result = {"device": str(jax.devices()[0]), "runtime": runtime, "rtol": float(scenario.rtol), "designs": {}}
     for name, gamma in designs.items():
         r = benchmark_design(
             gamma, scenario, steps, repeats=1 if args.quick else 3, reference_tol=1e-9 if args.quick else 1e-12

@@ -31,6 +31,8 @@ import scipy.optimize
 import csid_jax as cj
 from experiments.cases import get_case
 
+from ._timing import add_runtime_argument, apply_runtime
+
 _SCIPY = {"slsqp": "SLSQP", "trust-constr": "trust-constr"}
 
 
@@ -46,6 +48,8 @@ def run_csid(name: str, case_id: str, max_iter: int, gtol: float, max_steps: int
     problem, z0 = _problem(case_id, max_steps)
     problem.value_and_grad(problem.project(z0))  # compile J and its gradient first
     problem.value(problem.project(z0))
+    if name == "gauss-newton":
+        problem.value_grad_hessian(problem.project(z0))
     problem.n_values = problem.n_gradients = problem.n_failures = 0
     start = time.perf_counter()
     record = cj.minimize(problem, cj.OPTIMIZERS[name](), z0, max_iter=max_iter, gtol=gtol)
@@ -128,7 +132,9 @@ def main(argv=None):
     parser.add_argument("--gtol", type=float, default=1e-3, help="csid_jax's tolerance (default: %(default)s)")
     parser.add_argument("--max-steps", type=int, default=20_000, help="solver step limit (default: %(default)s)")
     parser.add_argument("--json", default=None, help="write the results to this file")
+    add_runtime_argument(parser)
     args = parser.parse_args(argv)
+    runtime = apply_runtime(args)
     methods = args.methods.split(",")
     unknown = [m for m in methods if m not in cj.OPTIMIZERS and m not in _SCIPY]
     if unknown:
@@ -138,7 +144,7 @@ def main(argv=None):
             get_case(case_id)
         except ValueError as error:
             parser.error(f"--cases: {error}")
-    results: dict = {}
+    results: dict = {"runtime": runtime}
     print("| case | method | iterations | J + gradient | J only | wall (s) | Jf | pg norm | stop |")
     print("|---|---|---|---|---|---|---|---|---|")
     for case_id in args.cases.split(","):

@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import csid_jax as cj
 from csid_jax._simulate import _SOLVERS
 
-from ._timing import best_time, compile_time
+from ._timing import add_runtime_argument, apply_runtime, best_time, compile_time
 
 
 def integrator_floor(scenario: cj.Scenario, num_steps: int, size: int):
@@ -67,11 +67,13 @@ def main(argv=None):
     parser.add_argument("--quick", action="store_true", help="nominal figures only, 3 repeats")
     parser.add_argument("--json", type=str, default=None, help="write every figure to this file")
     parser.add_argument("--plot", type=str, default=None, help="log-log scaling plot (PNG)")
+    add_runtime_argument(parser)
     args = parser.parse_args(argv)
+    runtime = apply_runtime(args)
     repeats = 3 if args.quick else 5
     gamma = cj.initial_design("uniform")
     nominal = cj.Scenario()
-    result = {"device": str(jax.devices()[0]), "nominal": measure(nominal, gamma, repeats)}
+    result = {"device": str(jax.devices()[0]), "runtime": runtime, "nominal": measure(nominal, gamma, repeats)}
     n = result["nominal"]
     print(f"nominal: {n['num_steps']} steps ({nominal.solver}, rtol={float(nominal.rtol):g})")
     print(f"  J {n['J_s'] * 1e3:.1f} ms, floor {n['floor_s'] * 1e3:.1f} ms, J/floor {n['J_over_floor']:.2f}")

@@ -30,6 +30,7 @@ from ._optimizers import OptaxProjected as OptaxProjected
 from ._optimizers import PaperDescent as PaperDescent
 from ._optimizers import Problem as Problem
 from ._optimizers import ProjectedBFGS as ProjectedBFGS
+from ._optimizers import ProjectedGaussNewton as ProjectedGaussNewton
 from ._optimizers import SpectralProjectedGradient as SpectralProjectedGradient
 from ._optimizers import from_scaled as from_scaled
 from ._optimizers import minimize as minimize
@@ -38,7 +39,11 @@ from ._performance import CostBreakdown as CostBreakdown
 from ._performance import calibrate_weights as calibrate_weights
 from ._performance import cost_breakdown as cost_breakdown
 from ._performance import performance_index as performance_index
+from ._runtime import XLA_CPU_FLAGS as XLA_CPU_FLAGS
+from ._runtime import configure_cpu as configure_cpu
 from ._scenario import Scenario as Scenario
+from ._sensitivity import Sensitivities as Sensitivities
+from ._sensitivity import sensitivities as sensitivities
 from ._scenario import initial_design as initial_design
 from ._simulate import Trajectory as Trajectory
 from ._simulate import closed_loop as closed_loop

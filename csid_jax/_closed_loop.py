@@ -122,17 +122,25 @@ class ClosedLoop(eqx.Module):
         force = -g3 * (beam.tip_shape @ q[3:]) - g4 * (beam.tip_shape @ u[3:])
         return torque, t_rb, force
 
+    def residuals(self, t, y, controls=None):
+        """The three residual vectors whose squared norms are J's integrands (unweighted):
+        `[deta, Omega eta]` (modes per s), `[T_cost (N m), l F (N m)]`,
+        `[Theta - Theta_ref (rad), dTheta - dTheta_ref (rad/s)]`."""
+        q, u, q_ref, u_ref, _ = self.layout.split(y)
+        torque, t_rb, force = self.controls(t, y) if controls is None else controls
+        eta, eta_dot = q[3:], u[3:]
+        t_cost = torque - t_rb if self.control_cost == "feedback" else torque
+        return (
+            jnp.concatenate([eta_dot, self.flexible.beam.omega * eta]),
+            jnp.stack([t_cost, self.lever_arm * force]),
+            jnp.stack([q[2] - q_ref[2], u[2] - u_ref[2]]),
+        )
+
     def __call__(self, t, y, args):
         del args
         q, u, q_ref, u_ref, _ = self.layout.split(y)
-        torque, t_rb, force = self.controls(t, y)
+        torque, t_rb, force = controls = self.controls(t, y)
         accel = self.flexible.accelerations(q, u, torque, force)
         accel_ref = self.flexible.rigid_accelerations(q_ref, u_ref, t_rb)
-
-        eta, eta_dot = q[3:], u[3:]
-        omega = self.flexible.beam.omega
-        q_rate = eta_dot @ eta_dot + jnp.sum((omega * eta) ** 2)
-        t_cost = torque - t_rb if self.control_cost == "feedback" else torque
-        r_rate = t_cost**2 + (self.lever_arm * force) ** 2
-        s_rate = (q[2] - q_ref[2]) ** 2 + (u[2] - u_ref[2]) ** 2
-        return jnp.concatenate([u, accel, u_ref, accel_ref, jnp.stack([q_rate, r_rate, s_rate])])
+        rates = jnp.stack([r @ r for r in self.residuals(t, y, controls)])
+        return jnp.concatenate([u, accel, u_ref, accel_ref, rates])

@@ -32,6 +32,7 @@ import optax
 from ._constraints import ConstraintSet
 from ._performance import performance_index
 from ._scenario import Scenario
+from ._sensitivity import sensitivities
 
 
 def to_scaled(gamma, n_sections: int) -> np.ndarray:
@@ -52,7 +53,16 @@ def _scaled_objective(z, scenario):
     return performance_index(from_scaled(z, scenario.n_sections), scenario, throw=False)
 
 
+def _scaled_sensitivities(z, scenario):
+    n = scenario.n_sections
+    gamma = from_scaled(z, n)
+    d_gamma_dz = jnp.concatenate([jnp.ones(n), gamma[n:]])
+    out = sensitivities(gamma, scenario, jnp.diag(d_gamma_dz), throw=False)
+    return out.value, out.gradient, out.gauss_newton
+
+
 _value = eqx.filter_jit(_scaled_objective)
+_value_grad_hessian = eqx.filter_jit(_scaled_sensitivities)
 _project = eqx.filter_jit(lambda constraint, xi: constraint.project(xi))
 _value_and_grad = eqx.filter_jit(jax.value_and_grad(_scaled_objective))
 
@@ -87,12 +97,14 @@ class Problem:
         constraint: ConstraintSet,
         value: Callable | None = None,
         value_and_grad: Callable | None = None,
+        value_grad_hessian: Callable | None = None,
     ):
         self.scenario = scenario
         self.constraint = constraint
         self.n_sections = scenario.n_sections
         self._value = value or (lambda z: _value(jnp.asarray(z), scenario))
         self._value_and_grad = value_and_grad or (lambda z: _value_and_grad(jnp.asarray(z), scenario))
+        self._value_grad_hessian = value_grad_hessian or (lambda z: _value_grad_hessian(jnp.asarray(z), scenario))
         self.n_values = 0
         self.n_gradients = 0
         self.n_failures = 0
@@ -141,6 +153,20 @@ class Problem:
             return math.inf, np.full_like(g, np.nan)
         return f, g
 
+    def value_grad_hessian(self, z):
+        """`(J, dJ/dz, Gauss-Newton matrix in z)` from one forward-sensitivity solve
+        ([`csid_jax.sensitivities`][]); counted as a gradient evaluation."""
+        self.n_gradients += 1
+        out = self._evaluate(self._value_grad_hessian, z)
+        n = np.size(z)
+        if out is None:
+            return math.inf, np.full(n, np.nan), np.full((n, n), np.nan)
+        f, g, h = float(out[0]), np.asarray(out[1], dtype=np.float64), np.asarray(out[2], dtype=np.float64)
+        if not (math.isfinite(f) and np.all(np.isfinite(g)) and np.all(np.isfinite(h))):
+            self._fail("non-finite J, gradient or Gauss-Newton matrix (failed simulation)")
+            return math.inf, np.full(n, np.nan), np.full((n, n), np.nan)
+        return f, g, h
+
     def projected_gradient_norm(self, z, g) -> float:
         """|P(z - g) - z|_inf: zero exactly at a KKT point of the constrained problem."""
         return float(np.max(np.abs(self.project(np.asarray(z) - g) - z)))
@@ -163,11 +189,14 @@ def _bounded(d, max_step: float):
     return d * (max_step / size) if size > max_step else d
 
 
-def _armijo_backtrack(problem: Problem, z, g, reference: float, path, armijo: float, max_backtracks: int):
+def _armijo_backtrack(
+    problem: Problem, z, g, reference: float, path, armijo: float, max_backtracks: int, evaluate=None
+):
     """Halve t from 1 until J(path(t)) <= reference + armijo g.(path(t) - z).
 
-    A failed simulation (inf) counts as a rejected trial. **Returns:** `(z_new, J, grad)`
-    at the accepted point, or a string saying why no point was accepted.
+    A failed simulation (inf) counts as a rejected trial. **Returns:** `(z_new, J, grad,
+    ...)` at the accepted point (`evaluate(z_new)`, default `problem.value_and_grad`), or
+    a string saying why no point was accepted.
     """
     t = 1.0
     for _ in range(max_backtracks):
@@ -177,10 +206,10 @@ def _armijo_backtrack(problem: Problem, z, g, reference: float, path, armijo: fl
         t *= 0.5
     else:
         return "line search failed"
-    f_new, g_new = problem.value_and_grad(trial)
-    if not math.isfinite(f_new):
+    evaluated = (evaluate or problem.value_and_grad)(trial)
+    if not math.isfinite(evaluated[0]):
         return "simulation failed at the accepted point"
-    return trial, f_new, g_new
+    return (trial, *evaluated)
 
 
 @dataclasses.dataclass
@@ -279,32 +308,42 @@ class ProjectedBFGS:
                 basis = u[:, sv > 1e-10]
         return basis, active
 
-    def step(self, problem: Problem, state: dict) -> tuple[dict, str | None]:
-        z, g, f = np.array(state["z"]), np.array(state["g"]), state["f"]
-        hessian = np.array(state["hessian"])
+    def _search(self, problem: Problem, z, g, f, metric, evaluate):
+        """The two-metric step with `metric` and its line search, falling back to a
+        projected-gradient step. **Returns:** `(accepted, restarted)`, `accepted` as
+        from `_armijo_backtrack`."""
         basis, active = self._free_basis(problem, z, g)
-        reduced = basis.T @ hessian @ basis
+        reduced = basis.T @ metric @ basis
         d = -basis @ np.linalg.solve(reduced, basis.T @ g) if basis.size else np.zeros_like(z)
         d = _bounded(d, self.max_step)
         # Epsilon-active areas take a diagonally scaled gradient step, so the projection
         # puts them on their bound (Bertsekas' two-metric method); held still they stall.
         # (Unbounded: the projection stops them at the bound.)
         n = problem.n_sections
-        diagonal = np.maximum(np.diag(hessian)[:n], 1e-12 * np.max(np.abs(np.diag(hessian))))
+        diagonal = np.maximum(np.diag(metric)[:n], 1e-12 * np.max(np.abs(np.diag(metric))))
         d[:n] = np.where(active, -g[:n] / diagonal, d[:n])
         accepted = "not a descent direction"
         if float(g @ d) < 0:
             accepted = _armijo_backtrack(
-                problem, z, g, f, lambda t: problem.project(z + t * d), self.armijo, self.max_backtracks
+                problem, z, g, f, lambda t: problem.project(z + t * d), self.armijo, self.max_backtracks, evaluate
             )
-        if isinstance(accepted, str):
-            # The metric has gone bad (or the active set changed under it): restart from
-            # a scaled identity with a projected-gradient step.
-            hessian = self._identity_metric(g, len(z))
-            d = _bounded(problem.project(z - g / hessian[0, 0]) - z, self.max_step)
-            accepted = _armijo_backtrack(problem, z, g, f, lambda t: z + t * d, self.armijo, self.max_backtracks)
+        if not isinstance(accepted, str):
+            return accepted, False
+        # The metric has gone bad (or the active set changed under it): a projected-
+        # gradient step with a scaled identity.
+        scale = self._identity_metric(g, len(z))[0, 0]
+        d = _bounded(problem.project(z - g / scale) - z, self.max_step)
+        accepted = _armijo_backtrack(problem, z, g, f, lambda t: z + t * d, self.armijo, self.max_backtracks, evaluate)
+        return accepted, True
+
+    def step(self, problem: Problem, state: dict) -> tuple[dict, str | None]:
+        z, g, f = np.array(state["z"]), np.array(state["g"]), state["f"]
+        hessian = np.array(state["hessian"])
+        accepted, restarted = self._search(problem, z, g, f, hessian, problem.value_and_grad)
         if isinstance(accepted, str):
             return state, accepted
+        if restarted:
+            hessian = self._identity_metric(g, len(z))
         trial, f_new, g_new = accepted
         s, y = trial - z, g_new - g
         sy = float(s @ y)
@@ -312,6 +351,86 @@ class ProjectedBFGS:
             hs = hessian @ s
             hessian = hessian - np.outer(hs, hs) / float(s @ hs) + np.outer(y, y) / sy
         return {"z": _floats(trial), "f": f_new, "g": _floats(g_new), "hessian": hessian.tolist()}, None
+
+
+@dataclasses.dataclass
+class ProjectedGaussNewton(ProjectedBFGS):
+    """Projected structured quasi-Newton: the two-metric projection of
+    [`csid_jax.ProjectedBFGS`][] with the metric G + A, G the Gauss-Newton matrix of J
+    ([`csid_jax.sensitivities`][], one forward-sensitivity solve per accepted point,
+    exact at every iterate) and A a secant correction for the curvature G leaves out (the
+    residuals' second derivatives; J's residuals are not small where J is far above its
+    minimum).
+
+    After each step s with gradient change y, A is set so that G_new + A_new is the BFGS
+    update of G_new + A_old through (s, y): the exact part is refreshed and only the
+    remainder is learned. `secant=False` keeps A = 0 (plain Gauss-Newton). A resets to 0
+    if G_new + A_old is not positive definite. `damping` mu adds mu diag(G)
+    (Levenberg-Marquardt): mu falls by 3 when the model predicted the decrease well
+    (ratio > 0.75) and doubles when it did not (< 0.25).
+    """
+
+    damping: float = 1e-3  # initial mu
+    secant: bool = True
+    name: str = "gauss-newton"
+
+    def __post_init__(self):
+        super().__post_init__()
+        if not self.damping >= 0:
+            raise ValueError(f"ProjectedGaussNewton.damping must be >= 0, got {self.damping!r}.")
+
+    def init(self, problem: Problem, z, f, g) -> dict:
+        f, g, hessian = problem.value_grad_hessian(z)
+        if not math.isfinite(f):
+            raise RuntimeError(f"The Gauss-Newton evaluation of the initial design failed: {problem.last_failure}")
+        return {
+            "z": _floats(z),
+            "f": f,
+            "g": _floats(g),
+            "hessian": hessian.tolist(),
+            "correction": np.zeros_like(hessian).tolist(),
+            "damping": self.damping,
+        }
+
+    def step(self, problem: Problem, state: dict) -> tuple[dict, str | None]:
+        z, g, f = np.array(state["z"]), np.array(state["g"]), state["f"]
+        gauss_newton, correction = np.array(state["hessian"]), np.array(state["correction"])
+        mu = state["damping"]
+        model = gauss_newton + correction
+        diagonal = np.abs(np.diag(gauss_newton))
+        metric = model + np.diag(mu * diagonal + 1e-12 * max(float(np.max(diagonal)), 1e-300))
+        accepted, restarted = self._search(problem, z, g, f, metric, problem.value_grad_hessian)
+        if isinstance(accepted, str):
+            return state, accepted
+        trial, f_new, g_new, gauss_newton_new = accepted
+        s, y = trial - z, g_new - g
+        predicted = -float(g @ s) - 0.5 * float(s @ model @ s)
+        ratio = (f - f_new) / predicted if predicted > 0 else 0.0
+        mu = mu / 3 if ratio > 0.75 else (max(2 * mu, 1e-6) if ratio < 0.25 else mu)
+        correction = np.zeros_like(correction) if restarted else correction
+        if self.secant:
+            correction = self._secant_correction(gauss_newton_new, correction, s, y)
+        return {
+            "z": _floats(trial),
+            "f": f_new,
+            "g": _floats(g_new),
+            "hessian": gauss_newton_new.tolist(),
+            "correction": correction.tolist(),
+            "damping": mu,
+        }, None
+
+    @staticmethod
+    def _secant_correction(gauss_newton, correction, s, y):
+        model = gauss_newton + correction
+        try:
+            np.linalg.cholesky(model + 1e-12 * np.max(np.abs(np.diag(model))) * np.eye(len(s)))
+        except np.linalg.LinAlgError:
+            model, correction = gauss_newton, np.zeros_like(correction)
+        sy, ms = float(s @ y), model @ s
+        if sy <= 1e-12 * float(np.linalg.norm(s) * np.linalg.norm(y)) or float(s @ ms) <= 0:
+            return correction
+        updated = model - np.outer(ms, ms) / float(s @ ms) + np.outer(y, y) / sy
+        return updated - gauss_newton
 
 
 @dataclasses.dataclass
@@ -429,6 +548,7 @@ class MassRayStop:
 
 
 OPTIMIZERS = {
+    "gauss-newton": ProjectedGaussNewton,
     "bfgs": ProjectedBFGS,
     "spg": SpectralProjectedGradient,
     "paper": PaperDescent,

@@ -109,15 +109,28 @@ def default_adjoint(scenario: Scenario, saveat: diffrax.SaveAt) -> diffrax.Abstr
 
 
 def solve(
-    field: ClosedLoop,
+    field,
     scenario: Scenario,
     saveat: diffrax.SaveAt,
     adjoint: diffrax.AbstractAdjoint | None = None,
+    *,
+    y0: Float[Array, " state"] | None = None,
+    atol: Float[Array, " state"] | None = None,
+    norm=None,
 ) -> diffrax.Solution:
     """Integrate `field` from 0 to t_final with `scenario.solver`, the adaptive controller told of
-    the torque switches at t_m/2 and t_m. Never throws: check `sol.result`."""
+    the torque switches at t_m/2 and t_m. Never throws: check `sol.result`.
+
+    `y0` (default [`csid_jax.initial_state`][]), the absolute tolerance vector `atol`
+    (default `scenario.atol * state_scales`) and the error `norm` (default RMS) are
+    for augmented systems, such as the forward sensitivities, whose steps must be
+    those of the plain solve."""
     controller = diffrax.ClipStepSizeController(
-        diffrax.PIDController(rtol=scenario.rtol, atol=scenario.atol * state_scales(scenario)),
+        diffrax.PIDController(
+            rtol=scenario.rtol,
+            atol=scenario.atol * state_scales(scenario) if atol is None else atol,
+            **({} if norm is None else {"norm": norm}),
+        ),
         jump_ts=jnp.stack([0.5 * scenario.slew_time, scenario.slew_time]),
     )
     return diffrax.diffeqsolve(
@@ -126,7 +139,7 @@ def solve(
         t0=0.0,
         t1=scenario.t_final,
         dt0=None,
-        y0=initial_state(scenario),
+        y0=initial_state(scenario) if y0 is None else y0,
         saveat=saveat,
         stepsize_controller=controller,
         adjoint=default_adjoint(scenario, saveat) if adjoint is None else adjoint,

@@ -193,13 +193,26 @@ def _exit_with_parent(parent: int) -> None:
     os._exit(1)
 
 
-def _init_worker(counter, parent: int) -> None:
+def use_compilation_cache(out: Path) -> None:
+    """Share compiled J and gradients between the cases (and workers) of a sweep: the
+    cases differ in array values (weights, mu, bounds) but mostly not in program, and one
+    compile costs 5-20 s against ~0.1 s to load it. The cache lives in the results folder,
+    so each fresh folder starts cold."""
+    import jax
+
+    jax.config.update("jax_compilation_cache_dir", str(Path(out) / ".xla-cache"))
+
+
+def _init_worker(counter, parent: int, out: str) -> None:
     # Each worker process draws its own progress-bar row and dies with the sweep
     # (`parent` is passed in: by the time this runs the sweep may already be gone).
     global _WORKER_SLOT
     with counter.get_lock():
         _WORKER_SLOT = counter.value
         counter.value += 1
+    # One worker per core, each pinned to its own: XLA's threads never cross cores.
+    cj.configure_cpu(core=_WORKER_SLOT)
+    use_compilation_cache(Path(out))
     threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
 
 
@@ -266,7 +279,7 @@ def _run_pool(order, jobs, kwargs, results, finish, failed_dependency) -> None:
     counter = ctx.Value("i", 0)
 
     def new_pool():
-        return ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_init_worker, initargs=(counter, os.getpid()))
+        return ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_init_worker, initargs=(counter, os.getpid(), str(kwargs["out"])))
 
     pool = new_pool()
     running: dict = {}
@@ -347,9 +360,16 @@ def parse_args(argv=None):
     return args
 
 
-def main(argv=None):
+def main(argv=None, *, configure_runtime: bool = False):
+    """The command line; `configure_runtime` (the `python -m` entry) applies
+    `csid_jax.configure_cpu` first, which only works before any JAX computation."""
     args = parse_args(argv)
     out = Path(args.out)
+    if configure_runtime:
+        # Sequential cases run here, on one core; with a pool this process only draws
+        # the figures, and each worker pins itself (`_init_worker`).
+        cj.configure_cpu(core=0 if args.jobs <= 1 else None)
+        use_compilation_cache(out)
     case_ids = [c.strip() for c in args.cases.split(",") if c.strip()]
     for cid in case_ids:
         get_case(cid)  # validate early
@@ -399,4 +419,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(configure_runtime=True))

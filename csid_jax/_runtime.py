@@ -1,0 +1,58 @@
+"""XLA CPU runtime settings for small-state ODE solves: `configure_cpu`.
+
+A J evaluation is ~20 000 vector-field calls of ~50 tiny kernels each (state size 21).
+On the CPU their cost is dispatch, not arithmetic, and XLA's defaults are tuned for big
+kernels: its concurrency-optimised scheduler hands independent kernels to other threads,
+and its YNNPACK dot fusions and multi-threaded Eigen dots wake other cores. Each such
+hand-off costs more than the kernel (`python -m benchmarks.simulation --xla-defaults`
+measures the difference; the README gives the figures). The settings change scheduling
+only, never a result.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+
+# Each is an XLA DebugOptions field, read when JAX creates its CPU client.
+XLA_CPU_FLAGS = (
+    "--xla_cpu_enable_concurrency_optimized_scheduler=false",
+    "--xla_cpu_experimental_ynn_fusion_type=",
+    "--xla_cpu_multi_thread_eigen=false",
+)
+
+
+def _backend_started() -> bool:
+    from jax._src import xla_bridge
+
+    return xla_bridge.backends_are_initialized()
+
+
+def configure_cpu(core: int | None = None) -> bool:
+    """Make XLA's CPU runtime fast for csid_jax's many small kernels.
+
+    Adds [`XLA_CPU_FLAGS`][] to the `XLA_FLAGS` environment variable (flags already set
+    there win), and with `core` pins this process to that CPU core (index into the
+    cores this process may use, taken modulo their number), so XLA's worker threads
+    never hand work across cores. Pin when one process runs per core, as the sweep's
+    workers do; leave `core=None` for an interactive session that wants every core.
+
+    Call it before the first JAX computation: XLA reads its flags once, when JAX starts
+    its CPU client. **Returns:** True if the flags took effect, False (with a warning)
+    if JAX had already started.
+    """
+    if core is not None and hasattr(os, "sched_setaffinity"):
+        cores = sorted(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {cores[core % len(cores)]})
+    if _backend_started():
+        warnings.warn(
+            "csid_jax.configure_cpu: JAX's CPU client has already started, so the XLA flags "
+            "take no effect in this process; call configure_cpu() before any JAX computation.",
+            stacklevel=2,
+        )
+        return False
+    current = os.environ.get("XLA_FLAGS", "")
+    present = {flag.split("=", 1)[0] for flag in current.split()}
+    extra = [flag for flag in XLA_CPU_FLAGS if flag.split("=", 1)[0] not in present]
+    os.environ["XLA_FLAGS"] = " ".join([current, *extra]).strip()
+    return True
