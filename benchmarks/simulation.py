@@ -23,24 +23,28 @@ from ._timing import add_runtime_argument, apply_runtime, best_time, compile_tim
 
 
 def integrator_floor(scenario: cj.Scenario, num_steps: int, size: int):
-    """Jitted trivial solve with the same solver, steps and state size."""
+    """`(floor, floor_gradient, args)`: the jitted trivial solve dy/dt = -k y with the same
+    solver, steps and state size, and its reverse gradient with respect to (y0, k) by
+    diffrax's default adjoint (one checkpoint per step, as J's)."""
 
-    @jax.jit
-    def floor(y0, t1):
+    def trivial(y0, k, t1):
         sol = diffrax.diffeqsolve(
-            diffrax.ODETerm(lambda t, y, args: -y),
+            diffrax.ODETerm(lambda t, y, k: -k * y),
             _SOLVERS[scenario.solver](),
             0.0,
             t1,
             t1 / num_steps,
             y0,
+            args=k,
             saveat=diffrax.SaveAt(t1=True),
             stepsize_controller=diffrax.ConstantStepSize(),
             max_steps=num_steps + 2,
         )
-        return sol.ys
+        return jnp.sum(sol.ys)
 
-    return floor, (jnp.ones(size), scenario.t_final)
+    floor = jax.jit(trivial)
+    floor_gradient = jax.jit(jax.grad(trivial, argnums=(0, 1)))
+    return floor, floor_gradient, (jnp.ones(size), jnp.asarray(1e-3), scenario.t_final)
 
 
 def measure(scenario: cj.Scenario, gamma, repeats: int, with_grad: bool = True) -> dict:
@@ -50,7 +54,7 @@ def measure(scenario: cj.Scenario, gamma, repeats: int, with_grad: bool = True) 
     out["J_s"] = best_time(J, gamma, scenario, repeats=repeats)
     out["num_steps"] = int(steps(gamma, scenario))
     size = cj.StateLayout(scenario.n_modes).size
-    floor, args = integrator_floor(scenario, out["num_steps"], size)
+    floor, floor_gradient, args = integrator_floor(scenario, out["num_steps"], size)
     jax.block_until_ready(floor(*args))
     out["floor_s"] = best_time(floor, *args, repeats=repeats)
     out["J_over_floor"] = out["J_s"] / out["floor_s"]
@@ -59,6 +63,13 @@ def measure(scenario: cj.Scenario, gamma, repeats: int, with_grad: bool = True) 
         out["compile_grad_s"] = compile_time(grad, gamma, scenario)
         out["grad_s"] = best_time(grad, gamma, scenario, repeats=repeats)
         out["grad_over_J"] = out["grad_s"] / out["J_s"]
+        jax.block_until_ready(floor_gradient(*args))
+        out["floor_grad_s"] = best_time(floor_gradient, *args, repeats=repeats)
+        out["floor_grad_over_floor"] = out["floor_grad_s"] / out["floor_s"]
+        sens = eqx.filter_jit(cj.sensitivities)
+        out["compile_sensitivities_s"] = compile_time(sens, gamma, scenario)
+        out["sensitivities_s"] = best_time(sens, gamma, scenario, repeats=repeats)
+        out["sensitivities_over_J"] = out["sensitivities_s"] / out["J_s"]
     return out
 
 
@@ -78,7 +89,18 @@ def main(argv=None):
     print(f"nominal: {n['num_steps']} steps ({nominal.solver}, rtol={float(nominal.rtol):g})")
     print(f"  J {n['J_s'] * 1e3:.1f} ms, floor {n['floor_s'] * 1e3:.1f} ms, J/floor {n['J_over_floor']:.2f}")
     print(f"  grad {n['grad_s'] * 1e3:.1f} ms, grad/J {n['grad_over_J']:.2f}")
-    print(f"  compile: J {n['compile_J_s']:.1f} s, grad {n['compile_grad_s']:.1f} s")
+    print(
+        f"  floor's own reverse gradient {n['floor_grad_s'] * 1e3:.1f} ms, "
+        f"floor grad/floor {n['floor_grad_over_floor']:.2f}"
+    )
+    print(
+        f"  sensitivities (J, gradient, Gauss-Newton matrix) {n['sensitivities_s'] * 1e3:.1f} ms, "
+        f"/J {n['sensitivities_over_J']:.2f}"
+    )
+    print(
+        f"  compile: J {n['compile_J_s']:.1f} s, grad {n['compile_grad_s']:.1f} s, "
+        f"sensitivities {n['compile_sensitivities_s']:.1f} s"
+    )
 
     if not args.quick:
         sweeps = {

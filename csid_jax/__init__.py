@@ -25,6 +25,7 @@ from ._fea import beam_modes as beam_modes
 from ._integrals import ModalIntegrals as ModalIntegrals
 from ._integrals import modal_integrals as modal_integrals
 from ._optimizers import OPTIMIZERS as OPTIMIZERS
+from ._optimizers import AbstractOptimizer as AbstractOptimizer
 from ._optimizers import MassRayStop as MassRayStop
 from ._optimizers import OptaxProjected as OptaxProjected
 from ._optimizers import PaperDescent as PaperDescent
@@ -32,6 +33,7 @@ from ._optimizers import Problem as Problem
 from ._optimizers import ProjectedBFGS as ProjectedBFGS
 from ._optimizers import ProjectedGaussNewton as ProjectedGaussNewton
 from ._optimizers import SpectralProjectedGradient as SpectralProjectedGradient
+from ._optimizers import StopReason as StopReason
 from ._optimizers import from_scaled as from_scaled
 from ._optimizers import minimize as minimize
 from ._optimizers import to_scaled as to_scaled

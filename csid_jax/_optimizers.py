@@ -3,21 +3,27 @@
 All work on scaled variables z = [xi_1..xi_n, log G1..log G4]: the areas are O(1) and the
 gains span four decades. The areas are kept feasible by the exact projection of a
 [`csid_jax.ConstraintSet`][]; the gains are unconstrained (and positive by construction).
+A [`csid_jax.Problem`][] binds J, its derivatives, the scaling and the projection; every
+optimizer has the shape of [`csid_jax.AbstractOptimizer`][] (`init`, `step`,
+`terminate`) and ends with a [`csid_jax.StopReason`][].
 
+- [`csid_jax.ProjectedGaussNewton`][]: the two-metric projection with the Gauss-Newton
+    matrix from forward sensitivities plus a secant correction; the sweep's default.
 - [`csid_jax.SpectralProjectedGradient`][]: projected gradient with Barzilai-Borwein steps
-    and a non-monotone Armijo line search (Birgin, Martinez and Raydan, 2000); the
-    sweep's default.
+    and a non-monotone Armijo line search (Birgin, Martinez and Raydan, 2000).
 - [`csid_jax.ProjectedBFGS`][]: projected quasi-Newton with an epsilon-active set.
 - [`csid_jax.PaperDescent`][]: the paper's normalised gradient descent, Eq. 11.
 - [`csid_jax.OptaxProjected`][]: any optax transform followed by the projection.
 
 An optimizer's state is a dict of JSON-serialisable values, so a run can be checkpointed
-and resumed to the bit.
+and resumed to the bit. One line search (`_armijo_backtrack`) serves the first three, one
+retry rule (`_retry_halving`) the last two.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 import re
 import time
@@ -172,6 +178,42 @@ class Problem:
         return float(np.max(np.abs(self.project(np.asarray(z) - g) - z)))
 
 
+class StopReason(enum.StrEnum):
+    """Why [`csid_jax.minimize`][] ended a run. A `str`: it equals, prints and saves as
+    its value (case files hold the plain string)."""
+
+    GRADIENT_TOLERANCE = "gradient tolerance"
+    ITERATION_LIMIT = "iteration limit"
+    LINE_SEARCH_FAILED = "line search failed"
+    ACCEPTED_POINT_FAILED = "simulation failed at the accepted point"
+    SIMULATION_FAILED = "simulation failed"
+    NO_FINITE_MINIMIZER = "no finite minimizer: J falls along the mass ray"
+
+
+class AbstractOptimizer:
+    """The shape every optimizer has (as in optimistix): `init`, `step`, `terminate`
+    over a state that is a JSON-serialisable dict holding at least the iterate `z`, its
+    J `f` and gradient `g`, so a run can be checkpointed and resumed to the bit. J,
+    its gradient and the projection come from the [`csid_jax.Problem`][] passed in;
+    nothing here knows the scaling or the simulation.
+    """
+
+    name: str
+
+    def init(self, problem: Problem, z, f, g) -> dict:
+        """The state at the start, from the projected start `z`, J `f` and gradient `g`."""
+        raise NotImplementedError
+
+    def step(self, problem: Problem, state: dict) -> tuple[dict, StopReason | None]:
+        """One iteration: `(new state, None)`, or `(state, reason)` if no step was made."""
+        raise NotImplementedError
+
+    def terminate(self, problem: Problem, state: dict, gtol: float) -> StopReason | None:
+        """Converged when the projected-gradient norm |P(z - g) - z|_inf <= `gtol`."""
+        z, g = np.asarray(state["z"]), np.asarray(state["g"])
+        return StopReason.GRADIENT_TOLERANCE if problem.projected_gradient_norm(z, g) <= gtol else None
+
+
 def _floats(x):
     return [float(v) for v in np.asarray(x).ravel()]
 
@@ -205,15 +247,28 @@ def _armijo_backtrack(
             break
         t *= 0.5
     else:
-        return "line search failed"
+        return StopReason.LINE_SEARCH_FAILED
     evaluated = (evaluate or problem.value_and_grad)(trial)
     if not math.isfinite(evaluated[0]):
-        return "simulation failed at the accepted point"
+        return StopReason.ACCEPTED_POINT_FAILED
     return (trial, *evaluated)
 
 
+def _retry_halving(problem: Problem, propose, scale: float, tries: int = 30):
+    """Accept `P(propose(scale))` unconditionally unless its simulation fails, then halve
+    `scale` and retry (the paper's and optax's convention: no line search).
+    **Returns:** `(z_new, J, grad, scale)` or `StopReason.SIMULATION_FAILED`."""
+    for _ in range(tries):
+        trial = problem.project(propose(scale))
+        f_new, g_new = problem.value_and_grad(trial)
+        if math.isfinite(f_new):
+            return trial, f_new, g_new, scale
+        scale *= 0.5
+    return StopReason.SIMULATION_FAILED
+
+
 @dataclasses.dataclass
-class SpectralProjectedGradient:
+class SpectralProjectedGradient(AbstractOptimizer):
     """Spectral projected gradient (SPG2 of Birgin, Martinez and Raydan, 2000).
 
     Direction d = P(z - alpha g) - z with the Barzilai-Borwein step alpha; a
@@ -239,7 +294,7 @@ class SpectralProjectedGradient:
         alpha = self.first_step / max(float(np.max(np.abs(g))), 1e-300)
         return {"z": _floats(z), "f": f, "g": _floats(g), "alpha": alpha, "recent": [f]}
 
-    def step(self, problem: Problem, state: dict) -> tuple[dict, str | None]:
+    def step(self, problem: Problem, state: dict) -> tuple[dict, StopReason | None]:
         z, g = np.array(state["z"]), np.array(state["g"])
         alpha = min(max(state["alpha"], self.alpha_min), self.alpha_max)
         # Shrinking d keeps z + t d feasible: it stays on the segment to P(z - alpha g).
@@ -247,7 +302,7 @@ class SpectralProjectedGradient:
         accepted = _armijo_backtrack(
             problem, z, g, max(state["recent"]), lambda t: z + t * d, self.armijo, self.max_backtracks
         )
-        if isinstance(accepted, str):
+        if not isinstance(accepted, tuple):
             return state, accepted
         trial, f_new, g_new = accepted
         s, y = trial - z, g_new - g
@@ -258,7 +313,7 @@ class SpectralProjectedGradient:
 
 
 @dataclasses.dataclass
-class ProjectedBFGS:
+class ProjectedBFGS(AbstractOptimizer):
     """Projected quasi-Newton (Bertsekas' two-metric projection with a BFGS metric).
 
     Areas within epsilon of a bound whose gradient pushes outward take a diagonally scaled
@@ -322,12 +377,12 @@ class ProjectedBFGS:
         n = problem.n_sections
         diagonal = np.maximum(np.diag(metric)[:n], 1e-12 * np.max(np.abs(np.diag(metric))))
         d[:n] = np.where(active, -g[:n] / diagonal, d[:n])
-        accepted = "not a descent direction"
+        accepted = None
         if float(g @ d) < 0:
             accepted = _armijo_backtrack(
                 problem, z, g, f, lambda t: problem.project(z + t * d), self.armijo, self.max_backtracks, evaluate
             )
-        if not isinstance(accepted, str):
+        if isinstance(accepted, tuple):
             return accepted, False
         # The metric has gone bad (or the active set changed under it): a projected-
         # gradient step with a scaled identity.
@@ -336,11 +391,11 @@ class ProjectedBFGS:
         accepted = _armijo_backtrack(problem, z, g, f, lambda t: z + t * d, self.armijo, self.max_backtracks, evaluate)
         return accepted, True
 
-    def step(self, problem: Problem, state: dict) -> tuple[dict, str | None]:
+    def step(self, problem: Problem, state: dict) -> tuple[dict, StopReason | None]:
         z, g, f = np.array(state["z"]), np.array(state["g"]), state["f"]
         hessian = np.array(state["hessian"])
         accepted, restarted = self._search(problem, z, g, f, hessian, problem.value_and_grad)
-        if isinstance(accepted, str):
+        if not isinstance(accepted, tuple):
             return state, accepted
         if restarted:
             hessian = self._identity_metric(g, len(z))
@@ -362,9 +417,10 @@ class ProjectedGaussNewton(ProjectedBFGS):
     residuals' second derivatives; J's residuals are not small where J is far above its
     minimum).
 
-    After each step s with gradient change y, A is set so that G_new + A_new is the BFGS
-    update of G_new + A_old through (s, y): the exact part is refreshed and only the
-    remainder is learned. `secant=False` keeps A = 0 (plain Gauss-Newton). A resets to 0
+    After each step s with gradient change y, A is sized down to the curvature the step
+    saw beyond G, min(1, |s.(y - G_new s)| / s.A s) (as NL2SOL does), then set so that
+    G_new + A_new is the BFGS update of G_new + A_old through (s, y): the exact part is
+    refreshed and only the remainder is learned. `secant=False` keeps A = 0 (plain Gauss-Newton). A resets to 0
     if G_new + A_old is not positive definite. `damping` mu adds mu diag(G)
     (Levenberg-Marquardt): mu falls by 3 when the model predicted the decrease well
     (ratio > 0.75) and doubles when it did not (< 0.25).
@@ -392,7 +448,7 @@ class ProjectedGaussNewton(ProjectedBFGS):
             "damping": self.damping,
         }
 
-    def step(self, problem: Problem, state: dict) -> tuple[dict, str | None]:
+    def step(self, problem: Problem, state: dict) -> tuple[dict, StopReason | None]:
         z, g, f = np.array(state["z"]), np.array(state["g"]), state["f"]
         gauss_newton, correction = np.array(state["hessian"]), np.array(state["correction"])
         mu = state["damping"]
@@ -400,7 +456,7 @@ class ProjectedGaussNewton(ProjectedBFGS):
         diagonal = np.abs(np.diag(gauss_newton))
         metric = model + np.diag(mu * diagonal + 1e-12 * max(float(np.max(diagonal)), 1e-300))
         accepted, restarted = self._search(problem, z, g, f, metric, problem.value_grad_hessian)
-        if isinstance(accepted, str):
+        if not isinstance(accepted, tuple):
             return state, accepted
         trial, f_new, g_new, gauss_newton_new = accepted
         s, y = trial - z, g_new - g
@@ -421,6 +477,11 @@ class ProjectedGaussNewton(ProjectedBFGS):
 
     @staticmethod
     def _secant_correction(gauss_newton, correction, s, y):
+        # Size A first (Dennis, Gay and Welsch's NL2SOL): shrink it to what this step saw
+        # of the missing curvature, s.(y - G s), so it fades where the residuals vanish.
+        sas = float(s @ correction @ s)
+        if sas > 0:
+            correction = correction * min(1.0, abs(float(s @ (y - gauss_newton @ s))) / sas)
         model = gauss_newton + correction
         try:
             np.linalg.cholesky(model + 1e-12 * np.max(np.abs(np.diag(model))) * np.eye(len(s)))
@@ -434,7 +495,7 @@ class ProjectedGaussNewton(ProjectedBFGS):
 
 
 @dataclasses.dataclass
-class PaperDescent:
+class PaperDescent(AbstractOptimizer):
     """The paper's update, Eq. 11: gamma_i <- gamma_i - step * (dJ/dgamma_i / sum_j
     |dJ/dgamma_j|) * sigma_i, in the scaled variables, then the projection.
 
@@ -450,20 +511,17 @@ class PaperDescent:
     def init(self, problem: Problem, z, f, g) -> dict:
         return {"z": _floats(z), "f": f, "g": _floats(g), "scale": 1.0}
 
-    def step(self, problem: Problem, state: dict) -> tuple[dict, str | None]:
+    def step(self, problem: Problem, state: dict) -> tuple[dict, StopReason | None]:
         z, g = np.array(state["z"]), np.array(state["g"])
-        scale = state["scale"]
-        for _ in range(30):
-            trial = problem.project(z - self.step_size * scale * g / np.sum(np.abs(g)))
-            f_new, g_new = problem.value_and_grad(trial)
-            if math.isfinite(f_new):
-                return {"z": _floats(trial), "f": f_new, "g": _floats(g_new), "scale": scale}, None
-            scale *= 0.5
-        return state, "simulation failed"
+        retried = _retry_halving(problem, lambda scale: z - self.step_size * scale * g / np.sum(np.abs(g)), state["scale"])
+        if not isinstance(retried, tuple):
+            return state, retried
+        trial, f_new, g_new, scale = retried
+        return {"z": _floats(trial), "f": f_new, "g": _floats(g_new), "scale": scale}, None
 
 
 @dataclasses.dataclass
-class OptaxProjected:
+class OptaxProjected(AbstractOptimizer):
     """An optax gradient transform (default Adam) followed by the projection.
 
     Steps are accepted unconditionally (optax's convention); a failed simulation
@@ -488,7 +546,7 @@ class OptaxProjected:
             "opt_state": [np.asarray(x).tolist() for x in leaves],
         }
 
-    def step(self, problem: Problem, state: dict) -> tuple[dict, str | None]:
+    def step(self, problem: Problem, state: dict) -> tuple[dict, StopReason | None]:
         opt = self._optimizer()
         z, g = np.array(state["z"]), np.array(state["g"])
         treedef = jax.tree_util.tree_structure(opt.init(jnp.asarray(z)))
@@ -496,20 +554,17 @@ class OptaxProjected:
         leaves = [jnp.asarray(v, dtype=t.dtype) for v, t in zip(state["opt_state"], template)]
         opt_state = jax.tree_util.tree_unflatten(treedef, leaves)
         updates, opt_state = opt.update(jnp.asarray(g), opt_state, jnp.asarray(z))
-        scale = state["scale"]
-        for _ in range(30):
-            trial = problem.project(z + scale * np.asarray(updates))
-            f_new, g_new = problem.value_and_grad(trial)
-            if math.isfinite(f_new):
-                return {
-                    "z": _floats(trial),
-                    "f": f_new,
-                    "g": _floats(g_new),
-                    "scale": scale,
-                    "opt_state": [np.asarray(x).tolist() for x in jax.tree_util.tree_leaves(opt_state)],
-                }, None
-            scale *= 0.5
-        return state, "simulation failed"
+        retried = _retry_halving(problem, lambda scale: z + scale * np.asarray(updates), state["scale"])
+        if not isinstance(retried, tuple):
+            return state, retried
+        trial, f_new, g_new, scale = retried
+        return {
+            "z": _floats(trial),
+            "f": f_new,
+            "g": _floats(g_new),
+            "scale": scale,
+            "opt_state": [np.asarray(x).tolist() for x in jax.tree_util.tree_leaves(opt_state)],
+        }, None
 
 
 @dataclasses.dataclass
@@ -527,7 +582,7 @@ class MassRayStop:
     problem: Problem
     every: int = 20
     factor: float = 4.0
-    name = "no finite minimizer: J falls along the mass ray"
+    name = StopReason.NO_FINITE_MINIMIZER
 
     def __post_init__(self):
         if not (isinstance(self.every, int) and self.every >= 1):
@@ -603,17 +658,17 @@ def minimize(
             callback(record)
     else:
         record = state
-        if record["reason"] == "iteration limit" and record["iteration"] < max_iter:
+        if record["reason"] == StopReason.ITERATION_LIMIT and record["iteration"] < max_iter:
             record["reason"] = None  # resumed with a larger iteration budget
         problem.n_values = record["n_values"]
         problem.n_gradients = record["n_gradients"]
         problem.n_failures = record["n_failures"]
     while record["reason"] is None:
-        last = record["history"][-1]
-        if last["pg_norm"] <= gtol:
-            record["reason"] = "gradient tolerance"
+        converged = optimizer.terminate(problem, record["state"], gtol)
+        if converged is not None:
+            record["reason"] = converged
         elif record["iteration"] >= max_iter:
-            record["reason"] = "iteration limit"
+            record["reason"] = StopReason.ITERATION_LIMIT
         else:
             start = time.perf_counter()
             new_state, failure = optimizer.step(problem, record["state"])

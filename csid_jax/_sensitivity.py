@@ -4,8 +4,10 @@ The closed loop is integrated together with its sensitivities S_k = dy/dc_k alon
 design directions (S_k' = f_y S_k + f_p dp_k, S_k(0) = 0) and with the Gauss-Newton
 integral G = int Dr^T Dr dt of the weighted residuals r, whose squared norm is J's
 integrand (J = a M_B + 1/2 int |r|^2 dt). The step-size controller sees only the plain
-state, so the augmented solve takes exactly the steps of J's own solve, and its gradient
-is the derivative of that discrete solution: the one reverse mode gives, to round-off.
+state, so the augmented solve takes the steps of J's own solve (a step right at the
+acceptance threshold may round the other way in the other compiled program), and its
+gradient is the derivative of that discrete solution: the one reverse mode gives, to
+round-off (tested to 1e-8; 8e-13 measured at the nominal design).
 
 G is the Gauss-Newton approximation of J's Hessian: it drops the terms in the residuals'
 second derivatives, is positive semi-definite, and costs nothing beyond the gradient's

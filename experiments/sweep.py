@@ -1,6 +1,6 @@
 """Reproduce the paper's Section V: all eleven cases, tables side by side, figures.
 
-    python -m experiments.sweep [--cases 1,2,...] [--optimizer spg|bfgs|paper|adam]
+    python -m experiments.sweep [--cases 1,2,...] [--optimizer gauss-newton|spg|bfgs|paper|adam]
         [--max-iter N] [--gtol TOL] [--out DIR] [--no-orbit] [--resume] [--jobs N]
 
 --resume also continues a case that stopped on the iteration limit when --max-iter is

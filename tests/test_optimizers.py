@@ -218,3 +218,54 @@ def test_new_options_refuse_bad_values():
         cj.MassRayStop(problem, every=0)
     with pytest.raises(ValueError, match="MassRayStop.factor must be > 1"):
         cj.MassRayStop(problem, factor=1.0)
+
+
+def rosenbrock_problem(label="CU"):
+    """J = 1/2 |r|^2 with Rosenbrock residuals r = (10 (z1 - z0^2), 1 - z0) on the first
+    two areas, plus quadratic residuals for the rest: Gauss-Newton's matrix Dr^T Dr."""
+
+    def residuals(z):
+        return jnp.concatenate([jnp.stack([10 * (z[1] - z[0] ** 2), 1 - z[0]]), z[2:] - 0.3])
+
+    def value(z):
+        r = residuals(z)
+        return 0.5 * r @ r
+
+    def value_grad_hessian(z):
+        jac = jax.jacfwd(residuals)(z)
+        return value(z), jac.T @ residuals(z), jac.T @ jac
+
+    return cj.Problem(
+        FakeScenario(),
+        cj.ConstraintSet(label, area_sum=3.0),
+        value=jax.jit(value),
+        value_and_grad=jax.jit(jax.value_and_grad(value)),
+        value_grad_hessian=jax.jit(value_grad_hessian),
+    )
+
+
+@pytest.mark.parametrize("secant", [True, False])
+def test_gauss_newton_solves_rosenbrock_in_few_iterations(secant):
+    # A zero-residual problem: Gauss-Newton converges fast where BFGS needs many steps.
+    z0 = np.array([0.6, 1.4, 1.0, 0.0, 0.0, 0.0, 0.0])
+    problem = rosenbrock_problem("UU")
+    gn = cj.minimize(problem, cj.ProjectedGaussNewton(secant=secant), z0, max_iter=100, gtol=1e-8)
+    assert gn["reason"] == "gradient tolerance"
+    np.testing.assert_allclose(gn["history"][-1]["z"][:2], [1.0, 1.0], atol=1e-6)
+    bfgs = cj.minimize(rosenbrock_problem("UU"), cj.ProjectedBFGS(), z0, max_iter=500, gtol=1e-8)
+    # Exact Gauss-Newton steps converge in a handful of iterations (6 measured); the secant
+    # correction, which learns curvature a zero-residual problem does not have, costs some
+    # of that but stays ahead of BFGS (19 and 31 measured).
+    assert gn["iteration"] < (bfgs["iteration"] if secant else 10)
+
+
+def test_gauss_newton_respects_the_box():
+    # With the box [0.5, 1.5], sum-free (CU): the minimum (1, 1) is inside; start at a bound.
+    problem = rosenbrock_problem("CU")
+    record = cj.minimize(problem, cj.ProjectedGaussNewton(), [1.5, 0.5, 0.5, 0, 0, 0, 0], max_iter=100, gtol=1e-8)
+    z = np.array(record["history"][-1]["z"])
+    assert record["reason"] == "gradient tolerance"
+    np.testing.assert_allclose(z[:2], [1.0, 1.0], atol=1e-6)
+    assert z[2] == 0.5  # its optimum 0.3 lies below the bound
+    with pytest.raises(ValueError, match="damping"):
+        cj.ProjectedGaussNewton(damping=-1.0)
