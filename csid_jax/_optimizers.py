@@ -454,7 +454,10 @@ class ProjectedGaussNewton(ProjectedBFGS):
         mu = state["damping"]
         model = gauss_newton + correction
         diagonal = np.abs(np.diag(gauss_newton))
-        metric = model + np.diag(mu * diagonal + 1e-12 * max(float(np.max(diagonal)), 1e-300))
+        # A floor for directions G knows nothing of (all of them when J has no integral
+        # term, as in case 9): the identity metric's scale, 1e-8 times smaller.
+        floor = max(1e-12 * float(np.max(diagonal)), 1e-8 * self._identity_metric(g, 1)[0, 0])
+        metric = model + np.diag(mu * diagonal + floor)
         accepted, restarted = self._search(problem, z, g, f, metric, problem.value_grad_hessian)
         if not isinstance(accepted, tuple):
             return state, accepted

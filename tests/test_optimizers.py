@@ -26,6 +26,7 @@ def quadratic_problem(label, center, weights, area_sum=3.0):
         cj.ConstraintSet(label, area_sum=area_sum),
         value=jax.jit(f),
         value_and_grad=vg,
+        value_grad_hessian=lambda z: (*vg(z), 2 * np.diag(np.asarray(weights))),  # J's own Hessian
     )
 
 
@@ -51,14 +52,14 @@ def known_minimum(label):
 
 
 @pytest.mark.parametrize("label", ["CU", "CC"])
-@pytest.mark.parametrize("name", ["bfgs", "spg", "paper", "adam"])
+@pytest.mark.parametrize("name", ["gauss-newton", "bfgs", "spg", "paper", "adam"])
 def test_optimizers_reach_the_known_minimum(label, name):
     problem = quadratic_problem(label, CENTER, WEIGHTS)
-    options = {"bfgs": {}, "spg": {}, "paper": {"step_size": 0.02}, "adam": {"learning_rate": 0.05}}[name]
+    options = {"paper": {"step_size": 0.02}, "adam": {"learning_rate": 0.05}}.get(name, {})
     optimizer = cj.OPTIMIZERS[name](**options)
     z0 = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0])
     # The paper's fixed-length normalised steps and Adam only settle near the minimum.
-    exact = name in ("bfgs", "spg")
+    exact = name in ("gauss-newton", "bfgs", "spg")
     record = cj.minimize(problem, optimizer, z0, max_iter=1500, gtol=1e-5 if exact else 2e-3)
     z = np.array(record["state"]["z"])
     expected = known_minimum(label)
@@ -66,7 +67,7 @@ def test_optimizers_reach_the_known_minimum(label, name):
     np.testing.assert_allclose(z, expected, atol=tol)
     if exact:
         assert record["reason"] == "gradient tolerance"
-        assert record["iteration"] < (30 if name == "bfgs" else 100)
+        assert record["iteration"] < {"gauss-newton": 10, "bfgs": 30, "spg": 100}[name]
     if label == "CC":
         np.testing.assert_allclose(z[:3].sum(), 3.0, atol=1e-10)
 

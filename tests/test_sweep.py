@@ -46,9 +46,9 @@ def test_sweep_cli_writes_results_report_and_figures(tmp_path):
     # The optimizer comparison reads the same files: one row per case, counts as saved.
     rows = compare.load_rows([tmp_path])
     assert [r["case"] for r in rows] == ["1", "1-no-orbit", "5", "7", "7-mass", "9"]
-    assert rows[-1]["gradients"] == nine["record"]["n_gradients"] and rows[-1]["optimizer"] == "spg"
+    assert rows[-1]["gradients"] == nine["record"]["n_gradients"] and rows[-1]["optimizer"] == get_case("9").default_optimizer
     table = compare.markdown_table(rows)
-    assert table.count("\n") == len(rows) + 2 and "| 7-mass | UU | bfgs |" in table
+    assert table.count("\n") == len(rows) + 2 and f"| 7-mass | UU | {get_case('7-mass').default_optimizer} |" in table
     assert [r["case"] for r in compare.load_rows([tmp_path], {"5", "9"})] == ["5", "9"]
 
 

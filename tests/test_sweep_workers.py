@@ -7,13 +7,13 @@ import sys
 import time
 
 PARENT = """
-import multiprocessing, os, sys, time
+import multiprocessing, os, sys, tempfile, time
 from concurrent.futures import ProcessPoolExecutor
 from experiments.sweep import _init_worker
 
 if __name__ == "__main__":
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(2, mp_context=ctx, initializer=_init_worker, initargs=(ctx.Value("i", 0), os.getpid())) as pool:
+    with ProcessPoolExecutor(2, mp_context=ctx, initializer=_init_worker, initargs=(ctx.Value("i", 0), os.getpid(), tempfile.mkdtemp())) as pool:
         futures = [pool.submit(time.sleep, 60) for _ in range(2)]
         time.sleep(3)
         print(" ".join(str(p.pid) for p in pool._processes.values()), flush=True)
