@@ -350,6 +350,13 @@ class ProjectedBFGS(AbstractOptimizer):
         xi, gx = z[:n], g[:n]
         # Bertsekas' epsilon-active set: near a bound and pushed towards it.
         eps = min(self.active_tol, problem.projected_gradient_norm(z, g))
+        if problem.constraint.mass_fixed:
+            # Pushed along the equality: the gradient less its multiplier estimate (the mean
+            # over the areas away from the bounds); the raw gradient would mark areas
+            # active that the equality holds off their bound, and the step would fail.
+            interior = (xi > lower + eps) & (xi < upper - eps)
+            if interior.any():
+                gx = gx - gx[interior].mean()
         active = ((xi <= lower + eps) & (gx > 0)) | ((xi >= upper - eps) & (gx < 0))
         free = np.concatenate([~active, np.ones(m - n, dtype=bool)])
         basis = np.eye(m)[:, free]
@@ -361,13 +368,13 @@ class ProjectedBFGS(AbstractOptimizer):
                 basis = basis - np.outer(normal, normal @ basis)
                 u, sv, _ = np.linalg.svd(basis, full_matrices=False)
                 basis = u[:, sv > 1e-10]
-        return basis, active
+        return basis, active, gx
 
     def _search(self, problem: Problem, z, g, f, metric, evaluate):
         """The two-metric step with `metric` and its line search, falling back to a
         projected-gradient step. **Returns:** `(accepted, restarted)`, `accepted` as
         from `_armijo_backtrack`."""
-        basis, active = self._free_basis(problem, z, g)
+        basis, active, pushed = self._free_basis(problem, z, g)
         reduced = basis.T @ metric @ basis
         d = -basis @ np.linalg.solve(reduced, basis.T @ g) if basis.size else np.zeros_like(z)
         d = _bounded(d, self.max_step)
@@ -376,7 +383,7 @@ class ProjectedBFGS(AbstractOptimizer):
         # (Unbounded: the projection stops them at the bound.)
         n = problem.n_sections
         diagonal = np.maximum(np.diag(metric)[:n], 1e-12 * np.max(np.abs(np.diag(metric))))
-        d[:n] = np.where(active, -g[:n] / diagonal, d[:n])
+        d[:n] = np.where(active, -pushed / diagonal, d[:n])
         accepted = None
         if float(g @ d) < 0:
             accepted = _armijo_backtrack(

@@ -20,11 +20,13 @@ HEADLINE_IDS = ["1-no-orbit", "10-no-orbit"]
 # less and J does not charge the missed slew). "-mass" reruns them with the paper's own
 # full-index mass weight a = 0.1 per kg, which makes UU well posed.
 WELL_POSED_UU_IDS = ["7-mass", "8-mass"]
-# Chosen by measurement (`python -m benchmarks.optimizers`, docs/bench_optimizers.txt:
-# wall time to the gradient tolerance, one run): projected Gauss-Newton with its secant
-# correction on every set (case 1: 11.8 s against SPG's 19.2 s, case 3: 24.4 s against
-# BFGS's 45.6 s, case 5: 9.8 s against SPG's 26.0 s; 7-mass in docs/bench_optimizers.txt).
-DEFAULT_OPTIMIZER = {"CU": "gauss-newton", "CC": "gauss-newton", "UC": "gauss-newton", "UU": "gauss-newton"}
+# Chosen by measurement (`python -m benchmarks.optimizers` and the sweep itself; wall time
+# to the gradient tolerance, docs/bench_optimizers.txt): projected Gauss-Newton with its
+# secant correction where it is fastest, on CU, CC and UC (cases 1, 5, 3: about half the
+# time of SPG, SPG and BFGS); projected BFGS on UU, where Gauss-Newton is slower (7-mass)
+# and, on cases 7-8 (no finite minimizer), far from where BFGS is when the mass-ray test
+# stops them. (Gauss-Newton finds a lower stationary point of 7-mass: see the README.)
+DEFAULT_OPTIMIZER = {"CU": "gauss-newton", "CC": "gauss-newton", "UC": "gauss-newton", "UU": "bfgs"}
 # Mass weight a (per kg): 0 for cases 1-8, 40 for case 9 (mass only), 0.1 for 10-11.
 MASS_WEIGHT = {"no_mass": 0.0, "mass_only": 40.0, "full": 0.1}
 
