@@ -328,7 +328,7 @@ def parse_args(argv=None):
         "--optimizer",
         default=None,
         choices=sorted(cj.OPTIMIZERS),
-        help="for every case (default: spg on the boxed sets CU, CC; bfgs on UC, UU)",
+        help="for every case (default: gauss-newton on CU, CC, UC; bfgs on UU)",
     )
     p.add_argument("--max-iter", type=int, default=500, help="iteration limit per case")
     p.add_argument("--gtol", type=float, default=1e-3, help="projected-gradient norm tolerance")
