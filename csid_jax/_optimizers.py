@@ -332,6 +332,10 @@ class ProjectedBFGS(AbstractOptimizer):
     max_backtracks: int = 30
     active_tol: float = 1e-2
     max_step: float = 2.0  # largest change of any scaled variable in one trial
+    # Under the mass equality, judge "pushed towards a bound" by the gradient less its
+    # multiplier estimate. Measured: it helps Gauss-Newton (case 6: 20 iterations, not
+    # 64) but slows BFGS on case 5 (> 4 min, not 53 s), so BFGS keeps the raw gradient.
+    multiplier_active_set: bool = False
     name: str = "bfgs"
 
     def __post_init__(self):
@@ -350,7 +354,7 @@ class ProjectedBFGS(AbstractOptimizer):
         xi, gx = z[:n], g[:n]
         # Bertsekas' epsilon-active set: near a bound and pushed towards it.
         eps = min(self.active_tol, problem.projected_gradient_norm(z, g))
-        if problem.constraint.mass_fixed:
+        if problem.constraint.mass_fixed and self.multiplier_active_set:
             # Pushed along the equality: the gradient less its multiplier estimate (the mean
             # over the areas away from the bounds); the raw gradient would mark areas
             # active that the equality holds off their bound, and the step would fail.
@@ -435,6 +439,7 @@ class ProjectedGaussNewton(ProjectedBFGS):
 
     damping: float = 1e-3  # initial mu
     secant: bool = True
+    multiplier_active_set: bool = True
     name: str = "gauss-newton"
 
     def __post_init__(self):
