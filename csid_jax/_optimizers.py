@@ -8,7 +8,8 @@ optimizer has the shape of [`csid_jax.AbstractOptimizer`][] (`init`, `step`,
 `terminate`) and ends with a [`csid_jax.StopReason`][].
 
 - [`csid_jax.ProjectedGaussNewton`][]: the two-metric projection with the Gauss-Newton
-    matrix from forward sensitivities plus a secant correction; the sweep's default.
+    matrix from forward sensitivities plus a secant correction; the sweep's default on
+    CU, CC and UC.
 - [`csid_jax.SpectralProjectedGradient`][]: projected gradient with Barzilai-Borwein steps
     and a non-monotone Armijo line search (Birgin, Martinez and Raydan, 2000).
 - [`csid_jax.ProjectedBFGS`][]: projected quasi-Newton with an epsilon-active set.
