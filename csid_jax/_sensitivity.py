@@ -100,11 +100,11 @@ def sensitivities(
     k = directions.shape[0]
 
     def field_arrays(g):
-        return eqx.filter(closed_loop(g, scenario), eqx.is_inexact_array)
+        # One build of the field (and its eigensolve): its arrays, and the rest as aux.
+        return eqx.partition(closed_loop(g, scenario), eqx.is_inexact_array)
 
-    params, linear = jax.linearize(field_arrays, gamma)
+    params, linear, static = jax.linearize(field_arrays, gamma, has_aux=True)
     d_params = jax.vmap(linear)(directions)
-    static = eqx.filter(closed_loop(gamma, scenario), eqx.is_inexact_array, inverse=True)
     n = static.layout.size
     augmented = _AugmentedField(
         params=params,
