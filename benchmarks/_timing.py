@@ -39,11 +39,10 @@ def apply_runtime(args) -> dict:
     import os
 
     import csid_jax as cj
-
-    from jax._src import xla_bridge
+    from csid_jax._runtime import _backend_started
 
     # Called from a process whose JAX has started (a test), leave it as it is.
-    if not args.xla_defaults and not xla_bridge.backends_are_initialized():
+    if not args.xla_defaults and not _backend_started():
         cj.configure_cpu(core=0)
     cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
     return {"xla_defaults": bool(args.xla_defaults), "XLA_FLAGS": os.environ.get("XLA_FLAGS", ""), "cores": cores}

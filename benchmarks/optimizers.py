@@ -46,13 +46,12 @@ def _problem(case_id: str, max_steps: int):
 
 def run_csid(name: str, case_id: str, max_iter: int, gtol: float, max_steps: int) -> dict:
     problem, z0 = _problem(case_id, max_steps)
-    problem.value_and_grad(problem.project(z0))  # compile J and its gradient first
+    optimizer = cj.OPTIMIZERS[name]()
+    optimizer.evaluate(problem, problem.project(z0))  # compile what it evaluates first
     problem.value(problem.project(z0))
-    if name == "gauss-newton":
-        problem.value_grad_hessian(problem.project(z0))
     problem.n_values = problem.n_gradients = problem.n_failures = 0
     start = time.perf_counter()
-    record = cj.minimize(problem, cj.OPTIMIZERS[name](), z0, max_iter=max_iter, gtol=gtol)
+    record = cj.minimize(problem, optimizer, z0, max_iter=max_iter, gtol=gtol)
     wall = time.perf_counter() - start
     last = record["history"][-1]
     return {

@@ -201,8 +201,13 @@ class AbstractOptimizer:
 
     name: str
 
+    def evaluate(self, problem: Problem, z) -> tuple:
+        """What the optimizer needs at an iterate: `(J, gradient, ...)`; by default
+        `problem.value_and_grad(z)`. [`csid_jax.minimize`][] passes it to `init`."""
+        return problem.value_and_grad(z)
+
     def init(self, problem: Problem, z, f, g) -> dict:
-        """The state at the start, from the projected start `z`, J `f` and gradient `g`."""
+        """The state at the start, from the projected start `z` and `evaluate(z)`."""
         raise NotImplementedError
 
     def step(self, problem: Problem, state: dict) -> tuple[dict, StopReason | None]:
@@ -239,7 +244,7 @@ def _armijo_backtrack(
 
     A failed simulation (inf) counts as a rejected trial. **Returns:** `(z_new, J, grad,
     ...)` at the accepted point (`evaluate(z_new)`, default `problem.value_and_grad`), or
-    a string saying why no point was accepted.
+    the [`StopReason`][] why no point was accepted.
     """
     t = 1.0
     for _ in range(max_backtracks):
@@ -342,9 +347,12 @@ class ProjectedBFGS(AbstractOptimizer):
     def __post_init__(self):
         _check_max_step(self)
 
+    def _identity_scale(self, g) -> float:
+        # So that a step -g / scale changes no scaled variable by more than first_step.
+        return max(float(np.max(np.abs(g))), 1e-300) / self.first_step
+
     def _identity_metric(self, g, n: int) -> np.ndarray:
-        # Scaled so the first trial changes no scaled variable by more than first_step.
-        return max(float(np.max(np.abs(g))), 1e-300) / self.first_step * np.eye(n)
+        return self._identity_scale(g) * np.eye(n)
 
     def init(self, problem: Problem, z, f, g) -> dict:
         return {"z": _floats(z), "f": f, "g": _floats(g), "hessian": self._identity_metric(g, len(z)).tolist()}
@@ -375,10 +383,14 @@ class ProjectedBFGS(AbstractOptimizer):
                 basis = u[:, sv > 1e-10]
         return basis, active, gx
 
-    def _search(self, problem: Problem, z, g, f, metric, evaluate):
+    def _search(self, problem: Problem, z, g, f, metric):
         """The two-metric step with `metric` and its line search, falling back to a
         projected-gradient step. **Returns:** `(accepted, restarted)`, `accepted` as
-        from `_armijo_backtrack`."""
+        from `_armijo_backtrack` with this optimizer's `evaluate`."""
+
+        def evaluate(trial):
+            return self.evaluate(problem, trial)
+
         basis, active, pushed = self._free_basis(problem, z, g)
         reduced = basis.T @ metric @ basis
         d = -basis @ np.linalg.solve(reduced, basis.T @ g) if basis.size else np.zeros_like(z)
@@ -398,15 +410,14 @@ class ProjectedBFGS(AbstractOptimizer):
             return accepted, False
         # The metric has gone bad (or the active set changed under it): a projected-
         # gradient step with a scaled identity.
-        scale = self._identity_metric(g, len(z))[0, 0]
-        d = _bounded(problem.project(z - g / scale) - z, self.max_step)
+        d = _bounded(problem.project(z - g / self._identity_scale(g)) - z, self.max_step)
         accepted = _armijo_backtrack(problem, z, g, f, lambda t: z + t * d, self.armijo, self.max_backtracks, evaluate)
         return accepted, True
 
     def step(self, problem: Problem, state: dict) -> tuple[dict, StopReason | None]:
         z, g, f = np.array(state["z"]), np.array(state["g"]), state["f"]
         hessian = np.array(state["hessian"])
-        accepted, restarted = self._search(problem, z, g, f, hessian, problem.value_and_grad)
+        accepted, restarted = self._search(problem, z, g, f, hessian)
         if not isinstance(accepted, tuple):
             return state, accepted
         if restarted:
@@ -448,10 +459,14 @@ class ProjectedGaussNewton(ProjectedBFGS):
         if not self.damping >= 0:
             raise ValueError(f"ProjectedGaussNewton.damping must be >= 0, got {self.damping!r}.")
 
-    def init(self, problem: Problem, z, f, g) -> dict:
-        f, g, hessian = problem.value_grad_hessian(z)
-        if not math.isfinite(f):
-            raise RuntimeError(f"The Gauss-Newton evaluation of the initial design failed: {problem.last_failure}")
+    def evaluate(self, problem: Problem, z) -> tuple:
+        return problem.value_grad_hessian(z)
+
+    def init(self, problem: Problem, z, f, g, hessian=None) -> dict:
+        if hessian is None:  # started from J and its gradient alone
+            f, g, hessian = self.evaluate(problem, z)
+            if not math.isfinite(f):
+                raise RuntimeError(f"The Gauss-Newton evaluation of the initial design failed: {problem.last_failure}")
         return {
             "z": _floats(z),
             "f": f,
@@ -469,9 +484,9 @@ class ProjectedGaussNewton(ProjectedBFGS):
         diagonal = np.abs(np.diag(gauss_newton))
         # A floor for directions G knows nothing of (all of them when J has no integral
         # term, as in case 9): the identity metric's scale, 1e-8 times smaller.
-        floor = max(1e-12 * float(np.max(diagonal)), 1e-8 * self._identity_metric(g, 1)[0, 0])
+        floor = max(1e-12 * float(np.max(diagonal)), 1e-8 * self._identity_scale(g))
         metric = model + np.diag(mu * diagonal + floor)
-        accepted, restarted = self._search(problem, z, g, f, metric, problem.value_grad_hessian)
+        accepted, restarted = self._search(problem, z, g, f, metric)
         if not isinstance(accepted, tuple):
             return state, accepted
         trial, f_new, g_new, gauss_newton_new = accepted
@@ -606,7 +621,7 @@ class MassRayStop:
         if not self.factor > 1:
             raise ValueError(f"MassRayStop.factor must be > 1 (a heavier design), got {self.factor!r}.")
 
-    def __call__(self, record: dict) -> str | None:
+    def __call__(self, record: dict) -> StopReason | None:
         if record["iteration"] % self.every:
             return None
         last = record["history"][-1]
@@ -653,10 +668,11 @@ def minimize(
     if state is None:
         start = time.perf_counter()
         z = problem.project(z0)
-        f, g = problem.value_and_grad(z)
+        first = optimizer.evaluate(problem, z)
+        f, g = first[0], first[1]
         if not math.isfinite(f):
             raise RuntimeError(f"The evaluation of the initial design failed: {problem.last_failure}")
-        opt_state = optimizer.init(problem, z, f, g)
+        opt_state = optimizer.init(problem, z, *first)
         record = {
             "optimizer": optimizer.name,
             "iteration": 0,
