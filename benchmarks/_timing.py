@@ -46,3 +46,13 @@ def apply_runtime(args) -> dict:
         cj.configure_cpu(core=0)
     cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
     return {"xla_defaults": bool(args.xla_defaults), "XLA_FLAGS": os.environ.get("XLA_FLAGS", ""), "cores": cores}
+
+
+def check_json_argument(parser, path) -> None:
+    """Fail at once, before any measuring, if `--json PATH` could not be written."""
+    from experiments.results import ResultsError, check_json_target
+
+    try:
+        check_json_target(path)
+    except ResultsError as error:
+        parser.error(str(error))

@@ -38,7 +38,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import time
 
 import casadi as ca
@@ -816,7 +815,7 @@ def _print_nominal(n: dict) -> None:
 
 
 def main(argv=None):
-    from benchmarks._timing import add_runtime_argument, apply_runtime
+    from benchmarks._timing import add_runtime_argument, apply_runtime, check_json_argument
 
     parser = argparse.ArgumentParser(
         prog="python -m benchmarks.casadi_peer", description=__doc__,
@@ -832,6 +831,7 @@ def main(argv=None):
     parser.add_argument("--json", default=None, help="write the results to this file (checked before running)")
     add_runtime_argument(parser)
     args = parser.parse_args(argv)
+    check_json_argument(parser, args.json)
     from experiments.cases import get_case
 
     for case_id in args.cases.split(","):
@@ -839,10 +839,6 @@ def main(argv=None):
             get_case(case_id)
         except ValueError as error:
             parser.error(f"--cases: {error}")
-    if args.json:
-        folder = os.path.dirname(os.path.abspath(args.json))
-        if not os.path.isdir(folder) or not os.access(folder, os.W_OK):
-            parser.error(f"--json: cannot write into {folder} (checked before the benchmark runs)")
     results = {"runtime": apply_runtime(args), "settings": vars(args)}
     results["nominal"] = nominal(args.repeats)
     _print_nominal(results["nominal"])

@@ -26,7 +26,13 @@ import numpy as np
 
 import csid_jax as cj
 
-from ._timing import add_runtime_argument, apply_runtime, best_time, compile_time
+from ._timing import (
+    add_runtime_argument,
+    apply_runtime,
+    best_time,
+    check_json_argument,
+    compile_time,
+)
 
 _J = eqx.filter_jit(cj.performance_index)
 _grad = eqx.filter_jit(jax.grad(cj.performance_index))
@@ -144,6 +150,7 @@ def main(argv=None):
     parser.add_argument("--json", default=None, help="write every figure to this file")
     add_runtime_argument(parser)
     args = parser.parse_args(argv)
+    check_json_argument(parser, args.json)
     runtime = apply_runtime(args)
     scenario = cj.Scenario()
     designs = {"uniform": cj.initial_design("uniform")}

@@ -31,7 +31,7 @@ import scipy.optimize
 import csid_jax as cj
 from experiments.cases import get_case
 
-from ._timing import add_runtime_argument, apply_runtime
+from ._timing import add_runtime_argument, apply_runtime, check_json_argument
 
 _SCIPY = {"slsqp": "SLSQP", "trust-constr": "trust-constr"}
 
@@ -133,6 +133,7 @@ def main(argv=None):
     parser.add_argument("--json", default=None, help="write the results to this file")
     add_runtime_argument(parser)
     args = parser.parse_args(argv)
+    check_json_argument(parser, args.json)
     runtime = apply_runtime(args)
     methods = args.methods.split(",")
     unknown = [m for m in methods if m not in cj.OPTIMIZERS and m not in _SCIPY]

@@ -19,7 +19,13 @@ import jax.numpy as jnp
 import csid_jax as cj
 from csid_jax._simulate import _SOLVERS
 
-from ._timing import add_runtime_argument, apply_runtime, best_time, compile_time
+from ._timing import (
+    add_runtime_argument,
+    apply_runtime,
+    best_time,
+    check_json_argument,
+    compile_time,
+)
 
 
 def integrator_floor(scenario: cj.Scenario, num_steps: int, size: int):
@@ -80,6 +86,7 @@ def main(argv=None):
     parser.add_argument("--plot", type=str, default=None, help="log-log scaling plot (PNG)")
     add_runtime_argument(parser)
     args = parser.parse_args(argv)
+    check_json_argument(parser, args.json)
     runtime = apply_runtime(args)
     repeats = 3 if args.quick else 5
     gamma = cj.initial_design("uniform")

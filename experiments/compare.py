@@ -10,10 +10,9 @@ reason, final J and projected-gradient norm, optimizer wall time), sorted by cas
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
-from .sweep import write_atomic
+from .results import ResultsError, read_folder, write_text_atomic
 
 
 def _case_key(row: dict):
@@ -25,29 +24,28 @@ def load_rows(folders: list[Path], cases: set[str] | None = None) -> list[dict]:
     """One row per case file in `folders` (only `cases`, when given)."""
     rows = []
     for folder in folders:
-        files = sorted(folder.glob("case_*.json"))
-        if not files:
-            raise SystemExit(f"{folder}: no case_*.json files (is it a sweep's --out folder?)")
-        for path in files:
-            data = json.loads(path.read_text())
-            if (cases is not None and data["case"] not in cases) or "record" not in data:
+        results = read_folder(folder)
+        if not results:
+            raise ResultsError(f"{folder}: no case_*.json files (is it a sweep's --out folder?)")
+        for cid, result in results.items():
+            if (cases is not None and cid not in cases) or result.record is None:
                 continue  # not asked for, or failed before its first iteration
-            rec = data["record"]
+            rec = result.record
             rows.append(
                 {
-                    "case": data["case"],
-                    "constraints": data["constraints"],
-                    "optimizer": data["optimizer"],
+                    "case": cid,
+                    "constraints": result.settings.constraints,
+                    "optimizer": result.settings.optimizer,
                     "iterations": rec["iteration"],
                     "values": rec["n_values"],
                     "gradients": rec["n_gradients"],
                     "failures": rec["n_failures"],
-                    "reason": ("failed: " + data["failure"]["error"]) if "failure" in data else (rec["reason"] or "running"),
+                    "reason": ("failed: " + result.failure["error"]) if result.failure else (rec["reason"] or "running"),
                     "J0": rec["history"][0]["f"],
                     "Jf": rec["history"][-1]["f"],
                     "pg_norm": rec["history"][-1]["pg_norm"],
                     "wall": rec["elapsed"],
-                    "gtol": data["gtol"],
+                    "gtol": result.settings.gtol,
                 }
             )
     return sorted(rows, key=_case_key)
@@ -78,7 +76,7 @@ def main(argv=None):
     if args.out is None:
         print(table, end="")
     else:
-        write_atomic(args.out, table)
+        write_text_atomic(args.out, table)
     return table
 
 

@@ -7,13 +7,15 @@ import pytest
 
 from experiments import compare, sweep
 from experiments.cases import get_case
+from experiments.results import CaseResult, read_case, write_case
+from experiments.runner import RunOptions, case_settings, run_case
 
 SHORT = ["--t-final", "20", "--rtol", "1e-7"]
 
 
 def test_sweep_cli_writes_results_report_and_figures(tmp_path):
     # Two processes: case 9 must wait for case 5, which it starts from.
-    sweep.main(["--cases", "1,7,9", "--max-iter", "2", "--jobs", "2", "--out", str(tmp_path), *SHORT])
+    assert sweep.main(["--cases", "1,7,9", "--max-iter", "2", "--jobs", "2", "--out", str(tmp_path), *SHORT]) == 0
     # Case 9 pulls in case 5; case 1 its mu = 0 rerun; case 7 its well-posed rerun.
     for cid in ("1", "5", "7", "9", "1-no-orbit", "7-mass"):
         data = json.loads((tmp_path / f"case_{cid}.json").read_text())
@@ -53,19 +55,25 @@ def test_sweep_cli_writes_results_report_and_figures(tmp_path):
 
 
 def test_resume_after_interrupt_gives_the_same_result(tmp_path):
-    overrides = {"t_final": 20.0, "slew_time": 20.0 / 3, "rtol": 1e-7, "atol": 1e-7}
-    kwargs = dict(max_iter=4, scenario_overrides=overrides, progress=False)
-    whole = sweep.run_case("1", tmp_path / "whole", **kwargs)
+    options = RunOptions(max_iter=4, overrides={"t_final": 20.0, "slew_time": 20.0 / 3, "rtol": 1e-7, "atol": 1e-7})
+    whole = run_case("1", options)
+    saved = []
+
+    def interrupt(result):  # what Ctrl-C does to a running case: it stops after a checkpoint
+        saved.append(result)
+        if result.record["iteration"] >= 2:
+            raise KeyboardInterrupt
+
     with pytest.raises(KeyboardInterrupt):
-        sweep.run_case("1", tmp_path / "cut", interrupt_after=2, **kwargs)
-    saved = json.loads((tmp_path / "cut" / "case_1.json").read_text())
-    assert saved["record"]["iteration"] == 2 and saved["record"]["reason"] is None
-    resumed = sweep.run_case("1", tmp_path / "cut", resume=True, **kwargs)
-    a, b = whole["record"], resumed["record"]
+        run_case("1", options, checkpoint=interrupt)
+    assert saved[-1].record["iteration"] == 2 and saved[-1].record["reason"] is None
+    resumed = run_case("1", options, saved=saved[-1])
+    a, b = whole.record, resumed.record
     assert a["reason"] == b["reason"] and a["iteration"] == b["iteration"]
     assert [h["f"] for h in a["history"]] == [h["f"] for h in b["history"]]
     assert a["state"]["z"] == b["state"]["z"]
     assert (a["n_values"], a["n_gradients"]) == (b["n_values"], b["n_gradients"])
+    assert whole.final == resumed.final
 
 
 def test_case_ids_and_their_variants():
@@ -85,17 +93,23 @@ def test_cli_rejects_bad_options():
 
 
 def test_a_failing_case_fails_alone(tmp_path):
-    # A truncated case file makes case 5 fail on --resume; case 9 starts from case 5 and
-    # fails with it; case 1 (in the other process) still finishes.
-    (tmp_path / "case_5.json").write_text('{"case": "5", "rec')
+    # A saved case 5 whose optimizer state is broken makes case 5 fail on its worker;
+    # case 9 starts from case 5 and fails with it; case 1 (on the other worker) finishes.
+    options = RunOptions(
+        max_iter=1, overrides={"max_steps": 20_000, "t_final": 20.0, "slew_time": 20.0 / 3, "rtol": 1e-7, "atol": 1e-7}
+    )
+    broken = {"iteration": 0, "state": {}, "history": [{"f": 1.0, "pg_norm": 1.0, "z": [1.0] * 14, "time": 0.0}],
+              "reason": None, "n_values": 1, "n_gradients": 1, "n_failures": 0}
+    write_case(tmp_path, CaseResult("5", case_settings("5", options), broken))
     argv = ["--cases", "1,9", "--resume", "--max-iter", "1", "--jobs", "2", "--no-headline", "--no-figures"]
     status = sweep.main([*argv, "--out", str(tmp_path), *SHORT])
     assert status == 1
-    assert json.loads((tmp_path / "case_1.json").read_text())["record"]["reason"] == "iteration limit"
-    assert (tmp_path / "case_5.json").read_text() == '{"case": "5", "rec'  # left for inspection
-    nine = json.loads((tmp_path / "case_9.json").read_text())
-    assert nine["failure"]["error"] == "starts from case 5, which failed"
+    assert read_case(tmp_path / "case_1.json").record["reason"] == "iteration limit"
+    five = read_case(tmp_path / "case_5.json")
+    assert five.failure["error"].startswith("KeyError") and five.record["state"] == {}  # kept for inspection
+    nine = read_case(tmp_path / "case_9.json")
+    assert nine.failure["error"] == "starts from case 5, which failed"
     report = (tmp_path / "report.md").read_text()
-    assert "## Failed cases" in report and "case_5.json is not a readable case file" in report
+    assert "## Failed cases" in report and "**case 5**: KeyError" in report
     assert "Traceback" in report and "**case 9**: starts from case 5, which failed" in report
     assert "| 1 | CU |" in report  # the finished case is still reported

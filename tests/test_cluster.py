@@ -1,0 +1,95 @@
+"""The sweep on an existing Dask cluster (a scheduler and two workers started here as
+subprocesses) gives the embedded cluster's results, also when a worker is killed in the
+middle of a case (Dask reruns the case on another worker)."""
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+from distributed import Client
+
+from experiments import sweep
+from experiments.results import read_case
+
+ARGV = ["--cases", "1", "--no-headline", "--no-figures", "--no-progress", "--t-final", "20", "--rtol", "1e-7"]
+
+
+@pytest.fixture(scope="module")
+def scheduler(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("dask")
+    address_file = folder / "scheduler.json"
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "cwd": folder}
+    processes = [
+        subprocess.Popen(
+            [sys.executable, "-m", "distributed.cli.dask_scheduler", "--scheduler-file", str(address_file),
+             "--port", "0", "--no-dashboard"],
+            **quiet,
+        )
+    ]
+    deadline = time.monotonic() + 60
+    while not address_file.exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    for _ in range(2):
+        processes.append(
+            subprocess.Popen(
+                [sys.executable, "-m", "distributed.cli.dask_worker", "--scheduler-file", str(address_file),
+                 "--nthreads", "1", "--no-dashboard"],
+                **quiet,
+            )
+        )
+    try:
+        with Client(scheduler_file=str(address_file), timeout="60s") as client:
+            client.wait_for_workers(2, timeout=120)
+            address = client.scheduler.address
+        yield address
+    finally:
+        for process in processes:
+            process.terminate()
+        for process in processes:
+            process.wait(timeout=60)
+
+
+@pytest.fixture(scope="module")
+def embedded_result(tmp_path_factory):
+    out = tmp_path_factory.mktemp("embedded")
+    assert sweep.main([*ARGV, "--max-iter", "6", "--jobs", "1", "--out", str(out)]) == 0
+    return read_case(out / "case_1.json")
+
+
+def _assert_same(a, b):
+    assert a.record["iteration"] == b.record["iteration"] and a.record["reason"] == b.record["reason"]
+    assert [h["f"] for h in a.record["history"]] == [h["f"] for h in b.record["history"]]
+    assert [h["z"] for h in a.record["history"]] == [h["z"] for h in b.record["history"]]
+    assert (a.record["n_values"], a.record["n_gradients"]) == (b.record["n_values"], b.record["n_gradients"])
+    assert a.final == b.final
+
+
+def test_sweep_on_an_existing_cluster_matches_the_embedded_one(scheduler, embedded_result, tmp_path):
+    assert sweep.main([*ARGV, "--max-iter", "6", "--scheduler", scheduler, "--out", str(tmp_path)]) == 0
+    _assert_same(read_case(tmp_path / "case_1.json"), embedded_result)
+
+
+def test_a_worker_killed_mid_case_changes_nothing(scheduler, embedded_result, tmp_path):
+    status = {}
+    argv = [*ARGV, "--max-iter", "6", "--scheduler", scheduler, "--out", str(tmp_path)]
+    run = threading.Thread(target=lambda: status.update(code=sweep.main(argv)))
+    run.start()
+    path = tmp_path / "case_1.json"
+    killed = None
+    with Client(scheduler) as client:
+        deadline = time.monotonic() + 300
+        while killed is None and time.monotonic() < deadline and run.is_alive():
+            if path.exists():
+                busy = [w for w, keys in client.processing().items() if any("case-1-" in str(k) for k in keys)]
+                if busy and read_case(path).record["reason"] is None:  # running, one checkpoint written
+                    killed = client.run(os.getpid, workers=busy)[busy[0]]
+                    os.kill(killed, signal.SIGKILL)
+            time.sleep(0.05)
+    run.join(timeout=600)
+    assert killed is not None, "the case finished before a worker could be killed"
+    assert status["code"] == 0
+    _assert_same(read_case(path), embedded_result)
