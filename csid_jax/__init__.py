@@ -44,9 +44,9 @@ from ._performance import performance_index as performance_index
 from ._runtime import XLA_CPU_FLAGS as XLA_CPU_FLAGS
 from ._runtime import configure_cpu as configure_cpu
 from ._scenario import Scenario as Scenario
+from ._scenario import initial_design as initial_design
 from ._sensitivity import Sensitivities as Sensitivities
 from ._sensitivity import sensitivities as sensitivities
-from ._scenario import initial_design as initial_design
 from ._simulate import Trajectory as Trajectory
 from ._simulate import closed_loop as closed_loop
 from ._simulate import initial_state as initial_state
