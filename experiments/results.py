@@ -151,9 +151,17 @@ def write_case(out: Path, result: CaseResult) -> Path:
     return path
 
 
+def case_order(case_id: str):
+    """Sort key: paper case number first, then its variants ("1", "1-no-orbit", "2", ...)."""
+    base, _, suffix = case_id.partition("-")
+    return (int(base), suffix) if base.isdigit() else (10**9, case_id)
+
+
 def read_folder(out: Path) -> dict[str, CaseResult]:
-    """Every case file in `out`, by case id; **raises** `ResultsError` at the first bad one."""
-    return {r.case: r for r in (read_case(p) for p in sorted(Path(out).glob("case_*.json")))}
+    """Every case file in `out`, by case id in case order; **raises** `ResultsError` at
+    the first bad one."""
+    results = [read_case(p) for p in Path(out).glob("case_*.json")]
+    return {r.case: r for r in sorted(results, key=lambda r: case_order(r.case))}
 
 
 def existing_cases(out: Path, case_ids: list[str]) -> list[str]:

@@ -93,3 +93,25 @@ def test_a_worker_killed_mid_case_changes_nothing(scheduler, embedded_result, tm
     assert killed is not None, "the case finished before a worker could be killed"
     assert status["code"] == 0
     _assert_same(read_case(path), embedded_result)
+
+
+def test_ctrl_c_cancels_the_sweep_and_leaves_no_process(tmp_path):
+    import psutil
+
+    command = [sys.executable, "-m", "experiments.sweep", *ARGV, "--max-iter", "200", "--gtol", "0",
+               "--jobs", "2", "--out", str(tmp_path)]
+    sweep_process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    path = tmp_path / "case_1.json"
+    deadline = time.monotonic() + 300
+    while not path.exists() and time.monotonic() < deadline and sweep_process.poll() is None:
+        time.sleep(0.1)
+    assert path.exists() and sweep_process.poll() is None, "the case did not start"
+    children = psutil.Process(sweep_process.pid).children(recursive=True)
+    assert children  # the embedded cluster's worker processes
+    sweep_process.send_signal(signal.SIGINT)
+    output, _ = sweep_process.communicate(timeout=120)
+    assert sweep_process.returncode == 130, output
+    assert "--resume" in output
+    gone, alive = psutil.wait_procs(children, timeout=30)
+    assert not alive, [p.pid for p in alive]
+    assert read_case(path).record["reason"] is None  # the last checkpoint, for --resume
