@@ -589,10 +589,10 @@ class _CsidGradient(ca.Callback):
         return [ca.DM(np.where(np.isfinite(g), g, 0.0)).T if math.isfinite(f) else ca.DM.nan(1, self.objective.n)]
 
 
-def ipopt(objective, z0, constraint, n_sections: int, *, tol: float, max_iter: int) -> dict:
+def ipopt(objective, z0, constraint, n_sections: int, *, tol: float, max_iter: int, max_wall: float | None = None) -> dict:
     """IPOPT (limited-memory Hessian) on min objective(z), z = [xi, log G], with the
     constraint set's bounds on xi and its mass equality sum(xi) = sum(xi_0) as a linear
-    constraint. `objective`: z (MX) -> J (MX)."""
+    constraint. `objective`: z (MX) -> J (MX); `max_wall`: IPOPT's wall-time limit, s."""
     n = z0.size
     z = ca.MX.sym("z", n)
     lower, upper = (float(b) for b in constraint.bounds())
@@ -665,7 +665,7 @@ def _csid_ipopt(case, tol: float, max_iter: int, max_steps: int) -> dict:
     return out
 
 
-def _casadi_ipopt(case, tol: float, max_iter: int, max_steps: int) -> dict:
+def _casadi_ipopt(case, tol: float, max_iter: int, max_steps: int, max_wall: float | None = None) -> dict:
     import csid_jax as cj
 
     scenario = case.scenario(max_steps=max_steps)
@@ -677,10 +677,12 @@ def _casadi_ipopt(case, tol: float, max_iter: int, max_steps: int) -> dict:
         return peer.objective(ca.vertcat(z[:n], ca.exp(z[n:])))
 
     constraint = case.constraint(gamma0)
-    return ipopt(objective, cj.to_scaled(gamma0, n), constraint, n, tol=tol, max_iter=max_iter)
+    return ipopt(objective, cj.to_scaled(gamma0, n), constraint, n, tol=tol, max_iter=max_iter, max_wall=max_wall)
 
 
-def optimize_case(case_id: str, *, tol: float, max_iter: int, gtol: float, max_steps: int) -> dict:
+def optimize_case(
+    case_id: str, *, tol: float, max_iter: int, gtol: float, max_steps: int, casadi_max_wall: float | None = None
+) -> dict:
     """The three optimizations of one case, each final design measured by csid_jax
     (J and the projected-gradient norm |P(z - g) - z|_inf, the common yardstick)."""
     from benchmarks.optimizers import _problem
@@ -690,7 +692,7 @@ def optimize_case(case_id: str, *, tol: float, max_iter: int, gtol: float, max_s
     runs = {
         "csid_default": _csid_default(case, max_iter, gtol, max_steps),
         "csid_ipopt": _csid_ipopt(case, tol, max_iter, max_steps),
-        "casadi_ipopt": _casadi_ipopt(case, tol, max_iter, max_steps),
+        "casadi_ipopt": _casadi_ipopt(case, tol, max_iter, max_steps, casadi_max_wall),
     }
     problem, _ = _problem(case_id, max_steps)
     for run in runs.values():
@@ -827,6 +829,12 @@ def main(argv=None):
     parser.add_argument("--gtol", type=float, default=1e-3, help="csid_jax's gradient tolerance (default: %(default)s)")
     parser.add_argument("--max-iter", type=int, default=300, help="iteration limit of every method (default: %(default)s)")
     parser.add_argument("--max-steps", type=int, default=20_000, help="solver step limit (default: %(default)s)")
+    parser.add_argument(
+        "--casadi-max-wall",
+        type=float,
+        default=None,
+        help="wall-time limit of CasADi + IPOPT per case, s (IPOPT's max_wall_time; default: none)",
+    )
     parser.add_argument("--repeats", type=int, default=3, help="timing repeats (default: %(default)s)")
     parser.add_argument("--json", default=None, help="write the results to this file (checked before running)")
     add_runtime_argument(parser)

@@ -100,7 +100,14 @@ def test_ctrl_c_cancels_the_sweep_and_leaves_no_process(tmp_path):
 
     command = [sys.executable, "-m", "experiments.sweep", *ARGV, "--max-iter", "200", "--gtol", "0",
                "--jobs", "2", "--out", str(tmp_path)]
-    sweep_process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    # SIGINT as a terminal's Ctrl-C delivers it (a shell's background job inherits it ignored).
+    sweep_process = subprocess.Popen(
+        command,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     path = tmp_path / "case_1.json"
     deadline = time.monotonic() + 300
     while not path.exists() and time.monotonic() < deadline and sweep_process.poll() is None:
