@@ -680,8 +680,18 @@ def _casadi_ipopt(case, tol: float, max_iter: int, max_steps: int, max_wall: flo
     return ipopt(objective, cj.to_scaled(gamma0, n), constraint, n, tol=tol, max_iter=max_iter, max_wall=max_wall)
 
 
+METHODS = ("csid_default", "csid_ipopt", "casadi_ipopt")
+
+
 def optimize_case(
-    case_id: str, *, tol: float, max_iter: int, gtol: float, max_steps: int, casadi_max_wall: float | None = None
+    case_id: str,
+    *,
+    tol: float,
+    max_iter: int,
+    gtol: float,
+    max_steps: int,
+    casadi_max_wall: float | None = None,
+    methods: tuple[str, ...] | None = None,
 ) -> dict:
     """The three optimizations of one case, each final design measured by csid_jax
     (J and the projected-gradient norm |P(z - g) - z|_inf, the common yardstick)."""
@@ -689,11 +699,13 @@ def optimize_case(
     from experiments.cases import get_case
 
     case = get_case(case_id)
-    runs = {
-        "csid_default": _csid_default(case, max_iter, gtol, max_steps),
-        "csid_ipopt": _csid_ipopt(case, tol, max_iter, max_steps),
-        "casadi_ipopt": _casadi_ipopt(case, tol, max_iter, max_steps, casadi_max_wall),
+    methods = methods or METHODS
+    make = {
+        "csid_default": lambda: _csid_default(case, max_iter, gtol, max_steps),
+        "csid_ipopt": lambda: _csid_ipopt(case, tol, max_iter, max_steps),
+        "casadi_ipopt": lambda: _casadi_ipopt(case, tol, max_iter, max_steps, casadi_max_wall),
     }
+    runs = {name: make[name]() for name in methods}
     problem, _ = _problem(case_id, max_steps)
     for run in runs.values():
         z = problem.project(run.pop("z"))
@@ -835,6 +847,9 @@ def main(argv=None):
         default=None,
         help="wall-time limit of CasADi + IPOPT per case, s (IPOPT's max_wall_time; default: none)",
     )
+    parser.add_argument(
+        "--methods", default=",".join(METHODS), help="optimizations per case (default: %(default)s)"
+    )
     parser.add_argument("--repeats", type=int, default=3, help="timing repeats (default: %(default)s)")
     parser.add_argument("--json", default=None, help="write the results to this file (checked before running)")
     add_runtime_argument(parser)
@@ -842,6 +857,9 @@ def main(argv=None):
     check_json_argument(parser, args.json)
     from experiments.cases import get_case
 
+    unknown = set(args.methods.split(",")) - set(METHODS)
+    if unknown:
+        parser.error(f"--methods: unknown {sorted(unknown)}; choose from {', '.join(METHODS)}")
     for case_id in args.cases.split(","):
         try:
             get_case(case_id)
