@@ -873,8 +873,15 @@ def main(argv=None):
         print("\n| case | method | iterations | J calls | gradient calls | wall (s) | time to best J (s) | Jf | pg norm | stop |")
         print("|---|---|---|---|---|---|---|---|---|---|")
         for case_id in args.cases.split(","):
-            runs = optimize_case(case_id, tol=args.ipopt_tol, max_iter=args.max_iter, gtol=args.gtol,
-                                 max_steps=args.max_steps)
+            runs = optimize_case(
+                case_id,
+                tol=args.ipopt_tol,
+                max_iter=args.max_iter,
+                gtol=args.gtol,
+                max_steps=args.max_steps,
+                casadi_max_wall=args.casadi_max_wall,
+                methods=tuple(args.methods.split(",")),
+            )
             results["cases"][case_id] = runs
             for name, r in runs.items():
                 to_best = "not reached" if r["time_to_best_s"] is None else f"{r['time_to_best_s']:.1f}"
