@@ -56,3 +56,14 @@ def check_json_argument(parser, path) -> None:
         check_json_target(path)
     except ResultsError as error:
         parser.error(str(error))
+
+
+def check_cases_argument(parser, cases: str) -> None:
+    """Fail at once on a `--cases` list with an unknown case id."""
+    from experiments.cases import get_case
+
+    for case_id in cases.split(","):
+        try:
+            get_case(case_id)
+        except ValueError as error:
+            parser.error(f"--cases: {error}")

@@ -171,15 +171,17 @@ class _Modes(ca.Callback):
         return self._jacobian
 
 
-class _ModesJacobian(ca.Callback):
-    def __init__(self, fea, n_out, name, inames, onames, opts):
+class _Jacobian(ca.Callback):
+    """The Jacobian function CasADi asks a one-input, one-output `Callback` for: inputs
+    (the input, the unused nominal output), one output; subclasses give sparsity and eval."""
+
+    def __init__(self, name, inames, onames, opts):
         ca.Callback.__init__(self)
-        self.fea, self.n_out = fea, n_out
         self._inames, self._onames = inames, onames
         self.construct(name, opts)
 
     def get_n_in(self):
-        return 2  # xi, and the (unused) nominal output
+        return 2
 
     def get_n_out(self):
         return 1
@@ -189,6 +191,12 @@ class _ModesJacobian(ca.Callback):
 
     def get_name_out(self, i):
         return self._onames[i]
+
+
+class _ModesJacobian(_Jacobian):
+    def __init__(self, fea, n_out, name, inames, onames, opts):
+        self.fea, self.n_out = fea, n_out
+        super().__init__(name, inames, onames, opts)
 
     def get_sparsity_in(self, i):
         return ca.Sparsity.dense(self.fea.n_sections if i == 0 else self.n_out, 1)
@@ -314,8 +322,8 @@ def _body(p, beam, params, x, nu):
     return ca.Function("kane", inputs, [ca.solve(mass_matrix, forces)])
 
 
-def _attitude(r, v, psi, psi_dot):
-    """Phi and dPhi/dt of the hub centre, Theta = psi - Phi and its rate."""
+def _attitude_rate(r, v, psi, psi_dot):
+    """dTheta/dt = dpsi/dt - dPhi/dt, Phi the orbit angle of the hub centre at r (m), v (m/s)."""
     phi_dot = (r[0] * v[1] - r[1] * v[0]) / ca.dot(r, r)
     return psi_dot - phi_dot
 
@@ -370,7 +378,7 @@ def _vector_field(p: dict, nu: int, x: np.ndarray):
     # taken from the two positions directly (no cancellation of two ~1 rad angles).
     cross = r_ref[0] * r[1] - r_ref[1] * r[0]
     error = (ang - ang_ref) - ca.atan2(cross, ca.dot(r_ref, r))
-    error_rate = _attitude(r, v, ang, ang_dot) - _attitude(r_ref, v_ref, ang_ref, ang_ref_dot)
+    error_rate = _attitude_rate(r, v, ang, ang_dot) - _attitude_rate(r_ref, v_ref, ang_ref, ang_ref_dot)
     g1, g2, g3, g4 = gains[0], gains[1], gains[2], gains[3]
     torque = t_rb - g1 * error - g2 * error_rate
     force = -g3 * ca.dot(psi_tip, eta) - g4 * ca.dot(psi_tip, eta_dot)
@@ -560,23 +568,10 @@ class _CsidObjective(ca.Callback):
         return self._gradient
 
 
-class _CsidGradient(ca.Callback):
+class _CsidGradient(_Jacobian):
     def __init__(self, objective, name, inames, onames, opts):
-        ca.Callback.__init__(self)
-        self.objective, self._inames, self._onames = objective, inames, onames
-        self.construct(name, opts)
-
-    def get_n_in(self):
-        return 2
-
-    def get_n_out(self):
-        return 1
-
-    def get_name_in(self, i):
-        return self._inames[i]
-
-    def get_name_out(self, i):
-        return self._onames[i]
+        self.objective = objective
+        super().__init__(name, inames, onames, opts)
 
     def get_sparsity_in(self, i):
         return ca.Sparsity.dense(self.objective.n, 1) if i == 0 else ca.Sparsity.scalar()
@@ -829,7 +824,12 @@ def _print_nominal(n: dict) -> None:
 
 
 def main(argv=None):
-    from benchmarks._timing import add_runtime_argument, apply_runtime, check_json_argument
+    from benchmarks._timing import (
+        add_runtime_argument,
+        apply_runtime,
+        check_cases_argument,
+        check_json_argument,
+    )
 
     parser = argparse.ArgumentParser(
         prog="python -m benchmarks.casadi_peer", description=__doc__,
@@ -855,16 +855,10 @@ def main(argv=None):
     add_runtime_argument(parser)
     args = parser.parse_args(argv)
     check_json_argument(parser, args.json)
-    from experiments.cases import get_case
-
     unknown = set(args.methods.split(",")) - set(METHODS)
     if unknown:
         parser.error(f"--methods: unknown {sorted(unknown)}; choose from {', '.join(METHODS)}")
-    for case_id in args.cases.split(","):
-        try:
-            get_case(case_id)
-        except ValueError as error:
-            parser.error(f"--cases: {error}")
+    check_cases_argument(parser, args.cases)
     results = {"runtime": apply_runtime(args), "settings": vars(args)}
     results["nominal"] = nominal(args.repeats)
     _print_nominal(results["nominal"])

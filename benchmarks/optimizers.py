@@ -31,7 +31,7 @@ import scipy.optimize
 import csid_jax as cj
 from experiments.cases import get_case
 
-from ._timing import add_runtime_argument, apply_runtime, check_json_argument
+from ._timing import add_runtime_argument, apply_runtime, check_cases_argument, check_json_argument
 
 _SCIPY = {"slsqp": "SLSQP", "trust-constr": "trust-constr"}
 
@@ -139,11 +139,7 @@ def main(argv=None):
     unknown = [m for m in methods if m not in cj.OPTIMIZERS and m not in _SCIPY]
     if unknown:
         parser.error(f"--methods: unknown {unknown}; choose from {sorted(cj.OPTIMIZERS) + sorted(_SCIPY)}")
-    for case_id in args.cases.split(","):
-        try:
-            get_case(case_id)
-        except ValueError as error:
-            parser.error(f"--cases: {error}")
+    check_cases_argument(parser, args.cases)
     results: dict = {"runtime": runtime}
     print("| case | method | iterations | J + gradient | J only | wall (s) | Jf | pg norm | stop |")
     print("|---|---|---|---|---|---|---|---|---|")

@@ -22,7 +22,7 @@ from .cases import get_case
 from .results import CaseResult, ResultsError, write_text_atomic
 
 MASS_RAY_FACTORS = (1.0, 4.0, 16.0, 64.0, 256.0, 1024.0, 4096.0)
-# (case, figure quantity) pairs drawn over time, initial and final design.
+# Cases whose initial and final designs the figures draw over time.
 TRAJECTORY_CASES = ("1", "9", "10", "11")
 FILE = "evaluations.json"
 
