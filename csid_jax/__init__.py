@@ -43,6 +43,7 @@ from ._performance import cost_breakdown as cost_breakdown
 from ._performance import performance_index as performance_index
 from ._runtime import XLA_CPU_FLAGS as XLA_CPU_FLAGS
 from ._runtime import configure_cpu as configure_cpu
+from ._scenario import EARTH_RADIUS as EARTH_RADIUS
 from ._scenario import Scenario as Scenario
 from ._scenario import initial_design as initial_design
 from ._sensitivity import Sensitivities as Sensitivities

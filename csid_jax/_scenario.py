@@ -19,6 +19,10 @@ CALIBRATED_W_Q = 831.6683975732645
 CALIBRATED_W_R = 51.016800083609134
 CALIBRATED_W_S = 2721.254453883733
 
+# The Earth's equatorial radius (WGS 84), m: `Scenario.at_altitude` and `Scenario.altitude`
+# measure the orbit from it. The nominal orbit radius, 6 778 137 m, is a 400 km orbit.
+EARTH_RADIUS = 6_378_137.0
+
 # Every float of a Scenario, declared once: name -> (default, rule). "modes" fields are
 # arrays of shape (n_modes,), default zeros; every other float is a scalar.
 _FLOATS: dict[str, tuple[object, str]] = {
@@ -206,6 +210,23 @@ class Scenario(eqx.Module):
         values = self._checked_values()
         names = tuple(values)
         return eqx.tree_at(lambda s: tuple(getattr(s, n) for n in names), self, tuple(values[n] for n in names))
+
+    @classmethod
+    def at_altitude(cls, altitude: float, **values) -> Scenario:
+        """A scenario in a circular orbit `altitude` m above the Earth's equatorial radius
+        ([`csid_jax.EARTH_RADIUS`][], 6 378 137 m): `orbit_radius = EARTH_RADIUS +
+        altitude`. `values` are the other Scenario fields. `Scenario.at_altitude(400e3)`
+        is the nominal orbit."""
+        if "orbit_radius" in values:
+            raise TypeError("Scenario.at_altitude sets orbit_radius from the altitude; give one or the other.")
+        if _is_concrete(altitude) and not float(altitude) > -EARTH_RADIUS:
+            raise ValueError(f"Scenario.at_altitude: altitude must be > -EARTH_RADIUS, got {altitude!r} m.")
+        return cls(orbit_radius=EARTH_RADIUS + altitude, **values)
+
+    @property
+    def altitude(self) -> Float[Array, ""]:
+        """`orbit_radius - EARTH_RADIUS`, m: the initial height above the equatorial radius."""
+        return self.orbit_radius - EARTH_RADIUS
 
     @property
     def n_elements(self) -> int:
