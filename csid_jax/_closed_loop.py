@@ -26,22 +26,27 @@ class StateLayout(eqx.Module):
 
     @property
     def n_dof(self) -> int:
+        """Degrees of freedom of the flexible spacecraft, `3 + n_modes` (R, Phi, Theta, eta)."""
         return 3 + self.n_modes
 
     @property
     def flex(self) -> slice:
+        """The flexible spacecraft's `[q, u]`."""
         return slice(0, 2 * self.n_dof)
 
     @property
     def reference(self) -> slice:
+        """The rigid reference's `[R, Phi, Theta, dR, dPhi, dTheta]`."""
         return slice(2 * self.n_dof, 2 * self.n_dof + 6)
 
     @property
     def costs(self) -> slice:
+        """The running integrals `[Q, R, S]`."""
         return slice(2 * self.n_dof + 6, 2 * self.n_dof + 9)
 
     @property
     def size(self) -> int:
+        """Length of the state vector, `2 (3 + n_modes) + 9`."""
         return 2 * self.n_dof + 9
 
     def split(self, y):

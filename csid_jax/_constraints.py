@@ -42,10 +42,12 @@ class ConstraintSet(eqx.Module):
 
     @property
     def boxed(self) -> bool:
+        """Whether xi_min <= xi <= xi_max holds (CU, CC); otherwise only xi >= xi_floor."""
         return self.label[0] == "C"
 
     @property
     def mass_fixed(self) -> bool:
+        """Whether the mass equality sum(xi) = area_sum holds (UC, CC)."""
         return self.label[1] == "C"
 
     def bounds(self):

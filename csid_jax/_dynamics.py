@@ -190,11 +190,14 @@ class FlexibleSpacecraft(eqx.Module):
 
     @property
     def n_modes(self) -> int:
+        """Number of retained beam modes nu."""
         return self.beam.omega.shape[0]
 
     def beam_kinematics(self, eta, eta_dot, psi_dot) -> BodyKinematics:
-        """[`BodyKinematics`][] of the beam's mass points for modal state (eta, deta) and
-        inertial attitude rate dpsi (rad/s)."""
+        """The kinematics of the beam's mass points for modal state (eta, deta) and
+        inertial attitude rate dpsi (rad/s): a `BodyKinematics` (an internal module) with
+        `rho`, `rho_dot` (positions and velocities relative to A*, in hub axes), the
+        partial velocities `partial` and the velocity-dependent accelerations `bias`."""
         b = self.beam
         return body_kinematics(
             self.hub_radius, b.point_x, b.point_shape, b.point_stiffening, eta, eta_dot, psi_dot

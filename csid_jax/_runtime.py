@@ -14,12 +14,14 @@ from __future__ import annotations
 import os
 import warnings
 
-# Each is an XLA DebugOptions field, read when JAX creates its CPU client.
 XLA_CPU_FLAGS = (
     "--xla_cpu_enable_concurrency_optimized_scheduler=false",
     "--xla_cpu_experimental_ynn_fusion_type=",
     "--xla_cpu_multi_thread_eigen=false",
 )
+"""The XLA flags [`csid_jax.configure_cpu`][] adds: no concurrency-optimised scheduler, no
+YNNPACK dot fusions, single-threaded Eigen dots. Each is an XLA DebugOptions field, read
+when JAX creates its CPU client; they change scheduling only, never a result."""
 
 
 def _backend_started() -> bool:
@@ -31,8 +33,8 @@ def _backend_started() -> bool:
 def configure_cpu(core: int | None = None) -> bool:
     """Make XLA's CPU runtime fast for csid_jax's many small kernels.
 
-    Adds [`XLA_CPU_FLAGS`][] to the `XLA_FLAGS` environment variable (flags already set
-    there win), and with `core` pins this process to that CPU core (index into the
+    Adds [`csid_jax.XLA_CPU_FLAGS`][] to the `XLA_FLAGS` environment variable (flags
+    already set there win), and with `core` pins this process to that CPU core (index into the
     cores this process may use, taken modulo their number), so XLA's worker threads
     never hand work across cores. Pin when one process runs per core, as the sweep's
     workers do; leave `core=None` for an interactive session that wants every core.

@@ -1,0 +1,98 @@
+site_name: csid_jax
+site_description: Differentiable control/structure integrated design of a flexible spacecraft in JAX.
+repo_name: csid_jax
+docs_dir: docs
+strict: true
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - toc.follow
+    - content.code.copy
+  palette:
+    - scheme: default
+      primary: indigo
+      toggle:
+        icon: material/brightness-7
+        name: Dark mode
+    - scheme: slate
+      primary: indigo
+      toggle:
+        icon: material/brightness-4
+        name: Light mode
+
+markdown_extensions:
+  - admonition
+  - attr_list
+  - md_in_html
+  - tables
+  - pymdownx.details
+  - pymdownx.highlight:
+      anchor_linenums: true
+  - pymdownx.inlinehilite
+  - pymdownx.superfences
+  - toc:
+      permalink: "¤"
+      toc_depth: 3
+
+plugins:
+  - search
+  - autorefs
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [.]
+          options:
+            # The docstrings are Markdown with bold "**Arguments:**" / "**Returns:**"
+            # labels, not Google or NumPy sections: render them as they are.
+            docstring_style: null
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: true
+            show_root_members_full_path: false
+            show_symbol_type_heading: true
+            show_symbol_type_toc: true
+            show_bases: true
+            show_signature_annotations: true
+            separate_signature: true
+            signature_crossrefs: true
+            line_length: 88
+            members_order: source
+            merge_init_into_class: true
+            filters: ["!^_"]
+            heading_level: 2
+            show_if_no_docstring: true
+
+validation:
+  nav:
+    omitted_files: warn
+    not_found: warn
+    absolute_links: warn
+  links:
+    not_found: warn
+    anchors: warn
+    absolute_links: warn
+    unrecognized_links: warn
+
+not_in_nav: |
+  /sweep_report_baseline.md
+
+nav:
+  - Home: index.md
+  - The model: model.md
+  - API reference:
+      - Scenario and design: api/scenario.md
+      - Beam FEA: api/fea.md
+      - Dynamics: api/dynamics.md
+      - Simulation: api/simulation.md
+      - Performance index: api/performance.md
+      - Optimization: api/optimization.md
+      - Runtime: api/runtime.md
+  - Extending: extending.md
+  - Performance: performance.md
+  - CasADi peer: casadi_peer.md
+  - Optimizer comparison: optimizer_comparison.md
+  - Sweep report: sweep_report.md
