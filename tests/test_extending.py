@@ -6,6 +6,7 @@ import json
 import re
 from pathlib import Path
 
+import equinox as eqx
 import numpy as np
 import pytest
 
@@ -80,18 +81,19 @@ def test_custom_constraint_is_an_exact_projection_and_stays_feasible(constraint_
     np.testing.assert_allclose(np.array(record["state"]["z"]), optimum, atol=1e-7)
     assert optimum[:n].sum() == pytest.approx(ceiling.budget, abs=1e-9)  # the ceiling is active
     # Exact Euclidean projection: idempotent, and (x - P x).(y - P x) <= 0 for feasible y.
+    project = eqx.filter_jit(lambda constraint, xi: constraint.project(xi))
     rng = np.random.default_rng(0)
     for _ in range(20):
         x = rng.uniform(0.0, 2.5, n)
-        px = np.asarray(ceiling.project(x))
+        px = np.asarray(project(ceiling, x))
         assert feasible(px)
-        np.testing.assert_allclose(np.asarray(ceiling.project(px)), px, atol=1e-12)
+        np.testing.assert_allclose(np.asarray(project(ceiling, px)), px, atol=1e-12)
         for y in (np.full(n, 0.5), np.clip(rng.uniform(0.5, 1.5, n), 0.5, 1.5)):
-            y = y if y.sum() <= ceiling.budget else np.asarray(ceiling.project(y))
+            y = y if y.sum() <= ceiling.budget else np.asarray(project(ceiling, y))
             assert float((x - px) @ (y - px)) <= 1e-10
     # Within the budget it is just the box.
     inside = np.linspace(0.4, 1.6, n)
-    np.testing.assert_allclose(np.asarray(ceiling.project(inside)), np.clip(inside, 0.5, 1.5))
+    np.testing.assert_allclose(np.asarray(project(ceiling, inside)), np.clip(inside, 0.5, 1.5))
     # The same problem with an optimizer that uses project() alone.
     spg = csid_jax.minimize(
         problem, csid_jax.SpectralProjectedGradient(), ns["z0"], max_iter=100, gtol=1e-8
