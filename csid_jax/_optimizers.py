@@ -37,7 +37,7 @@ import numpy as np
 import optax
 
 from ._constraints import ConstraintSet
-from ._performance import performance_index
+from ._performance import cost_breakdown
 from ._scenario import Scenario
 from ._sensitivity import sensitivities
 
@@ -56,8 +56,10 @@ def from_scaled(z, n_sections: int):
     return xp.concatenate([z[:n_sections], xp.exp(z[n_sections:])])
 
 
-def _scaled_objective(z, scenario):
-    return performance_index(from_scaled(z, scenario.n_sections), scenario, throw=False)
+def _scaled_objective(z, scenario, step_budget=None):
+    """`(J, num_steps)` at scaled design z; NaN J if the solve failed or ran out of budget."""
+    terms = cost_breakdown(from_scaled(z, scenario.n_sections), scenario, throw=False, step_budget=step_budget)
+    return terms.total, terms.num_steps
 
 
 def _scaled_sensitivities(z, scenario):
@@ -65,13 +67,13 @@ def _scaled_sensitivities(z, scenario):
     gamma = from_scaled(z, n)
     d_gamma_dz = jnp.concatenate([jnp.ones(n), gamma[n:]])
     out = sensitivities(gamma, scenario, jnp.diag(d_gamma_dz), throw=False)
-    return out.value, out.gradient, out.gauss_newton
+    return out.value, out.gradient, out.gauss_newton, out.num_steps
 
 
 _value = eqx.filter_jit(_scaled_objective)
 _value_grad_hessian = eqx.filter_jit(_scaled_sensitivities)
 _project = eqx.filter_jit(lambda constraint, xi: constraint.project(xi))
-_value_and_grad = eqx.filter_jit(jax.value_and_grad(_scaled_objective))
+_value_and_grad = eqx.filter_jit(jax.value_and_grad(_scaled_objective, has_aux=True))
 
 
 # Largest finite log of a float64: a gain exp(z) past it overflows to inf.
@@ -89,13 +91,32 @@ def _describe(error: Exception) -> str:
     return f"{name.rsplit('.', 1)[-1].lstrip('_')}: {message}"
 
 
+class _BudgetSpent(Exception):
+    """A trial design's solve ran out of its step budget."""
+
+
 class Problem:
     """min J(z) over the scaled design z with the areas in a constraint set.
 
     Counts evaluations (`n_values`, `n_gradients`). Any failure of an evaluation (a
     non-finite design, a check that raises, a failed simulation) is a value of +inf,
-    counted in `n_failures` and described in `last_failure`, never an exception: the
-    optimizers treat it as a rejected trial.
+    counted in `n_failures`, described in `last_failure` and listed in `failures`, never
+    an exception: the optimizers treat it as a rejected trial.
+
+    **Arguments:**
+
+    - `scenario`: the [`csid_jax.Scenario`][] J is evaluated on.
+    - `constraint`: the feasible set of the areas, a [`csid_jax.ConstraintSet`][] (or any
+        object with its `project`, `bounds` and `mass_fixed`; see the docs' "Extending").
+    - `trial_step_factor`: J-only evaluations (the line searches' trial designs) get a
+        step budget of this many times the steps of the last design whose gradient was
+        evaluated (the last accepted one), capped by `Scenario.max_steps`: a trial that
+        would need more is a failure, so it costs at most about that many solves instead
+        of running to `max_steps`. `None`: no budget below `max_steps`. The budget is
+        traced: it never recompiles.
+    - `value`, `value_and_grad`, `value_grad_hessian`: replace J and its derivatives in
+        z (for tests and custom models): `value(z) -> J`, `value_and_grad(z) -> (J, g)`,
+        `value_grad_hessian(z) -> (J, g, H)`.
     """
 
     def __init__(
@@ -105,19 +126,66 @@ class Problem:
         value: Callable | None = None,
         value_and_grad: Callable | None = None,
         value_grad_hessian: Callable | None = None,
+        *,
+        trial_step_factor: float | None = 2.0,
     ):
+        if trial_step_factor is not None and not trial_step_factor >= 1:
+            raise ValueError(f"Problem.trial_step_factor must be >= 1 or None, got {trial_step_factor!r}.")
         self.scenario = scenario
         self.constraint = constraint
         self.n_sections = scenario.n_sections
-        self._value = value or (lambda z: _value(jnp.asarray(z), scenario))
-        self._value_and_grad = value_and_grad or (lambda z: _value_and_grad(jnp.asarray(z), scenario))
-        self._value_grad_hessian = value_grad_hessian or (lambda z: _value_grad_hessian(jnp.asarray(z), scenario))
+        self.trial_step_factor = trial_step_factor
+        self.reference_steps: int | None = None  # steps of the last gradient evaluation
+        self._value = value or self._simulated_value
+        self._value_and_grad = value_and_grad or self._simulated_value_and_grad
+        self._value_grad_hessian = value_grad_hessian or self._simulated_value_grad_hessian
         self.n_values = 0
         self.n_gradients = 0
         self.n_failures = 0
         self.last_failure: str | None = None
+        self.failures: list[str] = []
+
+    def beam_mass(self, xi) -> float | None:
+        """M_B = rho A0 L mean(xi), kg (None for a stand-in scenario without a beam)."""
+        s = self.scenario
+        if not all(hasattr(s, name) for name in ("density", "area_ref", "beam_length")):
+            return None
+        return float(s.density * s.area_ref * s.beam_length) * float(np.mean(xi))
+
+    def step_budget(self) -> int:
+        """The step budget of the next J-only evaluation (see `trial_step_factor`)."""
+        limit = self.scenario.max_steps
+        if self.trial_step_factor is None or self.reference_steps is None:
+            return limit
+        return min(limit, math.ceil(self.trial_step_factor * self.reference_steps))
+
+    def _simulated_value(self, z):
+        budget = self.step_budget()
+        f, steps = _value(jnp.asarray(z), self.scenario, jnp.asarray(budget, dtype=jnp.int32))
+        if not math.isfinite(float(f)) and int(steps) >= budget:
+            if budget < self.scenario.max_steps:
+                raise _BudgetSpent(
+                    f"step budget: the solve needed more than {budget} steps "
+                    f"({self.trial_step_factor:g} x the {self.reference_steps} of the last accepted design)"
+                )
+            raise _BudgetSpent(f"the solve reached Scenario.max_steps = {budget}")
+        return f
+
+    def _simulated_value_and_grad(self, z):
+        (f, steps), g = _value_and_grad(jnp.asarray(z), self.scenario)
+        if math.isfinite(float(f)):
+            self.reference_steps = int(steps)
+        return f, g
+
+    def _simulated_value_grad_hessian(self, z):
+        f, g, h, steps = _value_grad_hessian(jnp.asarray(z), self.scenario)
+        if math.isfinite(float(f)):
+            self.reference_steps = int(steps)
+        return f, g, h
 
     def project(self, z) -> np.ndarray:
+        """`z` with its areas projected onto `constraint` (the nearest feasible point), the
+        log-gains unchanged."""
         z = np.asarray(z, dtype=np.float64)
         xi = np.asarray(_project(self.constraint, jnp.asarray(z[: self.n_sections])))
         return np.concatenate([xi, z[self.n_sections :]])
@@ -125,6 +193,7 @@ class Problem:
     def _fail(self, why: str) -> None:
         self.n_failures += 1
         self.last_failure = why
+        self.failures.append(why)
 
     def _evaluate(self, function, z):
         """`function(z)`, or None (a counted failure) if z or the evaluation is not usable."""
@@ -134,11 +203,15 @@ class Problem:
             return None
         try:
             return function(z)
+        except _BudgetSpent as error:
+            self._fail(str(error))
+            return None
         except Exception as error:  # an eqx.error_if check, an XLA runtime error, ...
             self._fail(_describe(error))
             return None
 
     def value(self, z) -> float:
+        """J at `z`, counted in `n_values`; `inf` if the evaluation failed."""
         self.n_values += 1
         out = self._evaluate(self._value, z)
         if out is None:
@@ -150,6 +223,7 @@ class Problem:
         return f
 
     def value_and_grad(self, z):
+        """`(J, dJ/dz)`, counted in `n_gradients`; `(inf, NaN array)` if the evaluation failed."""
         self.n_gradients += 1
         out = self._evaluate(self._value_and_grad, z)
         if out is None:
@@ -244,7 +318,7 @@ def _armijo_backtrack(
 
     A failed simulation (inf) counts as a rejected trial. **Returns:** `(z_new, J, grad,
     ...)` at the accepted point (`evaluate(z_new)`, default `problem.value_and_grad`), or
-    the [`StopReason`][] why no point was accepted.
+    the [`csid_jax.StopReason`][] why no point was accepted.
     """
     t = 1.0
     for _ in range(max_backtracks):
@@ -640,6 +714,88 @@ OPTIMIZERS = {
     "paper": PaperDescent,
     "adam": OptaxProjected,
 }
+"""Each optimizer's class by name (the sweep's `--optimizer`)."""
+
+
+class OptimizationRecord(dict):
+    """What [`csid_jax.minimize`][] returns and passes to its callback: a dict (JSON-
+    serialisable, resumable: pass it back as `minimize(..., state=record)`) with readable
+    accessors and a summary (`print(record)`).
+
+    Keys: `optimizer`; `iteration` (completed iterations); `state` (the optimizer's);
+    `history` (per iteration `f` = J, `pg_norm`, scaled `z` = [xi, log G], elapsed `time`
+    s); `gamma` (the current design in physical units: xi_1..xi_n, then G1 N m/rad,
+    G2 N m s/rad, G3 N/m, G4 N s/m); `J`; `beam_mass` kg; `elapsed` s; the counts
+    `n_values` (J-only evaluations), `n_gradients` (J + gradient), `n_failures`;
+    `failures` (each failed trial: `iteration` during which it happened, `why`);
+    `reason` (a [`csid_jax.StopReason`][], None while running).
+    """
+
+    @property
+    def gamma(self) -> np.ndarray:
+        """The final (current) design, physical units, shape `(n_sections + 4,)`."""
+        return np.asarray(self["gamma"])
+
+    @property
+    def xi(self) -> np.ndarray:
+        """Area ratios xi_1 (root) .. xi_n (tip) of `gamma`."""
+        return self.gamma[:-4]
+
+    @property
+    def gains(self) -> np.ndarray:
+        """G1 (N m/rad), G2 (N m s/rad), G3 (N/m), G4 (N s/m) of `gamma`."""
+        return self.gamma[-4:]
+
+    @property
+    def J(self) -> float:
+        """J at `gamma`."""
+        return self["J"]
+
+    @property
+    def reason(self) -> StopReason | None:
+        """Why the run ended; None while it runs."""
+        return self["reason"]
+
+    @property
+    def iterations(self) -> int:
+        """Completed iterations."""
+        return self["iteration"]
+
+    def summary(self) -> str:
+        """A few lines: iterations and stop reason, J, the design in physical units, counts."""
+        first, last = self["history"][0], self["history"][-1]
+        reason = "running" if self["reason"] is None else f"stopped: {self['reason']}"
+        g1, g2, g3, g4 = self.gains
+        return "\n".join(
+            [
+                f"{self['optimizer']}: {self['iteration']} iterations, {reason}",
+                f"  J = {first['f']:.6g} -> {self['J']:.6g} (projected-gradient norm {last['pg_norm']:.2e})",
+                "  areas xi, root to tip: " + " ".join(f"{x:.4g}" for x in self.xi)
+                + ("" if self.get("beam_mass") is None else f" (beam mass {self['beam_mass']:.4g} kg)"),
+                f"  gains: G1 = {g1:.4g} N m/rad, G2 = {g2:.4g} N m s/rad, G3 = {g3:.4g} N/m, G4 = {g4:.4g} N s/m",
+                f"  evaluations: {self['n_values']} J, {self['n_gradients']} J + gradient, "
+                f"{self['n_failures']} failed trials; {self['elapsed']:.3g} s",
+            ]
+        )
+
+    def __repr__(self) -> str:
+        return f"OptimizationRecord({self.summary()})"
+
+    __str__ = summary
+
+
+def _print_progress(record: OptimizationRecord, failures: list[dict]) -> None:
+    if record["iteration"] == 0 and len(record["history"]) == 1:
+        print(f"{'iter':>5} {'J':>14} {'pg norm':>9} {'J calls':>8} {'grads':>6} {'failed':>6} {'time s':>8}")
+    for failure in failures:
+        print(f"      failed trial (iteration {failure['iteration']}): {failure['why']}")
+    last = record["history"][-1]
+    print(
+        f"{record['iteration']:5d} {last['f']:14.8g} {last['pg_norm']:9.2e} {record['n_values']:8d} "
+        f"{record['n_gradients']:6d} {record['n_failures']:6d} {record['elapsed']:8.2f}"
+    )
+    if record["reason"] is not None:
+        print(f"stopped: {record['reason']}")
 
 
 def minimize(
@@ -650,21 +806,52 @@ def minimize(
     max_iter: int = 200,
     gtol: float = 1e-3,
     state: dict | None = None,
-    callback: Callable[[dict], None] | None = None,
+    callback: Callable[[OptimizationRecord], None] | None = None,
     stop: Callable[[dict], str | None] | None = None,
-) -> dict:
+    verbose: bool = False,
+) -> OptimizationRecord:
     """Run `optimizer` on `problem` from scaled design `z0` (or from a saved `state`).
 
     Stops when the projected-gradient norm |P(z - g) - z|_inf <= `gtol` (reason
     "gradient tolerance"), after `max_iter` iterations ("iteration limit"), or when the
-    optimizer cannot make progress. `callback(record)` runs after every iteration with
-    the full resumable record: `iteration`, `state`, `history` (per iteration `f`,
-    `pg_norm`, `z`, elapsed `time`), evaluation counts and `reason` (None while running).
-    `stop(record)`, if given, runs after every iteration too; a string it returns ends
-    the run with that reason (see [`csid_jax.MassRayStop`][]).
+    optimizer cannot make progress. `callback(record)` runs once at the start and once
+    after every iteration, with the full resumable [`csid_jax.OptimizationRecord`][]
+    (`reason` is set in the last call). `stop(record)`, if given, runs after every
+    iteration too; a string it returns ends the run with that reason (see
+    [`csid_jax.MassRayStop`][]). `verbose` prints a line per iteration and one per failed
+    trial.
 
-    **Returns:** the final record.
+    **Returns:** the final [`csid_jax.OptimizationRecord`][]: `record.gamma` (physical
+    units), `record.J`, `record.reason`, the counts; `print(record)` summarises it.
     """
+    seen = len(problem.failures)  # failures of earlier runs on this problem are not ours
+
+    def finish_check(record):
+        if record["reason"] is None:
+            converged = optimizer.terminate(problem, record["state"], gtol)
+            if converged is not None:
+                record["reason"] = converged
+            elif record["iteration"] >= max_iter:
+                record["reason"] = StopReason.ITERATION_LIMIT
+
+    def emit(record, during: int):
+        nonlocal seen
+        new = [{"iteration": during, "why": why} for why in problem.failures[seen:]]
+        seen = len(problem.failures)
+        record["failures"].extend(new)
+        record["n_values"] = problem.n_values
+        record["n_gradients"] = problem.n_gradients
+        record["n_failures"] = problem.n_failures
+        z = np.asarray(record["state"]["z"])
+        gamma = from_scaled(z, problem.n_sections)
+        record["gamma"] = _floats(gamma)
+        record["J"] = record["state"]["f"]
+        record["beam_mass"] = problem.beam_mass(gamma[: problem.n_sections])
+        if verbose:
+            _print_progress(record, new)
+        if callback:
+            callback(record)
+
     if state is None:
         start = time.perf_counter()
         z = problem.project(z0)
@@ -673,57 +860,50 @@ def minimize(
         if not math.isfinite(f):
             raise RuntimeError(f"The evaluation of the initial design failed: {problem.last_failure}")
         opt_state = optimizer.init(problem, z, *first)
-        record = {
-            "optimizer": optimizer.name,
-            "iteration": 0,
-            "state": opt_state,
-            "history": [
-                {"f": f, "pg_norm": problem.projected_gradient_norm(z, g), "z": _floats(z), "time": 0.0}
-            ],
-            "elapsed": time.perf_counter() - start,
-            "n_values": problem.n_values,
-            "n_gradients": problem.n_gradients,
-            "n_failures": problem.n_failures,
-            "reason": None,
-        }
-        if callback:
-            callback(record)
+        record = OptimizationRecord(
+            optimizer=optimizer.name,
+            iteration=0,
+            state=opt_state,
+            history=[{"f": f, "pg_norm": problem.projected_gradient_norm(z, g), "z": _floats(z), "time": 0.0}],
+            elapsed=time.perf_counter() - start,
+            failures=[],
+            reason=None,
+        )
+        finish_check(record)
+        emit(record, 0)
     else:
-        record = state
+        record = OptimizationRecord(state)
+        record.setdefault("failures", [])
         if record["reason"] == StopReason.ITERATION_LIMIT and record["iteration"] < max_iter:
             record["reason"] = None  # resumed with a larger iteration budget
         problem.n_values = record["n_values"]
         problem.n_gradients = record["n_gradients"]
         problem.n_failures = record["n_failures"]
+        if record["reason"] is None:
+            finish_check(record)
+            if record["reason"] is not None:
+                emit(record, record["iteration"])
     while record["reason"] is None:
-        converged = optimizer.terminate(problem, record["state"], gtol)
-        if converged is not None:
-            record["reason"] = converged
-        elif record["iteration"] >= max_iter:
-            record["reason"] = StopReason.ITERATION_LIMIT
+        start = time.perf_counter()
+        new_state, failure = optimizer.step(problem, record["state"])
+        record["elapsed"] += time.perf_counter() - start
+        during = record["iteration"] + 1
+        if failure is not None:
+            record["reason"] = failure
         else:
-            start = time.perf_counter()
-            new_state, failure = optimizer.step(problem, record["state"])
-            record["elapsed"] += time.perf_counter() - start
-            if failure is not None:
-                record["reason"] = failure
-            else:
-                record["iteration"] += 1
-                record["state"] = new_state
-                z, g = np.array(new_state["z"]), np.array(new_state["g"])
-                record["history"].append(
-                    {
-                        "f": new_state["f"],
-                        "pg_norm": problem.projected_gradient_norm(z, g),
-                        "z": new_state["z"],
-                        "time": record["elapsed"],
-                    }
-                )
-                if stop is not None:
-                    record["reason"] = stop(record)
-        record["n_values"] = problem.n_values
-        record["n_gradients"] = problem.n_gradients
-        record["n_failures"] = problem.n_failures
-        if callback:
-            callback(record)
+            record["iteration"] += 1
+            record["state"] = new_state
+            z, g = np.array(new_state["z"]), np.array(new_state["g"])
+            record["history"].append(
+                {
+                    "f": new_state["f"],
+                    "pg_norm": problem.projected_gradient_norm(z, g),
+                    "z": new_state["z"],
+                    "time": record["elapsed"],
+                }
+            )
+            if stop is not None:
+                record["reason"] = stop(record)
+            finish_check(record)
+        emit(record, during)
     return record

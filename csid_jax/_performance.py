@@ -8,7 +8,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
 from ._scenario import Scenario, initial_design
-from ._simulate import check_solution, closed_loop, solve
+from ._simulate import check_solution, closed_loop, readable_summary, solve
 
 PAPER_J0_CASE1 = 111.73
 
@@ -31,6 +31,21 @@ class CostBreakdown(eqx.Module):
     num_steps: Int[Array, ""]
     succeeded: Bool[Array, ""]
 
+    def __repr__(self) -> str:
+        return readable_summary(self, _cost_lines)
+
+
+def _cost_lines(c) -> list[str]:
+    status = "succeeded" if bool(c.succeeded) else "FAILED (J is NaN)"
+    return [
+        f"J = {float(c.total):.6g}  (mass {float(c.mass):.6g} + Q {float(c.q):.6g} + R {float(c.r):.6g} + S {float(c.s):.6g})",
+        f"  mass term a M_B: {float(c.mass):.6g}, beam mass M_B = {float(c.beam_mass):.6g} kg",
+        f"  Q, vibration:  1/2 w_q x {float(c.q_integral):.6g}",
+        f"  R, control:    1/2 w_r x {float(c.r_integral):.6g}",
+        f"  S, tracking:   1/2 w_s x {float(c.s_integral):.6g}",
+        f"  solve: {int(c.num_steps)} steps, {status}",
+    ]
+
 
 def cost_breakdown(
     gamma: Float[Array, " 14"],
@@ -38,11 +53,12 @@ def cost_breakdown(
     *,
     adjoint: diffrax.AbstractAdjoint | None = None,
     throw: bool = True,
+    step_budget: Int[Array, ""] | int | None = None,
 ) -> CostBreakdown:
     """J and its terms for design `gamma`; see [`csid_jax.performance_index`][]."""
     scenario = scenario.checked()
     field = closed_loop(gamma, scenario)
-    sol = solve(field, scenario, diffrax.SaveAt(t1=True), adjoint)
+    sol = solve(field, scenario, diffrax.SaveAt(t1=True), adjoint, step_budget=step_budget)
     integrals, succeeded = check_solution(sol.ys[-1, field.layout.costs], sol, throw)
     q_int, r_int, s_int = integrals
     m_b = field.flexible.beam.mass
@@ -75,6 +91,7 @@ def performance_index(
     *,
     adjoint: diffrax.AbstractAdjoint | None = None,
     throw: bool = True,
+    step_budget: Int[Array, ""] | int | None = None,
 ) -> Float[Array, ""]:
     """The performance index
 
@@ -94,10 +111,14 @@ def performance_index(
         `diffrax.ForwardMode()` for forward mode (`jax.jvp`, `jax.jacfwd`).
     - `throw`: raise on a failed solve; with `throw=False` a failed solve returns NaN
         (and a NaN gradient).
+    - `step_budget`: end the solve as failed after this many steps (accepted and
+        rejected), below the static `Scenario.max_steps`. A traced int: changing it never
+        recompiles. The optimizers give trial designs a budget of twice the steps of the
+        last accepted design, so a failing trial costs at most about two solves.
 
     **Returns:** J, a scalar (dimensionless).
     """
-    return cost_breakdown(gamma, scenario, adjoint=adjoint, throw=throw).total
+    return cost_breakdown(gamma, scenario, adjoint=adjoint, throw=throw, step_budget=step_budget).total
 
 
 def calibrate_weights(

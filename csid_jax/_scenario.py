@@ -19,9 +19,10 @@ CALIBRATED_W_Q = 831.6683975732645
 CALIBRATED_W_R = 51.016800083609134
 CALIBRATED_W_S = 2721.254453883733
 
-# The Earth's equatorial radius (WGS 84), m: `Scenario.at_altitude` and `Scenario.altitude`
-# measure the orbit from it. The nominal orbit radius, 6 778 137 m, is a 400 km orbit.
 EARTH_RADIUS = 6_378_137.0
+"""The Earth's equatorial radius (WGS 84), m: [`csid_jax.Scenario.at_altitude`][] and
+`Scenario.altitude` measure the orbit from it. The nominal orbit radius, 6 778 137 m, is a
+400 km orbit."""
 
 # Every float of a Scenario, declared once: name -> (default, rule). "modes" fields are
 # arrays of shape (n_modes,), default zeros; every other float is a scalar.

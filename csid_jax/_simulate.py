@@ -74,6 +74,36 @@ class Trajectory(eqx.Module):
     num_steps: Int[Array, ""]
     succeeded: Bool[Array, ""]
 
+    def __repr__(self) -> str:
+        return readable_summary(self, _trajectory_lines)
+
+
+def _trajectory_lines(tr) -> list[str]:
+    t = np.asarray(tr.t)
+    tip = np.abs(np.asarray(tr.tip_deflection))
+    error = np.asarray(tr.theta) - np.asarray(tr.theta_ref)
+    energy = np.asarray(tr.energy)
+    status = "succeeded" if bool(tr.succeeded) else "FAILED"
+    return [
+        f"{t.size} times, t = {t[0]:g} .. {t[-1]:g} s; solve: {int(tr.num_steps)} steps, {status}",
+        f"  attitude Theta: {np.degrees(tr.theta[0]):.4g} -> {np.degrees(tr.theta[-1]):.4g} deg"
+        f" (reference -> {np.degrees(tr.theta_ref[-1]):.4g} deg); max |Theta - Theta_ref| = {np.degrees(np.max(np.abs(error))):.3g} deg",
+        f"  max |tip deflection| = {np.max(tip):.4g} m (at t = {t[np.argmax(tip)]:g} s); final {tip[-1]:.3g} m",
+        f"  max |hub torque| = {np.max(np.abs(tr.torque)):.4g} N m; max |tip force| = {np.max(np.abs(tr.force)):.4g} N",
+        f"  orbit radius {tr.R[0]:.7g} -> {tr.R[-1]:.7g} m; energy change {energy[-1] - energy[0]:.4g} J",
+    ]
+
+
+def readable_summary(module: eqx.Module, lines) -> str:
+    """`Name: values` of a concrete, unbatched result; equinox's structural repr
+    (shapes and dtypes) while traced or batched."""
+    name = type(module).__name__
+    leaves = jax.tree_util.tree_leaves(module)
+    concrete = not any(isinstance(x, jax.core.Tracer) for x in leaves)
+    if not concrete or np.ndim(module.num_steps) != 0:
+        return eqx.tree_pformat(module)
+    return "\n".join([f"{name}: " + lines(module)[0], *lines(module)[1:]])
+
 
 def closed_loop(gamma, scenario: Scenario) -> ClosedLoop:
     """The [`csid_jax.ClosedLoop`][] vector field of design `gamma` `(14,)`."""
@@ -108,6 +138,48 @@ def default_adjoint(scenario: Scenario, saveat: diffrax.SaveAt) -> diffrax.Abstr
     return diffrax.RecursiveCheckpointAdjoint()
 
 
+class _StepBudget(diffrax.AbstractAdaptiveStepSizeController):
+    """Wraps an adaptive controller: the solve ends with `max_steps_reached` once it has
+    made `budget` steps (accepted and rejected). Unlike diffrax's static `max_steps`,
+    `budget` is traced, so a new budget never recompiles; it bounds the cost of a trial
+    design that the optimizers would reject anyway."""
+
+    controller: diffrax.AbstractAdaptiveStepSizeController
+    budget: Int[Array, ""]
+
+    @property
+    def rtol(self):
+        return self.controller.rtol
+
+    @property
+    def atol(self):
+        return self.controller.atol
+
+    @property
+    def norm(self):
+        return self.controller.norm
+
+    def wrap(self, direction):
+        return eqx.tree_at(lambda s: s.controller, self, self.controller.wrap(direction))
+
+    def init(self, terms, t0, t1, y0, dt0, args, func, error_order):
+        t1_next, inner = self.controller.init(terms, t0, t1, y0, dt0, args, func, error_order)
+        return t1_next, (jnp.zeros((), jnp.int32), inner)
+
+    def adapt_step_size(self, t0, t1, y0, y1_candidate, args, y_error, error_order, controller_state):
+        count, inner = controller_state
+        keep, next_t0, next_t1, jump, inner, result = self.controller.adapt_step_size(
+            t0, t1, y0, y1_candidate, args, y_error, error_order, inner
+        )
+        count = count + 1
+        result = diffrax.RESULTS.where(
+            (count >= self.budget) & (result == diffrax.RESULTS.successful),
+            diffrax.RESULTS.max_steps_reached,
+            result,
+        )
+        return keep, next_t0, next_t1, jump, (count, inner), result
+
+
 def solve(
     field,
     scenario: Scenario,
@@ -117,6 +189,7 @@ def solve(
     y0: Float[Array, " state"] | None = None,
     atol: Float[Array, " state"] | None = None,
     norm=None,
+    step_budget: Int[Array, ""] | None = None,
 ) -> diffrax.Solution:
     """Integrate `field` from 0 to t_final with `scenario.solver`, the adaptive controller told of
     the torque switches at t_m/2 and t_m. Never throws: check `sol.result`.
@@ -124,7 +197,8 @@ def solve(
     `y0` (default [`csid_jax.initial_state`][]), the absolute tolerance vector `atol`
     (default `scenario.atol * state_scales`) and the error `norm` (default RMS) are
     for augmented systems, such as the forward sensitivities, whose steps must be
-    those of the plain solve."""
+    those of the plain solve. `step_budget` (traced int) ends the solve as failed
+    after that many steps, below the static `scenario.max_steps`."""
     controller = diffrax.ClipStepSizeController(
         diffrax.PIDController(
             rtol=scenario.rtol,
@@ -133,6 +207,8 @@ def solve(
         ),
         jump_ts=jnp.stack([0.5 * scenario.slew_time, scenario.slew_time]),
     )
+    if step_budget is not None:
+        controller = _StepBudget(controller, jnp.asarray(step_budget, dtype=jnp.int32))
     return diffrax.diffeqsolve(
         diffrax.ODETerm(field),
         _SOLVERS[scenario.solver](),

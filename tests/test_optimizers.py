@@ -270,3 +270,67 @@ def test_gauss_newton_respects_the_box():
     assert z[2] == 0.5  # its optimum 0.3 lies below the bound
     with pytest.raises(ValueError, match="damping"):
         cj.ProjectedGaussNewton(damping=-1.0)
+
+
+def test_callback_fires_once_per_iteration_and_the_record_is_in_physical_units():
+    problem = quadratic_problem("CU", CENTER, WEIGHTS)
+    seen = []
+    z0 = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+    record = cj.minimize(
+        problem, cj.ProjectedGaussNewton(), z0, callback=lambda r: seen.append((r["iteration"], r["reason"]))
+    )
+    # Once at the start, then once per iteration; only the last call carries the reason.
+    assert [i for i, _ in seen] == list(range(record.iterations + 1))
+    assert all(reason is None for _, reason in seen[:-1]) and seen[-1][1] == record.reason
+    assert isinstance(record, cj.OptimizationRecord) and record.reason == cj.StopReason.GRADIENT_TOLERANCE
+    np.testing.assert_allclose(record.gamma, cj.from_scaled(np.array(record["history"][-1]["z"]), 3))
+    np.testing.assert_allclose(record.gains, np.exp(known_minimum("CU")[3:]), rtol=1e-6)
+    assert record.J == record["history"][-1]["f"] and record["n_failures"] == 0 and record["failures"] == []
+    text = str(record)
+    assert "gradient tolerance" in text and "G1 = " in text and "N m/rad" in text
+
+
+def test_failed_trials_are_listed_with_their_iteration():
+    # J is +inf (a failed simulation) wherever the first area exceeds 1.2: the first
+    # Gauss-Newton trials toward the centre (1.8) fail and are rejected.
+    center, weights = jnp.asarray(CENTER), jnp.asarray(WEIGHTS)
+
+    def f(z):
+        return jnp.where(z[0] > 1.2, jnp.inf, jnp.sum(weights * (z - center) ** 2))
+
+    vg = jax.jit(jax.value_and_grad(f))
+    problem = cj.Problem(
+        FakeScenario(),
+        cj.ConstraintSet("CU"),
+        value=jax.jit(f),
+        value_and_grad=vg,
+        value_grad_hessian=lambda z: (*vg(z), 2 * np.diag(np.asarray(weights))),
+    )
+    printed = []
+    record = cj.minimize(problem, cj.ProjectedGaussNewton(), np.array([1.0, 1.0, 1.0, 0, 0, 0, 0]), callback=printed.append)
+    assert record["n_failures"] == len(record["failures"]) > 0
+    assert all(f["iteration"] >= 1 and "non-finite J" in f["why"] for f in record["failures"])
+    assert record.xi[0] <= 1.2 + 1e-12
+
+
+def test_step_budget_ends_a_solve_early_and_changes_nothing_when_not_reached():
+    scenario = cj.Scenario(t_final=30.0, slew_time=20.0)
+    gamma = cj.initial_design("uniform")
+    full = cj.cost_breakdown(gamma, scenario)
+    ample = cj.cost_breakdown(gamma, scenario, step_budget=int(full.num_steps) + 1)
+    assert float(ample.total) == float(full.total) and int(ample.num_steps) == int(full.num_steps)
+    short = cj.cost_breakdown(gamma, scenario, throw=False, step_budget=40)
+    assert int(short.num_steps) == 40 and not bool(short.succeeded) and np.isnan(float(short.total))
+    with pytest.raises(Exception, match="max_steps"):
+        cj.performance_index(gamma, scenario, step_budget=40)
+    # A Problem gives J-only trials twice the steps of the last gradient evaluation.
+    problem = cj.Problem(scenario, cj.ConstraintSet("CU"))
+    z = cj.to_scaled(gamma, 10)
+    f, _ = problem.value_and_grad(z)
+    assert problem.reference_steps == int(full.num_steps) and problem.step_budget() == 2 * int(full.num_steps)
+    assert problem.value(z) == pytest.approx(f, rel=1e-12)  # another compiled program: round-off
+    stiff = z.copy()
+    stiff[13] += np.log(1e3)  # G4 x 1000: a stiff tip damper, ~10x the explicit steps
+    assert problem.value(stiff) == np.inf
+    assert problem.last_failure.startswith(f"step budget: the solve needed more than {2 * int(full.num_steps)} steps")
+    assert problem.failures[-1] == problem.last_failure and problem.n_failures == 1
