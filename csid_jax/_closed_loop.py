@@ -82,16 +82,21 @@ def rigid_inertia(beam: BeamModel, scenario: Scenario) -> Float[Array, ""]:
 def reference_torque_amplitude(scenario: Scenario) -> Float[Array, ""]:
     """T* = 4 dTheta I* / t_m^2 (N m), I* of the *nominal uniform* rigid spacecraft.
 
-    Identical for every design (paper Sec. V-B), so it depends on the scenario alone:
-    the uniform beam of mass M = rho A0 L has moments M (r_h + L/2) and
-    M (r_h^2 + r_h L + L^2/3) about A* (no eigensolve).
+    Identical for every design (paper Sec. V-B), so it depends on the scenario alone
+    (see `nominal_rigid_inertia`).
     """
+    return 4 * scenario.slew_angle * nominal_rigid_inertia(scenario) / scenario.slew_time**2
+
+
+def nominal_rigid_inertia(scenario: Scenario) -> Float[Array, ""]:
+    """I*, kg m^2: in-plane inertia of the rigid spacecraft with the uniform beam (xi = 1)
+    about its mass centre. The uniform beam of mass M = rho A0 L has moments
+    M (r_h + L/2) and M (r_h^2 + r_h L + L^2/3) about A* (no eigensolve)."""
     s = scenario
     beam = s.mass_per_length_ref * s.beam_length
     first = beam * (s.hub_radius + 0.5 * s.beam_length)
     second = beam * (s.hub_radius**2 + s.hub_radius * s.beam_length + s.beam_length**2 / 3)
-    inertia = s.hub_inertia + second - first**2 / (s.hub_mass + beam)
-    return 4 * s.slew_angle * inertia / s.slew_time**2
+    return s.hub_inertia + second - first**2 / (s.hub_mass + beam)
 
 
 def reference_torque(t, amplitude, slew_time):
