@@ -126,14 +126,31 @@ def calibrate_weights(
 ) -> Scenario:
     """Weights making each integral term of J equal `target / 3` at design `gamma`.
 
-    docs/model.md: the paper chose w_Q, w_R, w_S "to yield roughly equal magnitude
-    contributions"; here they are fixed once at the uniform initial design (case 1 start)
-    of the nominal scenario, so that J0(case 1) = 111.73 with a = 0. The trajectory does
-    not depend on the weights, so one simulation suffices.
+    The paper chose w_Q, w_R, w_S "to yield roughly equal magnitude contributions" at
+    its start; the frozen defaults do that for the nominal scenario (uniform start, J0 =
+    111.73, a = 0; docs/model.md). **For your own spacecraft, recalibrate**: the terms
+    scale with the inertia, the slew and the beam, so the paper's weights leave the terms
+    unequal and J0 far from the paper's (the spacecraft of `examples/own_spacecraft.py`,
+    a 300 kg hub with a 30 m beam slewing 90 degrees in 90 s, starts at J0 = 1917.5 =
+    Q 947.0 + R 691.3 + S 279.2; after calibration 111.73 in three equal terms).
+    Calibrate once, at your starting design and after choosing its gains
+    (the terms depend on them; see [`csid_jax.starting_gains`][]), then keep the weights
+    for the whole optimization: recalibrating during it changes the problem. A J is
+    comparable only with J's of the same weights. The trajectory does not depend on the
+    weights, so one simulation suffices.
+
+    **Arguments:**
+
+    - `scenario`: the scenario whose weights are replaced.
+    - `gamma`: the design to calibrate at, `(n_sections + 4,)`; default the uniform areas
+        (xi = 1) with the paper's starting gains (Table 2).
+    - `target`: J at `gamma` with the mass term left out; default 111.73 (the paper's J0
+        of case 1).
 
     **Returns:** `scenario` with `w_q`, `w_r`, `w_s` replaced.
     """
-    gamma = initial_design("uniform") if gamma is None else gamma
+    if gamma is None:
+        gamma = jnp.concatenate([jnp.ones(scenario.n_sections), initial_design("uniform")[10:]])
     terms = cost_breakdown(gamma, scenario)
     share = target / 3.0
     weights = [2 * share / terms.q_integral, 2 * share / terms.r_integral, 2 * share / terms.s_integral]
