@@ -823,19 +823,16 @@ def _print_nominal(n: dict) -> None:
               f"(rel. diff {n[f'casadi_rk4_{rate}_J_rel_diff']:.1e}) | | |")
 
 
-def main(argv=None):
-    from benchmarks._timing import (
-        add_runtime_argument,
-        apply_runtime,
-        check_cases_argument,
-        check_json_argument,
-    )
+def make_parser() -> argparse.ArgumentParser:
+    from benchmarks._timing import add_runtime_argument
 
     parser = argparse.ArgumentParser(
         prog="python -m benchmarks.casadi_peer", description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--quick", action="store_true", help="nominal figures only (a few minutes)")
+    parser.add_argument(
+        "--quick", action="store_true", help="nominal figures only, a few minutes (default: the optimizations too)"
+    )
     parser.add_argument("--cases", default="1,3,5", help="cases to optimize (default: %(default)s)")
     parser.add_argument("--ipopt-tol", type=float, default=1e-5, help="IPOPT's tol (default: %(default)s)")
     parser.add_argument("--gtol", type=float, default=1e-3, help="csid_jax's gradient tolerance (default: %(default)s)")
@@ -851,8 +848,17 @@ def main(argv=None):
         "--methods", default=",".join(METHODS), help="optimizations per case (default: %(default)s)"
     )
     parser.add_argument("--repeats", type=int, default=3, help="timing repeats (default: %(default)s)")
-    parser.add_argument("--json", default=None, help="write the results to this file (checked before running)")
+    parser.add_argument(
+        "--json", default=None, help="write the results to this file, checked before running (default: print only)"
+    )
     add_runtime_argument(parser)
+    return parser
+
+
+def main(argv=None):
+    from benchmarks._timing import apply_runtime, check_cases_argument, check_json_argument
+
+    parser = make_parser()
     args = parser.parse_args(argv)
     check_json_argument(parser, args.json)
     unknown = set(args.methods.split(",")) - set(METHODS)

@@ -144,11 +144,22 @@ def peer_speed(scenario, gamma, reverse_s, j_s, full: bool) -> dict:
     return out
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--quick", action="store_true", help="nominal design only, one FD step, reference at rtol 1e-9")
-    parser.add_argument("--json", default=None, help="write every figure to this file")
+def make_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmarks.gradients", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="nominal design only, one FD step, reference at rtol 1e-9 (default: the full comparison)",
+    )
+    parser.add_argument("--json", default=None, help="write every figure to this file (default: print only)")
     add_runtime_argument(parser)
+    return parser
+
+
+def main(argv=None):
+    parser = make_parser()
     args = parser.parse_args(argv)
     check_json_argument(parser, args.json)
     runtime = apply_runtime(args)

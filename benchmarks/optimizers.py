@@ -123,15 +123,26 @@ def run_scipy(method: str, case_id: str, max_iter: int, max_steps: int) -> dict:
     }
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def make_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmarks.optimizers", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--cases", default="1,3,5,7-mass", help="comma-separated case ids (default: %(default)s)")
-    parser.add_argument("--methods", default="spg,bfgs,slsqp,trust-constr", help="default: %(default)s")
+    parser.add_argument(
+        "--methods",
+        default="spg,bfgs,slsqp,trust-constr",
+        help="comma-separated csid_jax optimizers and SciPy methods (default: %(default)s)",
+    )
     parser.add_argument("--max-iter", type=int, default=500, help="iteration limit (default: %(default)s)")
     parser.add_argument("--gtol", type=float, default=1e-3, help="csid_jax's tolerance (default: %(default)s)")
     parser.add_argument("--max-steps", type=int, default=20_000, help="solver step limit (default: %(default)s)")
-    parser.add_argument("--json", default=None, help="write the results to this file")
+    parser.add_argument("--json", default=None, help="write the results to this file (default: print only)")
     add_runtime_argument(parser)
+    return parser
+
+
+def main(argv=None):
+    parser = make_parser()
     args = parser.parse_args(argv)
     check_json_argument(parser, args.json)
     runtime = apply_runtime(args)

@@ -79,12 +79,19 @@ def measure(scenario: cj.Scenario, gamma, repeats: int, with_grad: bool = True) 
     return out
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--quick", action="store_true", help="nominal figures only, 3 repeats")
-    parser.add_argument("--json", type=str, default=None, help="write every figure to this file")
-    parser.add_argument("--plot", type=str, default=None, help="log-log scaling plot (PNG)")
+def make_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmarks.simulation", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--quick", action="store_true", help="nominal figures only, 3 repeats (default: every figure, 5)")
+    parser.add_argument("--json", type=str, default=None, help="write every figure to this file (default: print only)")
+    parser.add_argument("--plot", type=str, default=None, help="log-log scaling plot (PNG; default: none)")
     add_runtime_argument(parser)
+    return parser
+
+
+def main(argv=None):
+    parser = make_parser()
     args = parser.parse_args(argv)
     check_json_argument(parser, args.json)
     runtime = apply_runtime(args)

@@ -46,6 +46,7 @@ from ._runtime import configure_cpu as configure_cpu
 from ._scenario import EARTH_RADIUS as EARTH_RADIUS
 from ._scenario import Scenario as Scenario
 from ._scenario import initial_design as initial_design
+from ._scenario_file import load_scenario as load_scenario
 from ._sensitivity import Sensitivities as Sensitivities
 from ._sensitivity import sensitivities as sensitivities
 from ._simulate import Trajectory as Trajectory

@@ -58,8 +58,11 @@ class Case:
     def depends_on(self) -> str | None:
         return "5" if self.initial == "case5" else None
 
-    def scenario(self, **overrides) -> cj.Scenario:
-        sc = cj.Scenario(**overrides)
+    def scenario(self, base: dict | None = None, **overrides) -> cj.Scenario:
+        """The case's scenario: `base` (Scenario fields, e.g. a `--scenario` file's; None:
+        the nominal scenario) with `overrides` on top, then the case's own mass weight,
+        zero integral weights for the mass-only index, and mu = 0 without orbit."""
+        sc = cj.Scenario(**{**base, **overrides}) if base else cj.Scenario(**overrides)
         sc = eqx.tree_at(lambda s: s.mass_weight, sc, jnp.asarray(MASS_WEIGHT[self.index]))
         if self.index == "mass_only":
             zero = jnp.zeros(())

@@ -2,6 +2,7 @@
 
     python -m experiments.sweep [--cases 1,2,...] [--optimizer NAME] [--max-iter N]
         [--gtol TOL] [--out DIR] [--resume | --force] [--jobs N | --scheduler ADDRESS]
+        [--scenario FILE]
 
 Each case is a task on Dask: by default an embedded local cluster of --jobs worker
 processes (one per core); --scheduler ADDRESS runs the same sweep on an existing cluster
@@ -15,6 +16,12 @@ with orbital dynamics unmodeled (mu = 0) unless --no-headline; the well-posed UU
 --resume continues each case from its last completed iteration (and a case stopped on
 the iteration limit when --max-iter is now larger); it refuses a case saved with other
 settings. Without --resume or --force the sweep does not write over existing results.
+
+--scenario FILE runs every case on your own spacecraft: a TOML file of csid_jax.Scenario
+fields (SI units, radians; plus `altitude` in m and `calibrate_weights = true`; see
+examples/scenarios/heavy_long.toml). Each case still sets its own mass weight (and zero
+integral weights for case 9, mu = 0 for the -no-orbit reruns), and --t-final, --rtol and
+--max-steps apply on top. The scenario's fields go into every case file.
 """
 
 from __future__ import annotations
@@ -30,7 +37,8 @@ from .cases import CASE_IDS, HEADLINE_IDS, WELL_POSED_UU_IDS, get_case, run_orde
 from .results import ResultsError, case_path, check_writable, existing_cases, read_case, read_folder
 
 
-def parse_args(argv=None):
+def make_parser() -> argparse.ArgumentParser:
+    """The command line's parser (`parse_args` checks the values it cannot)."""
     p = argparse.ArgumentParser(
         prog="python -m experiments.sweep",
         description=__doc__,
@@ -46,6 +54,12 @@ def parse_args(argv=None):
     p.add_argument("--max-iter", type=int, default=500, help="iteration limit per case (default: %(default)s)")
     p.add_argument("--gtol", type=float, default=1e-3, help="projected-gradient norm tolerance (default: %(default)s)")
     p.add_argument("--out", default="results", help="output folder (default: %(default)s)")
+    p.add_argument(
+        "--scenario",
+        default=None,
+        metavar="FILE",
+        help="TOML file of csid_jax.Scenario fields every case starts from (default: the nominal scenario)",
+    )
     p.add_argument("--no-orbit", action="store_true", help="orbital dynamics unmodeled (mu = 0) for every case")
     p.add_argument("--no-headline", action="store_true", help="skip the mu = 0 reruns of cases 1, 10")
     p.add_argument("--no-uu-mass", action="store_true", help="skip the well-posed UU reruns 7-mass, 8-mass")
@@ -63,10 +77,18 @@ def parse_args(argv=None):
         "--scheduler",
         default=None,
         metavar="ADDRESS",
-        help="run on this existing Dask scheduler (tcp://host:8786) instead of an embedded cluster",
+        help="run on this existing Dask scheduler (tcp://host:8786) instead of an embedded cluster "
+        "(default: an embedded cluster of --jobs workers)",
     )
-    p.add_argument("--t-final", type=float, default=None, help="override t_f, s (smoke runs)")
-    p.add_argument("--rtol", type=float, default=None, help="override the solver rtol and atol")
+    p.add_argument(
+        "--t-final",
+        type=float,
+        default=None,
+        help="override t_f, s, and set slew_time to min(60, t_f/3) (smoke runs; default: the scenario's, 180 nominal)",
+    )
+    p.add_argument(
+        "--rtol", type=float, default=None, help="override the solver rtol and atol (default: the scenario's, 1e-8 nominal)"
+    )
     p.add_argument(
         "--max-steps",
         type=int,
@@ -75,6 +97,11 @@ def parse_args(argv=None):
         "13x the nominal 1570)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def parse_args(argv=None):
+    p = make_parser()
     args = p.parse_args(argv)
     args.case_ids = [c.strip() for c in args.cases.split(",") if c.strip()]
     if not args.case_ids:
@@ -108,7 +135,23 @@ def _case_ids(args) -> list[str]:
     return run_order(case_ids)
 
 
-def _options(args):
+def _base_scenario(path: str | None) -> dict | None:
+    """The fields of the `--scenario` file's scenario (None without one); **raises**
+    `ValueError` (or `FileNotFoundError`) naming the file and what is wrong."""
+    if path is None:
+        return None
+    from csid_jax._scenario_file import scenario_to_mapping
+
+    scenario = cj.load_scenario(path)
+    if scenario.n_sections != 10:
+        raise ValueError(
+            f"Scenario file {path}: the sweep's cases design 10 sections (the paper's Table 2); "
+            f"n_sections is {scenario.n_sections}."
+        )
+    return scenario_to_mapping(scenario)
+
+
+def _options(args, scenario: dict | None = None):
     from .runner import RunOptions
 
     # A failing line-search trial (absurd gains, say) runs to the step limit: keep it cheap.
@@ -119,7 +162,12 @@ def _options(args):
     if args.rtol is not None:
         overrides["rtol"] = overrides["atol"] = args.rtol
     return RunOptions(
-        max_iter=args.max_iter, gtol=args.gtol, optimizer=args.optimizer, orbit=not args.no_orbit, overrides=overrides
+        max_iter=args.max_iter,
+        gtol=args.gtol,
+        optimizer=args.optimizer,
+        orbit=not args.no_orbit,
+        overrides=overrides,
+        scenario=scenario,
     )
 
 
@@ -149,7 +197,12 @@ def main(argv=None) -> int:
     """The command line; **returns** the exit status (0: every case finished)."""
     args = parse_args(argv)
     out = Path(args.out)
-    options = _options(args)
+    try:
+        # Loaded here, on the client: the workers get its fields, not the file.
+        options = _options(args, _base_scenario(args.scenario))
+    except (ValueError, FileNotFoundError) as error:
+        print(f"error: --scenario: {error}")
+        return 2
     order = _case_ids(args)
     try:
         check_writable(out)
@@ -169,7 +222,7 @@ def main(argv=None) -> int:
             _, failed = run_cases(client, order, options, out, saved=saved, progress=not args.no_progress)
             every = read_folder(out)
             finished = {c: r for c, r in every.items() if r.finished}
-            specs = needed(finished, options.overrides, options.orbit)
+            specs = needed(finished, options.overrides, options.orbit, options.scenario)
             evaluations = Evaluations.load(out)
             missing = [s for s in specs if evaluations.get(s) is None]
             values = evaluate_all(client, missing) if missing else []
@@ -193,6 +246,7 @@ def main(argv=None) -> int:
         figures=figures,
         overrides=options.overrides,
         orbit=options.orbit,
+        scenario_source=args.scenario,
         wall=wall,
         jobs=args.jobs if args.scheduler is None else "the cluster's",
         failed=failed,

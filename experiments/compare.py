@@ -65,12 +65,18 @@ def markdown_table(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def make_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m experiments.compare", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("folders", nargs="+", type=Path, help="sweep output folders")
     p.add_argument("--cases", default=None, help="comma-separated case ids to keep (default: all)")
     p.add_argument("--out", type=Path, default=None, help="write the table here (default: print it)")
-    args = p.parse_args(argv)
+    return p
+
+
+def main(argv=None):
+    args = make_parser().parse_args(argv)
     cases = None if args.cases is None else {c.strip() for c in args.cases.split(",") if c.strip()}
     table = markdown_table(load_rows(args.folders, cases))
     if args.out is None:

@@ -39,8 +39,9 @@ def spec_key(spec: dict) -> str:
     return json.dumps(spec, sort_keys=True)
 
 
-def needed(results: dict[str, CaseResult], overrides: dict, orbit: bool) -> list[dict]:
-    """The evaluation specs for the finished `results`."""
+def needed(results: dict[str, CaseResult], overrides: dict, orbit: bool, scenario: dict | None = None) -> list[dict]:
+    """The evaluation specs for the finished `results`; `scenario`: the base scenario's
+    fields (`RunOptions.scenario`; None, the nominal one, leaves the specs as before)."""
     specs = []
     for cid in ("7", "8"):
         if cid in results:
@@ -58,6 +59,8 @@ def needed(results: dict[str, CaseResult], overrides: dict, orbit: bool) -> list
                 specs.append({"kind": "trajectory", "case": cid, "which": which, "gamma": design(results[cid], which)})
     for spec in specs:
         spec.update(overrides=overrides, orbit=orbit)
+        if scenario is not None:
+            spec["scenario"] = scenario
     return specs
 
 
@@ -68,7 +71,7 @@ def evaluate(spec: dict) -> dict:
     import csid_jax as cj
 
     simulate, performance_index = _jitted()
-    scenario = get_case(spec["case"], orbit=spec["orbit"]).scenario(**spec["overrides"])
+    scenario = get_case(spec["case"], orbit=spec["orbit"]).scenario(spec.get("scenario"), **spec["overrides"])
     gamma = jnp.asarray(spec["gamma"])
     if spec["kind"] == "mass_ray":
         gamma = gamma.at[:3].multiply(spec["k"])

@@ -3,13 +3,14 @@ findings and the figures. Rendering only: it reads results, findings and figure 
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 
 from .cases import PAPER, WELL_POSED_UU_IDS
 from .findings import Finding
-from .results import CaseResult, write_text_atomic
+from .results import CaseResult, scenario_fields, write_text_atomic
 
 
 def _fmt(v, digits=3):
@@ -112,6 +113,27 @@ def _failures(failed: dict) -> list[str]:
     return lines
 
 
+def _base_scenario(results: dict, source: str | None) -> str:
+    """The base scenario of the case files in words ("" when every one is nominal): the
+    fields in which it differs from the nominal scenario."""
+    scenarios = {json.dumps(r.settings.scenario, sort_keys=True) for r in results.values() if r.settings is not None}
+    if scenarios <= {"null"}:
+        return ""
+    if len(scenarios) > 1:
+        return "The case files were run on different base scenarios: see each case file's `scenario`."
+    fields = json.loads(scenarios.pop())
+    nominal = scenario_fields(None)
+    changed = [f"{k} = {_value(fields[k])}" for k in nominal if k in fields and fields[k] != nominal[k]]
+    where = f" (`{source}`)" if source else ""
+    return f"Base scenario{where}: the nominal one with " + (", ".join(changed) if changed else "no field changed") + "."
+
+
+def _value(v) -> str:
+    if isinstance(v, list):
+        return "[" + ", ".join(map(_value, v)) + "]"
+    return f"{v:.10g}" if isinstance(v, float) else repr(v)
+
+
 def write_report(
     results: dict[str, CaseResult],
     out: Path,
@@ -120,19 +142,23 @@ def write_report(
     figures: list[tuple[str, str]],
     overrides: dict | None = None,
     orbit: bool = True,
+    scenario_source: str | None = None,
     wall: float | None = None,
     jobs: int = 1,
     failed: dict[str, CaseResult] | None = None,
 ) -> Path:
     """Write `out/report.md` from every finished case in `results`, the `findings` and
     the drawn `figures` ((file, caption) pairs); `wall` (s) is this invocation's wall
-    time with `jobs` cases at once; `failed` cases are named with their reason."""
+    time with `jobs` cases at once; `failed` cases are named with their reason. The base
+    scenario is read from the case files (`scenario_source`: the file it came from)."""
     overrides = overrides or {}
+    base = _base_scenario(results, scenario_source)
     lines = [
         "# csid_jax: the paper's Section V redone",
         "",
         f"Orbital dynamics {'modeled' if orbit else 'unmodeled (mu = 0) for every case'}."
-        + (f" Scenario overrides: {overrides}." if overrides else " Nominal scenario (docs/model.md)."),
+        + (f" {base}" if base else "")
+        + (f" Scenario overrides: {overrides}." if overrides else "" if base else " Nominal scenario (docs/model.md)."),
         "Paper values are from `experiments/paper_tables.json`; 'model' is this package. "
         "The weights are calibrated only so that J0(case 1) = 111.73; every other number is a prediction.",
         "",

@@ -2,7 +2,8 @@
 
 A case file holds a typed [`CaseResult`][]: the settings the case was run with (case,
 constraint set, start, index, orbit, optimizer, gtol, scenario overrides, mass weight,
-mass target), the optimizer's resumable record (history of J and z per iteration), the
+mass target, and `scenario`, the fields of a `--scenario` file's spacecraft, absent for
+the nominal one), the optimizer's resumable record (history of J and z per iteration), the
 final design in physical units once it has finished, and a failure if it failed. Files
 are written atomically with permissions 0644; a file that is not JSON or not a case file
 raises [`ResultsError`][] naming it.
@@ -44,7 +45,9 @@ def write_text_atomic(path: Path, text: str) -> None:
 @dataclasses.dataclass(frozen=True)
 class CaseSettings:
     """What defines a case's run. `--resume` continues a saved case only when every
-    field but `max_iter` (which may grow) is the same."""
+    field but `max_iter` (which may grow) is the same. `scenario`: every Scenario field
+    of the base scenario (`--scenario`), or None for the nominal scenario (and in case
+    files written before it existed, which lack the key)."""
 
     case: str
     constraints: str
@@ -57,19 +60,40 @@ class CaseSettings:
     scenario_overrides: dict
     mass_weight: float
     area_sum: float
+    scenario: dict | None = None
 
     def differences(self, other: CaseSettings) -> list[str]:
-        """`name: saved -> wanted` for every field that differs, `max_iter` excepted."""
-        return [
+        """`name: saved -> wanted` for every field that differs, `max_iter` excepted (and
+        `scenario.<field>: ...` for each Scenario field that differs)."""
+        out = [
             f"{f.name}: {getattr(self, f.name)!r} (saved) != {getattr(other, f.name)!r} (this command)"
             for f in dataclasses.fields(self)
-            if f.name != "max_iter" and _normal(getattr(self, f.name)) != _normal(getattr(other, f.name))
+            if f.name not in ("max_iter", "scenario")
+            and _normal(getattr(self, f.name)) != _normal(getattr(other, f.name))
         ]
+        if _normal(self.scenario) != _normal(other.scenario):
+            saved, wanted = scenario_fields(self.scenario), scenario_fields(other.scenario)
+            out += [
+                f"scenario.{k}: {saved.get(k)!r} (saved) != {wanted.get(k)!r} (this command)"
+                for k in sorted(set(saved) | set(wanted))
+                if _normal(saved.get(k)) != _normal(wanted.get(k))
+            ]
+        return out
 
 
 def _normal(value):
     # JSON turns tuples into lists and may reorder nothing else; compare through it.
     return json.loads(json.dumps(value, sort_keys=True))
+
+
+def scenario_fields(scenario: dict | None) -> dict:
+    """Every field of a settings' `scenario`; None stands for the nominal scenario."""
+    if scenario is not None:
+        return scenario
+    import csid_jax as cj
+    from csid_jax._scenario_file import scenario_to_mapping
+
+    return scenario_to_mapping(cj.Scenario())
 
 
 @dataclasses.dataclass
@@ -92,6 +116,8 @@ class CaseResult:
         out: dict = {"format": FORMAT, "case": self.case}
         if self.settings is not None:
             out.update(dataclasses.asdict(self.settings))
+            if out["scenario"] is None:
+                del out["scenario"]  # the nominal scenario: the file reads as before the key existed
         for name in ("record", "final", "failure"):
             if getattr(self, name) is not None:
                 out[name] = getattr(self, name)
@@ -105,12 +131,15 @@ class CaseResult:
         if data.get("format", FORMAT) != FORMAT:
             raise ResultsError(f"{source} has format {data.get('format')!r}; this version reads {FORMAT!r}.")
         names = [f.name for f in dataclasses.fields(CaseSettings)]
+        optional = {"scenario"}  # absent: the nominal scenario
         settings = None
         if any(n in data for n in names if n != "case"):
-            missing = [n for n in names if n not in data]
+            missing = [n for n in names if n not in data and n not in optional]
             if missing:
                 raise ResultsError(f"{source} is not a complete csid_jax case file: it lacks {missing}.")
-            settings = CaseSettings(**{n: data[n] for n in names})
+            if not isinstance(data.get("scenario"), dict | None):
+                raise ResultsError(f"{source}: its scenario is not a table of Scenario fields.")
+            settings = CaseSettings(**{n: data[n] for n in names if n in data})
         record, final, failure = data.get("record"), data.get("final"), data.get("failure")
         if record is not None:
             keys = {"iteration", "state", "history", "reason", "n_values", "n_gradients"}

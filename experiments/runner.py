@@ -21,20 +21,23 @@ from .results import CaseResult, CaseSettings, ResultsError
 @dataclasses.dataclass(frozen=True)
 class RunOptions:
     """The sweep-wide settings of a run (`max_iter`, `gtol`, `optimizer` None for each
-    case's default, `orbit`, scenario `overrides`)."""
+    case's default, `orbit`, scenario `overrides`, and `scenario`: every field of the base
+    scenario as plain values, `csid_jax._scenario_file.scenario_to_mapping`'s, or None for
+    the nominal one; a mapping, not a file, so that any worker can build it)."""
 
     max_iter: int = 500
     gtol: float = 1e-3
     optimizer: str | None = None
     orbit: bool = True
     overrides: dict = dataclasses.field(default_factory=dict)
+    scenario: dict | None = None
 
 
 def case_settings(case_id: str, options: RunOptions, start_xi=None) -> CaseSettings:
     """The settings case `case_id` runs with under `options`; `start_xi`: the areas of
     the case it starts from (cases 9 and 11), needed for its mass target."""
     case = get_case(case_id, orbit=options.orbit)
-    scenario = case.scenario(**options.overrides)
+    scenario = case.scenario(options.scenario, **options.overrides)
     gamma0 = _initial_design(case, start_xi)
     return CaseSettings(
         case=case_id,
@@ -48,6 +51,7 @@ def case_settings(case_id: str, options: RunOptions, start_xi=None) -> CaseSetti
         scenario_overrides=dict(options.overrides),
         mass_weight=float(scenario.mass_weight),
         area_sum=float(np.sum(gamma0[:10])),
+        scenario=None if options.scenario is None else dict(options.scenario),
     )
 
 
@@ -116,7 +120,7 @@ def run_case(
         if done is not None and not more and saved.final is not None:
             return saved
     case = get_case(case_id, orbit=options.orbit)
-    scenario = case.scenario(**options.overrides)
+    scenario = case.scenario(options.scenario, **options.overrides)
     gamma0 = _initial_design(case, start_xi)
     problem = cj.Problem(scenario, case.constraint(gamma0))
     optimizer = cj.OPTIMIZERS[settings.optimizer]()

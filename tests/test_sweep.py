@@ -113,3 +113,43 @@ def test_a_failing_case_fails_alone(tmp_path):
     assert "## Failed cases" in report and "**case 5**: KeyError" in report
     assert "Traceback" in report and "**case 9**: starts from case 5, which failed" in report
     assert "| 1 | CU |" in report  # the finished case is still reported
+
+
+def test_scenario_file_reaches_the_case_files_and_resume_refuses_another(tmp_path, capsys):
+    # calibrate_weights at the very horizon and tolerance the run uses makes case 1's J0
+    # (uniform start, a = 0) exactly 111.73 on this spacecraft: the worker flew it.
+    craft = tmp_path / "craft.toml"
+    craft.write_text("hub_mass = 150.0\nt_final = 20.0\nslew_time = 6.666666666666667\nrtol = 1e-7\natol = 1e-7\ncalibrate_weights = true\n")
+    out = tmp_path / "out"
+    argv = ["--cases", "1", "--max-iter", "1", "--jobs", "1", "--no-headline", "--no-figures", "--no-progress", *SHORT]
+    assert sweep.main([*argv, "--out", str(out), "--scenario", str(craft)]) == 0
+    data = json.loads((out / "case_1.json").read_text())
+    assert data["scenario"]["hub_mass"] == 150.0 and data["scenario"]["w_q"] != pytest.approx(831.668, rel=1e-3)
+    assert data["final"]["J0"] == pytest.approx(111.73, rel=1e-6)
+    assert read_case(out / "case_1.json").settings.scenario == data["scenario"]
+    assert f"Base scenario (`{craft}`): the nominal one with hub_mass = 150, slew_time" in (out / "report.md").read_text()
+    capsys.readouterr()
+    other = tmp_path / "other.toml"
+    other.write_text("hub_mass = 160.0\n")
+    for extra in (["--scenario", str(other)], []):  # another spacecraft, and the nominal one
+        assert sweep.main([*argv, "--out", str(out), "--resume", *extra]) == 2
+        said = capsys.readouterr().out
+        assert "case 1: the saved case was run with other settings" in said
+        assert "scenario.hub_mass: 150.0 (saved) != " in said
+    assert sweep.main([*argv, "--out", str(out), "--scenario", str(tmp_path / "missing.toml")]) == 2
+    assert "missing.toml does not exist" in capsys.readouterr().out
+
+
+def test_a_case_file_without_a_scenario_reads_as_the_nominal_scenario():
+    import csid_jax as cj
+    from csid_jax._scenario_file import scenario_to_mapping
+
+    options = RunOptions(max_iter=1)
+    old = CaseResult("1", case_settings("1", options)).to_json()
+    assert "scenario" not in old  # the nominal scenario writes the file as before
+    settings = CaseResult.from_json(old).settings
+    assert settings.scenario is None
+    nominal = case_settings("1", RunOptions(max_iter=1, scenario=scenario_to_mapping(cj.Scenario())))
+    assert settings.differences(nominal) == []
+    heavy = case_settings("1", RunOptions(max_iter=1, scenario={**nominal.scenario, "hub_mass": 300.0}))
+    assert settings.differences(heavy) == ["scenario.hub_mass: 120.0 (saved) != 300.0 (this command)"]

@@ -1,0 +1,159 @@
+"""Scenarios from TOML files: bring your own spacecraft (see `load_scenario`)."""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+
+from ._scenario import _FLOATS, _STATICS, Scenario
+
+_EXTRAS = ("altitude", "calibrate_weights")
+_WEIGHTS = ("w_q", "w_r", "w_s")
+
+
+def load_scenario(path) -> Scenario:
+    """The [`Scenario`][csid_jax.Scenario] of the TOML file `path`.
+
+    The file is a table of Scenario fields (SI units, radians); fields left out keep their
+    nominal values. For example:
+
+    ```toml
+    hub_mass = 300.0           # kg
+    beam_length = 30.0         # m
+    eta0 = [0.0, 0.0, 0.0]     # n_modes values
+    n_modes = 3                # an int field takes an int, not 3.0
+    altitude = 500e3           # m above EARTH_RADIUS, instead of orbit_radius
+    calibrate_weights = true   # instead of w_q, w_r, w_s
+    ```
+
+    Two keys are not fields: `altitude` (m, exclusive with `orbit_radius`; see
+    [`Scenario.at_altitude`][csid_jax.Scenario.at_altitude]) and `calibrate_weights`
+    (exclusive with `w_q`, `w_r`, `w_s`: [`calibrate_weights`][csid_jax.calibrate_weights]
+    sets them so that each integral term of J is 111.73/3 at the uniform design, from one
+    simulation of the scenario as given).
+
+    **Raises:** `FileNotFoundError` if `path` does not exist; `ValueError` naming the file
+    (and the key, where one is at fault) for a file that is not UTF-8 TOML, an unknown
+    key, a value of the wrong type or out of range.
+    """
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise FileNotFoundError(f"Scenario file {path} does not exist.") from None
+    except OSError as error:
+        raise ValueError(f"Scenario file {path}: cannot read it ({error.strerror or error}).") from None
+    try:
+        mapping = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as error:
+        raise ValueError(f"Scenario file {path} is not UTF-8 text ({error.reason} at byte {error.start}).") from None
+    except tomllib.TOMLDecodeError as error:
+        raise ValueError(f"Scenario file {path} is not valid TOML: {error}.") from None
+    return scenario_from_mapping(mapping, source=f"Scenario file {path}")
+
+
+def scenario_from_mapping(mapping: Mapping, source: str = "scenario mapping") -> Scenario:
+    """The [`Scenario`][csid_jax.Scenario] of `mapping`: Scenario field names to values
+    (numbers for the floats, lists of `n_modes` numbers for `eta0` and `eta_rate0`, ints,
+    bools and strings for the static fields), plus the optional `altitude` (m) and
+    `calibrate_weights` (bool).
+
+    `source` names the mapping in error messages (`load_scenario` passes the file).
+    **Raises:** `ValueError` naming `source` and the key at fault.
+    """
+    if not isinstance(mapping, Mapping):
+        raise ValueError(f"{source} must be a table of Scenario fields, got {type(mapping).__name__}.")
+    fields = {**_FLOATS, **_STATICS}
+    unknown = [k for k in mapping if k not in fields and k not in _EXTRAS]
+    if unknown:
+        hints = [_hint(k, [*fields, *_EXTRAS]) for k in unknown]
+        raise ValueError(
+            f"{source}: unknown key(s) {', '.join(hints)}. Its keys are the Scenario fields "
+            f"({', '.join(fields)}) and {' and '.join(_EXTRAS)}."
+        )
+    values = {key: _value(key, value, source) for key, value in mapping.items() if key not in _EXTRAS}
+    altitude = mapping.get("altitude")
+    if altitude is not None:
+        if "orbit_radius" in mapping:
+            raise ValueError(f"{source}: give altitude or orbit_radius, not both (altitude = orbit_radius - EARTH_RADIUS).")
+        altitude = _number("altitude", altitude, source)
+    calibrate = mapping.get("calibrate_weights", False)
+    if not isinstance(calibrate, bool):
+        raise ValueError(f"{source}: calibrate_weights must be true or false, got {calibrate!r}.")
+    given = [w for w in _WEIGHTS if w in mapping]
+    if calibrate and given:
+        raise ValueError(f"{source}: calibrate_weights = true sets w_q, w_r and w_s; it also gives {', '.join(given)}.")
+    try:
+        scenario = Scenario(**values) if altitude is None else Scenario.at_altitude(altitude, **values)
+    except (ValueError, TypeError) as error:
+        raise ValueError(f"{source}: {error}") from None
+    return _calibrated(scenario, source) if calibrate else scenario
+
+
+def scenario_to_mapping(scenario: Scenario) -> dict:
+    """Every field of a (concrete) `scenario` as plain Python values: floats, lists of
+    floats for `eta0` and `eta_rate0`, and the static fields as they are. JSON and TOML
+    can hold it, and `scenario_from_mapping` gives the same scenario back."""
+    out: dict = {}
+    for name, (_, rule) in _FLOATS.items():
+        value = getattr(scenario, name)
+        out[name] = [float(v) for v in value] if rule == "modes" else float(value)
+    for name in _STATICS:
+        out[name] = getattr(scenario, name)
+    return out
+
+
+def _number(key, value, source) -> float:
+    # bool is an int in Python: `hub_mass = true` is a mistake, not 1 kg.
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ValueError(f"{source}: {key} must be a number (SI units, radians), got {_describe(value)}.")
+    return float(value)
+
+
+def _value(key, value, source):
+    if key in _FLOATS:
+        if _FLOATS[key][1] != "modes":
+            return _number(key, value, source)
+        if not isinstance(value, list):
+            raise ValueError(f"{source}: {key} must be a list of n_modes numbers, got {_describe(value)}.")
+        return [_number(f"{key}[{i}]", v, source) for i, v in enumerate(value)]
+    default, allowed = _STATICS[key]
+    if isinstance(allowed, int):  # an integer count: 3.0 is refused rather than rounded
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"{source}: {key} must be an integer >= {allowed}, got {_describe(value)}.")
+    elif type(value) is not type(default):
+        kind = "true or false" if isinstance(default, bool) else f"one of {', '.join(map(repr, allowed))}"
+        raise ValueError(f"{source}: {key} must be {kind}, got {_describe(value)}.")
+    return value
+
+
+def _hint(key, known) -> str:
+    close = difflib.get_close_matches(str(key), known, n=1)
+    return f"{key!r} (did you mean {close[0]!r}?)" if close else repr(key)
+
+
+def _describe(value) -> str:
+    names = {bool: "a boolean", str: "a string", float: "a float", int: "an integer", list: "a list", dict: "a table"}
+    return f"{names.get(type(value), type(value).__name__)} {value!r}"
+
+
+def _calibrated(scenario: Scenario, source: str) -> Scenario:
+    from ._performance import calibrate_weights
+
+    if scenario.n_sections != 10:
+        raise ValueError(
+            f"{source}: calibrate_weights calibrates at the paper's uniform design of 10 sections; "
+            f"n_sections is {scenario.n_sections}. Give w_q, w_r and w_s instead."
+        )
+    calibrated = calibrate_weights(scenario)
+    for name in _WEIGHTS:
+        weight = float(getattr(calibrated, name))
+        if not (math.isfinite(weight) and weight > 0):
+            raise ValueError(
+                f"{source}: calibrate_weights gives {name} = {weight}: its integral term is zero or not finite "
+                "at the uniform design (no slew and no initial motion?). Give w_q, w_r and w_s instead."
+            )
+    return calibrated

@@ -1,0 +1,103 @@
+"""Scenarios from TOML files (`csid_jax.load_scenario`), the example file among them."""
+
+import math
+import tomllib
+from pathlib import Path
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import csid_jax as cj
+from csid_jax._scenario_file import scenario_from_mapping, scenario_to_mapping
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "scenarios" / "heavy_long.toml"
+
+
+def _write(tmp_path, text, name="craft.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_a_file_sets_its_fields_and_keeps_the_rest_nominal(tmp_path):
+    path = _write(
+        tmp_path,
+        'hub_mass = 300\nbeam_length = 30.0\neta0 = [0.0, 1e-3, 0]\nsolver = "tsit5"\nn_modes = 3\naltitude = 500e3\n',
+    )
+    sc = cj.load_scenario(path)
+    assert float(sc.hub_mass) == 300.0 and float(sc.beam_length) == 30.0 and sc.solver == "tsit5"
+    np.testing.assert_array_equal(sc.eta0, [0.0, 1e-3, 0.0])
+    assert float(sc.orbit_radius) == cj.EARTH_RADIUS + 500e3 and float(sc.altitude) == 500e3
+    fields = scenario_to_mapping(sc)
+    nominal = scenario_to_mapping(cj.Scenario())
+    changed = {k for k in fields if fields[k] != nominal[k]}
+    assert changed == {"hub_mass", "beam_length", "eta0", "solver", "orbit_radius"}
+    # The mapping the sweep sends to its workers gives the same scenario back.
+    assert scenario_to_mapping(scenario_from_mapping(fields)) == fields
+
+
+def test_the_example_file_and_its_sign_conventions():
+    mapping = tomllib.loads(EXAMPLE.read_text())
+    assert mapping.pop("calibrate_weights") is True
+    sc = scenario_from_mapping(mapping, source=str(EXAMPLE))
+    assert (float(sc.hub_mass), float(sc.beam_length), float(sc.altitude)) == (300.0, 30.0, 500e3)
+    assert float(sc.theta0) == pytest.approx(math.pi / 2) and float(sc.slew_angle) == pytest.approx(-math.pi / 2)
+    # Its comments say: the slew turns the beam from along-track (Theta = 90 deg, toward
+    # the orbital motion) to the local vertical; the rigid reference ends the slew there.
+    # Checked on a short, coarse run to the end of the slew (t_final = slew_time).
+    short = scenario_from_mapping({**mapping, "t_final": 60.0, "n_modes": 1, "rtol": 1e-6, "atol": 1e-6})
+    traj = cj.simulate(cj.initial_design("uniform"), short, ts=jnp.array([0.0, 30.0, 60.0]))
+    np.testing.assert_allclose(np.degrees(traj.theta_ref), [90.0, 45.0, 0.0], atol=0.5)
+
+
+def test_calibrate_weights_gives_three_equal_terms(tmp_path):
+    path = _write(tmp_path, "hub_mass = 200.0\nt_final = 20.0\nslew_time = 10.0\nn_modes = 1\nrtol = 1e-6\natol = 1e-6\ncalibrate_weights = true\n")
+    sc = cj.load_scenario(path)
+    assert float(sc.w_q) != pytest.approx(float(cj.Scenario().w_q), rel=1e-3)  # recalibrated, not the nominal
+    terms = cj.cost_breakdown(cj.initial_design("uniform"), sc)
+    # To the solve's tolerance (rtol 1e-6): the step control of the cost states is scaled
+    # by the weights, so the recalibrated scenario's solve takes slightly other steps.
+    for term in (terms.q, terms.r, terms.s):
+        assert float(term) == pytest.approx(111.73 / 3, rel=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("text", "needles"),
+    [
+        ("hub_mas = 300.0\n", ["hub_mas", "did you mean 'hub_mass'"]),
+        ('hub_mass = "300 kg"\n', ["hub_mass must be a number", "'300 kg'"]),
+        ("hub_mass = true\n", ["hub_mass must be a number", "boolean"]),
+        ("n_modes = 3.0\n", ["n_modes must be an integer", "3.0"]),
+        ("geometric_stiffening = 1\n", ["geometric_stiffening must be true or false"]),
+        ("eta0 = [0.0, 0.0]\n", ["Scenario.eta0 must have shape (3,)"]),
+        ('eta0 = [0.0, "x", 0.0]\n', ["eta0[1] must be a number"]),
+        ("hub_mass = -1.0\n", ["Scenario.hub_mass must be positive"]),
+        ('solver = "rk4"\n', ["Scenario.solver must be one of"]),
+        ("hub_mass = \n", ["is not valid TOML", "line 1"]),
+        ("altitude = 5e5\norbit_radius = 7e6\n", ["altitude or orbit_radius, not both"]),
+        ("calibrate_weights = true\nw_s = 1.0\n", ["calibrate_weights", "w_s"]),
+        ('calibrate_weights = "yes"\n', ["calibrate_weights must be true or false"]),
+        ("calibrate_weights = true\nn_sections = 5\n", ["calibrate_weights", "n_sections is 5"]),
+        ("[hub]\nmass = 300.0\n", ["unknown key(s) 'hub'"]),
+    ],
+)
+def test_a_bad_file_is_refused_naming_the_file_and_the_key(tmp_path, text, needles):
+    path = _write(tmp_path, text)
+    with pytest.raises(ValueError) as error:
+        cj.load_scenario(path)
+    message = str(error.value)
+    assert str(path) in message
+    for needle in needles:
+        assert needle in message
+
+
+def test_a_missing_or_binary_file_is_refused(tmp_path):
+    with pytest.raises(FileNotFoundError, match="nowhere.toml does not exist"):
+        cj.load_scenario(tmp_path / "nowhere.toml")
+    path = tmp_path / "binary.toml"
+    path.write_bytes(b"hub_mass = 1.0\n\xff\xfe")
+    with pytest.raises(ValueError, match="binary.toml is not UTF-8"):
+        cj.load_scenario(path)
+    with pytest.raises(ValueError, match="must be a table"):
+        scenario_from_mapping([("hub_mass", 1.0)])
