@@ -22,12 +22,14 @@ from ._fea import assemble as assemble
 from ._fea import beam_mass as beam_mass
 from ._fea import beam_model as beam_model
 from ._fea import beam_modes as beam_modes
+from ._gains import starting_gains as starting_gains
 from ._integrals import ModalIntegrals as ModalIntegrals
 from ._integrals import modal_integrals as modal_integrals
 from ._optimizers import OPTIMIZERS as OPTIMIZERS
 from ._optimizers import AbstractOptimizer as AbstractOptimizer
 from ._optimizers import MassRayStop as MassRayStop
 from ._optimizers import OptaxProjected as OptaxProjected
+from ._optimizers import OptimizationRecord as OptimizationRecord
 from ._optimizers import PaperDescent as PaperDescent
 from ._optimizers import Problem as Problem
 from ._optimizers import ProjectedBFGS as ProjectedBFGS
@@ -55,4 +57,4 @@ from ._simulate import initial_state as initial_state
 from ._simulate import simulate as simulate
 from ._simulate import state_scales as state_scales
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
