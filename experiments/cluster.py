@@ -85,12 +85,14 @@ def _case_task(case_id: str, options: RunOptions, saved: dict | None, start: dic
 
 class _Progress:
     """A bar over cases, and each running case's latest iteration, J and projected-
-    gradient norm; writes each checkpoint to its case file (never over a finished one)."""
+    gradient norm; a line per failed trial; writes each checkpoint to its case file
+    (never over a finished one)."""
 
     def __init__(self, out: Path, total: int, enabled: bool):
         self.out, self.lock = out, threading.Lock()
         self.latest: dict[str, tuple[int, float, float]] = {}
         self.closed: set[str] = set()
+        self.failures_shown: dict[str, int] = {}
         self.shown = 0.0
         self.bar = tqdm(total=total, desc="cases", unit="case", disable=not enabled, dynamic_ncols=True)
 
@@ -103,6 +105,10 @@ class _Progress:
             if result.case in self.closed or record["iteration"] < previous:
                 return  # late: the case has finished (or a rerun restarted it behind)
             write_case(self.out, result)
+            failures = record.get("failures", [])
+            for failure in failures[self.failures_shown.get(result.case, 0) :]:
+                tqdm.write(f"case {result.case}: failed trial in iteration {failure['iteration']}: {failure['why']}")
+            self.failures_shown[result.case] = len(failures)
             last = record["history"][-1]
             self.latest[result.case] = (record["iteration"], last["f"], last["pg_norm"])
             self._show()
@@ -133,7 +139,8 @@ def _line(result: CaseResult) -> str:
     r, f = result.record, result.final
     return (
         f"case {result.case}: J {f['J0']:.4g} -> {f['Jf']:.4g}, {r['iteration']} it, "
-        f"{r['n_gradients']} gradients + {r['n_values']} values, {r['reason']}, {r['elapsed']:.0f} s"
+        f"{r['n_gradients']} gradients + {r['n_values']} values, {r['n_failures']} failed trials, "
+        f"{r['reason']}, {r['elapsed']:.0f} s"
     )
 
 

@@ -102,3 +102,25 @@ def test_resume_names_a_corrupt_case_file_before_computing(tmp_path, capsys):
     assert cli.main(["--cases", "1", "--no-headline", "--resume", "--out", str(tmp_path)]) == 2
     out = capsys.readouterr().out
     assert str(tmp_path / "case_1.json") in out and "not a readable case file" in out
+
+
+def test_the_progress_output_shows_each_failed_trial_once(tmp_path, capsys):
+    from experiments.cluster import _Progress
+
+    settings = case_settings("1", OPTIONS)
+    failure = {"iteration": 2, "why": "step budget: the solve needed more than 3140 steps"}
+
+    def event(iteration, failures):
+        record = {"iteration": iteration, "state": {"z": [1.0] * 14}, "reason": None, "n_values": 3,
+                  "n_gradients": 2, "n_failures": len(failures), "failures": failures,
+                  "history": [{"f": 2.0, "pg_norm": 1.0, "z": [1.0] * 14}] * (iteration + 1)}
+        return None, json.dumps(CaseResult("1", settings, record).to_json())
+
+    progress = _Progress(tmp_path, total=1, enabled=False)
+    progress.checkpoint(event(1, []))
+    progress.checkpoint(event(2, [failure]))
+    progress.checkpoint(event(3, [failure]))  # the same failure again: not shown twice
+    progress.close()
+    shown = [line for line in capsys.readouterr().out.splitlines() if "failed trial" in line]
+    assert shown == ["case 1: failed trial in iteration 2: step budget: the solve needed more than 3140 steps"]
+    assert read_case(tmp_path / "case_1.json").record["failures"] == [failure]
