@@ -47,3 +47,14 @@ def test_api_page_renders_docstrings(site):
     assert "Simulate the manoeuvre of design" in html  # from simulate's docstring
     # A cross-reference in a docstring became a link to the other API page.
     assert 'href="../scenario/#csid_jax.Scenario"' in html
+
+
+def test_every_public_name_is_in_the_api_reference():
+    import types
+
+    import csid_jax
+
+    pages = "".join(p.read_text() for p in (ROOT / "docs" / "api").glob("*.md"))
+    public = [n for n in vars(csid_jax) if not n.startswith("_") and not isinstance(getattr(csid_jax, n), types.ModuleType)]
+    missing = [n for n in public if f"::: csid_jax.{n}\n" not in pages]
+    assert not missing, f"not in docs/api/*.md: {missing}"
