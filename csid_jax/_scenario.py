@@ -80,8 +80,10 @@ class Scenario(eqx.Module):
 
     - `mu`: gravitational parameter of the Earth, m^3/s^2. `mu=0` means orbital dynamics
         unmodeled: no gravity and the hub starts at rest in inertial space.
-    - `orbit_radius`: initial radius R0 of the hub centre A*, m. The initial orbital rate
-        is circular, dPhi0 = sqrt(mu / R0^3) rad/s; dR0 = 0, Phi0 = 0.
+    - `orbit_radius`: initial radius R0 of the hub centre A*, m, from the Earth's centre
+        (`orbit_radius = EARTH_RADIUS + altitude`; [`csid_jax.Scenario.at_altitude`][]
+        builds a scenario from the altitude). The initial orbital rate is circular,
+        dPhi0 = sqrt(mu / R0^3) rad/s; dR0 = 0, Phi0 = 0.
     - `hub_mass`: M_A, kg. `hub_inertia`: J3 about a3 through A*, kg m^2.
     - `hub_radius`: r_h, distance from A* to the beam root along a1, m.
 
@@ -92,10 +94,16 @@ class Scenario(eqx.Module):
 
     **Initial state and manoeuvre:**
 
-    - `theta0`, `theta_rate0`: Theta(0), rad, and dTheta/dt(0), rad/s.
+    - `theta0`, `theta_rate0`: Theta(0), rad, and dTheta/dt(0), rad/s. Theta is the
+        angle from the local vertical e_r (radially outward) to the beam axis a1,
+        positive counter-clockwise about the orbit normal a3, i.e. toward the orbital
+        motion; dTheta/dt is relative to the rotating local vertical (0: turning with it).
     - `eta0`, `eta_rate0`: modal amplitudes and rates at t=0, shape `(n_modes,)`,
         m kg^(1/2) and m kg^(1/2)/s (mass-normalised modes).
-    - `slew_angle`: dTheta of the reference slew, rad (0: no reference torque).
+    - `slew_angle`: dTheta of the reference slew, rad (0: no reference torque): the rigid
+        reference ends near `theta0 + slew_angle` (the paper: pi/4 to 0, slew_angle =
+        -pi/4), up to the gravity-gradient drift after the slew and, for a design whose
+        inertia differs from the uniform one, the changed slew of the fixed torque.
     - `slew_time`: t_m, s. `t_final`: t_f, s.
 
     **Performance index:**
