@@ -1,0 +1,17 @@
+"""Studies beyond the paper, each `python -m experiments.studies NAME`:
+
+- `orbit`: when do orbital dynamics change the optimal design? Cases 1 and 10 optimized
+  with and without the orbit over slew times t_m = 60 .. 1200 s.
+- `pareto`: the mass-performance front of CU and UU over mass weights a = 0.01 .. 100
+  per kg, warm-started along a.
+- `sensitivity`: d gamma* / dp of the case 1 and case 10 optima by the implicit function
+  theorem, checked against re-optimizing at p (1 +- 1 %).
+- `paper-check`: the paper's published designs evaluated in this model, and the weights
+  fitted to its published J values.
+
+Each writes `<out>/<name>/`: `<name>.json`, its figures (`*.png`) and `<name>.md`, a
+markdown section for the README. The optimizations run as Dask tasks
+(`experiments.studies._tasks`) on the sweep's embedded cluster or on `--scheduler`.
+"""
+
+STUDIES = ("orbit", "pareto", "sensitivity", "paper-check")
