@@ -96,3 +96,5 @@ nav:
   - CasADi peer: casadi_peer.md
   - Optimizer comparison: optimizer_comparison.md
   - Sweep report: sweep_report.md
+  - Beyond the paper:
+      - Paper check: studies/paper-check/paper_check.md
