@@ -1,0 +1,118 @@
+"""The sensitivity study: its implicit-function-theorem derivatives on a box-constrained
+quadratic whose optimum is known in closed form, checked against re-optimizing it with the
+study's optimizer; and the smoke version of the whole study on an in-process Dask client."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import csid_jax as cj
+from experiments.studies import sensitivity as study
+from experiments.studies._common import StudySettings
+
+
+class FakeScenario:
+    n_sections = 4
+
+
+# J(z, s) = 1/2 (z - c(s))^T A (z - c(s)), c(s) = c0 + s c1, areas z[:4] in [0.5, 1.5]:
+# the optimum z* is chosen (two areas on bounds, two inside, two unbounded "gains") and c0
+# is set so that z* is its KKT point with outward gradients on the bounds.
+RNG = np.random.default_rng(0)
+_B = RNG.normal(size=(6, 6))
+A = _B @ _B.T + 6 * np.eye(6)
+Z_STAR = np.array([1.5, 0.9, 0.5, 1.2, 0.3, -0.7])
+G_STAR = np.array([-2.0, 0.0, 3.0, 0.0, 0.0, 0.0])  # outward at 1.5 (negative) and 0.5 (positive)
+C0 = Z_STAR - np.linalg.solve(A, G_STAR)
+C1 = np.array([0.4, -1.0, 0.3, 2.0, 0.5, -1.5])
+FREE, ACTIVE = [1, 3, 4, 5], [0, 2]
+
+
+def closed_form_dz_ds():
+    """The free part solves A_FF (z_F - c_F) + A_FA (z_A - c_A) = 0 with z_A fixed."""
+    dz = np.zeros(6)
+    dz[FREE] = C1[FREE] + np.linalg.solve(
+        A[np.ix_(FREE, FREE)], A[np.ix_(FREE, ACTIVE)] @ C1[ACTIVE]
+    )
+    return dz
+
+
+def quadratic_problem(s):
+    a, c = jnp.asarray(A), jnp.asarray(C0 + s * C1)
+
+    def f(z):
+        return 0.5 * (z - c) @ a @ (z - c)
+
+    vg = jax.jit(jax.value_and_grad(f))
+    return cj.Problem(
+        FakeScenario(),
+        cj.ConstraintSet("CU", area_sum=4.0),
+        value=jax.jit(f),
+        value_and_grad=vg,
+        value_grad_hessian=lambda z: (*vg(z), A),
+    )
+
+
+def test_ift_matches_closed_form_and_reoptimization():
+    g = A @ (Z_STAR - C0)
+    sets = study.free_set(Z_STAR, g, 4, 0.5, 1.5)
+    assert sets["free"] == FREE and sets["active"] == ACTIVE
+    assert sets["margin"] == pytest.approx(2.0)
+    ift = study.implicit_derivatives(A[:, FREE], (-A @ C1)[:, None], sets["free"], sets["active"])
+    dz = ift["dz_ds"][:, 0]
+    np.testing.assert_allclose(dz, closed_form_dz_ds(), rtol=1e-12, atol=1e-14)
+    assert ift["h_symmetry"] < 1e-14
+    # Re-optimize at s = +-h from z* with the study's optimizer; central difference.
+    h = study.STEP
+    optima = []
+    for s in (h, -h):
+        record = cj.minimize(
+            quadratic_problem(s), cj.ProjectedGaussNewton(), Z_STAR, gtol=1e-12, max_iter=50
+        )
+        assert record["reason"] == cj.StopReason.GRADIENT_TOLERANCE
+        optima.append(np.asarray(record["state"]["z"]))
+    fd = (optima[0] - optima[1]) / (2 * h)
+    rows = study.compare(dz[FREE], fd[FREE], np.full(len(FREE), 1e-9))
+    assert [r["verdict"] for r in rows] == ["agree"] * len(FREE)
+    assert max(r["rel_diff"] for r in rows) < 1e-6  # J is quadratic: the difference is exact
+    np.testing.assert_array_equal(optima[0][ACTIVE], Z_STAR[ACTIVE])  # the active set holds
+    # The verdicts can fail: a 10 % error disagrees, a tiny value is below resolution, a
+    # 20 % difference smaller than the resolution is only "within resolution".
+    bad = study.compare([1.0, 1e-8, 1e-3], [1.1, -1e-8, 1.2e-3], [1e-6, 1e-6, 5e-4])
+    assert [r["verdict"] for r in bad] == ["DISAGREE", "below resolution", "within resolution"]
+
+
+def test_smoke_study_writes_its_outputs(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    settings = StudySettings(
+        quick=True,
+        smoke=True,
+        folder=tmp_path / "sensitivity",
+        scenario=cj.Scenario(),
+        progress=False,
+    )
+    with distributed.Client(
+        processes=False, n_workers=1, threads_per_worker=2, dashboard_address=None
+    ) as client:
+        written = study.run(client, settings)
+    names = sorted(p.name for p in written)
+    assert names == ["sensitivity.json", "sensitivity.md", "sensitivity_normalized.png"]
+    data = json.loads((settings.folder / "sensitivity.json").read_text())
+    case = data["cases"]["1"]
+    assert case["free"][-4:] == ["G1", "G2", "G3", "G4"]
+    assert case["h_symmetry"] < 1e-6  # forward-over-forward through the solve: a symmetric Hessian
+    # (The smoke optimum is not converged: H_FF need not be positive definite there.)
+    np.testing.assert_allclose(
+        case["h_ff_eigenvalues"], np.linalg.eigvalsh(case["h_ff"]), rtol=1e-10
+    )
+    entry = case["parameters"]["slew_time"]
+    assert np.all(np.isfinite(entry["normalized"])) and entry["check"] is not None
+    verdicts = {"agree", "DISAGREE", "within resolution", "below resolution"}
+    assert [r["variable"] for r in entry["check"]["rows"]] == case["free"]
+    assert all(r["verdict"] in verdicts and np.isfinite(r["fd"]) for r in entry["check"]["rows"])
+    assert (
+        "### Sensitivity of the optimal design" in (settings.folder / "sensitivity.md").read_text()
+    )
