@@ -98,3 +98,4 @@ nav:
   - Sweep report: sweep_report.md
   - Beyond the paper:
       - Paper check: studies/paper-check/paper_check.md
+      - Sensitivity: studies/sensitivity/sensitivity.md
