@@ -1,0 +1,369 @@
+"""Study `pareto`: the mass-performance front of CU and UU over the mass weight a.
+
+At each a of a log grid, CU (box 0.5 <= xi <= 1.5, projected Gauss-Newton) and UU
+(xi >= 0.05 only, projected BFGS) are optimized, each set as one chain warm-started from
+its neighbouring a, **from the largest a down**: at a = 100 per kg the mass term (~400
+at the uniform beam's 4 kg) dominates, so the first optimum is a light beam that is easy
+to reach from the uniform start; each smaller a then adds mass to the previous optimum
+step by step. The other direction would start UU at a = 0.01, where J is nearly flat along
+the mass ray (a = 0 has no finite minimizer at all), on a long and ill-conditioned way
+out. UU at a = 0 is run too, from the uniform start with the mass-ray stop (the sweep's
+case 7), to show the contrast; and CU at a = 0 (case 1) ends the CU chain.
+
+    python -m experiments.studies pareto [--quick]
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+from distributed import Client
+
+import csid_jax as cj
+
+from ..cases import DEFAULT_OPTIMIZER
+from ._common import StudySettings, save_figure, write_outputs
+from ._tasks import Optimization, run_optimizations, scenario_mapping
+
+NAME = "pareto"
+SETS = ("CU", "UU")
+FLOOR = 0.05  # UU's area floor (csid_jax.ConstraintSet's default xi_floor)
+
+
+def grid(settings: StudySettings) -> dict:
+    """The mass weights (largest first) and optimizer settings of each version."""
+    if settings.smoke:
+        # A 4 s slew with its weights calibrated on the uniform start (J0 = 111.73, as
+        # `csid_jax.calibrate_weights` gives them), so the mass term weighs as in the study.
+        smoke = {"slew_time": 4.0, "t_final": 12.0, "w_q": 0.0330794, "w_r": 0.000853963, "w_s": 18.7015}
+        return {"mode": "smoke", "weights": [100.0, 0.01], "gtol": 1e-3, "max_iter": 2, "overrides": smoke}
+    if settings.quick:
+        return {"mode": "quick", "weights": [100.0, 1.0, 0.01], "gtol": 1e-3, "max_iter": 60, "overrides": {}}
+    weights = [float(f"{v:.6g}") for v in np.logspace(2, -2, 9)]  # 100, 31.6, ..., 0.01
+    return {"mode": "full", "weights": weights, "gtol": 1e-3, "max_iter": 250, "overrides": {}}
+
+
+def key(constraints: str, a: float) -> str:
+    return f"{constraints}-a{a:g}"
+
+
+def specs_of(settings: StudySettings, g: dict) -> list[Optimization]:
+    """Both chains (largest a first, each after the previous a) and the two a = 0 runs."""
+    gamma0 = tuple(float(v) for v in np.asarray(cj.initial_design("uniform")))
+    out = []
+    for constraints in SETS:
+        previous = None
+        for a in g["weights"]:
+            out.append(
+                Optimization(
+                    key=key(constraints, a),
+                    scenario=scenario_mapping(settings.scenario, mass_weight=a, **g["overrides"]),
+                    constraints=constraints,
+                    gamma0=gamma0 if previous is None else None,
+                    after=previous,
+                    optimizer=DEFAULT_OPTIMIZER[constraints],
+                    gtol=g["gtol"],
+                    max_iter=g["max_iter"],
+                )
+            )
+            previous = out[-1].key
+        if constraints == "CU":
+            # Case 1 (a = 0, bounded by the box), warm-started from the chain's end.
+            out.append(
+                Optimization(
+                    key=key("CU", 0.0),
+                    scenario=scenario_mapping(settings.scenario, mass_weight=0.0, **g["overrides"]),
+                    constraints="CU",
+                    after=previous,
+                    optimizer=DEFAULT_OPTIMIZER["CU"],
+                    gtol=g["gtol"],
+                    max_iter=g["max_iter"],
+                )
+            )
+    # UU without a mass term: the sweep's case 7 (uniform start, the mass-ray stop).
+    out.append(
+        Optimization(
+            key=key("UU", 0.0),
+            scenario=scenario_mapping(settings.scenario, mass_weight=0.0, **g["overrides"]),
+            constraints="UU",
+            gamma0=gamma0,
+            optimizer=DEFAULT_OPTIMIZER["UU"],
+            gtol=g["gtol"],
+            max_iter=g["max_iter"],
+            mass_ray_stop=True,
+        )
+    )
+    return out
+
+
+def power_law(weights, masses) -> dict | None:
+    """Least-squares fit of log M = log C + p log a; None with fewer than 2 points.
+    Also the local exponents between neighbouring a and the largest residual, to judge
+    whether it is a power law."""
+    a, m = np.asarray(weights, dtype=float), np.asarray(masses, dtype=float)
+    if a.size < 2:
+        return None
+    x, y = np.log(a), np.log(m)
+    p, c = np.polyfit(x, y, 1)
+    residual = y - (c + p * x)
+    order = np.argsort(a)
+    local = np.diff(y[order]) / np.diff(x[order])
+    return {
+        "exponent": float(p),
+        "coefficient": float(math.exp(c)),
+        "max_log_residual": float(np.max(np.abs(residual))),
+        "local_exponents": [float(v) for v in local],
+        "a_range": [float(a.min()), float(a.max())],
+    }
+
+
+def run(client: Client, settings: StudySettings) -> list[Path]:
+    start = time.perf_counter()
+    g = grid(settings)
+    specs = specs_of(settings, g)
+    results, failed = run_optimizations(
+        client, specs, settings.folder / "runs", progress=settings.progress, label=f"{NAME} optimizations"
+    )
+    for k, error in failed.items():
+        settings.failures.append(f"{NAME}: optimization {k}: {error}")
+    n = settings.scenario.n_sections
+
+    def point(constraints, a):
+        r = results.get(key(constraints, a))
+        if r is None:
+            return None
+        xi = np.asarray(r["gamma"][:n])
+        return {
+            "a": a,
+            "beam_mass": r["beam_mass"],
+            "integral": r["integral"],
+            "J": r["J"],
+            "xi": [float(v) for v in xi],
+            "gains": [float(v) for v in r["gamma"][n:]],
+            "at_floor": int(np.sum(xi <= FLOOR * (1 + 1e-9))) if constraints == "UU" else int(np.sum(xi <= 0.5 + 1e-9)),
+            "at_ceiling": 0 if constraints == "UU" else int(np.sum(xi >= 1.5 - 1e-9)),
+            "iterations": r["iterations"],
+            "reason": r["reason"],
+            "pg_norm": r["pg_norm"],
+            "elapsed": r["elapsed"],
+            "J0": r["J0"],
+        }
+
+    fronts = {c: [p for a in g["weights"] if (p := point(c, a)) is not None] for c in SETS}
+    zero = {c: point(c, 0.0) for c in SETS}
+    analysis = _analysis(fronts, n)
+
+    wall = time.perf_counter() - start
+    workers = len(client.scheduler_info().get("workers", {}))
+    data = {
+        "study": NAME,
+        **{k: v for k, v in g.items()},
+        "optimizers": {c: DEFAULT_OPTIMIZER[c] for c in SETS},
+        "chain": "largest a first; each a warm-started from the previous (larger) a's optimum",
+        "scenario_source": settings.scenario_source,
+        "fronts": fronts,
+        "a_zero": zero,
+        **analysis,
+        "failures": list(settings.failures),
+        "wall_s": wall,
+        "workers": workers,
+    }
+    written = []
+    if fronts["CU"] or fronts["UU"]:
+        written += _figures(settings, data)
+    return write_outputs(settings, NAME, data, _markdown(data, settings)) + written
+
+
+def _analysis(fronts: dict, n: int) -> dict:
+    """Whether M_B*(a) is non-increasing in a along each front (to 0.1 %), and power-law
+    fits of UU's M_B*(a): over every a whose optimum is not all at the floor, and over
+    a <= 1 (the small-a end, where the set of floored sections has settled)."""
+    monotone = {}
+    for c, front in fronts.items():
+        masses = [p["beam_mass"] for p in front]
+        drops = [
+            (front[i]["a"], front[i + 1]["a"], masses[i] - masses[i + 1])
+            for i in range(len(masses) - 1)
+            if masses[i + 1] < masses[i] * (1 - 1e-3)
+        ]
+        monotone[c] = {"non_increasing_in_a": not drops, "violations": drops}
+    interior = [p for p in fronts.get("UU", []) if p["at_floor"] < n]
+    small = [p for p in interior if p["a"] <= 1.0]
+    return {
+        "monotone": monotone,
+        "uu_power_law": power_law([p["a"] for p in interior], [p["beam_mass"] for p in interior]),
+        "uu_power_law_small_a": power_law([p["a"] for p in small], [p["beam_mass"] for p in small]),
+    }
+
+
+def rewrite_outputs(folder: Path, scenario: cj.Scenario | None = None) -> list[Path]:
+    """Redraw the figures and rewrite `pareto.md` from `pareto.json` in `folder` (after a
+    change of the text, figures or fits only; no optimization is rerun). `scenario`: the
+    base spacecraft of that run (default the nominal one)."""
+    folder = Path(folder)
+    data = json.loads((folder / f"{NAME}.json").read_text())
+    scenario = cj.Scenario() if scenario is None else scenario
+    data.update(_analysis(data["fronts"], scenario.n_sections))
+    settings = StudySettings(quick=data["mode"] == "quick", folder=folder, scenario=scenario, progress=False)
+    written = _figures(settings, data)
+    return write_outputs(settings, NAME, data, _markdown(data, settings)) + written
+
+
+def _figures(settings, data):
+    import matplotlib.pyplot as plt
+
+    out = []
+    fig, ax = plt.subplots(figsize=(7.5, 5))
+    for c, style in (("CU", "o-"), ("UU", "s-")):
+        pts = data["fronts"][c]
+        if not pts:
+            continue
+        ax.loglog([p["beam_mass"] for p in pts], [p["integral"] for p in pts], style, label=f"{c}, a > 0")
+        labelled = None
+        for p in pts:
+            # Label a point unless it sits on the last labelled one (CU's small-a end).
+            if labelled is not None and abs(p["beam_mass"] / labelled - 1) < 0.05:
+                continue
+            labelled = p["beam_mass"]
+            ax.annotate(f"a={p['a']:.3g}", (p["beam_mass"], p["integral"]), fontsize=7,
+                        textcoords="offset points", xytext=(4, 4 if c == "CU" else -10))
+    for c, marker in (("CU", "D"), ("UU", "X")):
+        p = data["a_zero"][c]
+        if p is None:
+            continue
+        label = f"{c}, a = 0" + (": stopped, no finite minimizer" if c == "UU" else " (case 1)")
+        ax.loglog([p["beam_mass"]], [p["integral"]], marker, ms=9, label=label)
+    ax.set_xlabel("beam mass M_B (kg)")
+    ax.set_ylabel("integral index J - a M_B")
+    ax.set_title("mass-performance front")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    out.append(save_figure(fig, settings, f"{NAME}_front.png"))
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for c, style in (("CU", "o-"), ("UU", "s-")):
+        pts = data["fronts"][c]
+        if pts:
+            ax.loglog([p["a"] for p in pts], [p["beam_mass"] for p in pts], style, label=f"{c}: M_B*(a)")
+    for name, style in (("uu_power_law", "k:"), ("uu_power_law_small_a", "k--")):
+        fit = data.get(name)
+        if fit is None:
+            continue
+        a = np.logspace(math.log10(fit["a_range"][0]), math.log10(fit["a_range"][1]), 50)
+        ax.loglog(a, fit["coefficient"] * a ** fit["exponent"], style, lw=1,
+                  label=f"UU fit, a {fit['a_range'][0]:.3g}-{fit['a_range'][1]:.3g}: "
+                  f"{fit['coefficient']:.3g} a^{fit['exponent']:.3f}")
+    p = data["a_zero"]["UU"]
+    if p is not None:
+        ax.axhline(p["beam_mass"], color="C3", ls="--", lw=1,
+                   label=f"UU, a = 0: {p['beam_mass']:.3g} kg when stopped (no finite minimizer)")
+    ax.set_xlabel("mass weight a (per kg)")
+    ax.set_ylabel("optimal beam mass M_B* (kg)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    out.append(save_figure(fig, settings, f"{NAME}_mass.png"))
+    return out
+
+
+def _markdown(data, settings) -> str:
+    n = settings.scenario.n_sections
+    fronts, zero = data["fronts"], data["a_zero"]
+    lines = [
+        "### Pareto: the mass-performance front",
+        "",
+        f"Version: {data['mode']}. Base spacecraft: {data['scenario_source']} (its weights w_Q, w_R, w_S; "
+        f"t_m = {float(settings.scenario.slew_time) if data['mode'] != 'smoke' else data['overrides']['slew_time']:g} s). "
+        "Mass weights a = " + ", ".join(f"{a:.3g}" for a in data["weights"]) + " per kg. "
+        "CU (0.5 <= xi <= 1.5) with projected Gauss-Newton, UU (xi >= 0.05 only) with projected BFGS, "
+        f"gtol {data['gtol']:g}, at most {data['max_iter']} iterations. Each set is one chain **from the largest a "
+        "down**, each a warm-started from the previous optimum (the first from the uniform start): at large a the mass "
+        "term dominates and the light optimum is easy to reach; each smaller a then adds mass to a nearby design, "
+        "instead of starting UU where J is nearly flat along the mass ray. The integral index is J - a M_B.",
+        "",
+        "| a (per kg) | CU M_B (kg) | CU J - a M_B | CU J | CU it., stop | UU M_B (kg) | UU J - a M_B | UU J | UU it., stop | UU areas at floor |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    by_a = {c: {p["a"]: p for p in fronts[c]} for c in SETS}
+
+    def cells(p, uu=False):
+        if p is None:
+            return "FAILED | - | - | -" + (" | -" if uu else "")
+        out = f"{p['beam_mass']:.4g} | {p['integral']:.5g} | {p['J']:.5g} | {p['iterations']}, {p['reason']}"
+        return out + (f" | {p['at_floor']}/{n}" if uu else "")
+
+    for a in data["weights"] + [0.0]:
+        cu = by_a["CU"].get(a) if a else zero["CU"]
+        uu = by_a["UU"].get(a) if a else zero["UU"]
+        lines.append(f"| {a:.3g} | {cells(cu)} | {cells(uu, True)} |")
+    lines += ["", "**Findings.**", ""]
+    fit = data["uu_power_law"]
+    uu = fronts["UU"]
+    if uu:
+        heaviest, lightest = uu[-1], uu[0]
+        lines.append(
+            f"- UU has a finite minimizer at every a > 0 (J >= a M_B bounds it below and charges mass): M_B* grows from "
+            f"{lightest['beam_mass']:.3g} kg at a = {lightest['a']:.3g} to {heaviest['beam_mass']:.3g} kg at "
+            f"a = {heaviest['a']:.3g} per kg (the uniform beam is {float(cj.beam_mass(np.ones(n), settings.scenario)):.3g} kg)."
+        )
+    for label, fit in (
+        ("over every a", data["uu_power_law"]),
+        ("at the small-a end, a <= 1", data.get("uu_power_law_small_a")),
+    ):
+        if fit is None:
+            continue
+        lines.append(
+            f"- UU's M_B*(a) {label} ({fit['a_range'][0]:.3g} to {fit['a_range'][1]:.3g}): least squares in log-log "
+            f"gives {fit['coefficient']:.3g} a^{fit['exponent']:.3f} kg, largest residual "
+            f"{100 * (math.exp(fit['max_log_residual']) - 1):.2g} %; local exponents between neighbouring a, from the "
+            "smallest a up: " + ", ".join(f"{v:.3f}" for v in fit["local_exponents"]) + "."
+        )
+    fit = data.get("uu_power_law_small_a") or data["uu_power_law"]
+    if fit is not None and -1 < fit["exponent"] < 0:
+        lines.append(
+            f"- A power law M_B* ~ a^p with p = {fit['exponent']:.3f} is what an integral index falling as M_B^-q with "
+            f"q = {-1 / fit['exponent'] - 1:.2f} gives (a M_B + C M_B^-q is least at M_B ~ a^(-1/(q+1))); at large a "
+            "the exponent is smaller in size because more sections sit on the floor (column 'UU areas at floor')."
+        )
+    cu = fronts["CU"]
+    if cu:
+        lines.append(
+            f"- CU's box caps the mass: M_B* from {cu[0]['beam_mass']:.3g} kg (a = {cu[0]['a']:.3g}) to "
+            f"{cu[-1]['beam_mass']:.3g} kg (a = {cu[-1]['a']:.3g}; box limits {0.5 * float(cj.beam_mass(np.ones(n), settings.scenario)):.3g}"
+            f"-{1.5 * float(cj.beam_mass(np.ones(n), settings.scenario)):.3g} kg); its integral index from "
+            f"{cu[0]['integral']:.4g} to {cu[-1]['integral']:.4g}, against UU's {uu[0]['integral']:.4g} to {uu[-1]['integral']:.4g}."
+            if uu
+            else ""
+        )
+    for c in SETS:
+        m = data["monotone"][c]
+        lines.append(
+            f"- {c}: M_B* is non-increasing in a along the front (to 0.1 %)."
+            if m["non_increasing_in_a"]
+            else f"- {c}: M_B* is NOT monotone in a: " + "; ".join(f"from a = {x:.3g} to {y:.3g} it falls by {d:.3g} kg" for x, y, d in m["violations"])
+        )
+    if zero["UU"] is not None:
+        p = zero["UU"]
+        lines.append(
+            f"- UU at a = 0 (uniform start, projected BFGS with the mass-ray stop): '{p['reason']}' after {p['iterations']} "
+            f"iterations, at M_B = {p['beam_mass']:.3g} kg and J = {p['J']:.4g}, where J still falls as the areas are scaled "
+            "up: without a mass term it has no finite minimizer, with any a > 0 above it has one."
+        )
+    if zero["CU"] is not None:
+        p = zero["CU"]
+        lines.append(f"- CU at a = 0 (case 1): M_B = {p['beam_mass']:.3g} kg, J = {p['J']:.5g}, '{p['reason']}'.")
+    lines += [
+        "",
+        f"![front]({NAME}_front.png) ![optimal mass]({NAME}_mass.png)",
+        "",
+        "Commands: `python -m experiments.studies pareto` (this full version: a = 100 down to 0.01 per kg, 9 values) and "
+        "`python -m experiments.studies pareto --quick` (a = 100, 1, 0.01). "
+        f"This {data['mode']} run took {data['wall_s']:.0f} s on {data['workers']} Dask worker(s); "
+        "the optimizations' own wall times are in `pareto.json` (`elapsed`).",
+    ]
+    if data["failures"]:
+        lines += ["", "Failures:", ""] + [f"- {f}" for f in data["failures"]]
+    return "\n".join(line for line in lines if line is not None) + "\n"
