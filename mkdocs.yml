@@ -99,3 +99,5 @@ nav:
   - Beyond the paper:
       - Paper check: studies/paper-check/paper_check.md
       - Sensitivity: studies/sensitivity/sensitivity.md
+      - Orbit: studies/orbit/orbit.md
+      - Pareto front: studies/pareto/pareto.md

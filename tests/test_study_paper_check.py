@@ -1,13 +1,11 @@
 """paper-check: the published points, the weight fit and the ordering test."""
 
 import numpy as np
-import pytest
 from distributed import Client, LocalCluster
 
+import csid_jax as cj
 from experiments.studies import paper_check
 from experiments.studies._common import StudySettings
-
-import csid_jax as cj
 
 
 def test_the_fit_recovers_known_weights_and_flags_an_impossible_ordering():
