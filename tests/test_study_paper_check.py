@@ -1,11 +1,10 @@
 """paper-check: the published points, the weight fit and the ordering test."""
 
 import numpy as np
-from distributed import Client, LocalCluster
 
-import csid_jax as cj
 from experiments.studies import paper_check
-from experiments.studies._common import StudySettings
+
+from .helpers import run_smoke_study
 
 
 def test_the_fit_recovers_known_weights_and_flags_an_impossible_ordering():
@@ -29,9 +28,7 @@ def test_the_fit_recovers_known_weights_and_flags_an_impossible_ordering():
 
 
 def test_the_smoke_study_writes_its_outputs(tmp_path):
-    with LocalCluster(n_workers=1, processes=False, threads_per_worker=1, dashboard_address=None) as cluster, Client(cluster) as client:
-        settings = StudySettings(quick=True, smoke=True, folder=tmp_path, scenario=cj.Scenario(), progress=False)
-        written = paper_check.run(client, settings)
+    settings, written = run_smoke_study(paper_check, tmp_path)
     assert {p.name for p in written} == {"paper_check.json", "paper_check.md", "paper_check_fit.png"}
     text = (tmp_path / "paper_check.md").read_text()
     assert "Table 2 uniform (case 1 J0)" in text and "**Verdict:**" in text

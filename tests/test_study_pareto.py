@@ -6,20 +6,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from distributed import Client, LocalCluster
 
 import csid_jax as cj
 from experiments.studies import pareto
-from experiments.studies._common import StudySettings
+
+from .helpers import run_smoke_study
 
 
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     folder = tmp_path_factory.mktemp("pareto")
-    settings = StudySettings(quick=False, smoke=True, folder=folder, scenario=cj.Scenario(), progress=False)
-    with LocalCluster(n_workers=1, processes=False, threads_per_worker=1, dashboard_address=None) as cluster:
-        with Client(cluster) as client:
-            written = pareto.run(client, settings)
+    settings, written = run_smoke_study(pareto, folder)
     return settings, written, json.loads((folder / "pareto.json").read_text())
 
 

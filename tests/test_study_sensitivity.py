@@ -11,7 +11,8 @@ import pytest
 
 import csid_jax as cj
 from experiments.studies import sensitivity as study
-from experiments.studies._common import StudySettings
+
+from .helpers import run_smoke_study
 
 
 class FakeScenario:
@@ -86,18 +87,7 @@ def test_ift_matches_closed_form_and_reoptimization():
 
 
 def test_smoke_study_writes_its_outputs(tmp_path):
-    distributed = pytest.importorskip("distributed")
-    settings = StudySettings(
-        quick=True,
-        smoke=True,
-        folder=tmp_path / "sensitivity",
-        scenario=cj.Scenario(),
-        progress=False,
-    )
-    with distributed.Client(
-        processes=False, n_workers=1, threads_per_worker=2, dashboard_address=None
-    ) as client:
-        written = study.run(client, settings)
+    settings, written = run_smoke_study(study, tmp_path / "sensitivity")
     names = sorted(p.name for p in written)
     assert names == ["sensitivity.json", "sensitivity.md", "sensitivity_normalized.png"]
     data = json.loads((settings.folder / "sensitivity.json").read_text())
