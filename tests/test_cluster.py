@@ -76,7 +76,8 @@ def test_sweep_on_an_existing_cluster_matches_the_embedded_one(scheduler, embedd
 def test_a_worker_killed_mid_case_changes_nothing(scheduler, embedded_result, tmp_path):
     status = {}
     argv = [*ARGV, "--max-iter", "6", "--scheduler", scheduler, "--out", str(tmp_path)]
-    run = threading.Thread(target=lambda: status.update(code=sweep.main(argv)))
+    # A daemon: should the sweep hang, the test fails and pytest can still exit.
+    run = threading.Thread(target=lambda: status.update(code=sweep.main(argv)), daemon=True)
     run.start()
     path = tmp_path / "case_1.json"
     killed = None
@@ -85,7 +86,10 @@ def test_a_worker_killed_mid_case_changes_nothing(scheduler, embedded_result, tm
         while killed is None and time.monotonic() < deadline and run.is_alive():
             if path.exists():
                 busy = [w for w, keys in client.processing().items() if any("case-1-" in str(k) for k in keys)]
-                if busy and read_case(path).record["reason"] is None:  # running, one checkpoint written
+                record = read_case(path).record
+                # Mid-case (iteration 1 or 2 of 6), far from the task's end: a kill while
+                # the result is in transfer can leave the future stuck (dask/distributed#3196).
+                if busy and record["reason"] is None and 1 <= record["iteration"] <= 2:
                     killed = client.run(os.getpid, workers=busy)[busy[0]]
                     os.kill(killed, signal.SIGKILL)
             time.sleep(0.05)
