@@ -37,6 +37,7 @@ import numpy as np
 import optax
 
 from ._constraints import ConstraintSet
+from ._fea import beam_mass
 from ._performance import cost_breakdown
 from ._scenario import Scenario
 from ._sensitivity import sensitivities
@@ -146,11 +147,11 @@ class Problem:
         self.failures: list[str] = []
 
     def beam_mass(self, xi) -> float | None:
-        """M_B = rho A0 L mean(xi), kg (None for a stand-in scenario without a beam)."""
-        s = self.scenario
-        if not all(hasattr(s, name) for name in ("density", "area_ref", "beam_length")):
+        """M_B of areas `xi`, kg ([`csid_jax.beam_mass`][]; None for a stand-in scenario
+        that is not a [`csid_jax.Scenario`][])."""
+        if not isinstance(self.scenario, Scenario):
             return None
-        return float(s.density * s.area_ref * s.beam_length) * float(np.mean(xi))
+        return float(beam_mass(jnp.asarray(xi), self.scenario))
 
     def step_budget(self) -> int:
         """The step budget of the next J-only evaluation (see `trial_step_factor`)."""

@@ -102,7 +102,8 @@ def readable_summary(module: eqx.Module, lines) -> str:
     concrete = not any(isinstance(x, jax.core.Tracer) for x in leaves)
     if not concrete or np.ndim(module.num_steps) != 0:
         return eqx.tree_pformat(module)
-    return "\n".join([f"{name}: " + lines(module)[0], *lines(module)[1:]])
+    first, *rest = lines(module)
+    return "\n".join([f"{name}: {first}", *rest])
 
 
 def closed_loop(gamma, scenario: Scenario) -> ClosedLoop:

@@ -80,9 +80,11 @@ def scenario_mapping(scenario: cj.Scenario | None = None, **overrides) -> dict:
 
 def breakdown(scenario: cj.Scenario, gamma) -> dict:
     """J's terms at `gamma` as floats: `J`, `mass`, `q`, `r`, `s`, `integral` (J less the
-    mass term), `beam_mass` kg, `num_steps`, `succeeded` (J is NaN if the solve failed)."""
+    mass term), the unweighted integrals `Q`, `R`, `S` (the terms before their weights
+    1/2 w), `beam_mass` kg, `num_steps`, `succeeded` (J is NaN if the solve failed)."""
     terms = cj.cost_breakdown(np.asarray(gamma, dtype=np.float64), scenario, throw=False)
     out = {name: float(getattr(terms, name)) for name in ("mass", "q", "r", "s", "beam_mass")}
+    out.update(Q=float(terms.q_integral), R=float(terms.r_integral), S=float(terms.s_integral))
     out["J"] = float(terms.total)
     out["integral"] = out["q"] + out["r"] + out["s"]
     out["num_steps"], out["succeeded"] = int(terms.num_steps), bool(terms.succeeded)

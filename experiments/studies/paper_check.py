@@ -21,6 +21,7 @@ import csid_jax as cj
 
 from ..cases import MASS_WEIGHT, PAPER
 from ._common import StudySettings, save_figure, write_outputs
+from ._tasks import evaluate_many, scenario_mapping
 
 READINGS = ("feedback", "total")
 
@@ -48,19 +49,6 @@ def published_points(smoke: bool = False) -> list[dict]:
              "J": results[cid]["Jf"], "integrals": index != "mass_only", "unconverged": cid in ("3", "4", "5", "6")}
         )
     return points[:4] if smoke else points
-
-
-def integrals(scenario_fields: dict, gamma: list) -> dict:
-    """The Dask task of one point: the unweighted integrals Q, R, S (J's terms before
-    their weights 1/2 w) and the beam mass of `gamma` in the scenario of `scenario_fields`."""
-    from csid_jax._scenario_file import scenario_from_mapping
-
-    scenario = scenario_from_mapping(scenario_fields)
-    terms = cj.cost_breakdown(np.asarray(gamma, dtype=np.float64), scenario, throw=False)
-    return {
-        "Q": float(terms.q_integral), "R": float(terms.r_integral), "S": float(terms.s_integral),
-        "beam_mass": float(terms.beam_mass), "succeeded": bool(terms.succeeded),
-    }
 
 
 def _model_J(point: dict, value: dict, weights) -> float:
@@ -111,18 +99,11 @@ def ordering_conflicts(points: list[dict], values: dict[str, list[dict]], margin
 
 def run(client, settings: StudySettings) -> list[Path]:
     points = published_points(settings.smoke)
-    from csid_jax._scenario_file import scenario_to_mapping
-
     base = cj.Scenario(t_final=30.0, slew_time=20.0) if settings.smoke else cj.Scenario()
-    scenarios = {
-        reading: scenario_to_mapping(cj.Scenario(**{**scenario_to_mapping(base), "control_cost": reading}))
-        for reading in READINGS
-    }
-    futures = {
-        reading: client.map(integrals, [scenarios[reading]] * len(points), [p["gamma"] for p in points], pure=False)
-        for reading in READINGS
-    }
-    values = {reading: client.gather(futures[reading]) for reading in READINGS}
+    # Every point in both readings as one batch of tasks; J's integrals Q, R, S per point.
+    items = [(scenario_mapping(base, control_cost=reading), p["gamma"]) for reading in READINGS for p in points]
+    flown = evaluate_many(client, items)
+    values = {reading: flown[i * len(points) : (i + 1) * len(points)] for i, reading in enumerate(READINGS)}
     for reading in READINGS:
         for p, v in zip(points, values[reading]):
             if not v["succeeded"]:
