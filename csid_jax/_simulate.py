@@ -209,7 +209,10 @@ def solve(
         jump_ts=jnp.stack([0.5 * scenario.slew_time, scenario.slew_time]),
     )
     if step_budget is not None:
-        controller = _StepBudget(controller, jnp.asarray(step_budget, dtype=jnp.int32))
+        budget = jnp.asarray(step_budget, dtype=jnp.int32)
+        if not isinstance(budget, jax.core.Tracer) and (budget.shape != () or int(budget) < 1):
+            raise ValueError(f"step_budget must be an int >= 1, got {step_budget!r}.")
+        controller = _StepBudget(controller, budget)
     return diffrax.diffeqsolve(
         diffrax.ODETerm(field),
         _SOLVERS[scenario.solver](),

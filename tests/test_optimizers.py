@@ -323,6 +323,8 @@ def test_step_budget_ends_a_solve_early_and_changes_nothing_when_not_reached():
     assert int(short.num_steps) == 40 and not bool(short.succeeded) and np.isnan(float(short.total))
     with pytest.raises(Exception, match="max_steps"):
         cj.performance_index(gamma, scenario, step_budget=40)
+    with pytest.raises(ValueError, match="step_budget must be an int >= 1"):
+        cj.performance_index(gamma, scenario, step_budget=0)
     # A Problem gives J-only trials twice the steps of the last gradient evaluation.
     problem = cj.Problem(scenario, cj.ConstraintSet("CU"))
     z = cj.to_scaled(gamma, 10)
