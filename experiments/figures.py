@@ -9,6 +9,7 @@ import numpy as np
 
 from .cases import PAPER, WELL_POSED_UU_IDS
 from .evaluations import Evaluations
+from .findings import paper_spacecraft
 from .results import CaseResult
 
 
@@ -67,17 +68,21 @@ def draw(results: dict[str, CaseResult], evaluations: Evaluations, out: Path) ->
 
     history_plot(["1", "2"], "fig04_J_cases_1_2.png", "Fig. 4: performance index, cases 1 and 2")
     if any(c in results for c in ("1", "2")):
+        # The paper's designs are for the paper's spacecraft: overlaid only on it.
+        paper = paper_spacecraft(results)
         fig, ax = plt.subplots(figsize=(6, 3.6))
         x = np.arange(1, 11)
         for c in ("1", "2"):
             if c in results:
                 ax.step(x, results[c].final["xi"], where="mid", label=f"case {c} model")
-                ax.step(x, PAPER["results"][c]["xi"], where="mid", ls=":", label=f"case {c} paper")
+                if paper:
+                    ax.step(x, PAPER["results"][c]["xi"], where="mid", ls=":", label=f"case {c} paper")
         ax.set_xlabel("section (root = 1)")
         ax.set_ylabel("xi = A/A0")
         ax.legend()
         ax.grid(alpha=0.3)
-        save(fig, "fig05_areas_cases_1_2.png", "Fig. 5: beam area ratios, cases 1 and 2, model against paper")
+        caption = "model against paper" if paper else "this spacecraft (the paper's designs are for its own spacecraft: not shown)"
+        save(fig, "fig05_areas_cases_1_2.png", f"Fig. 5: beam area ratios, cases 1 and 2, {caption}")
     time_plot("1", "fig06_tip_case1.png", "Fig. 6: tip deflection, case 1", tip, "tip deflection (m)")
     history_plot(
         ["3", "4", "5", "6", "7", "8", *WELL_POSED_UU_IDS],

@@ -8,12 +8,24 @@ case results and the saved [`Evaluations`][]; none of them simulates.
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import numpy as np
 
 from .cases import WELL_POSED_UU_IDS
 from .evaluations import MASS_RAY_FACTORS, Evaluations, design
-from .results import CaseResult
+from .results import CaseResult, scenario_fields
+
+
+def paper_spacecraft(results: dict[str, CaseResult]) -> bool:
+    """Whether every case in `results` ran on the paper's spacecraft: no `--scenario`
+    (settings' `scenario` None) or one whose fields are all the nominal ones."""
+    scenarios = [r.settings.scenario for r in results.values() if r.settings is not None]
+    own = [s for s in scenarios if s is not None]
+    if not own:
+        return True
+    nominal = json.loads(json.dumps(scenario_fields(None), sort_keys=True))
+    return all(json.loads(json.dumps(s, sort_keys=True)) == nominal for s in own)
 
 
 @dataclasses.dataclass
@@ -112,6 +124,13 @@ def uu_gains_mass(results, evaluations):
     return Finding("UU cases gain mass", grew, numbers, detail)
 
 
+def _fixed_torque(result: CaseResult) -> bool:
+    """Whether the case's reference torque is the paper's fixed one (Scenario reference
+    "nominal", also every case file written before the field existed)."""
+    scenario = result.settings.scenario if result.settings is not None else None
+    return (scenario or {}).get("reference", "nominal") != "design"
+
+
 def uu_rewards_mass(results, evaluations: Evaluations):
     """Cases 7-8 as specified: does J keep falling as the root sections grow?"""
     out = []
@@ -143,12 +162,19 @@ def uu_rewards_mass(results, evaluations: Evaluations):
         if rewards_mass:
             detail += (
                 f" The lowest J on this ray is {best[2]:.4g} at k = {best[0]:g} (M_B = {best[1]:.4g} kg), "
-                f"{100 * (1 - best[2] / rows[0][2]):.0f} % below the optimizer's final design. The reference "
-                "torque is fixed, so a heavier spacecraft is turned through a smaller angle (the target is "
-                "0 deg), less structure is excited, and J, which measures tracking of the design's own rigid "
-                "reference, does not charge the missed slew: the index rewards mass far past any sensible "
-                "spacecraft, and in this model the paper's UU designs (7.2 and 6.9 kg) cannot be minima. "
-                "Whether a finite minimizer exists out there this probe does not settle (with the gains fixed, "
+                f"{100 * (1 - best[2] / rows[0][2]):.0f} % below the optimizer's final design. "
+                + (
+                    "The reference torque is fixed, so a heavier spacecraft is turned through a smaller angle (the "
+                    "target is 0 deg), less structure is excited, and J, which measures tracking of the design's own "
+                    "rigid reference, does not charge the missed slew: the index rewards mass far past any sensible "
+                    "spacecraft"
+                    if _fixed_torque(results[c])
+                    else "The reference torque is the design's own (reference = 'design'), so each design's rigid "
+                    "reference performs the commanded slew; J still falls along the ray, so the index rewards mass "
+                    "far past any sensible spacecraft"
+                )
+                + (", and in this model the paper's UU designs (7.2 and 6.9 kg) cannot be minima. " if paper_spacecraft(results) else ". ")
+                + "Whether a finite minimizer exists out there this probe does not settle (with the gains fixed, "
                 "J is not monotone in k). The reruns 7-mass and 8-mass add the paper's own mass weight, which "
                 "makes UU well posed."
             )
@@ -214,7 +240,8 @@ def mass_only_to_lower_bound(results, evaluations):
         "Case 9 (mass only) drives every xi to the lower bound",
         at_low < 1e-9,
         {"max_distance_to_bound": at_low, "beam_mass": f["beam_mass"], "Jf": f["Jf"]},
-        f"max |xi - 0.5| = {at_low:.1e}, M_B = {f['beam_mass']:.3f} kg, Jf = {f['Jf']:.3f} (paper 80.00).",
+        f"max |xi - 0.5| = {at_low:.1e}, M_B = {f['beam_mass']:.3f} kg, Jf = {f['Jf']:.3f}"
+        + (" (paper 80.00)." if paper_spacecraft(results) else "."),
     )
 
 

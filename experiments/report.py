@@ -1,5 +1,8 @@
-"""The sweep's Markdown report: the paper's Tables 4-6 side by side, convergence, the
-findings and the figures. Rendering only: it reads results, findings and figure files."""
+"""The sweep's Markdown report: the paper's Tables 4-6 side by side, convergence, where
+each case's rigid reference ends against the commanded slew, the findings and the
+figures. On a spacecraft other than the paper's (a `--scenario` file) the paper's values
+are left out and its findings are labelled as the paper's. Rendering only: it reads
+results, findings and figure files."""
 
 from __future__ import annotations
 
@@ -8,8 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
+import csid_jax as cj
+
 from .cases import PAPER, WELL_POSED_UU_IDS
-from .findings import Finding
+from .findings import Finding, paper_spacecraft
 from .results import CaseResult, scenario_fields, write_text_atomic
 
 
@@ -21,12 +26,15 @@ def _fmt(v, digits=3):
     return f"{v:.{digits}f}" if abs(v) < 1e4 else f"{v:.3g}"
 
 
-def _side_by_side(results: dict, cases: list[str], title: str) -> list[str]:
-    """Model against paper; a variant case ("7-mass") is set beside its paper case ("7")."""
+def _side_by_side(results: dict, cases: list[str], title: str, paper: bool = True) -> list[str]:
+    """Model against paper; a variant case ("7-mass") is set beside its paper case ("7").
+    Without `paper` (another spacecraft), the model's columns alone."""
     present = [c for c in cases if c in results]
     if not present:
         return []
     lines = [f"### {title}", ""]
+    if not paper:
+        return lines + _model_table(results, present) + [""]
     header = "| |" + "|".join(f" case {c} paper | case {c} model " for c in present) + "|"
     lines += [header, "|---|" + "---|---|" * len(present)]
     rows = [(f"xi{i + 1}", lambda p, r, i=i: (p["xi"][i], r.final["xi"][i])) for i in range(10)]
@@ -43,6 +51,75 @@ def _side_by_side(results: dict, cases: list[str], title: str) -> list[str]:
             cells.append(f" {_fmt(paper_v)} | {_fmt(model_v, 4)} ")
         lines.append(f"| {name} |" + "|".join(cells) + "|")
     return lines + [""]
+
+
+def _model_table(results: dict, present: list[str]) -> list[str]:
+    """The final designs of `present`, one column per case (no paper values)."""
+    lines = ["| |" + "|".join(f" case {c} " for c in present) + "|", "|---|" + "---|" * len(present)]
+    rows = [(f"xi{i + 1}", lambda f, i=i: f["xi"][i]) for i in range(10)]
+    rows += [("M_B (kg)", lambda f: f["beam_mass"]), ("J0", lambda f: f["J0"]), ("Jf", lambda f: f["Jf"])]
+    rows += [(f"G{i + 1}", lambda f, i=i: f["gains"][i]) for i in range(4)]
+    for name, get in rows:
+        lines.append(f"| {name} |" + "|".join(f" {_fmt(get(results[c].final), 4)} " for c in present) + "|")
+    return lines
+
+
+def _tables(results: dict, paper: bool) -> list[str]:
+    """The final designs by the paper's tables: beside the paper's values on its
+    spacecraft, alone on another."""
+    groups = [
+        (["1", "2"], "Table 4: cases 1-2", "Cases 1-2 (CU; the setup of the paper's Table 4)"),
+        (["3", "4", "5", "6", "7", "8"], "Table 5: cases 3-8", "Cases 3-8 (the setup of the paper's Table 5)"),
+        (["9", "10", "11"], "Table 6: cases 9-11", "Cases 9-11 (the setup of the paper's Table 6)"),
+        (
+            WELL_POSED_UU_IDS,
+            "Well-posed UU: cases 7 and 8 with the mass weight a = 0.1 per kg (paper: its cases 7 and 8, a = 0)",
+            "Well-posed UU: cases 7 and 8 with the mass weight a = 0.1 per kg",
+        ),
+    ]
+    heading = "## Tables side by side" if paper else "## Final designs (this spacecraft; the paper's values are for its own)"
+    lines = [heading, ""]
+    for cases, paper_title, own_title in groups:
+        lines += _side_by_side(results, cases, paper_title if paper else own_title, paper)
+    return lines
+
+
+def _slew_text(slew) -> tuple[str, bool]:
+    """One case's slew check (`final["slew"]`, a `csid_jax.SlewCheck.to_dict()`) as
+    table cells, and whether it warns; "not recorded" for older case files."""
+    if not isinstance(slew, dict) or not all(isinstance(slew.get(k), int | float) for k in ("commanded", "reference_end", "miss")):
+        return "not recorded | - | - | - | case file written before the check existed", False
+    fraction = slew.get("fraction")  # None: no slew commanded
+    ok = bool(slew.get("ok", fraction is None or fraction <= cj.SLEW_MISS_TOLERANCE))
+    verdict = "ok" if ok else f"**WARNING**: misses by more than {100 * cj.SLEW_MISS_TOLERANCE:g} % of the slew"
+    cells = (
+        f"{np.degrees(slew['commanded']):.2f} | {np.degrees(slew['reference_end']):.2f} | "
+        f"{np.degrees(slew['miss']):+.2f} | " + ("no slew" if fraction is None else f"{100 * fraction:.1f} %")
+    )
+    return f"{cells} | {verdict}", not ok
+
+
+def _slew_lines(results: dict) -> tuple[list[str], list[str]]:
+    """The table of where each case's rigid reference ends against the commanded
+    attitude, and the cases it warns about."""
+    lines = [
+        "## Where the rigid reference ends",
+        "",
+        "J measures how well each design tracks its own rigid reference; it does not check that the reference "
+        "performs the commanded slew (with the paper's fixed reference torque, a design of other inertia is turned "
+        "further or less far than commanded). Per case, the rigid reference's attitude at t = t_m against the "
+        f"commanded one; a WARNING where the miss exceeds {100 * cj.SLEW_MISS_TOLERANCE:g} % of the slew.",
+        "",
+        "| case | commanded (deg) | rigid reference at t_m (deg) | miss (deg) | miss / slew | |",
+        "|---|---|---|---|---|---|",
+    ]
+    warned = []
+    for cid, r in results.items():
+        cells, warns = _slew_text((r.final or {}).get("slew"))
+        lines.append(f"| {cid} | {cells} |")
+        if warns:
+            warned.append(cid)
+    return lines + [""], warned
 
 
 def _convergence_table(results: dict) -> list[str]:
@@ -62,8 +139,17 @@ def _convergence_table(results: dict) -> list[str]:
     return lines + [""]
 
 
-def _finding_lines(findings: list[Finding]) -> list[str]:
-    lines = ["## Findings of the paper, checked with this model", ""]
+def _finding_lines(findings: list[Finding], paper: bool = True) -> list[str]:
+    if paper:
+        lines = ["## Findings of the paper, checked with this model", ""]
+    else:
+        lines = [
+            "## The paper's findings, checked on this spacecraft",
+            "",
+            "These are the paper's claims about the paper's spacecraft, tested here on another one: a claim that does "
+            "not hold here says nothing about the paper, and one that holds was not made for this spacecraft.",
+            "",
+        ]
     for f in findings:
         verdict = "" if f.holds is None else (" **holds**." if f.holds else " **does not hold**.")
         lines.append(f"- *{f.claim}*:{verdict} {f.detail}")
@@ -134,6 +220,27 @@ def _value(v) -> str:
     return f"{v:.10g}" if isinstance(v, float) else repr(v)
 
 
+def _paper_heading() -> list[str]:
+    return ["# csid_jax: the paper's Section V redone", ""]
+
+
+def _own_heading(results: dict, failed: dict, source: str | None) -> list[str]:
+    """Title and first lines of a report on a spacecraft other than the paper's: the
+    scenario file, and what is left out because it is the paper's."""
+    where = f"`{source}`" if source else "the case files' `scenario` (the file it came from is not recorded)"
+    fields = next((r.settings.scenario for r in {**results, **failed}.values() if r.settings and r.settings.scenario), {})
+    weights = ", ".join(f"{k} = {_value(fields[k])}" for k in ("w_q", "w_r", "w_s") if k in fields)
+    return [
+        f"# csid_jax: the paper's eleven cases on another spacecraft ({source or 'own scenario'})",
+        "",
+        f"Spacecraft: {where}. This is **not the paper's spacecraft**: the paper's values (its Tables 4-6), its "
+        "designs (Fig. 5) and its numbers are left out, and its findings below are claims about the paper's "
+        "spacecraft, tested on this one. Every number here is this package's, on this spacecraft"
+        + (f"; weights {weights}." if weights else "."),
+        "",
+    ]
+
+
 def write_report(
     results: dict[str, CaseResult],
     out: Path,
@@ -152,17 +259,35 @@ def write_report(
     time with `jobs` cases at once; `failed` cases are named with their reason. The base
     scenario is read from the case files (`scenario_source`: the file it came from)."""
     overrides = overrides or {}
+    failed = failed or {}
     base = _base_scenario(results, scenario_source)
+    paper = paper_spacecraft({**results, **failed})
+    slew, warned = _slew_lines(results)
     lines = [
-        "# csid_jax: the paper's Section V redone",
-        "",
+        *(_paper_heading() if paper else _own_heading(results, failed, scenario_source)),
         f"Orbital dynamics {'modeled' if orbit else 'unmodeled (mu = 0) for every case'}."
         + (f" {base}" if base else "")
         + (f" Scenario overrides: {overrides}." if overrides else "" if base else " Nominal scenario (docs/model.md)."),
-        "Paper values are from `experiments/paper_tables.json`; 'model' is this package. "
-        "The weights are calibrated only so that J0(case 1) = 111.73; every other number is a prediction.",
+        *(
+            [
+                "Paper values are from `experiments/paper_tables.json`; 'model' is this package. "
+                "The weights are calibrated only so that J0(case 1) = 111.73; every other number is a prediction."
+            ]
+            if paper
+            else []
+        ),
         "",
-        *_failures(failed or {}),
+        *(
+            [
+                f"**WARNING**: in case(s) {', '.join(warned)} the rigid reference misses the commanded attitude by "
+                f"more than {100 * cj.SLEW_MISS_TOLERANCE:g} % of the slew: those designs do not perform the "
+                "commanded slew, and J does not charge it (see 'Where the rigid reference ends').",
+                "",
+            ]
+            if warned
+            else []
+        ),
+        *_failures(failed),
         "## Convergence",
         "",
         *(
@@ -176,17 +301,9 @@ def write_report(
             else []
         ),
         *_convergence_table(results),
-        "## Tables side by side",
-        "",
-        *_side_by_side(results, ["1", "2"], "Table 4: cases 1-2"),
-        *_side_by_side(results, ["3", "4", "5", "6", "7", "8"], "Table 5: cases 3-8"),
-        *_side_by_side(results, ["9", "10", "11"], "Table 6: cases 9-11"),
-        *_side_by_side(
-            results,
-            WELL_POSED_UU_IDS,
-            "Well-posed UU: cases 7 and 8 with the mass weight a = 0.1 per kg (paper: its cases 7 and 8, a = 0)",
-        ),
-        *_finding_lines(findings),
+        *slew,
+        *_tables(results, paper),
+        *_finding_lines(findings, paper),
     ]
     if figures:
         lines += ["## Figures", "", *(f"![{cap}]({name})\n\n*{cap}*\n" for name, cap in figures)]

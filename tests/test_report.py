@@ -1,0 +1,112 @@
+"""The sweep's report from hand-made case files (nothing is simulated): the paper's
+spacecraft against another one, the slew check per case, and `python -m experiments.report`."""
+
+import math
+
+import numpy as np
+import pytest
+
+import csid_jax as cj
+from csid_jax._scenario_file import scenario_to_mapping
+from experiments import report
+from experiments.evaluations import Evaluations
+from experiments.figures import draw
+from experiments.findings import all_findings, paper_spacecraft
+from experiments.results import CaseResult, write_case
+from experiments.runner import RunOptions, case_settings
+
+OWN = scenario_to_mapping(cj.Scenario(hub_mass=500.0, hub_inertia=800.0))
+
+
+def slew(miss_fraction, angle=math.radians(30.0)):
+    """A `SlewCheck.to_dict()` whose reference misses by `miss_fraction` of the slew."""
+    commanded = 0.0
+    end = commanded - miss_fraction * angle
+    return {"commanded": commanded, "reference_end": end, "slew_angle": angle, "miss": end - commanded,
+            "fraction": abs(miss_fraction), "ok": abs(miss_fraction) <= cj.SLEW_MISS_TOLERANCE}
+
+
+def case(cid, scenario=None, slew_check=None, xi=None):
+    """A finished case file's content: two iterations, the final design `xi`."""
+    start = [0.5] * 10 if cid in ("9", "11") else None
+    settings = case_settings(cid, RunOptions(max_iter=2, scenario=scenario), start)
+    xi = list(np.linspace(1.4, 0.6, 10)) if xi is None else xi
+    gamma = [*xi, 1.5, 15.0, 0.035, 0.35]
+    z = [float(v) for v in cj.to_scaled(np.asarray(gamma), 10)]
+    history = [{"f": 111.73, "pg_norm": 1.0, "z": z, "time": 0.0}, {"f": 42.0, "pg_norm": 1e-4, "z": z, "time": 1.0}]
+    record = {"iteration": 1, "state": {"z": z}, "history": history, "reason": "gradient tolerance",
+              "n_values": 3, "n_gradients": 2, "n_failures": 0, "elapsed": 5.0}
+    final = {"xi": xi, "gains": gamma[10:], "beam_mass": 4.0, "beam_mass_initial": 4.0, "J0": 111.73, "Jf": 42.0,
+             "pg_norm": 1e-4, "iterations": 1}
+    if slew_check is not None:
+        final["slew"] = slew_check
+    return CaseResult(cid, settings, record, final)
+
+
+def cases(scenario=None):
+    return {
+        "1": case("1", scenario, slew(0.001)),
+        "2": case("2", scenario, slew(0.1)),
+        "7": case("7", scenario),  # an old case file: no slew entry
+        "9": case("9", scenario, slew(0.0), xi=[0.5] * 10),
+    }
+
+
+def written(tmp_path, results, **kwargs):
+    path = report.write_report(results, tmp_path, findings=all_findings(results, Evaluations()), figures=[], **kwargs)
+    return path.read_text()
+
+
+def test_the_papers_report_keeps_the_papers_columns_and_findings(tmp_path):
+    results = cases()
+    assert paper_spacecraft(results)
+    text = written(tmp_path, results)
+    assert text.startswith("# csid_jax: the paper's Section V redone\n")
+    assert "### Table 4: cases 1-2" in text and "| case 1 paper | case 1 model |" in text
+    assert "## Findings of the paper, checked with this model" in text
+    assert "(paper 80.00)" in text and "J0(case 1) = 111.73" in text
+
+
+def test_another_spacecraft_drops_the_papers_values_and_names_its_file(tmp_path):
+    results = cases(OWN)
+    assert not paper_spacecraft(results)
+    text = written(tmp_path, results, scenario_source="craft.toml")
+    title, _, first = text.splitlines()[:3]
+    assert "Section V" not in title and "craft.toml" in title and "`craft.toml`" in first
+    assert "not the paper's spacecraft" in first
+    assert "paper |" not in text and "### Table 4: cases 1-2" not in text and "(paper 80.00)" not in text
+    assert "| case 1 | case 2 |" in text
+    assert "## The paper's findings, checked on this spacecraft" in text
+    assert "Findings of the paper, checked with this model" not in text
+    # Rebuilt without the file's name, the report still says it is another spacecraft.
+    text = written(tmp_path, results)
+    assert "Section V" not in text.splitlines()[0] and "file it came from is not recorded" in text
+
+
+def test_fig5_overlays_the_papers_design_only_on_the_papers_spacecraft(tmp_path, monkeypatch):
+    import matplotlib.axes
+
+    labels = []
+    step = matplotlib.axes.Axes.step
+    monkeypatch.setattr(matplotlib.axes.Axes, "step", lambda ax, *a, **k: labels.append(k.get("label")) or step(ax, *a, **k))
+    for scenario, paper in ((None, True), (OWN, False)):
+        labels.clear()
+        made = dict(draw(cases(scenario), Evaluations(), tmp_path))
+        caption = made["fig05_areas_cases_1_2.png"]
+        assert ("case 1 paper" in labels) == paper and "case 1 model" in labels
+        assert ("model against paper" in caption) == paper
+
+
+def test_each_case_states_where_its_reference_ends_and_warns_past_2_percent(tmp_path):
+    text = written(tmp_path, cases())
+    section = text[text.index("## Where the rigid reference ends"):text.index("## Tables side by side")]
+    lines = {line.split(" | ")[0][2:]: line for line in section.splitlines() if line.startswith("| ")}
+    assert lines["1"] == "| 1 | 0.00 | -0.03 | -0.03 | 0.1 % | ok |"
+    assert lines["2"].startswith("| 2 | 0.00 | -3.00 | -3.00 | 10.0 % | **WARNING**")
+    assert "not recorded" in lines["7"] and "WARNING" not in lines["7"]
+    assert lines["9"].endswith("| 0.0 % | ok |")
+    # The warning is also at the top, naming only the case that misses.
+    top = text[:text.index("## Convergence")]
+    assert "**WARNING**: in case(s) 2 the rigid reference misses" in top
+    ok = {c: case(c, None, slew(0.01)) for c in ("1", "2")}
+    assert "**WARNING**" not in written(tmp_path, ok)
