@@ -310,3 +310,92 @@ def write_report(
     path = Path(out) / "report.md"
     write_text_atomic(path, "\n".join(lines) + "\n")
     return path
+
+
+def make_parser():
+    """The parser of `python -m experiments.report`."""
+    import argparse
+
+    p = argparse.ArgumentParser(
+        prog="python -m experiments.report",
+        description="Rebuild report.md (and the figures) of a sweep's results folder from its case_<id>.json files "
+        "and, if present, its evaluations.json; nothing is simulated. The findings and figures that need "
+        "simulations (the mass ray of cases 7-8, the headline's cross evaluations, the trajectories) appear only "
+        "when evaluations.json holds them for these very designs.",
+    )
+    p.add_argument("folder", type=Path, help="the sweep's --out folder (default of the sweep: results)")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures (the report then shows none)")
+    p.add_argument(
+        "--scenario-source",
+        default=None,
+        metavar="FILE",
+        help="the --scenario file the sweep ran with, only named in the report (the case files hold its fields; "
+        "default: none named)",
+    )
+    return p
+
+
+def _sweep_settings(results: dict[str, CaseResult]) -> tuple[dict, bool, dict | None, bool]:
+    """The sweep-wide settings the case files were run with: scenario overrides, orbit,
+    base scenario, and whether every case file agrees on the overrides and scenario."""
+    settings = [r.settings for r in results.values() if r.settings is not None]
+    if not settings:
+        return {}, True, None, True
+    keys = {json.dumps([s.scenario_overrides, s.scenario], sort_keys=True) for s in settings}
+    # --no-orbit turns the orbit off in every case; otherwise only the -no-orbit reruns lack it.
+    return settings[0].scenario_overrides, any(s.orbit for s in settings), settings[0].scenario, len(keys) == 1
+
+
+def main(argv=None) -> int:
+    """`python -m experiments.report DIR`; **returns** the exit status (0: report written,
+    2: no usable case files in DIR)."""
+    from .evaluations import Evaluations, needed, spec_key
+    from .figures import draw
+    from .findings import all_findings
+    from .results import ResultsError, read_folder
+
+    args = make_parser().parse_args(argv)
+    out = args.folder
+    try:
+        if not out.is_dir():
+            raise ResultsError(f"{out} is not a folder; give a sweep's --out folder.")
+        every = read_folder(out)
+        if not every:
+            raise ResultsError(f"{out} holds no case_*.json files; give a sweep's --out folder.")
+        saved = Evaluations.load(out)
+    except ResultsError as error:
+        print(f"error: {error}")
+        return 2
+    finished = {c: r for c, r in every.items() if r.finished}
+    failed = {c: r for c, r in every.items() if r.failure is not None}
+    overrides, orbit, scenario, agree = _sweep_settings(every)
+    # Only the evaluations of these very designs (specs hold each design's gamma).
+    specs = needed(finished, overrides, orbit, scenario)
+    evaluations = Evaluations({spec_key(s): saved.get(s) for s in specs if saved.get(s) is not None})
+    figures = [] if args.no_figures else draw(finished, evaluations, out)
+    path = write_report(
+        finished,
+        out,
+        findings=all_findings(finished, evaluations),
+        figures=figures,
+        overrides=overrides,
+        orbit=orbit,
+        scenario_source=args.scenario_source,
+        failed=failed,
+    )
+    print(f"report: {path} ({len(finished)} finished case(s), {len(failed)} failed, {len(figures)} figure(s))")
+    missing = len(specs) - len(evaluations.values)
+    if not agree:
+        print("note: the case files were run with different scenario settings; see each case file's settings")
+    if missing:
+        print(
+            f"note: {missing} of the {len(specs)} evaluations the findings and figures need are not in "
+            f"{out / 'evaluations.json'} for these designs: what needs them is left out (the sweep computes them)"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())

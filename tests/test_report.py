@@ -2,6 +2,9 @@
 spacecraft against another one, the slew check per case, and `python -m experiments.report`."""
 
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,7 +12,7 @@ import pytest
 import csid_jax as cj
 from csid_jax._scenario_file import scenario_to_mapping
 from experiments import report
-from experiments.evaluations import Evaluations
+from experiments.evaluations import Evaluations, needed, spec_key
 from experiments.figures import draw
 from experiments.findings import all_findings, paper_spacecraft
 from experiments.results import CaseResult, write_case
@@ -110,3 +113,51 @@ def test_each_case_states_where_its_reference_ends_and_warns_past_2_percent(tmp_
     assert "**WARNING**: in case(s) 2 the rigid reference misses" in top
     ok = {c: case(c, None, slew(0.01)) for c in ("1", "2")}
     assert "**WARNING**" not in written(tmp_path, ok)
+
+
+def test_report_command_rebuilds_the_report_from_a_folder(tmp_path, capsys):
+    results = cases()
+    for r in results.values():
+        write_case(tmp_path, r)
+    five = case_settings("5", RunOptions(max_iter=2))
+    write_case(tmp_path, CaseResult("5", five, failure={"error": "KeyError: 'z'", "traceback": ""}))
+    # evaluations.json: case 7's mass ray for its design, and one for another design.
+    ray = [s for s in needed(results, {}, True, None) if s["kind"] == "mass_ray"]
+    stale = {**ray[0], "gamma": [1.0] * 14}  # read first, it would make the ray's J rise
+    values = {spec_key(stale): {"beam_mass": 1.0, "J": 1.0, "theta_ref_end_deg": 0.0}}
+    values.update({spec_key(s): {"beam_mass": 4.0 * s["k"], "J": 42.0 / s["k"], "theta_ref_end_deg": 0.0} for s in ray})
+    Evaluations(values).save(tmp_path)
+    assert report.main([str(tmp_path), "--no-figures"]) == 0
+    said = capsys.readouterr().out
+    assert "4 finished case(s), 1 failed, 0 figure(s)" in said
+    assert "note: 4 of the 11 evaluations" in said  # the trajectories of cases 1 and 9 (the stale one is not used)
+    text = (tmp_path / "report.md").read_text()
+    assert text.startswith("# csid_jax: the paper's Section V redone")
+    assert "**case 5**: KeyError: 'z'" in text and "| 9 | 0.00 |" in text
+    assert "J keeps falling as mass is added*: **holds**. (case 7" in text and "k = 1: M_B = 4 kg, J = 42" in text
+    # Another spacecraft's folder, named by --scenario-source; without evaluations.json.
+    own = tmp_path / "own"
+    for r in cases(OWN).values():
+        write_case(own, r)
+    assert report.main([str(own), "--no-figures", "--scenario-source", "craft.toml"]) == 0
+    assert "not in" in capsys.readouterr().out  # the mass ray's evaluations are missing: said
+    text = (own / "report.md").read_text()
+    assert "craft.toml" in text.splitlines()[0] and "J keeps falling" not in text
+
+
+def test_report_command_refuses_a_folder_without_case_files(tmp_path, capsys):
+    assert report.main([str(tmp_path)]) == 2
+    said = capsys.readouterr().out
+    assert said.count("\n") == 1 and f"{tmp_path} holds no case_*.json files" in said
+    assert report.main([str(tmp_path / "absent")]) == 2
+    assert "is not a folder" in capsys.readouterr().out
+    (tmp_path / "case_notes.json").write_text("{}")
+    assert report.main([str(tmp_path)]) == 2
+    assert "case_notes.json is not a csid_jax case file" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as exit_:
+        report.main(["--help"])
+    assert exit_.value.code == 0 and "usage: python -m experiments.report" in capsys.readouterr().out
+    # The module is a command: `python -m experiments.report` runs main().
+    run = subprocess.run([sys.executable, "-m", "experiments.report", str(tmp_path / "absent")],
+                         capture_output=True, text=True, timeout=120, cwd=Path(__file__).parents[1])
+    assert run.returncode == 2 and "is not a folder" in run.stdout
