@@ -4,32 +4,70 @@
 
 Each folder is the `--out` of a `python -m experiments.sweep --optimizer ...` run; every
 `case_<id>.json` in it becomes a row (iterations, J-only and J + gradient evaluations, stopping
-reason, final J and projected-gradient norm, optimizer wall time), sorted by case.
+reason, final J and projected-gradient norm, optimizer wall time), sorted by case. A case
+that failed before its first iteration is a row too, its stop "failed: <error>". Exit
+status 2, with one line, for a folder given twice, a folder without case files, or a case
+of --cases that is unknown or in none of the folders.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
-from .results import ResultsError, read_folder, write_text_atomic
+from .cases import get_case
+from .results import CaseResult, ResultsError, case_order, read_folder, write_text_atomic
 
 
 def _case_key(row: dict):
-    base, _, suffix = row["case"].partition("-")
-    return (int(base), suffix, row["optimizer"])
+    return (*case_order(row["case"]), row["optimizer"] or "")
+
+
+def _check_folders(folders: list[Path]) -> None:
+    """**Raises** `ResultsError` when a folder is given twice (its rows would be doubled)."""
+    seen: dict[Path, Path] = {}
+    for folder in folders:
+        key = Path(folder).resolve()
+        if key in seen:
+            if str(seen[key]) == str(folder):
+                raise ResultsError(f"folder {folder} is given twice; give each folder once.")
+            raise ResultsError(f"folders {seen[key]} and {folder} are the same folder; give each folder once.")
+        seen[key] = folder
+
+
+def _failed_row(result: CaseResult) -> dict:
+    """The row of a case without an optimizer record (it failed before its first iteration)."""
+    settings = result.settings
+    reason = ("failed: " + result.failure["error"]) if result.failure else "not started"
+    return {
+        "case": result.case,
+        "constraints": settings.constraints if settings else None,
+        "optimizer": settings.optimizer if settings else None,
+        **dict.fromkeys(("iterations", "values", "gradients", "failures", "J0", "Jf", "pg_norm", "wall"), None),
+        "reason": reason,
+        "gtol": settings.gtol if settings else None,
+    }
 
 
 def load_rows(folders: list[Path], cases: set[str] | None = None) -> list[dict]:
-    """One row per case file in `folders` (only `cases`, when given)."""
+    """One row per case file in `folders` (only `cases`, when given); **raises**
+    `ResultsError` for a folder given twice or without case files, and for a case of
+    `cases` in none of the folders."""
+    _check_folders(list(folders))
     rows = []
+    found = set()
     for folder in folders:
         results = read_folder(folder)
         if not results:
             raise ResultsError(f"{folder}: no case_*.json files (is it a sweep's --out folder?)")
         for cid, result in results.items():
-            if (cases is not None and cid not in cases) or result.record is None:
-                continue  # not asked for, or failed before its first iteration
+            if cases is not None and cid not in cases:
+                continue
+            found.add(cid)
+            if result.record is None:
+                rows.append(_failed_row(result))
+                continue
             rec = result.record
             rows.append(
                 {
@@ -48,7 +86,17 @@ def load_rows(folders: list[Path], cases: set[str] | None = None) -> list[dict]:
                     "gtol": result.settings.gtol,
                 }
             )
+    absent = sorted(set(cases or ()) - found, key=case_order)
+    if absent:
+        raise ResultsError(
+            f"--cases: case(s) {', '.join(absent)} in none of the folders {', '.join(map(str, folders))}; "
+            "give cases that these sweeps ran."
+        )
     return sorted(rows, key=_case_key)
+
+
+def _cell(value, spec: str) -> str:
+    return "-" if value is None else format(value, spec)
 
 
 def markdown_table(rows: list[dict]) -> str:
@@ -58,9 +106,10 @@ def markdown_table(rows: list[dict]) -> str:
     ]
     for r in rows:
         lines.append(
-            f"| {r['case']} | {r['constraints']} | {r['optimizer']} | {r['iterations']} | {r['values']} | "
-            f"{r['gradients']} | {r['failures']} | {r['reason']} | {r['J0']:.4f} | {r['Jf']:.4f} | "
-            f"{r['pg_norm']:.2e} ({r['gtol']:g}) | {r['wall']:.0f} |"
+            f"| {r['case']} | {_cell(r['constraints'], '')} | {_cell(r['optimizer'], '')} | {_cell(r['iterations'], '')} | "
+            f"{_cell(r['values'], '')} | {_cell(r['gradients'], '')} | {_cell(r['failures'], '')} | {r['reason']} | "
+            f"{_cell(r['J0'], '.4f')} | {_cell(r['Jf'], '.4f')} | {_cell(r['pg_norm'], '.2e')} ({_cell(r['gtol'], 'g')}) | "
+            f"{_cell(r['wall'], '.0f')} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -75,16 +124,30 @@ def make_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv=None):
-    args = make_parser().parse_args(argv)
+def main(argv=None) -> int:
+    """The command line; **returns** the exit status (0: table written, 2: bad input)."""
+    parser = make_parser()
+    args = parser.parse_args(argv)
     cases = None if args.cases is None else {c.strip() for c in args.cases.split(",") if c.strip()}
-    table = markdown_table(load_rows(args.folders, cases))
+    if cases is not None and not cases:
+        parser.error("--cases is empty; give case ids such as 1,3,7-mass (or leave it out for every case)")
+    for cid in sorted(cases or (), key=case_order):
+        try:
+            get_case(cid)
+        except ValueError as error:
+            print(f"error: --cases: {error}")
+            return 2
+    try:
+        table = markdown_table(load_rows(args.folders, cases))
+    except ResultsError as error:
+        print(f"error: {error}")
+        return 2
     if args.out is None:
         print(table, end="")
     else:
         write_text_atomic(args.out, table)
-    return table
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
