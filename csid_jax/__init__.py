@@ -56,5 +56,9 @@ from ._simulate import closed_loop as closed_loop
 from ._simulate import initial_state as initial_state
 from ._simulate import simulate as simulate
 from ._simulate import state_scales as state_scales
+from ._slew import SLEW_MISS_TOLERANCE as SLEW_MISS_TOLERANCE
+from ._slew import SlewCheck as SlewCheck
+from ._slew import slew_check as slew_check
+from ._starting_point import starting_point as starting_point
 
 __version__ = "0.2.0"

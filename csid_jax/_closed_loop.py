@@ -79,13 +79,22 @@ def rigid_inertia(beam: BeamModel, scenario: Scenario) -> Float[Array, ""]:
     return scenario.hub_inertia + second - first**2 / total_mass
 
 
-def reference_torque_amplitude(scenario: Scenario) -> Float[Array, ""]:
-    """T* = 4 dTheta I* / t_m^2 (N m), I* of the *nominal uniform* rigid spacecraft.
+def reference_torque_amplitude(scenario: Scenario, beam: BeamModel | None = None) -> Float[Array, ""]:
+    """T* = 4 dTheta I* / t_m^2 (N m): the bang-bang torque that turns a rigid body of
+    inertia I* through dTheta = `slew_angle` in t_m, at rest at both ends.
 
-    Identical for every design (paper Sec. V-B), so it depends on the scenario alone
-    (see `nominal_rigid_inertia`).
+    With `scenario.reference == "nominal"` (the paper's, Sec. V-B) I* is the *nominal
+    uniform* rigid spacecraft's (see `nominal_rigid_inertia`): the same torque for every
+    design, and `beam` is not used. With `"design"` I* is `beam`'s own rigid spacecraft's
+    ([`csid_jax.rigid_inertia`][]), so `beam` is required.
     """
-    return 4 * scenario.slew_angle * nominal_rigid_inertia(scenario) / scenario.slew_time**2
+    if scenario.reference == "design":
+        if beam is None:
+            raise ValueError('Scenario.reference = "design": the reference torque needs the design\'s beam model.')
+        inertia = rigid_inertia(beam, scenario)
+    else:
+        inertia = nominal_rigid_inertia(scenario)
+    return 4 * scenario.slew_angle * inertia / scenario.slew_time**2
 
 
 def nominal_rigid_inertia(scenario: Scenario) -> Float[Array, ""]:

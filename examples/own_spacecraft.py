@@ -4,11 +4,12 @@
 
 A 300 kg hub with a 30 m beam slews 90 degrees in a 500 km orbit (the same spacecraft as
 examples/scenarios/heavy_long.toml). The steps: build the Scenario from physical inputs,
-carry the paper's starting gains over to it, recalibrate the weights of J, optimize the
-10 areas and 4 gains under the box constraints (the paper's CU set), print the design in
-physical units and plot the manoeuvre before and after. `--quick` shortens the manoeuvre
-and stops after 2 iterations (a smoke run for the tests); the full run takes a few minutes
-on one CPU core.
+choose the reference that performs the commanded slew for every design, start where
+`cj.starting_point` starts (the paper's gains carried over, the weights of J recalibrated),
+optimize the 10 areas and 4 gains under the box constraints (the paper's CU set), print
+the design in physical units and where its slew ends, and plot the manoeuvre before and
+after. `--quick` shortens the manoeuvre and stops after 2 iterations (a smoke run for the
+tests); the README gives the full run's time.
 """
 
 import argparse
@@ -51,35 +52,37 @@ def main(argv=None):
         slew_angle=-math.pi / 2,  # rad: 90 degrees toward the local vertical
         slew_time=slew_time,  # s, the bang-bang reference torque's duration
         t_final=t_final,  # s, the end of J's integral
+        # The reference. As in the paper, Scenario() turns every design with the same
+        # torque, fitted to the uniform beam, so a design with another inertia is slewed
+        # more or less than commanded and J does not charge it. "design" fits the torque
+        # to each design's own rigid inertia: every design performs the commanded slew.
+        reference="design",
     )
 
-    # 2. Starting gains. The paper's (1.5 N m/rad, 15 N m s/rad, 0.035 N/m, 0.35 N s/m)
-    #    were chosen for its 732 kg m^2, 60 s slew and 20 m beam; starting_gains keeps what
-    #    they do instead: the rigid closed loop's frequency x slew time and damping ratio,
-    #    and the damping the tip force adds to the first bending mode.
-    gains = cj.starting_gains(scenario)
-    gamma0 = jnp.concatenate([jnp.ones(scenario.n_sections), gains])
-    print("starting gains G1..G4:", [f"{g:.4g}" for g in gains])
-
-    # 3. The weights. The paper's weights balance J's three terms on the paper's
-    #    spacecraft only; here one term dominates. Recalibrate once at the starting design
-    #    (each term = 111.73 / 3), then keep the weights for the whole optimization.
-    print("with the paper's weights:", cj.cost_breakdown(gamma0, scenario), sep="\n")
-    scenario = cj.calibrate_weights(scenario, gamma0)
+    # 2. The starting point, as `cj.starting_point` (and `--scenario` in the sweep) does
+    #    it: uniform areas; the paper's gains carried over by what they do (the rigid
+    #    closed loop's frequency x slew time and damping ratio, the damping the tip force
+    #    adds to the first bending mode); the weights of J recalibrated there (each term
+    #    111.73 / 3; the paper's weights balance the terms on its spacecraft only). Keep
+    #    the weights for the whole optimization.
+    print("with the paper's weights:", cj.cost_breakdown(jnp.concatenate(
+        [jnp.ones(scenario.n_sections), cj.starting_gains(scenario)]), scenario), sep="\n")
+    scenario, gamma0 = cj.starting_point(scenario)
+    g1, g2, g3, g4 = (float(g) for g in gamma0[-4:])
+    print(f"starting gains: G1 = {g1:.4g} N m/rad, G2 = {g2:.4g} N m s/rad, G3 = {g3:.4g} N/m, G4 = {g4:.4g} N s/m")
+    print(f"weights: w_q = {float(scenario.w_q):.4g}, w_r = {float(scenario.w_r):.4g}, w_s = {float(scenario.w_s):.4g}")
     print("recalibrated:", cj.cost_breakdown(gamma0, scenario), sep="\n")
 
-    # 4. Optimize under CU: 0.5 <= xi <= 1.5, mass free; gains free (in log variables).
+    # 3. Optimize under CU: 0.5 <= xi <= 1.5, mass free; gains free (in log variables).
     problem = cj.Problem(scenario, cj.ConstraintSet("CU"))
     record = cj.minimize(
         problem, cj.ProjectedGaussNewton(), cj.to_scaled(gamma0, scenario.n_sections),
         max_iter=2 if args.quick else 200, gtol=1e-3, verbose=True,
     )
-    print(record)  # the design in physical units, J, the stop reason, the counts
+    print(record)  # J, the design in physical units, the stop reason, the counts, the slew
 
-    # 5. Before and after. Check the attitude at the end: as in the paper, the reference
-    #    torque is the same for every design and J tracks the design's own rigid
-    #    reference, so a design with less inertia than the uniform one is turned further
-    #    than slew_angle and J does not charge it (the summary prints where it ends).
+    # 4. Before and after; the summary of the record says where the rigid reference ends
+    #    against the commanded attitude (a warning above a 2 % miss).
     before, after = cj.simulate(gamma0, scenario), cj.simulate(jnp.asarray(record.gamma), scenario)
     print("after:", after, sep="\n")
     fig, axes = plt.subplots(3, 1, figsize=(7, 8), sharex=True)

@@ -1,0 +1,133 @@
+"""Does the design's rigid reference perform the commanded slew? `slew_check`."""
+
+from __future__ import annotations
+
+import math
+
+import diffrax
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Bool, Float
+
+from ._closed_loop import reference_torque
+from ._scenario import Scenario
+from ._simulate import closed_loop, initial_state
+
+SLEW_MISS_TOLERANCE = 0.02
+"""The miss, as a fraction of the commanded slew, above which [`csid_jax.SlewCheck`][]
+warns: J tracks each design's own rigid reference, so a design whose reference misses
+the commanded attitude is not a solution of the manoeuvre, whatever its J."""
+
+
+class SlewCheck(eqx.Module):
+    """Where the design's rigid reference ends against the commanded attitude.
+
+    All angles in rad, at t = `slew_time` (the end of the bang-bang torque):
+
+    - `commanded`: `theta0 + slew_angle`.
+    - `reference_end`: Theta of the rigid reference.
+    - `slew_angle`: the commanded change of Theta.
+    - `miss`: `reference_end - commanded`.
+
+    `fraction` is |miss| / |slew_angle| (NaN without a slew); `ok` is
+    `fraction <= SLEW_MISS_TOLERANCE` (True without a slew). `str(check)` is one line,
+    with a warning when not `ok`.
+    """
+
+    commanded: Float[Array, ""]
+    reference_end: Float[Array, ""]
+    slew_angle: Float[Array, ""]
+
+    @property
+    def miss(self) -> Float[Array, ""]:
+        return self.reference_end - self.commanded
+
+    @property
+    def fraction(self) -> Float[Array, ""]:
+        slew = jnp.abs(self.slew_angle)
+        return jnp.where(slew > 0, jnp.abs(self.miss) / jnp.where(slew > 0, slew, 1.0), jnp.nan)
+
+    @property
+    def ok(self) -> Bool[Array, ""]:
+        return (self.slew_angle == 0) | (self.fraction <= SLEW_MISS_TOLERANCE)
+
+    def to_dict(self) -> dict:
+        """Plain floats for JSON: `commanded`, `reference_end`, `slew_angle`, `miss` (rad),
+        `fraction`, `ok`."""
+        fraction = float(self.fraction)
+        return {
+            "commanded": float(self.commanded),
+            "reference_end": float(self.reference_end),
+            "slew_angle": float(self.slew_angle),
+            "miss": float(self.miss),
+            "fraction": None if math.isnan(fraction) else fraction,
+            "ok": bool(self.ok),
+        }
+
+    @classmethod
+    def from_dict(cls, values: dict) -> SlewCheck:
+        """The check saved by `to_dict` (derived keys are recomputed)."""
+        return cls(*(jnp.asarray(float(values[k])) for k in ("commanded", "reference_end", "slew_angle")))
+
+    def __str__(self) -> str:
+        if isinstance(self.commanded, jnp.ndarray) and self.commanded.ndim != 0:
+            return eqx.tree_pformat(self)
+        end, commanded = np.degrees(float(self.reference_end)), np.degrees(float(self.commanded))
+        slew = np.degrees(float(self.slew_angle))
+        if slew == 0:
+            return f"no slew commanded; the rigid reference ends at {end:.2f} deg (commanded {commanded:.2f} deg)"
+        line = (
+            f"rigid reference ends at {end:.2f} deg at t_m, commanded {commanded:.2f} deg: "
+            f"miss {end - commanded:+.2f} deg = {100 * float(self.fraction):.1f} % of the {slew:.4g} deg slew"
+        )
+        if not bool(self.ok):
+            line += (
+                f"  WARNING: more than {100 * SLEW_MISS_TOLERANCE:.0f} %: this design does not perform the "
+                'commanded slew (J does not charge it; Scenario(reference="design") does)'
+            )
+        return line
+
+    __repr__ = __str__
+
+
+def slew_check(gamma: Float[Array, " design"], scenario: Scenario) -> SlewCheck:
+    """Fly the rigid reference of design `gamma` `(n_sections + 4,)` through the slew.
+
+    The rigid reference is the design's own spacecraft flown rigid under the reference
+    torque (orbit and gravity included), the motion J's tracking term measures against;
+    it is integrated alone from 0 to `slew_time` (Tsit5, rtol 1e-10). Differentiable and
+    jit-able.
+
+    **Returns:** a [`csid_jax.SlewCheck`][].
+    """
+    scenario = scenario.checked()
+    field = closed_loop(gamma, scenario)
+    y0 = initial_state(scenario)[field.layout.reference]
+
+    def rigid(t, y, args):
+        del args
+        q, u = y[:3], y[3:]
+        torque = reference_torque(t, field.torque_amplitude, field.slew_time)
+        return jnp.concatenate([u, field.flexible.rigid_accelerations(q, u, torque)])
+
+    # R ~ 7e6 m and the angles ~ 1 rad: per-component absolute tolerances.
+    scales = jnp.concatenate([jnp.stack([scenario.orbit_radius, 1.0, 1.0]), jnp.array([1e-3, 1e-3, 1e-2])])
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(rigid),
+        diffrax.Tsit5(),
+        t0=0.0,
+        t1=scenario.slew_time,
+        dt0=None,
+        y0=y0,
+        saveat=diffrax.SaveAt(t1=True),
+        stepsize_controller=diffrax.ClipStepSizeController(
+            diffrax.PIDController(rtol=1e-10, atol=1e-12 * scales), jump_ts=jnp.stack([0.5 * scenario.slew_time])
+        ),
+        max_steps=100_000,
+    )
+    return SlewCheck(
+        commanded=scenario.theta0 + scenario.slew_angle,
+        reference_end=sol.ys[-1, 2],
+        slew_angle=jnp.asarray(scenario.slew_angle),
+    )
