@@ -41,6 +41,7 @@ from ._fea import beam_mass
 from ._performance import cost_breakdown
 from ._scenario import Scenario
 from ._sensitivity import sensitivities
+from ._slew import SlewCheck, slew_check
 
 
 def to_scaled(gamma, n_sections: int) -> np.ndarray:
@@ -762,6 +763,14 @@ class OptimizationRecord(dict):
         """Completed iterations."""
         return self["iteration"]
 
+    @property
+    def slew(self) -> SlewCheck | None:
+        """Where the final design's rigid reference ends against the commanded attitude
+        ([`csid_jax.slew_check`][]), set when the run stops; None before, or for a
+        stand-in scenario."""
+        values = self.get("slew")
+        return None if values is None else SlewCheck.from_dict(values)
+
     def summary(self) -> str:
         """A few lines: iterations and stop reason, J, the design in physical units, counts."""
         first, last = self["history"][0], self["history"][-1]
@@ -777,6 +786,7 @@ class OptimizationRecord(dict):
                 f"  evaluations: {self['n_values']} J, {self['n_gradients']} J + gradient, "
                 f"{self['n_failures']} failed trials; {self['elapsed']:.3g} s",
             ]
+            + ([] if self.slew is None else [f"  slew: {self.slew}"])
         )
 
     def __repr__(self) -> str:
@@ -797,6 +807,21 @@ def _print_progress(record: OptimizationRecord, failures: list[dict]) -> None:
     )
     if record["reason"] is not None:
         print(f"stopped: {record['reason']}")
+        if record.slew is not None:
+            print(f"slew: {record.slew}")
+
+
+_slew_check = eqx.filter_jit(slew_check)
+
+
+def _slew_entry(problem: Problem, gamma) -> dict | None:
+    """`slew_check(gamma).to_dict()`, None for a stand-in scenario or a failed check."""
+    if not isinstance(problem.scenario, Scenario):
+        return None
+    try:
+        return _slew_check(jnp.asarray(gamma), problem.scenario).to_dict()
+    except Exception:  # a design J could evaluate but the check cannot: say nothing wrong
+        return None
 
 
 def minimize(
@@ -848,6 +873,8 @@ def minimize(
         record["gamma"] = _floats(gamma)
         record["J"] = record["state"]["f"]
         record["beam_mass"] = problem.beam_mass(gamma[: problem.n_sections])
+        if record["reason"] is not None:
+            record["slew"] = _slew_entry(problem, gamma)
         if verbose:
             _print_progress(record, new)
         if callback:
@@ -907,4 +934,6 @@ def minimize(
                 record["reason"] = stop(record)
             finish_check(record)
         emit(record, during)
+    if "slew" not in record:  # a finished record saved before the check existed
+        record["slew"] = _slew_entry(problem, from_scaled(np.asarray(record["state"]["z"]), problem.n_sections))
     return record

@@ -62,6 +62,7 @@ _STATICS: dict[str, tuple[object, object]] = {
     "max_steps": (100_000, 1),
     "solver": ("dopri8", ("dopri8", "tsit5", "dopri5")),
     "gravity": ("expanded", ("expanded", "exact")),
+    "reference": ("nominal", ("nominal", "design")),
 }
 
 
@@ -105,6 +106,13 @@ class Scenario(eqx.Module):
         -pi/4), up to the gravity-gradient drift after the slew and, for a design whose
         inertia differs from the uniform one, the changed slew of the fixed torque.
     - `slew_time`: t_m, s. `t_final`: t_f, s.
+    - `reference` (static): the amplitude of the bang-bang reference torque, T* = 4
+        slew_angle I* / t_m^2. `"nominal"` (default, the paper's): I* of the nominal
+        uniform rigid spacecraft, the same torque for every design, so a design with
+        another inertia is slewed more or less than commanded and J does not charge it
+        (see [`csid_jax.slew_check`][]). `"design"`: I* of the design's own rigid
+        spacecraft, differentiable in xi, so the reference performs the commanded slew
+        for every design and a heavier design pays for the torque that turns it.
 
     **Performance index:**
 
@@ -162,6 +170,7 @@ class Scenario(eqx.Module):
     max_steps: int = eqx.field(static=True)
     solver: Literal["dopri8", "tsit5", "dopri5"] = eqx.field(static=True)
     gravity: Literal["expanded", "exact"] = eqx.field(static=True)
+    reference: Literal["nominal", "design"] = eqx.field(static=True)
 
     def __init__(self, **values):
         unknown = sorted(set(values) - set(_FLOATS) - set(_STATICS))

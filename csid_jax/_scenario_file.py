@@ -31,9 +31,14 @@ def load_scenario(path) -> Scenario:
 
     Two keys are not fields: `altitude` (m, exclusive with `orbit_radius`; see
     [`Scenario.at_altitude`][csid_jax.Scenario.at_altitude]) and `calibrate_weights`
-    (exclusive with `w_q`, `w_r`, `w_s`: [`calibrate_weights`][csid_jax.calibrate_weights]
-    sets them so that each integral term of J is 111.73/3 at the uniform design, from one
-    simulation of the scenario as given).
+    (exclusive with `w_q`, `w_r`, `w_s`: sets them as [`starting_point`][csid_jax.starting_point]
+    does, so that each integral term of J is 111.73/3 at the uniform areas with
+    [`starting_gains`][csid_jax.starting_gains], from one simulation of the scenario).
+
+    `reference` defaults to `"design"` in a file (not `"nominal"` as in `Scenario()`): a
+    file describes your own spacecraft, whose reference should perform the commanded slew
+    for every design (see [`Scenario`][csid_jax.Scenario]); write `reference = "nominal"`
+    for the paper's fixed torque.
 
     **Raises:** `FileNotFoundError` if `path` does not exist; `ValueError` naming the file
     (and the key, where one is at fault) for a file that is not UTF-8 TOML, an unknown
@@ -52,6 +57,10 @@ def load_scenario(path) -> Scenario:
         raise ValueError(f"Scenario file {path} is not UTF-8 text ({error.reason} at byte {error.start}).") from None
     except tomllib.TOMLDecodeError as error:
         raise ValueError(f"Scenario file {path} is not valid TOML: {error}.") from None
+    # A file is a spacecraft of the user's own: its reference performs the commanded slew
+    # for every design unless the file asks for the paper's fixed torque.
+    if isinstance(mapping, dict):
+        mapping = {"reference": "design", **mapping}
     return scenario_from_mapping(mapping, source=f"Scenario file {path}")
 
 
@@ -141,14 +150,9 @@ def _describe(value) -> str:
 
 
 def _calibrated(scenario: Scenario, source: str) -> Scenario:
-    from ._performance import calibrate_weights
+    from ._starting_point import starting_point
 
-    if scenario.n_sections != 10:
-        raise ValueError(
-            f"{source}: calibrate_weights calibrates at the paper's uniform design of 10 sections; "
-            f"n_sections is {scenario.n_sections}. Give w_q, w_r and w_s instead."
-        )
-    calibrated = calibrate_weights(scenario)
+    calibrated, _ = starting_point(scenario)
     for name in _WEIGHTS:
         weight = float(getattr(calibrated, name))
         if not (math.isfinite(weight) and weight > 0):

@@ -112,10 +112,11 @@ def closed_loop(gamma, scenario: Scenario) -> ClosedLoop:
     xi = eqx.error_if(xi, ~jnp.all(jnp.isfinite(xi)), "gamma: area ratios xi must be finite.")
     xi = eqx.error_if(xi, ~jnp.all(xi > 0), "gamma: every area ratio xi must be positive.")
     gains = eqx.error_if(gains, ~jnp.all(jnp.isfinite(gains)), "gamma: gains must be finite.")
+    beam = beam_model(xi, scenario)
     return ClosedLoop(
-        flexible=spacecraft(beam_model(xi, scenario), scenario),
+        flexible=spacecraft(beam, scenario),
         gains=gains,
-        torque_amplitude=reference_torque_amplitude(scenario),
+        torque_amplitude=reference_torque_amplitude(scenario, beam),
         slew_time=scenario.slew_time,
         lever_arm=scenario.lever_arm,
         layout=StateLayout(scenario.n_modes),
