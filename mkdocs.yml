@@ -3,6 +3,9 @@ site_description: Differentiable control/structure integrated design of a flexib
 repo_name: csid_jax
 docs_dir: docs
 strict: true
+# The Scenario page's table of fields, defaults and units, generated from the code.
+hooks:
+  - tools/mkdocs_hooks.py
 
 theme:
   name: material
@@ -33,6 +36,11 @@ markdown_extensions:
       anchor_linenums: true
   - pymdownx.inlinehilite
   - pymdownx.superfences
+  # The getting-started page shows the README's quick start and the own-spacecraft page
+  # the example's scenario file, included from the files themselves.
+  - pymdownx.snippets:
+      base_path: [.]
+      check_paths: true
   - toc:
       permalink: "¤"
       toc_depth: 3
@@ -82,6 +90,8 @@ not_in_nav: |
 
 nav:
   - Home: index.md
+  - Getting started: getting-started.md
+  - Your own spacecraft: own-spacecraft.md
   - The model: model.md
   - API reference:
       - Scenario and design: api/scenario.md
@@ -91,13 +101,20 @@ nav:
       - Performance index: api/performance.md
       - Optimization: api/optimization.md
       - Runtime: api/runtime.md
-  - Extending: extending.md
-  - Performance: performance.md
-  - CasADi peer: casadi_peer.md
-  - Optimizer comparison: optimizer_comparison.md
-  - Sweep report: sweep_report.md
+  - The paper's study:
+      - Running the sweep: sweep.md
+      - Results: results.md
+      - Sweep report: sweep_report.md
+      - Optimizer comparison: optimizer_comparison.md
   - Beyond the paper:
+      - Overview: studies.md
       - Paper check: studies/paper-check/paper_check.md
       - Sensitivity: studies/sensitivity/sensitivity.md
       - Orbit: studies/orbit/orbit.md
       - Pareto front: studies/pareto/pareto.md
+  - Performance:
+      - Benchmarks: benchmarks.md
+      - Where the time goes: performance.md
+      - CasADi peer: casadi_peer.md
+  - Extending: extending.md
+  - Tests: tests.md

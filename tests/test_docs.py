@@ -3,6 +3,7 @@ unresolved cross-reference or a page missing from the nav is an error), and the 
 reference renders the docstrings. Needs the `dev` extra (mkdocs-material, mkdocstrings)."""
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -58,3 +59,40 @@ def test_every_public_name_is_in_the_api_reference():
     public = [n for n in vars(csid_jax) if not n.startswith("_") and not isinstance(getattr(csid_jax, n), types.ModuleType)]
     missing = [n for n in public if f"::: csid_jax.{n}\n" not in pages]
     assert not missing, f"not in docs/api/*.md: {missing}"
+
+
+def _indented_commands(markdown: str) -> list[str]:
+    return [line.strip() for line in markdown.splitlines() if line.startswith("    python -m venv")]
+
+
+def test_the_readme_has_the_three_commands_and_ci_runs_the_test_one():
+    readme = (ROOT / "README.md").read_text()
+    install_section = readme.split("\n## Install\n", 1)[1].split("\n## ", 1)[0]
+    install = 'python -m venv .venv && . .venv/bin/activate && pip install -e ".[dev]"'
+    commands = [install, f"{install} && python -m experiments.sweep", f"{install} && python -m pytest"]
+    assert _indented_commands(install_section) == commands
+    # .ci/run runs the README's test command, and the getting-started page shows the same three.
+    ci = [line for line in (ROOT / ".ci" / "run").read_text().splitlines() if line and not line.startswith("#")]
+    assert ci[-1] == commands[2]
+    assert _indented_commands((ROOT / "docs" / "getting-started.md").read_text()) == commands
+
+
+def test_the_readme_scenario_file_values_are_the_example_file_s():
+    import tomllib
+
+    readme = (ROOT / "README.md").read_text()
+    (block,) = re.findall(r"```toml\n(.*?)```", readme, flags=re.S)
+    shown = tomllib.loads(block)
+    actual = tomllib.loads((ROOT / "examples" / "scenarios" / "heavy_long.toml").read_text())
+    assert shown == {key: actual[key] for key in shown}, "the README's TOML block differs from heavy_long.toml"
+    assert set(shown) == set(actual), f"keys of heavy_long.toml missing from the README: {set(actual) - set(shown)}"
+
+
+def test_the_scenario_page_lists_every_field_with_its_default(site):
+    from csid_jax import _scenario
+
+    html = (site / "api" / "scenario" / "index.html").read_text()
+    for name in (*_scenario._FLOATS, *_scenario._STATICS):
+        assert f"<td><code>{name}</code>" in html, name
+    for default in ("6778137", "3.986004418e+14", "2800", "pi/4", "'nominal'", "100000"):
+        assert f"<code>{default}</code>" in html or default in html, default
