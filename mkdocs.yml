@@ -85,6 +85,10 @@ validation:
     absolute_links: warn
     unrecognized_links: warn
 
+# The measured figures' source file (tools/figures.py), not a page.
+exclude_docs: |
+  /figures.toml
+
 not_in_nav: |
   /sweep_report_baseline.md
 

@@ -96,3 +96,37 @@ def test_the_scenario_page_lists_every_field_with_its_default(site):
         assert f"<td><code>{name}</code>" in html, name
     for default in ("6778137", "3.986004418e+14", "2800", "pi/4", "'nominal'", "100000"):
         assert f"<code>{default}</code>" in html or default in html, default
+
+
+def _figures_tool():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("figures_tool", ROOT / "tools" / "figures.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_pages_quote_the_figures_of_docs_figures_toml():
+    assert _figures_tool().problems() == []
+
+
+def test_a_figure_that_drifts_is_caught_and_filled(tmp_path):
+    figures = _figures_tool()
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "docs" / "figures.toml").write_text(
+        '[figures.wall]\ntext = "12 s"\nsource = "bench.txt"\nfile = "docs/bench.txt"\npattern = "took (\\\\d+) s"\nunit = "s"\n'
+        '[figures.count]\ntext = "7"\nsource = "a commit message"\n'
+    )
+    (tmp_path / "docs" / "bench.txt").write_text("the run took 12 s\n")
+    (tmp_path / "README.md").write_text("Done in <!-- fig:wall -->11 s<!-- /fig -->, <!-- fig:nope -->3<!-- /fig -->.\n")
+    (tmp_path / "docs" / "page.md").write_text("<!-- fig:count -->7<!-- /fig --> tests\n")
+    found = figures.problems(tmp_path)
+    assert any("README.md:1: wall reads '11 s'" in p for p in found), found
+    assert any("no figure 'nope'" in p for p in found), found
+    assert len(found) == 2, found
+    assert figures.fill(tmp_path) == [tmp_path / "README.md"]
+    assert "<!-- fig:wall -->12 s<!-- /fig -->" in (tmp_path / "README.md").read_text()
+    # A new measurement that the figures file does not follow is caught too.
+    (tmp_path / "docs" / "bench.txt").write_text("the run took 15 s\n")
+    assert any("docs/bench.txt gives '15 s'" in p for p in figures.problems(tmp_path))
