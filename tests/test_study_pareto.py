@@ -66,10 +66,15 @@ def test_front_is_consistent(study):
             assert min(p["xi"]) >= lo - 1e-12
             if constraints == "CU":
                 assert max(p["xi"]) <= 1.5 + 1e-12
-        # The study's monotonicity verdict is the data's (2 iterations: no optima yet).
-        masses = [p["beam_mass"] for p in front]
-        monotone = all(m2 >= m1 * (1 - 1e-3) for m1, m2 in zip(masses, masses[1:]))
+        # The study's monotonicity verdict rests on the converged points alone (2
+        # iterations: few or none), and is not given with fewer than 2.
+        masses = [p["beam_mass"] for p in front if p["reason"] == "gradient tolerance"]
+        monotone = all(m2 >= m1 * (1 - 1e-3) for m1, m2 in zip(masses, masses[1:])) if len(masses) >= 2 else None
         assert data["monotone"][constraints]["non_increasing_in_a"] == monotone
+        assert data["unconverged"][constraints] == [p["a"] for p in front if p["reason"] != "gradient tolerance"]
+    markdown = (settings.folder / "pareto.md").read_text()
+    if data["unconverged"]["UU"]:
+        assert "finite minimizer at every a > 0" not in markdown and "**UU did not converge** at a = " in markdown
     assert data["a_zero"]["UU"]["J"] == pytest.approx(data["a_zero"]["UU"]["integral"])
 
 
@@ -78,7 +83,7 @@ def test_power_law_fit_recovers_an_exponent():
     fit = pareto.power_law(a, 7.0 * a**-0.4)
     assert fit["exponent"] == pytest.approx(-0.4) and fit["coefficient"] == pytest.approx(7.0)
     assert fit["max_log_residual"] < 1e-12 and fit["local_exponents"] == pytest.approx([-0.4, -0.4])
-    assert pareto.power_law([1.0], [2.0]) is None
+    assert pareto.power_law([1.0], [2.0]) is None and pareto.power_law([1.0, 2.0], [2.0, 3.0]) is None  # 2 points fit exactly
 
 
 FULL = Path(__file__).parent.parent / "docs" / "studies" / "pareto" / "pareto.json"
@@ -103,3 +108,70 @@ def test_the_full_runs_front_in_the_docs():
     markdown = (FULL.parent / "pareto.md").read_text()
     for a in data["weights"]:
         assert f"| {a:.3g} |" in markdown
+
+
+def quick_like(tmp_path, converged_uu, uu_zero=None):
+    """A quick run's pareto.json (a = 100, 1, 0.01) made from the full run's points: CU
+    converged, UU stopped on the iteration limit except at the a in `converged_uu`; UU at
+    a = 0 also on the iteration limit, unless `uu_zero` (a stop reason) is given."""
+    full = json.loads(FULL.read_text())
+    weights = [100.0, 1.0, 0.01]
+    data = {**full, "mode": "quick", "weights": weights, "max_iter": 60, "failures": []}
+    for c in pareto.SETS:
+        data["fronts"][c] = [p for p in full["fronts"][c] if p["a"] in weights]
+    for p in data["fronts"]["UU"]:
+        if p["a"] not in converged_uu:
+            p.update(reason="iteration limit", iterations=60)
+    if uu_zero is None:
+        data["a_zero"]["UU"].update(reason="iteration limit", iterations=60)
+    else:
+        data["a_zero"]["UU"]["reason"] = uu_zero
+    (tmp_path / "pareto.json").write_text(json.dumps(data))
+    return data
+
+
+@pytest.mark.skipif(not FULL.exists(), reason="no full pareto run in docs/studies/pareto/")
+def test_unconverged_points_are_marked_and_support_no_finding(tmp_path, monkeypatch):
+    import matplotlib.pyplot as plt
+
+    figures = {}
+    save = pareto.save_figure
+
+    def keep(fig, settings, name):
+        ax = fig.axes[0]
+        open_ = [line for line in ax.get_lines() if line.get_markerfacecolor() == "none" and line.get_xdata().size]
+        figures[name] = ([t.get_text() for t in ax.get_legend().get_texts()], open_)
+        return save(fig, settings, name)
+
+    monkeypatch.setattr(pareto, "save_figure", keep)
+    quick_like(tmp_path, converged_uu=[1.0, 0.01])
+    pareto.rewrite_outputs(tmp_path)
+    markdown = (tmp_path / "pareto.md").read_text()
+    for name in ("pareto_front.png", "pareto_mass.png"):
+        legend, open_ = figures[name]
+        assert "UU, a > 0: not converged (iteration limit)" in legend
+        assert not any(t.startswith("CU, a > 0: not converged") for t in legend)
+        # The open markers are exactly UU's unconverged a = 100 (and UU's a = 0 on the front figure).
+        assert sorted(line.get_xdata().size for line in open_) == ([1, 1] if name == "pareto_front.png" else [1])
+    assert "UU, a = 0: stopped, no finite minimizer" not in figures["pareto_front.png"][0]
+    assert "**UU did not converge** at a = 100 ('iteration limit' after 60 iterations)" in markdown
+    assert "finite minimizer at every a > 0" not in markdown
+    assert "UU converged to a minimizer only at a = 1, 0.01" in markdown
+    # Two converged points: no power law through them, said plainly; no claim about a = 0.
+    assert "least squares" not in markdown and "No power law is fitted to UU's M_B*(a) over every a: 2" in markdown
+    assert "the mass-ray stop did not fire, so this run does not show" in markdown
+    data = json.loads((tmp_path / "pareto.json").read_text())
+    assert data["uu_power_law"] is None and data["unconverged"] == {"CU": [], "UU": [100.0]}
+    assert data["monotone"]["UU"]["non_increasing_in_a"] is True and data["monotone"]["CU"]["non_increasing_in_a"]
+    plt.close("all")
+
+    # Every run converged: the findings are stated, the fit made through its 3 points.
+    quick_like(tmp_path, converged_uu=[100.0, 1.0, 0.01], uu_zero=cj.StopReason.NO_FINITE_MINIMIZER)
+    pareto.rewrite_outputs(tmp_path)
+    markdown = (tmp_path / "pareto.md").read_text()
+    assert "UU has a finite minimizer at every a > 0 of the grid (3 values" in markdown
+    assert "least squares in log-log" in markdown and "did not converge" not in markdown
+    assert "without a mass term it has no finite minimizer, while every a > 0 above converged to one" in markdown
+    for legend, open_ in figures.values():
+        assert not open_ and "not converged" not in " ".join(legend)
+    assert "UU, a = 0: stopped, no finite minimizer" in figures["pareto_front.png"][0]
