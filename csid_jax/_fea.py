@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 import numpy as np
@@ -79,9 +80,17 @@ def assemble(xi: Float[Array, " sections"], scenario: Scenario, clamped: bool = 
 
 
 def _check_areas(xi, scenario: Scenario):
+    """`xi` as float64 of shape `(n_sections,)`, every ratio finite and positive: concrete
+    values raise `ValueError` at once, traced ones (under `jit`) at run time."""
     xi = jnp.asarray(xi, dtype=jnp.float64)
     if xi.shape != (scenario.n_sections,):
         raise ValueError(f"xi must have shape ({scenario.n_sections},), got {xi.shape}.")
+    if isinstance(xi, jax.core.Tracer):
+        bad = ~jnp.all(jnp.isfinite(xi) & (xi > 0))
+        return eqx.error_if(xi, bad, "xi: every area ratio must be finite and positive.")
+    concrete = np.asarray(xi)
+    if not np.all(np.isfinite(concrete) & (concrete > 0)):
+        raise ValueError(f"xi: every area ratio A_i / A0 must be finite and positive, got {concrete}.")
     return xi
 
 
@@ -104,6 +113,7 @@ def beam_modes(xi: Float[Array, " sections"], scenario: Scenario):
     `shapes`, shape `(2 n_elements, n_modes)`, nodal (w, dw/dx) of nodes 1..n_elements,
     with phi^T M phi = I and positive tip deflection.
     """
+    scenario = scenario.checked()  # a field set by eqx.tree_at is checked here
     xi = _check_areas(xi, scenario)
     stiffness, mass = assemble(xi, scenario)
     chol = jnp.linalg.cholesky(stiffness)
@@ -146,6 +156,7 @@ class BeamModel(eqx.Module):
 
 def beam_model(xi: Float[Array, " sections"], scenario: Scenario) -> BeamModel:
     """Build the [`csid_jax.BeamModel`][] of design `xi` (FEA, then quadrature data)."""
+    scenario = scenario.checked()
     xi = _check_areas(xi, scenario)
     omega, shapes = beam_modes(xi, scenario)
     n_el = scenario.n_elements
@@ -194,6 +205,8 @@ def beam_model(xi: Float[Array, " sections"], scenario: Scenario) -> BeamModel:
 
 
 def beam_mass(xi: Float[Array, " sections"], scenario: Scenario) -> Float[Array, ""]:
-    """M_B = rho A0 L sum(xi) / n_sections, kg."""
+    """M_B = rho A0 L sum(xi) / n_sections, kg. The areas must be finite and positive and
+    the scenario's fields valid (checked here, as in every helper)."""
+    scenario = scenario.checked()
     xi = _check_areas(xi, scenario)
     return scenario.mass_per_length_ref * scenario.beam_length * jnp.sum(xi) / scenario.n_sections

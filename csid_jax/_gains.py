@@ -39,6 +39,8 @@ def starting_gains(scenario: Scenario, reference: Scenario | None = None) -> Flo
 
     **Returns:** `(4,)`: G1 (N m/rad), G2 (N m s/rad), G3 (N/m), G4 (N s/m).
     """
-    reference = Scenario() if reference is None else reference
+    # Fields set by eqx.tree_at (a negative hub inertia, say) are checked here.
+    scenario = scenario.checked()
+    reference = Scenario() if reference is None else reference.checked()
     paper_gains = initial_design("uniform")[10:]
     return paper_gains * _gain_scales(scenario) / _gain_scales(reference)

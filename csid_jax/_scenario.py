@@ -179,6 +179,8 @@ class Scenario(eqx.Module):
         for name, (default, allowed) in _STATICS.items():
             value = values.get(name, default)
             if isinstance(allowed, int):
+                if isinstance(value, np.integer):  # np.int64 from numpy code is an int
+                    value = int(value)
                 if not isinstance(value, int) or isinstance(value, bool) or value < allowed:
                     raise ValueError(f"Scenario.{name} must be an int >= {allowed}, got {value!r}.")
             elif value not in allowed or type(value) is not type(default):
@@ -234,11 +236,23 @@ class Scenario(eqx.Module):
         """A scenario in a circular orbit `altitude` m above the Earth's equatorial radius
         ([`csid_jax.EARTH_RADIUS`][], 6 378 137 m): `orbit_radius = EARTH_RADIUS +
         altitude`. `values` are the other Scenario fields. `Scenario.at_altitude(400e3)`
-        is the nominal orbit."""
+        is the nominal orbit.
+
+        The altitude must be positive: a circular orbit at or below the Earth's surface is
+        meaningless. Only with `mu=0` (no orbit, no gravity) may it be any value above
+        `-EARTH_RADIUS` (then it only places the hub)."""
         if "orbit_radius" in values:
             raise TypeError("Scenario.at_altitude sets orbit_radius from the altitude; give one or the other.")
-        if _is_concrete(altitude) and not float(altitude) > -EARTH_RADIUS:
-            raise ValueError(f"Scenario.at_altitude: altitude must be > -EARTH_RADIUS, got {altitude!r} m.")
+        if _is_concrete(altitude):
+            mu = values.get("mu", _FLOATS["mu"][0])
+            no_orbit = _is_concrete(mu) and np.ndim(mu) == 0 and float(mu) == 0.0
+            if no_orbit and not float(altitude) > -EARTH_RADIUS:
+                raise ValueError(f"Scenario.at_altitude: altitude must be > -EARTH_RADIUS, got {altitude!r} m.")
+            if not no_orbit and not float(altitude) > 0:
+                raise ValueError(
+                    f"Scenario.at_altitude: altitude must be > 0 m above EARTH_RADIUS (a circular orbit "
+                    f"inside the Earth is meaningless), got {altitude!r} m. Give it in m (400 km is 400e3)."
+                )
         return cls(orbit_radius=EARTH_RADIUS + altitude, **values)
 
     @property
