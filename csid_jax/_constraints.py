@@ -16,7 +16,7 @@ class ConstraintSet(eqx.Module):
     """Feasible set of the area ratios xi; the gains are unconstrained.
 
     - `label`: `"CU"` box xi_min <= xi <= xi_max, mass free; `"UC"` mass M_B = M_B0,
-        xi free; `"CC"` both; `"UU"` neither (docs/model.md).
+        xi free; `"CC"` both; `"UU"` neither ([the model][model-constraint-sets]).
     - `xi_min`, `xi_max`: the box (paper: 0.5, 1.5).
     - `xi_floor`: lower bound for "free" areas, since a beam cannot have zero area.
     - `area_sum`: sum(xi) fixed by the mass equality (M_B is proportional to sum(xi)

@@ -1,6 +1,6 @@
 """Equations of motion of the orbiting hub + flexible beam (Kane's method, planar).
 
-Coordinates q = [R, Phi, Theta, eta_1..eta_nu] and speeds u = dq/dt (docs/model.md).
+Coordinates q = [R, Phi, Theta, eta_1..eta_nu] and speeds u = dq/dt ([the model][model-coordinates]).
 A beam point at undeformed distance x from the root is at
 
     p(x) = R e_r + X(x) a1 + Y(x) a2,   X = r_h + x - s(x),   Y = w(x) = Psi(x) . eta,

@@ -1,4 +1,4 @@
-"""The performance index J(gamma) (paper Eq. 8, docs/model.md) and its calibration."""
+"""The performance index J(gamma) (paper Eq. 8, [the model][model-performance-index]) and its calibration."""
 
 from __future__ import annotations
 
@@ -128,7 +128,7 @@ def calibrate_weights(
 
     The paper chose w_Q, w_R, w_S "to yield roughly equal magnitude contributions" at
     its start; the frozen defaults do that for the nominal scenario (uniform start, J0 =
-    111.73, a = 0; docs/model.md). **For your own spacecraft, recalibrate**: the terms
+    111.73, a = 0; [the model][model-weights]). **For your own spacecraft, recalibrate**: the terms
     scale with the inertia, the slew and the beam, so the paper's weights leave the terms
     unequal and J0 far from the paper's (the spacecraft of `examples/own_spacecraft.py`,
     a 300 kg hub with a 30 m beam slewing 90 degrees in 90 s, starts at J0 = 1917.5 =
