@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import diffrax
 import equinox as eqx
+import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from ._scenario import Scenario, initial_design
@@ -148,10 +150,40 @@ def calibrate_weights(
         of case 1).
 
     **Returns:** `scenario` with `w_q`, `w_r`, `w_s` replaced.
+
+    **Raises:** `ValueError` for a `target` that is not finite and positive (0 would make
+    J = 0 for every design); for a scenario with no slew (`slew_angle = 0`) that starts at
+    rest (`theta_rate0`, `eta0`, `eta_rate0` all zero), where only the gravity-gradient
+    drift moves the spacecraft and the weights would be arbitrary (w_q ~ 1e9): give
+    `w_q`, `w_r`, `w_s` yourself; and where a term's integral is zero or not finite.
+    Traced values are checked at run time.
     """
+    if _is_concrete(target):
+        if isinstance(target, bool) or not np.ndim(target) == 0 or not np.isfinite(target) or not target > 0:
+            raise ValueError(f"calibrate_weights: target must be a finite J > 0, got {target!r}.")
+    else:
+        target = eqx.error_if(target, ~(jnp.isfinite(target) & (target > 0)), "calibrate_weights: target must be > 0.")
+    scenario = scenario.checked()
+    at_rest = [scenario.slew_angle, scenario.theta_rate0, scenario.eta0, scenario.eta_rate0]
+    if all(_is_concrete(x) for x in at_rest) and not any(np.any(np.asarray(x) != 0) for x in at_rest):
+        raise ValueError(
+            "calibrate_weights: Scenario.slew_angle is 0 and the spacecraft starts at rest, so only the "
+            "gravity-gradient drift excites J's integral terms and the weights would be arbitrary; "
+            "give w_q, w_r and w_s yourself (or a slew, or an initial motion to calibrate on)."
+        )
     if gamma is None:
         gamma = jnp.concatenate([jnp.ones(scenario.n_sections), initial_design("uniform")[10:]])
     terms = cost_breakdown(gamma, scenario)
     share = target / 3.0
     weights = [2 * share / terms.q_integral, 2 * share / terms.r_integral, 2 * share / terms.s_integral]
+    for name, weight in zip(("w_q", "w_r", "w_s"), weights):
+        if _is_concrete(weight) and not (np.isfinite(weight) and weight > 0):
+            raise ValueError(
+                f"calibrate_weights: {name} would be {float(weight)}: its integral term is zero or not "
+                "finite at gamma; give w_q, w_r and w_s yourself."
+            )
     return eqx.tree_at(lambda s: (s.w_q, s.w_r, s.w_s), scenario, tuple(weights))
+
+
+def _is_concrete(x) -> bool:
+    return not isinstance(x, jax.core.Tracer)

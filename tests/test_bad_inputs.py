@@ -69,3 +69,20 @@ def test_numpy_integers_are_ints():
         cj.Scenario(n_modes=2.0)
     with pytest.raises(ValueError, match="Scenario.max_steps must be an int >= 1"):
         cj.Scenario(max_steps=True)
+
+
+@pytest.mark.parametrize("target", [0.0, -5.0, np.nan, np.inf])
+def test_calibrate_weights_refuses_a_target_that_is_not_positive(nominal, target):
+    with pytest.raises(ValueError, match="calibrate_weights: target must be a finite J > 0"):
+        cj.calibrate_weights(nominal, target=target)
+
+
+def test_calibrate_weights_refuses_a_scenario_with_nothing_to_calibrate_on(short):
+    still = cj.Scenario(slew_angle=0.0, t_final=40.0, slew_time=30.0)
+    with pytest.raises(ValueError, match="slew_angle is 0 and the spacecraft starts at rest"):
+        cj.calibrate_weights(still)
+    # An initial motion is something to calibrate on, slew or not.
+    shaken = cj.Scenario(slew_angle=0.0, theta_rate0=1e-3, eta_rate0=[1e-3, 0.0, 0.0], t_final=40.0, slew_time=30.0)
+    calibrated = cj.calibrate_weights(shaken)
+    terms = cj.cost_breakdown(cj.initial_design("uniform"), calibrated)
+    np.testing.assert_allclose([terms.q, terms.r, terms.s], 111.73 / 3, rtol=1e-6)
