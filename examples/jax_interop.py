@@ -6,6 +6,8 @@ your own optax loop over the gains.
 `csid_jax.performance_index(gamma, scenario)` is a pure JAX function of the 14 design
 variables and of every float of the Scenario, so JAX's transformations compose with it.
 `--quick` shortens the manoeuvre and the loop (a smoke run for the tests).
+It calls `cj.configure_cpu()` first, before any JAX computation, as every script should
+(about 3x faster J on a CPU).
 """
 
 import argparse

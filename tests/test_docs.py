@@ -130,3 +130,21 @@ def test_a_figure_that_drifts_is_caught_and_filled(tmp_path):
     # A new measurement that the figures file does not follow is caught too.
     (tmp_path / "docs" / "bench.txt").write_text("the run took 15 s\n")
     assert any("docs/bench.txt gives '15 s'" in p for p in figures.problems(tmp_path))
+
+
+def test_the_readme_names_only_options_the_sweep_has():
+    from experiments.cli import make_parser
+
+    readme = (ROOT / "README.md").read_text()
+    section = readme.split("\n## The main job", 1)[1].split("\n## ", 1)[0]
+    named = set(re.findall(r"`(--[a-z][a-z-]*)", section))
+    known = {flag for action in make_parser()._actions for flag in action.option_strings}
+    assert named and named <= known, f"the README names options the sweep lacks: {sorted(named - known)}"
+
+
+def test_the_readme_jax_block_calls_configure_cpu_first():
+    readme = (ROOT / "README.md").read_text()
+    section = readme.split("\n## J in your own JAX code\n", 1)[1].split("\n## ", 1)[0]
+    (block,) = re.findall(r"```python\n(.*?)```", section, flags=re.S)
+    calls = [line for line in block.splitlines() if line and not line.startswith(("import", "from"))]
+    assert calls[0].startswith("cj.configure_cpu()"), calls[0]
