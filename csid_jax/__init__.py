@@ -1,7 +1,37 @@
 """csid_jax: differentiable control/structure integrated design of flexible spacecraft.
 
-Importing csid_jax enables float64 in JAX (`jax_enable_x64`): the orbit radius (6.8e6 m)
-and the beam's deflections (1e-3 m) cannot share float32.
+WARNING: importing csid_jax turns on float64 in JAX (`jax_enable_x64 = True`) for the
+whole process, your own JAX code included: arrays made without a dtype become float64.
+The orbit radius (6.8e6 m) and the beam's deflections (1e-3 m) cannot share float32.
+
+A rigid hub with a flexible beam, in a circular orbit, slews through a commanded angle
+under feedback control. The design gamma holds the beam's 10 section area ratios xi and
+the 4 feedback gains G1..G4; csid_jax simulates the manoeuvre (Kane's equations of hub,
+beam and orbit, solved by diffrax) and makes the performance index J(gamma), which
+charges the beam's vibration, the control effort, the tracking error and optionally the
+beam's mass, a pure JAX function: jax.grad, jit, vmap and jvp apply to it.
+
+Where to start:
+
+    import csid_jax as cj
+    cj.configure_cpu()                        # first thing in a script: ~3x faster on a CPU
+    scenario = cj.Scenario()                  # the paper's spacecraft; every field in SI units
+    gamma = cj.initial_design("uniform")      # (14,): xi_1..xi_10, then G1..G4
+    J = cj.performance_index(gamma, scenario) # 111.73; jax.grad of it is the adjoint gradient
+    trajectory = cj.simulate(gamma, scenario) # the manoeuvre: attitude, tip deflection, torque
+    problem = cj.Problem(scenario, cj.ConstraintSet("CU"))  # or "UC", "CC", "UU"
+    record = cj.minimize(problem, cj.ProjectedGaussNewton(), cj.to_scaled(gamma, 10))
+
+- Scenario: every parameter, initial condition, weight and solver setting (help(cj.Scenario)).
+- performance_index, cost_breakdown, sensitivities: J, its terms, its derivatives.
+- Problem, ConstraintSet, minimize: the constrained optimization and its record.
+- starting_point(scenario): your own spacecraft's start (starting gains, calibrated
+  weights); use Scenario(reference="design") so every design performs the slew, and
+  slew_check(gamma, scenario) to see whether a design does.
+- simulate: the trajectory of a design.
+
+The study of the paper: `python -m experiments.sweep` from a checkout. Documentation:
+README.md and the docs site (`mkdocs serve`).
 """
 
 import jax as _jax

@@ -148,3 +148,12 @@ def test_the_readme_jax_block_calls_configure_cpu_first():
     (block,) = re.findall(r"```python\n(.*?)```", section, flags=re.S)
     calls = [line for line in block.splitlines() if line and not line.startswith(("import", "from"))]
     assert calls[0].startswith("cj.configure_cpu()"), calls[0]
+
+
+def test_help_csid_jax_warns_of_float64_and_names_real_entry_points():
+    import csid_jax
+
+    doc = csid_jax.__doc__
+    assert "WARNING: importing csid_jax turns on float64" in doc and "jax_enable_x64" in doc
+    for name in ("Scenario", "performance_index", "Problem", "minimize", "starting_point", "simulate", "slew_check"):
+        assert f"{name}" in doc and hasattr(csid_jax, name), name
