@@ -48,6 +48,31 @@ def apply_runtime(args) -> dict:
     return {"xla_defaults": bool(args.xla_defaults), "XLA_FLAGS": os.environ.get("XLA_FLAGS", ""), "cores": cores}
 
 
+def count(low: int = 1):
+    """An argparse type: an integer at least `low` (`--max-iter -1` is refused at once,
+    not after a run)."""
+    from experiments.cli import number
+
+    return number(int, low)
+
+
+def real(low: float = 0.0, above: bool = False):
+    """An argparse type: a finite number at least `low` (above it, with `above`)."""
+    from experiments.cli import number
+
+    return number(float, low, above)
+
+
+def write_json(path, data, indent: int = 1) -> None:
+    """Write a benchmark's results to `path` atomically: the old file or the whole new
+    one, never a truncated or empty one (a full disk, say)."""
+    import json
+
+    from experiments.results import write_text_atomic
+
+    write_text_atomic(path, json.dumps(data, indent=indent))
+
+
 def check_json_argument(parser, path) -> None:
     """Fail at once, before any measuring, if `--json PATH` could not be written."""
     from experiments.results import ResultsError, check_json_target

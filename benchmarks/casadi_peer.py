@@ -36,7 +36,6 @@ csid_ipopt}.{iterations, evaluations, wall_s, Jf, ...}`.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import time
 
@@ -824,7 +823,7 @@ def _print_nominal(n: dict) -> None:
 
 
 def make_parser() -> argparse.ArgumentParser:
-    from benchmarks._timing import add_runtime_argument
+    from benchmarks._timing import add_runtime_argument, count, real
 
     parser = argparse.ArgumentParser(
         prog="python -m benchmarks.casadi_peer", description=__doc__,
@@ -834,20 +833,20 @@ def make_parser() -> argparse.ArgumentParser:
         "--quick", action="store_true", help="nominal figures only, a few minutes (default: the optimizations too)"
     )
     parser.add_argument("--cases", default="1,3,5", help="cases to optimize (default: %(default)s)")
-    parser.add_argument("--ipopt-tol", type=float, default=1e-5, help="IPOPT's tol (default: %(default)s)")
-    parser.add_argument("--gtol", type=float, default=1e-3, help="csid_jax's gradient tolerance (default: %(default)s)")
-    parser.add_argument("--max-iter", type=int, default=300, help="iteration limit of every method (default: %(default)s)")
-    parser.add_argument("--max-steps", type=int, default=20_000, help="solver step limit (default: %(default)s)")
+    parser.add_argument("--ipopt-tol", type=real(0.0, above=True), default=1e-5, help="IPOPT's tol (default: %(default)s)")
+    parser.add_argument("--gtol", type=real(0.0), default=1e-3, help="csid_jax's gradient tolerance (default: %(default)s)")
+    parser.add_argument("--max-iter", type=count(1), default=300, help="iteration limit of every method (default: %(default)s)")
+    parser.add_argument("--max-steps", type=count(1), default=20_000, help="solver step limit (default: %(default)s)")
     parser.add_argument(
         "--casadi-max-wall",
-        type=float,
+        type=real(0.0, above=True),
         default=None,
         help="wall-time limit of CasADi + IPOPT per case, s (IPOPT's max_wall_time; default: none)",
     )
     parser.add_argument(
         "--methods", default=",".join(METHODS), help="optimizations per case (default: %(default)s)"
     )
-    parser.add_argument("--repeats", type=int, default=3, help="timing repeats (default: %(default)s)")
+    parser.add_argument("--repeats", type=count(1), default=3, help="timing repeats (default: %(default)s)")
     parser.add_argument(
         "--json", default=None, help="write the results to this file, checked before running (default: print only)"
     )
@@ -856,7 +855,12 @@ def make_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None):
-    from benchmarks._timing import apply_runtime, check_cases_argument, check_json_argument
+    from benchmarks._timing import (
+        apply_runtime,
+        check_cases_argument,
+        check_json_argument,
+        write_json,
+    )
 
     parser = make_parser()
     args = parser.parse_args(argv)
@@ -888,8 +892,7 @@ def main(argv=None):
                 print(f"| {case_id} | {name} | {r['iterations']} | {r['objective_calls']} | {r['gradient_calls']} | "
                       f"{r['wall_s']:.1f} | {to_best} | {r['Jf']:.6f} | {r['pg_norm']:.1e} | {r['stop']} |", flush=True)
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(results, f, indent=1)
+        write_json(args.json, results, indent=1)
 
 
 if __name__ == "__main__":

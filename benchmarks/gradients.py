@@ -15,7 +15,6 @@ of 1e-9 relative; it sets the best FD steps (sqrt(noise) forward, noise^(1/3) ce
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 import diffrax
@@ -32,6 +31,7 @@ from ._timing import (
     best_time,
     check_json_argument,
     compile_time,
+    write_json,
 )
 
 _J = eqx.filter_jit(cj.performance_index)
@@ -206,8 +206,7 @@ def main(argv=None):
 
 def _write(result, path):
     if path:
-        with open(path, "w") as f:
-            json.dump(result, f, indent=2)
+        write_json(path, result, indent=2)
     return result
 
 

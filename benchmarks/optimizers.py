@@ -21,7 +21,6 @@ trust-constr gtol 1e-6) or on `--max-iter`.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 import warnings
 
@@ -31,7 +30,15 @@ import scipy.optimize
 import csid_jax as cj
 from experiments.cases import get_case
 
-from ._timing import add_runtime_argument, apply_runtime, check_cases_argument, check_json_argument
+from ._timing import (
+    add_runtime_argument,
+    apply_runtime,
+    check_cases_argument,
+    check_json_argument,
+    count,
+    real,
+    write_json,
+)
 
 _SCIPY = {"slsqp": "SLSQP", "trust-constr": "trust-constr"}
 
@@ -133,9 +140,9 @@ def make_parser() -> argparse.ArgumentParser:
         default="spg,bfgs,slsqp,trust-constr",
         help="comma-separated csid_jax optimizers and SciPy methods (default: %(default)s)",
     )
-    parser.add_argument("--max-iter", type=int, default=500, help="iteration limit (default: %(default)s)")
-    parser.add_argument("--gtol", type=float, default=1e-3, help="csid_jax's tolerance (default: %(default)s)")
-    parser.add_argument("--max-steps", type=int, default=20_000, help="solver step limit (default: %(default)s)")
+    parser.add_argument("--max-iter", type=count(1), default=500, help="iteration limit (default: %(default)s)")
+    parser.add_argument("--gtol", type=real(0.0), default=1e-3, help="csid_jax's tolerance (default: %(default)s)")
+    parser.add_argument("--max-steps", type=count(1), default=20_000, help="solver step limit (default: %(default)s)")
     parser.add_argument("--json", default=None, help="write the results to this file (default: print only)")
     add_runtime_argument(parser)
     return parser
@@ -168,8 +175,7 @@ def main(argv=None):
                 flush=True,
             )
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(results, f, indent=1)
+        write_json(args.json, results, indent=1)
 
 
 if __name__ == "__main__":

@@ -9,7 +9,6 @@ size) on the trivial vector field dy/dt = -y of the same state size.
 from __future__ import annotations
 
 import argparse
-import json
 
 import diffrax
 import equinox as eqx
@@ -25,6 +24,7 @@ from ._timing import (
     best_time,
     check_json_argument,
     compile_time,
+    write_json,
 )
 
 
@@ -145,8 +145,7 @@ def main(argv=None):
         if args.plot:
             _plot(result["scaling"], args.plot)
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(result, f, indent=2)
+        write_json(args.json, result, indent=2)
     return result
 
 

@@ -20,6 +20,8 @@ HEADLINE_IDS = ["1-no-orbit", "10-no-orbit"]
 # less and J does not charge the missed slew). "-mass" reruns them with the paper's own
 # full-index mass weight a = 0.1 per kg, which makes UU well posed.
 WELL_POSED_UU_IDS = ["7-mass", "8-mass"]
+# What the sweep runs by default: the eleven cases and the four reruns above.
+ALL_IDS = [*CASE_IDS, *HEADLINE_IDS, *WELL_POSED_UU_IDS]
 # Chosen by measurement (`python -m benchmarks.optimizers` and the sweep itself; wall time
 # to the gradient tolerance, docs/bench_optimizers.txt): projected Gauss-Newton with its
 # secant correction where it is fastest, on CU, CC and UC (cases 1, 5, 3: about half the
@@ -71,14 +73,20 @@ class Case:
             sc = eqx.tree_at(lambda s: s.mu, sc, jnp.zeros(()))
         return sc
 
-    def initial_design(self, finished: dict[str, dict]) -> np.ndarray:
+    def initial_design(self, finished: dict[str, dict], gains=None) -> np.ndarray:
+        """gamma0 `(14,)`: the case's areas (uniform, tailored, or case 5's final ones in
+        `finished`), then `gains` (G1..G4: N m/rad, N m s/rad, N/m, N s/m; None: the
+        paper's Table 2 gains, exactly)."""
         if self.initial in ("uniform", "tailored"):
-            return np.array(cj.initial_design(self.initial))
-        source = finished.get(self.depends_on)
-        if source is None:
-            raise ValueError(f"Case {self.case_id} starts from case {self.depends_on}, which has not run.")
-        gamma = np.array(cj.initial_design("uniform"))
-        gamma[:10] = source["final"]["xi"]
+            gamma = np.array(cj.initial_design(self.initial))
+        else:
+            source = finished.get(self.depends_on)
+            if source is None:
+                raise ValueError(f"Case {self.case_id} starts from case {self.depends_on}, which has not run.")
+            gamma = np.array(cj.initial_design("uniform"))
+            gamma[:10] = source["final"]["xi"]
+        if gains is not None:
+            gamma[10:] = np.asarray(gains, dtype=float)
         return gamma
 
     def constraint(self, gamma0) -> cj.ConstraintSet:

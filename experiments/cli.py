@@ -2,39 +2,99 @@
 
     python -m experiments.sweep [--cases 1,2,...] [--optimizer NAME] [--max-iter N]
         [--gtol TOL] [--out DIR] [--resume | --force] [--jobs N | --scheduler ADDRESS]
-        [--scenario FILE]
+        [--scenario FILE] [--reference {nominal,design}]
 
 Each case is a task on Dask: by default an embedded local cluster of --jobs worker
 processes (one per core); --scheduler ADDRESS runs the same sweep on an existing cluster
-(`dask scheduler` / `dask worker`, or dask-jobqueue on SLURM or PBS). Writes into --out:
-case_<id>.json per case (settings, history of J and z, final design in physical units,
-stop reason, evaluation counts; each written atomically after every iteration),
+(`dask scheduler` / `dask worker`, or dask-jobqueue on SLURM or PBS), which must answer
+within 10 s. Writes into --out: case_<id>.json per case (settings, history of J and z,
+final design in physical units, stop reason, evaluation counts, where the rigid reference
+ends against the commanded attitude; each written atomically after every iteration),
 evaluations.json (the simulations the findings and figures need), report.md (built from
-every case file in --out) and fig*.png. The headline comparison reruns cases 1 and 10
-with orbital dynamics unmodeled (mu = 0) unless --no-headline; the well-posed UU reruns
-7-mass and 8-mass run with cases 7 and 8 unless --no-uu-mass. After a crash or Ctrl-C,
---resume continues each case from its last completed iteration (and a case stopped on
-the iteration limit when --max-iter is now larger); it refuses a case saved with other
-settings. Without --resume or --force the sweep does not write over existing results.
+every case file in --out) and fig*.png.
+
+Cases: 1..11 (the paper's Table 3), and four reruns of their own: 1-no-orbit and
+10-no-orbit (orbital dynamics unmodeled, mu = 0: the headline comparison) and 7-mass,
+8-mass (UU with the mass weight a = 0.1 per kg, well posed). The default runs all
+fifteen (--no-headline, --no-uu-mass drop the reruns from it); --cases runs exactly the
+cases named, plus case 5 for cases 9 and 11, which start from its final areas (said
+when it is added).
+
+After a crash or Ctrl-C, --resume continues each case from its last completed iteration
+(and a case stopped on the iteration limit when --max-iter is now larger); it refuses a
+case saved with other settings. Without --resume or --force the sweep does not write
+over existing results. Before computing, the sweep checks --out: a real 1 MiB write and
+at least 100 MiB free, no stray case_*.json (every one must be a case file of the sweep),
+and no other sweep at work there (the lock file .sweep.lock, with its pid and host; one
+left by a process that is gone is taken over). A case file that cannot be written
+mid-run (a full disk) ends the run with one line, keeping what was written.
 
 --scenario FILE runs every case on your own spacecraft: a TOML file of csid_jax.Scenario
 fields (SI units, radians; plus `altitude` in m and `calibrate_weights = true`; see
-examples/scenarios/heavy_long.toml). Each case still sets its own mass weight (and zero
-integral weights for case 9, mu = 0 for the -no-orbit reruns), and --t-final, --rtol and
---max-steps apply on top. The scenario's fields go into every case file.
+examples/scenarios/heavy_long.toml). It follows the API recipe, csid_jax.starting_point:
+every case starts from its own areas (uniform, tailored, or case 5's final ones) with
+csid_jax.starting_gains(scenario), and `calibrate_weights = true` calibrates w_q, w_r,
+w_s once at the uniform areas with those gains, after the flags below are applied. The
+sweep prints the starting gains and the weights. Each case still sets its own mass
+weight (and zero integral weights for case 9, mu = 0 for the -no-orbit reruns). Without
+--scenario: the paper's spacecraft, its Table 2 gains and weights.
+
+--t-final, --slew-time, --rtol, --max-steps and --reference change the scenario (the
+paper's, or the file's) only when given; --t-final must be at least the slew time. The
+scenario's fields and the flags go into every case file, so --resume refuses a change.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import time
 from pathlib import Path
 
 import csid_jax as cj
 
-from .cases import CASE_IDS, HEADLINE_IDS, WELL_POSED_UU_IDS, get_case, run_order
-from .results import ResultsError, case_path, check_writable, existing_cases, read_case, read_folder
+from .cases import ALL_IDS, HEADLINE_IDS, WELL_POSED_UU_IDS, get_case, run_order
+from .results import (
+    ResultsError,
+    case_path,
+    check_folder,
+    check_writable,
+    existing_cases,
+    lock_folder,
+    read_case,
+    read_folder,
+)
+
+# The paper's spacecraft: a failing line-search trial (absurd gains, say) runs to the
+# step limit; 20000 (13x the nominal 1570) keeps it cheap. Its J values were computed so.
+PAPER_MAX_STEPS = 20_000
+GAIN_UNITS = ("N m/rad", "N m s/rad", "N/m", "N s/m")
+REFERENCES = {
+    "nominal": "the paper's reference torque, the same for every design",
+    "design": "from each design's own rigid inertia, so the reference performs the commanded slew",
+}
+
+
+def number(kind=float, low: float | None = None, above: bool = False):
+    """An argparse type: a finite `kind` (int or float) at least `low` (above it, with
+    `above`); a bad value gives argparse's one-line error naming the flag."""
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"must be {'an integer' if kind is int else 'a number'}, got {text!r}"
+            ) from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+        if low is not None and (value <= low if above else value < low):
+            raise argparse.ArgumentTypeError(f"must be {'>' if above else '>='} {low:g}, got {text!r}")
+        return value
+
+    parse.__name__ = kind.__name__  # argparse names the type in some messages
+    return parse
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -44,32 +104,49 @@ def make_parser() -> argparse.ArgumentParser:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--cases", default=",".join(CASE_IDS), help="comma-separated case ids (default: %(default)s)")
+    p.add_argument(
+        "--cases",
+        default=None,
+        help="comma-separated case ids, run exactly (plus case 5 for 9 and 11): 1..11, 1-no-orbit, 10-no-orbit, "
+        f"7-mass, 8-mass (default: all fifteen, {','.join(ALL_IDS)})",
+    )
     p.add_argument(
         "--optimizer",
         default=None,
         choices=sorted(cj.OPTIMIZERS),
         help="for every case (default: gauss-newton on CU, CC, UC; bfgs on UU)",
     )
-    p.add_argument("--max-iter", type=int, default=500, help="iteration limit per case (default: %(default)s)")
-    p.add_argument("--gtol", type=float, default=1e-3, help="projected-gradient norm tolerance (default: %(default)s)")
+    p.add_argument("--max-iter", type=number(int, 0), default=500, help="iteration limit per case (default: %(default)s)")
+    p.add_argument(
+        "--gtol", type=number(float, 0), default=1e-3, help="projected-gradient norm tolerance (default: %(default)s)"
+    )
     p.add_argument("--out", default="results", help="output folder (default: %(default)s)")
     p.add_argument(
         "--scenario",
         default=None,
         metavar="FILE",
-        help="TOML file of csid_jax.Scenario fields every case starts from (default: the nominal scenario)",
+        help="TOML file of csid_jax.Scenario fields: your own spacecraft, started as csid_jax.starting_point does "
+        "(default: the paper's spacecraft, Table 2 gains)",
+    )
+    p.add_argument(
+        "--reference",
+        default=None,
+        choices=("nominal", "design"),
+        help="Scenario.reference of every case: 'nominal', the paper's reference torque, the same for every design; "
+        "'design', the design's own rigid inertia, so the reference performs the commanded slew "
+        "(default: the scenario's own: nominal for the paper's spacecraft, a --scenario file's `reference`, "
+        "design if it has none)",
     )
     p.add_argument("--no-orbit", action="store_true", help="orbital dynamics unmodeled (mu = 0) for every case")
-    p.add_argument("--no-headline", action="store_true", help="skip the mu = 0 reruns of cases 1, 10")
-    p.add_argument("--no-uu-mass", action="store_true", help="skip the well-posed UU reruns 7-mass, 8-mass")
+    p.add_argument("--no-headline", action="store_true", help="leave the mu = 0 reruns 1-no-orbit, 10-no-orbit out of the default cases")
+    p.add_argument("--no-uu-mass", action="store_true", help="leave the well-posed UU reruns 7-mass, 8-mass out of the default cases")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     again = p.add_mutually_exclusive_group()
     again.add_argument("--resume", action="store_true", help="continue from the case files in --out")
     again.add_argument("--force", action="store_true", help="rerun cases whose files exist in --out, replacing them")
     p.add_argument(
         "--jobs",
-        type=int,
+        type=number(int, 1),
         default=os.cpu_count() or 1,
         help="worker processes of the embedded cluster, ~1 GB memory each (default: CPU count, %(default)s)",
     )
@@ -77,98 +154,179 @@ def make_parser() -> argparse.ArgumentParser:
         "--scheduler",
         default=None,
         metavar="ADDRESS",
-        help="run on this existing Dask scheduler (tcp://host:8786) instead of an embedded cluster "
-        "(default: an embedded cluster of --jobs workers)",
+        help="run on this existing Dask scheduler (tcp://host:8786) instead of an embedded cluster; one that does "
+        "not answer within 10 s is refused (default: an embedded cluster of --jobs workers)",
     )
     p.add_argument(
         "--t-final",
-        type=float,
+        type=number(float, 0, above=True),
         default=None,
-        help="override t_f, s, and set slew_time to min(60, t_f/3) (smoke runs; default: the scenario's, 180 nominal)",
+        help="t_f, s: the end of J's integral, at least the slew time (default: the scenario's, 180 on the paper's "
+        "spacecraft)",
     )
     p.add_argument(
-        "--rtol", type=float, default=None, help="override the solver rtol and atol (default: the scenario's, 1e-8 nominal)"
+        "--slew-time",
+        type=number(float, 0, above=True),
+        default=None,
+        help="t_m, s: the reference slew's duration, at most t_f (default: the scenario's, 60 on the paper's spacecraft)",
+    )
+    p.add_argument(
+        "--rtol",
+        type=number(float, 0, above=True),
+        default=None,
+        help="the solver's rtol and atol (default: the scenario's, 1e-8 on the paper's spacecraft)",
     )
     p.add_argument(
         "--max-steps",
-        type=int,
-        default=20_000,
-        help="solver step limit; a trial design that needs more is rejected as failed (default: %(default)s, "
-        "13x the nominal 1570)",
+        type=number(int, 1),
+        default=None,
+        help="solver step limit; a trial design that needs more is rejected as failed (default: a --scenario "
+        f"file's max_steps; {PAPER_MAX_STEPS} on the paper's spacecraft, 13x the nominal 1570)",
     )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress bar nor status lines, only a line per finished case (when stdout is not a terminal "
+        "there is no bar anyway: a status line every minute instead)",
+    )
     return p
 
 
 def parse_args(argv=None):
     p = make_parser()
     args = p.parse_args(argv)
-    args.case_ids = [c.strip() for c in args.cases.split(",") if c.strip()]
-    if not args.case_ids:
-        p.error("--cases is empty; give case ids such as 1,3,5 (default: all eleven)")
-    for cid in args.case_ids:
+    args.order, args.added = _case_ids(p, args)
+    return args
+
+
+def _case_ids(p, args) -> tuple[list[str], list[tuple[str, str]]]:
+    """The cases to run, in run order, and the (case, dependency) pairs added to them."""
+    dropped = {}
+    if args.no_orbit:
+        dropped.update(dict.fromkeys(HEADLINE_IDS, "--no-orbit (they would be cases 1 and 10 again)"))
+    elif args.no_headline:
+        dropped.update(dict.fromkeys(HEADLINE_IDS, "--no-headline"))
+    if args.no_uu_mass:
+        dropped.update(dict.fromkeys(WELL_POSED_UU_IDS, "--no-uu-mass"))
+    if args.cases is None:
+        named = [c for c in ALL_IDS if c not in dropped]
+    else:
+        named = list(dict.fromkeys(c.strip() for c in args.cases.split(",") if c.strip()))
+        if not named:
+            p.error("--cases is empty; give case ids such as 1,3,5 (default: all fifteen)")
+    for cid in named:
         try:
             get_case(cid)
         except ValueError as error:
             p.error(f"--cases: {error}")
-    if args.jobs < 1:
-        p.error("--jobs must be at least 1")
-    if args.max_iter < 0 or args.gtol < 0:
-        p.error("--max-iter and --gtol must be non-negative")
-    if args.max_steps < 1:
-        p.error("--max-steps must be at least 1")
-    if args.t_final is not None and not args.t_final > 0:
-        p.error("--t-final must be positive")
-    if args.rtol is not None and not args.rtol > 0:
-        p.error("--rtol must be positive")
-    return args
+        if cid in dropped:
+            p.error(f"--cases names {cid}, which {dropped[cid]} leaves out; drop one of the two")
+    order = run_order(named)
+    added = [(cid, get_case(cid).depends_on) for cid in named if get_case(cid).depends_on not in (None, *named)]
+    return order, list(dict.fromkeys(added))
 
 
-def _case_ids(args) -> list[str]:
-    case_ids = list(args.case_ids)
-    extras = []
-    if not args.no_headline and not args.no_orbit:
-        extras += HEADLINE_IDS
-    if not args.no_uu_mass:
-        extras += WELL_POSED_UU_IDS
-    case_ids += [e for e in extras if e.split("-")[0] in case_ids and e not in case_ids]
-    return run_order(case_ids)
-
-
-def _base_scenario(path: str | None) -> dict | None:
-    """The fields of the `--scenario` file's scenario (None without one); **raises**
-    `ValueError` (or `FileNotFoundError`) naming the file and what is wrong."""
-    if path is None:
-        return None
-    from csid_jax._scenario_file import scenario_to_mapping
-
-    scenario = cj.load_scenario(path)
-    if scenario.n_sections != 10:
-        raise ValueError(
-            f"Scenario file {path}: the sweep's cases design 10 sections (the paper's Table 2); "
-            f"n_sections is {scenario.n_sections}."
-        )
-    return scenario_to_mapping(scenario)
-
-
-def _options(args, scenario: dict | None = None):
+def _options(args):
+    """The run's settings and its base scenario: the `--scenario` file's (or the paper's)
+    with the flags given; **raises** `ValueError` (or `FileNotFoundError`) naming the
+    file or the flag at fault."""
     from .runner import RunOptions
 
-    # A failing line-search trial (absurd gains, say) runs to the step limit: keep it cheap.
-    overrides = {"max_steps": args.max_steps}
-    if args.t_final is not None:
-        overrides["t_final"] = args.t_final
-        overrides["slew_time"] = min(60.0, args.t_final / 3)
-    if args.rtol is not None:
-        overrides["rtol"] = overrides["atol"] = args.rtol
+    if args.scenario is None:
+        base = cj.Scenario()
+    else:
+        try:
+            base = cj.load_scenario(args.scenario)
+        except (ValueError, FileNotFoundError) as error:
+            raise type(error)(f"--scenario: {error}") from None
+        if base.n_sections != 10:
+            raise ValueError(
+                f"--scenario: Scenario file {args.scenario}: the sweep's cases design 10 sections (the paper's "
+                f"Table 2); n_sections is {base.n_sections}."
+            )
+    overrides = _overrides(args, base)
+    scenario = cj.Scenario(**overrides) if args.scenario is None else _with_flags(args.scenario, base, overrides)
     return RunOptions(
         max_iter=args.max_iter,
         gtol=args.gtol,
         optimizer=args.optimizer,
         orbit=not args.no_orbit,
         overrides=overrides,
-        scenario=scenario,
-    )
+        scenario=None if args.scenario is None else _mapping(scenario),
+        start_gains=None if args.scenario is None else tuple(float(g) for g in cj.starting_gains(scenario)),
+    ), scenario
+
+
+def _overrides(args, base: cj.Scenario) -> dict:
+    """The Scenario fields the flags set, only those given (and on the paper's spacecraft
+    its step limit, as its J values were computed); **raises** `ValueError` when t_final
+    would be shorter than the slew time."""
+    overrides = {}
+    if args.max_steps is not None:
+        overrides["max_steps"] = args.max_steps
+    elif args.scenario is None:
+        overrides["max_steps"] = PAPER_MAX_STEPS
+    if args.t_final is not None:
+        overrides["t_final"] = args.t_final
+    if args.slew_time is not None:
+        overrides["slew_time"] = args.slew_time
+    if args.rtol is not None:
+        overrides["rtol"] = overrides["atol"] = args.rtol
+    if args.reference is not None and args.reference != base.reference:
+        overrides["reference"] = args.reference
+    t_final = overrides.get("t_final", float(base.t_final))
+    slew_time = overrides.get("slew_time", float(base.slew_time))
+    if t_final < slew_time:
+        whose = f"{args.scenario}'s" if args.scenario else "the paper's"
+        if args.slew_time is not None:
+            raise ValueError(f"--slew-time {slew_time:g} s is longer than t_final, {t_final:g} s: J's integral must cover the slew.")
+        raise ValueError(
+            f"--t-final {t_final:g} s is shorter than the slew time, {slew_time:g} s ({whose} slew_time): "
+            f"give --slew-time at most {t_final:g}, or a --scenario file with a shorter slew_time."
+        )
+    return overrides
+
+
+def _with_flags(path: str, base: cj.Scenario, overrides: dict) -> cj.Scenario:
+    """The file's scenario with the flags' fields set; a file with `calibrate_weights =
+    true` is calibrated again with them, as csid_jax.starting_point does, so that the
+    weights are those of the problem the sweep solves."""
+    if not overrides:
+        return base
+    import tomllib
+
+    from csid_jax._scenario_file import scenario_from_mapping
+
+    mapping = {**_mapping(base), **overrides}
+    if tomllib.loads(Path(path).read_text()).get("calibrate_weights", False):
+        mapping = {k: v for k, v in mapping.items() if k not in ("w_q", "w_r", "w_s")} | {"calibrate_weights": True}
+    flags = ", ".join(f"{k} = {v!r}" for k, v in overrides.items())
+    return scenario_from_mapping(mapping, source=f"--scenario: Scenario file {path} with {flags}")
+
+
+def _mapping(scenario: cj.Scenario) -> dict:
+    from csid_jax._scenario_file import scenario_to_mapping
+
+    return scenario_to_mapping(scenario)
+
+
+def _start_lines(args, options, scenario: cj.Scenario) -> list[str]:
+    """What every case starts from: the gains (with units), the weights and the reference."""
+    gains = options.start_gains or [float(g) for g in cj.initial_design("uniform")[10:]]
+    listed = ", ".join(f"G{i} = {g:.6g} {unit}" for i, (g, unit) in enumerate(zip(gains, GAIN_UNITS), 1))
+    weights = ", ".join(f"{w} = {float(getattr(scenario, w)):.6g}" for w in ("w_q", "w_r", "w_s"))
+    reference = f"reference: {scenario.reference} ({REFERENCES[scenario.reference]})"
+    if args.scenario is None:
+        return [f"starting gains (the paper's Table 2): {listed}", f"weights (the paper's): {weights}", reference]
+    import tomllib
+
+    calibrated = tomllib.loads(Path(args.scenario).read_text()).get("calibrate_weights", False)
+    how = "calibrated at the uniform areas with these gains" if calibrated else f"as {args.scenario} gives them"
+    return [
+        f"starting gains (csid_jax.starting_gains of {args.scenario}): {listed}",
+        f"weights at the start ({how}): {weights}",
+        reference,
+    ]
 
 
 def _saved_cases(out: Path, order: list[str], options, args) -> dict:
@@ -194,28 +352,37 @@ def _saved_cases(out: Path, order: list[str], options, args) -> dict:
 
 
 def main(argv=None) -> int:
-    """The command line; **returns** the exit status (0: every case finished)."""
+    """The command line; **returns** the exit status (0: every case finished; 1: some
+    case failed; 2: refused before computing, or the results could not be written)."""
     args = parse_args(argv)
     out = Path(args.out)
     try:
         # Loaded here, on the client: the workers get its fields, not the file.
-        options = _options(args, _base_scenario(args.scenario))
+        options, scenario = _options(args)
     except (ValueError, FileNotFoundError) as error:
-        print(f"error: --scenario: {error}")
+        print(f"error: {error}")
         return 2
-    order = _case_ids(args)
+    for cid, dep in args.added:
+        print(f"case {cid} starts from case {dep}'s final areas: case {dep} runs too")
+    for line in _start_lines(args, options, scenario):
+        print(line)
     try:
         check_writable(out)
-        saved = _saved_cases(out, order, options, args)
+        with lock_folder(out):
+            check_folder(out, replacing=args.order if args.force else ())
+            saved = _saved_cases(out, args.order, options, args)
+            return _sweep(args, out, options, saved)
     except ResultsError as error:
         print(f"error: {error}")
         return 2
+
+
+def _sweep(args, out: Path, options, saved: dict) -> int:
+    """The cases, the evaluations, the figures and the report, in the locked `out`."""
     from .cluster import connect, evaluate_all, run_cases
     from .evaluations import Evaluations, needed, spec_key
-    from .figures import draw
-    from .findings import all_findings
-    from .report import write_report
 
+    order = args.order
     start = time.perf_counter()
     try:
         with connect(args.scheduler, min(args.jobs, len(order)), out) as client:
@@ -229,30 +396,56 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"interrupted: every task cancelled; `--resume --out {out}` continues from the last saved iterations")
         return 130
-    except ResultsError as error:
-        print(f"error: {error}")
-        return 2
     wall = time.perf_counter() - start
     known = {spec_key(s): evaluations.get(s) for s in specs if evaluations.get(s) is not None}
     known.update({spec_key(s): v for s, v in zip(missing, values)})
-    evaluations = Evaluations(known)
-    evaluations.save(out)
     failed = {**{c: r for c, r in every.items() if r.failure is not None}, **failed}
-    figures = [] if args.no_figures else draw(finished, evaluations, out)
-    write_report(
-        finished,
-        out,
-        findings=all_findings(finished, evaluations),
-        figures=figures,
-        overrides=options.overrides,
-        orbit=options.orbit,
-        scenario_source=args.scenario,
-        wall=wall,
-        jobs=args.jobs if args.scheduler is None else "the cluster's",
-        failed=failed,
-    )
+    unwritten = _write_outputs(args, out, options, finished, Evaluations(known), failed, wall)
+    if unwritten:
+        print(
+            f"error: {'; '.join(unwritten)}. The case files are complete: free some space, then "
+            f"`--resume --out {out}` writes the rest without optimizing again."
+        )
+        return 2
     print(f"sweep done in {wall:.0f} s; report: {out / 'report.md'}")
     if failed:
         print(f"{len(failed)} case(s) failed: " + "; ".join(f"case {c}: {r.failure['error']}" for c, r in failed.items()))
         return 1
     return 0
+
+
+def _write_outputs(args, out: Path, options, finished: dict, evaluations, failed: dict, wall: float) -> list[str]:
+    """evaluations.json, the figures and report.md, each attempted even when another
+    could not be written (a full disk); **returns** what could not be written."""
+    from .figures import draw
+    from .findings import all_findings
+    from .report import write_report
+
+    unwritten: list[str] = []
+
+    def attempt(what: str, write, default=None):
+        try:
+            return write()
+        except OSError as error:
+            unwritten.append(f"cannot write {what} ({error.strerror or error})")
+            return default
+
+    # evaluations.json last: the largest, and --resume recomputes it without optimizing.
+    figures = [] if args.no_figures else attempt(f"the figures in {out}", lambda: draw(finished, evaluations, out), [])
+    attempt(
+        out / "report.md",
+        lambda: write_report(
+            finished,
+            out,
+            findings=all_findings(finished, evaluations),
+            figures=figures,
+            overrides=options.overrides,
+            orbit=options.orbit,
+            scenario_source=args.scenario,
+            wall=wall,
+            jobs=args.jobs if args.scheduler is None else "the cluster's",
+            failed=failed,
+        ),
+    )
+    attempt(out / "evaluations.json", lambda: evaluations.save(out))
+    return unwritten

@@ -7,17 +7,36 @@ the nominal one), the optimizer's resumable record (history of J and z per itera
 final design in physical units once it has finished, and a failure if it failed. Files
 are written atomically with permissions 0644; a file that is not JSON or not a case file
 raises [`ResultsError`][] naming it.
+
+The folder itself: [`check_writable`][] (a real 1 MiB probe, and at least
+[`MIN_FREE_BYTES`][] free) and [`check_folder`][] (no stray `case_*.json`) before any
+computing, and [`lock_folder`][] so that two sweeps never write into one folder at once.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
+import shutil
+import socket
 import tempfile
+import time
 from pathlib import Path
 
+try:
+    import fcntl
+except ImportError:  # not on Windows: the lock file's contents alone guard the folder
+    fcntl = None
+
 FORMAT = "csid_jax.case/1"
+MIN_FREE_BYTES = 100 * 2**20
+"""Free space (100 MiB) a sweep asks of its `--out` disk before computing: case files (tens
+of kB each), evaluations.json (about 1 MB), the figures (about 1 MB) and JAX's
+compilation cache in `.xla-cache` (tens of MB)."""
+PROBE_BYTES = 2**20
+LOCK_FILE = ".sweep.lock"
 
 
 class ResultsError(ValueError):
@@ -47,7 +66,8 @@ class CaseSettings:
     """What defines a case's run. `--resume` continues a saved case only when every
     field but `max_iter` (which may grow) is the same. `scenario`: every Scenario field
     of the base scenario (`--scenario`), or None for the nominal scenario (and in case
-    files written before it existed, which lack the key)."""
+    files written before it existed, which lack the key). `start_gains`: G1..G4 the case
+    started from, or None for the paper's Table 2 gains (as in files that lack it)."""
 
     case: str
     constraints: str
@@ -61,6 +81,7 @@ class CaseSettings:
     mass_weight: float
     area_sum: float
     scenario: dict | None = None
+    start_gains: list | None = None
 
     def differences(self, other: CaseSettings) -> list[str]:
         """`name: saved -> wanted` for every field that differs, `max_iter` excepted (and
@@ -116,8 +137,9 @@ class CaseResult:
         out: dict = {"format": FORMAT, "case": self.case}
         if self.settings is not None:
             out.update(dataclasses.asdict(self.settings))
-            if out["scenario"] is None:
-                del out["scenario"]  # the nominal scenario: the file reads as before the key existed
+            for key in ("scenario", "start_gains"):
+                if out[key] is None:
+                    del out[key]  # the nominal scenario, Table 2 gains: the file reads as before the keys existed
         for name in ("record", "final", "failure"):
             if getattr(self, name) is not None:
                 out[name] = getattr(self, name)
@@ -131,7 +153,7 @@ class CaseResult:
         if data.get("format", FORMAT) != FORMAT:
             raise ResultsError(f"{source} has format {data.get('format')!r}; this version reads {FORMAT!r}.")
         names = [f.name for f in dataclasses.fields(CaseSettings)]
-        optional = {"scenario"}  # absent: the nominal scenario
+        optional = {"scenario", "start_gains"}  # absent: the nominal scenario, Table 2 gains
         settings = None
         if any(n in data for n in names if n != "case"):
             missing = [n for n in names if n not in data and n not in optional]
@@ -139,6 +161,9 @@ class CaseResult:
                 raise ResultsError(f"{source} is not a complete csid_jax case file: it lacks {missing}.")
             if not isinstance(data.get("scenario"), dict | None):
                 raise ResultsError(f"{source}: its scenario is not a table of Scenario fields.")
+            gains = data.get("start_gains")
+            if gains is not None and not (isinstance(gains, list) and len(gains) == 4):
+                raise ResultsError(f"{source}: its start_gains is not a list of the 4 gains G1..G4.")
             settings = CaseSettings(**{n: data[n] for n in names if n in data})
         record, final, failure = data.get("record"), data.get("final"), data.get("failure")
         if record is not None:
@@ -198,16 +223,145 @@ def existing_cases(out: Path, case_ids: list[str]) -> list[str]:
     return [c for c in case_ids if case_path(out, c).exists()]
 
 
-def check_writable(out: Path) -> None:
-    """Create `out` if needed and check a file can be written there, before any
-    computing starts; **raises** `ResultsError` naming it."""
+def check_writable(out: Path, min_free: int = MIN_FREE_BYTES) -> None:
+    """Create `out` if needed and check, before any computing starts, that a real file
+    can be written there (1 MiB of random bytes, synced to disk: an empty probe passes on
+    a full disk) and that its disk has at least `min_free` bytes free; **raises**
+    `ResultsError` naming it."""
     out = Path(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=out, prefix=".write-check"):
-            pass
+        with tempfile.NamedTemporaryFile(dir=out, prefix=".write-check") as probe:
+            probe.write(os.urandom(PROBE_BYTES))  # random: a compressing filesystem cannot shrink it
+            probe.flush()
+            os.fsync(probe.fileno())
+        free = shutil.disk_usage(out).free
     except OSError as error:
         raise ResultsError(f"--out {out}: cannot write there ({error.strerror or error}).") from None
+    if free < min_free:
+        raise ResultsError(
+            f"--out {out}: its disk has {free / 2**20:.0f} MiB free; a sweep needs at least "
+            f"{min_free / 2**20:.0f} MiB (case files, evaluations, figures, the compilation cache). "
+            "Free some space or choose another --out."
+        )
+
+
+def check_folder(out: Path, replacing=()) -> None:
+    """Before any computing: every `case_*.json` in `out` must be a readable case file of
+    a sweep case (the report reads them all), except those of `replacing` (the cases
+    `--force` reruns); **raises** `ResultsError` naming the first that is not."""
+    from .cases import get_case
+
+    for path in sorted(Path(out).glob("case_*.json")):
+        case_id = path.name.removeprefix("case_").removesuffix(".json")
+        if case_id in replacing:
+            continue
+        try:
+            get_case(case_id)
+        except ValueError:
+            raise ResultsError(
+                f"{path} is not a file of the sweep (there is no case {case_id!r}), and the report reads every "
+                "case_*.json in --out: move it away or rename it."
+            ) from None
+        read_case(path)
+
+
+@contextlib.contextmanager
+def lock_folder(out: Path, note=print):
+    """Hold `out/.sweep.lock` (the owner's pid, host and start time) while a sweep
+    writes into `out`; removed on leaving.
+
+    The lock is an `fcntl.flock` on the file, which the system drops when its process
+    dies. A lock file left by a process that is gone (killed, say) is taken over, with a
+    `note`. **Raises** `ResultsError` naming the folder, the pid and the host when a live
+    sweep holds it, or when the file names another host (whose processes cannot be seen
+    from here).
+    """
+    path = Path(out) / LOCK_FILE
+    me = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.strftime("%Y-%m-%d %H:%M:%S")}
+    fd = _acquire(path, out)
+    try:
+        previous = _holder(os.read(fd, 4096))
+        if previous and previous.get("pid") != me["pid"]:
+            if previous.get("host") != me["host"] or (fcntl is None and _alive(previous.get("pid"))):
+                raise ResultsError(_held(out, path, previous, other_host=previous.get("host") != me["host"]))
+            note(
+                f"note: {path}: took over the lock of pid {previous.get('pid')} on {previous.get('host')} "
+                f"(started {previous.get('started', '?')}), which no longer runs a sweep there"
+            )
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, json.dumps(me).encode(), 0)
+        os.fsync(fd)
+    except OSError as error:
+        os.close(fd)
+        raise ResultsError(f"--out {out}: cannot write its lock file {path} ({error.strerror or error}).") from None
+    except BaseException:
+        os.close(fd)
+        raise
+    try:
+        yield path
+    finally:
+        # Removed while still held: a sweep that opened this file meanwhile finds it gone
+        # once it gets the lock, and tries again with a new one (see _acquire).
+        path.unlink(missing_ok=True)
+        os.close(fd)
+
+
+def _acquire(path: Path, out) -> int:
+    """An open descriptor of `path` holding its flock; **raises** `ResultsError` when a
+    live process holds it."""
+    while True:
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as error:
+            raise ResultsError(f"--out {out}: cannot create its lock file {path} ({error.strerror or error}).") from None
+        if fcntl is None:
+            return fd
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:  # BlockingIOError: held by a running sweep
+            os.close(fd)
+            holder = None
+            with contextlib.suppress(OSError):
+                holder = _holder(path.read_bytes())
+            raise ResultsError(_held(out, path, holder or {}, other_host=False)) from None
+        try:
+            same = os.fstat(fd).st_ino == os.stat(path).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            return fd
+        os.close(fd)  # the file was removed by the sweep that held it: lock its successor
+
+
+def _holder(data: bytes) -> dict | None:
+    try:
+        holder = json.loads(data.decode())
+    except ValueError:
+        return None
+    return holder if isinstance(holder, dict) else None
+
+
+def _alive(pid) -> bool:
+    if not isinstance(pid, int) or pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # another user's process
+    return True
+
+
+def _held(out, path: Path, holder: dict, other_host: bool) -> str:
+    who = f"pid {holder.get('pid', '?')} on host {holder.get('host', '?')} (since {holder.get('started', '?')})"
+    if other_host:
+        return (
+            f"--out {out} may be in use by another sweep: {path} names {who}, which cannot be checked from here. "
+            f"Use another --out, or delete {path} if no sweep runs there."
+        )
+    return f"--out {out} is in use by another sweep: {who} holds {path}. Wait for it to finish, or use another --out."
 
 
 def check_json_target(path: str | None) -> None:

@@ -23,7 +23,10 @@ class RunOptions:
     """The sweep-wide settings of a run (`max_iter`, `gtol`, `optimizer` None for each
     case's default, `orbit`, scenario `overrides`, and `scenario`: every field of the base
     scenario as plain values, `csid_jax._scenario_file.scenario_to_mapping`'s, or None for
-    the nominal one; a mapping, not a file, so that any worker can build it)."""
+    the nominal one; a mapping, not a file, so that any worker can build it).
+    `start_gains`: G1..G4 every case starts from (N m/rad, N m s/rad, N/m, N s/m;
+    `csid_jax.starting_gains` of a `--scenario` file's spacecraft), None for the paper's
+    Table 2 gains."""
 
     max_iter: int = 500
     gtol: float = 1e-3
@@ -31,6 +34,7 @@ class RunOptions:
     orbit: bool = True
     overrides: dict = dataclasses.field(default_factory=dict)
     scenario: dict | None = None
+    start_gains: tuple[float, ...] | None = None
 
 
 def case_settings(case_id: str, options: RunOptions, start_xi=None) -> CaseSettings:
@@ -38,7 +42,7 @@ def case_settings(case_id: str, options: RunOptions, start_xi=None) -> CaseSetti
     the case it starts from (cases 9 and 11), needed for its mass target."""
     case = get_case(case_id, orbit=options.orbit)
     scenario = case.scenario(options.scenario, **options.overrides)
-    gamma0 = _initial_design(case, start_xi)
+    gamma0 = _initial_design(case, start_xi, options.start_gains)
     return CaseSettings(
         case=case_id,
         constraints=case.constraints,
@@ -52,23 +56,26 @@ def case_settings(case_id: str, options: RunOptions, start_xi=None) -> CaseSetti
         mass_weight=float(scenario.mass_weight),
         area_sum=float(np.sum(gamma0[:10])),
         scenario=None if options.scenario is None else dict(options.scenario),
+        start_gains=None if options.start_gains is None else [float(g) for g in options.start_gains],
     )
 
 
-def _initial_design(case, start_xi):
+def _initial_design(case, start_xi, gains=None):
     if case.depends_on is None:
-        return case.initial_design({})
+        return case.initial_design({}, gains)
     if start_xi is None:
         raise ValueError(f"Case {case.case_id} starts from case {case.depends_on}'s areas; pass them as start_xi.")
-    return case.initial_design({case.depends_on: {"final": {"xi": list(start_xi)}}})
+    return case.initial_design({case.depends_on: {"final": {"xi": list(start_xi)}}}, gains)
 
 
 def summarize(record: dict, scenario: cj.Scenario) -> dict:
     """The final design in physical units: areas `xi`, gains `G1..G4`, masses (kg), J0,
-    Jf, the last projected-gradient norm and the iteration count."""
+    Jf, the last projected-gradient norm, the iteration count, and `slew`: where the
+    final design's rigid reference ends against the commanded attitude (`record["slew"]`,
+    `csid_jax.SlewCheck.to_dict()`; absent when the record has none)."""
     gamma = cj.from_scaled(np.array(record["state"]["z"]), scenario.n_sections)
     z0 = np.array(record["history"][0]["z"])
-    return {
+    out = {
         "xi": [float(v) for v in gamma[:10]],
         "gains": [float(v) for v in gamma[10:]],
         "beam_mass": float(cj.beam_mass(np.asarray(gamma[:10]), scenario)),
@@ -78,6 +85,9 @@ def summarize(record: dict, scenario: cj.Scenario) -> dict:
         "pg_norm": record["history"][-1]["pg_norm"],
         "iterations": record["iteration"],
     }
+    if record.get("slew") is not None:
+        out["slew"] = dict(record["slew"])
+    return out
 
 
 def resumable(saved: CaseResult | None, settings: CaseSettings) -> CaseResult | None:
@@ -121,7 +131,7 @@ def run_case(
             return saved
     case = get_case(case_id, orbit=options.orbit)
     scenario = case.scenario(options.scenario, **options.overrides)
-    gamma0 = _initial_design(case, start_xi)
+    gamma0 = _initial_design(case, start_xi, options.start_gains)
     problem = cj.Problem(scenario, case.constraint(gamma0))
     optimizer = cj.OPTIMIZERS[settings.optimizer]()
 

@@ -15,7 +15,7 @@ from distributed import Client
 from experiments import sweep
 from experiments.results import read_case
 
-ARGV = ["--cases", "1", "--no-headline", "--no-figures", "--no-progress", "--t-final", "20", "--rtol", "1e-7"]
+ARGV = ["--cases", "1", "--no-figures", "--no-progress", "--t-final", "20", "--slew-time", str(20 / 3), "--rtol", "1e-7"]
 
 
 @pytest.fixture(scope="module")

@@ -75,7 +75,7 @@ def test_sweep_refuses_existing_results_without_resume_or_force(tmp_path, capsys
 
 def test_sweep_resume_refuses_a_changed_command(tmp_path, capsys):
     _saved(tmp_path)
-    argv = ["--cases", "1", "--no-headline", "--out", str(tmp_path), "--resume", "--max-iter", "5", "--t-final", "20"]
+    argv = ["--cases", "1", "--out", str(tmp_path), "--resume", "--max-iter", "5", "--t-final", "20", "--slew-time", str(20 / 3)]
     assert cli.main([*argv, "--optimizer", "spg"]) == 2
     assert "optimizer" in capsys.readouterr().out
 

@@ -10,13 +10,14 @@ from experiments.cases import get_case
 from experiments.results import CaseResult, read_case, write_case
 from experiments.runner import RunOptions, case_settings, run_case
 
-SHORT = ["--t-final", "20", "--rtol", "1e-7"]
+SHORT = ["--t-final", "20", "--slew-time", str(20.0 / 3), "--rtol", "1e-7"]
 
 
 def test_sweep_cli_writes_results_report_and_figures(tmp_path):
     # Two processes: case 9 must wait for case 5, which it starts from.
-    assert sweep.main(["--cases", "1,7,9", "--max-iter", "2", "--jobs", "2", "--out", str(tmp_path), *SHORT]) == 0
-    # Case 9 pulls in case 5; case 1 its mu = 0 rerun; case 7 its well-posed rerun.
+    cases = "1,7,9,1-no-orbit,7-mass"
+    assert sweep.main(["--cases", cases, "--max-iter", "2", "--jobs", "2", "--out", str(tmp_path), *SHORT]) == 0
+    # Case 9 pulls in case 5; the reruns of cases 1 and 7 are cases of their own.
     for cid in ("1", "5", "7", "9", "1-no-orbit", "7-mass"):
         data = json.loads((tmp_path / f"case_{cid}.json").read_text())
         rec = data["record"]
