@@ -348,24 +348,35 @@ def _sweep_settings(results: dict[str, CaseResult]) -> tuple[dict, bool, dict | 
 
 def main(argv=None) -> int:
     """`python -m experiments.report DIR`; **returns** the exit status (0: report written,
-    2: no usable case files in DIR)."""
-    from .evaluations import Evaluations, needed, spec_key
-    from .figures import draw
-    from .findings import all_findings
-    from .results import ResultsError, read_folder
+    2: no usable case files in DIR, a sweep running there, or a write that failed)."""
+    from .results import ResultsError, lock_folder
 
     args = make_parser().parse_args(argv)
     out = args.folder
     try:
         if not out.is_dir():
             raise ResultsError(f"{out} is not a folder; give a sweep's --out folder.")
-        every = read_folder(out)
-        if not every:
-            raise ResultsError(f"{out} holds no case_*.json files; give a sweep's --out folder.")
-        saved = Evaluations.load(out)
+        with lock_folder(out):  # not while a sweep writes there
+            return _rebuild(out, args)
     except ResultsError as error:
         print(f"error: {error}")
         return 2
+    except OSError as error:
+        print(f"error: cannot write the report in {out} ({error.strerror or error})")
+        return 2
+
+
+def _rebuild(out: Path, args) -> int:
+    """The report (and figures) of the case files in `out`; **raises** `ResultsError`."""
+    from .evaluations import Evaluations, needed, spec_key
+    from .figures import draw
+    from .findings import all_findings
+    from .results import ResultsError, read_folder
+
+    every = read_folder(out)
+    if not every:
+        raise ResultsError(f"{out} holds no case_*.json files; give a sweep's --out folder.")
+    saved = Evaluations.load(out)
     finished = {c: r for c, r in every.items() if r.finished}
     failed = {c: r for c, r in every.items() if r.failure is not None}
     overrides, orbit, scenario, agree = _sweep_settings(every)

@@ -15,7 +15,7 @@ from experiments import report
 from experiments.evaluations import Evaluations, needed, spec_key
 from experiments.figures import draw
 from experiments.findings import all_findings, paper_spacecraft
-from experiments.results import CaseResult, write_case
+from experiments.results import CaseResult, lock_folder, write_case
 from experiments.runner import RunOptions, case_settings
 
 OWN = scenario_to_mapping(cj.Scenario(hub_mass=500.0, hub_inertia=800.0))
@@ -127,6 +127,9 @@ def test_report_command_rebuilds_the_report_from_a_folder(tmp_path, capsys):
     values = {spec_key(stale): {"beam_mass": 1.0, "J": 1.0, "theta_ref_end_deg": 0.0}}
     values.update({spec_key(s): {"beam_mass": 4.0 * s["k"], "J": 42.0 / s["k"], "theta_ref_end_deg": 0.0} for s in ray})
     Evaluations(values).save(tmp_path)
+    with lock_folder(tmp_path):  # a sweep writing into the folder: no report now
+        assert report.main([str(tmp_path), "--no-figures"]) == 2
+    assert "in use by another sweep" in capsys.readouterr().out and not (tmp_path / "report.md").exists()
     assert report.main([str(tmp_path), "--no-figures"]) == 0
     said = capsys.readouterr().out
     assert "4 finished case(s), 1 failed, 0 figure(s)" in said
