@@ -53,7 +53,9 @@ def problems(root: Path = ROOT) -> list[str]:
             found.append(f"docs/figures.toml: {name} has no source")
         got = measured(figure, root)
         if got is not None and got != figure["text"]:
-            found.append(f"docs/figures.toml: {name} is {figure['text']!r} but {figure['file']} gives {got!r}")
+            found.append(
+                f"docs/figures.toml: {name} is {figure['text']!r} but {figure['file']} gives {got!r}"
+            )
     for page in pages(root):
         for number, line in enumerate(page.read_text().splitlines(), 1):
             for match in SPAN.finditer(line):
@@ -62,9 +64,13 @@ def problems(root: Path = ROOT) -> list[str]:
                 if name not in figures:
                     found.append(f"{where}: no figure {name!r} in docs/figures.toml")
                 elif text != figures[name]["text"]:
-                    found.append(f"{where}: {name} reads {text!r}, docs/figures.toml has {figures[name]['text']!r}")
+                    found.append(
+                        f"{where}: {name} reads {text!r}, docs/figures.toml has {figures[name]['text']!r}"
+                    )
                 used.add(name)
-    found += [f"docs/figures.toml: {name} is quoted on no page" for name in figures if name not in used]
+    found += [
+        f"docs/figures.toml: {name} is quoted on no page" for name in figures if name not in used
+    ]
     return found
 
 
@@ -74,7 +80,12 @@ def fill(root: Path = ROOT) -> list[Path]:
     for page in pages(root):
         old = page.read_text()
         new = SPAN.sub(
-            lambda m: f"<!-- fig:{m[1]} -->{figures[m[1]]['text']}<!-- /fig -->" if m[1] in figures else m[0], old
+            lambda m: (
+                f"<!-- fig:{m[1]} -->{figures[m[1]]['text']}<!-- /fig -->"
+                if m[1] in figures
+                else m[0]
+            ),
+            old,
         )
         if new != old:
             page.write_text(new)
@@ -83,9 +94,14 @@ def fill(root: Path = ROOT) -> list[Path]:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python tools/figures.py", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--check", action="store_true", help="change nothing; exit 1 on any disagreement")
+    parser = argparse.ArgumentParser(
+        prog="python tools/figures.py",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "--check", action="store_true", help="change nothing; exit 1 on any disagreement"
+    )
     args = parser.parse_args(argv)
     if not args.check:
         for page in fill():

@@ -20,7 +20,7 @@ def _descriptions(doc: str) -> dict[str, str]:
     found: dict[str, str] = {}
     for match in re.finditer(r"((?:`\w+`(?:, )?)+)(?: \(static\))?(: |\s\()", text):
         names = re.findall(r"`(\w+)`", match.group(1))
-        rest, parenthesised = text[match.end():], match.group(2) != ": "
+        rest, parenthesised = text[match.end() :], match.group(2) != ": "
         depth, end = 0, len(rest)
         for i, char in enumerate(rest):
             if char == "(":
@@ -61,19 +61,28 @@ def scenario_table() -> str:
     from csid_jax import _scenario
 
     described = _descriptions(inspect.getdoc(_scenario.Scenario))
-    rows = ["| field | default | allowed | symbol, unit (from the docstring below) |", "|---|---|---|---|"]
+    rows = [
+        "| field | default | allowed | symbol, unit (from the docstring below) |",
+        "|---|---|---|---|",
+    ]
     for name, (default, rule) in _scenario._FLOATS.items():
         if name not in described:
-            raise ValueError(f"docs hook: Scenario.{name} has no description in the Scenario docstring.")
+            raise ValueError(
+                f"docs hook: Scenario.{name} has no description in the Scenario docstring."
+            )
         allowed = "array, finite" if rule == "modes" else rule
         note = " (calibrated, see `calibrate_weights`)" if name in ("w_q", "w_r", "w_s") else ""
-        rows.append(f"| `{name}` | {_default(name, default, rule)}{note} | {allowed} | {described[name]} |")
+        rows.append(
+            f"| `{name}` | {_default(name, default, rule)}{note} | {allowed} | {described[name]} |"
+        )
     for name, (default, allowed) in _scenario._STATICS.items():
         if isinstance(allowed, int):
             allowed_text = f"int >= {allowed}"
         else:
             allowed_text = ", ".join(f"`{v!r}`" for v in allowed)
-        rows.append(f"| `{name}` (static) | {_default(name, default, None)} | {allowed_text} | {described.get(name, '-')} |")
+        rows.append(
+            f"| `{name}` (static) | {_default(name, default, None)} | {allowed_text} | {described.get(name, '-')} |"
+        )
     return "\n".join(rows)
 
 
