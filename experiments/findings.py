@@ -124,11 +124,14 @@ def uu_gains_mass(results, evaluations):
     return Finding("UU cases gain mass", grew, numbers, detail)
 
 
-def _fixed_torque(result: CaseResult) -> bool:
-    """Whether the case's reference torque is the paper's fixed one (Scenario reference
-    "nominal", also every case file written before the field existed)."""
-    scenario = result.settings.scenario if result.settings is not None else None
-    return (scenario or {}).get("reference", "nominal") != "design"
+def own_reference(result: CaseResult) -> bool:
+    """Whether the case's reference torque is the design's own (Scenario reference
+    "design", from its scenario or the sweep's `--reference`), not the paper's fixed one
+    ("nominal", also in every case file written before the field existed)."""
+    if result.settings is None:
+        return False
+    fields = {**(result.settings.scenario or {}), **result.settings.scenario_overrides}
+    return fields.get("reference", "nominal") == "design"
 
 
 def uu_rewards_mass(results, evaluations: Evaluations):
@@ -168,7 +171,7 @@ def uu_rewards_mass(results, evaluations: Evaluations):
                     "target is 0 deg), less structure is excited, and J, which measures tracking of the design's own "
                     "rigid reference, does not charge the missed slew: the index rewards mass far past any sensible "
                     "spacecraft"
-                    if _fixed_torque(results[c])
+                    if not own_reference(results[c])
                     else "The reference torque is the design's own (reference = 'design'), so each design's rigid "
                     "reference performs the commanded slew; J still falls along the ray, so the index rewards mass "
                     "far past any sensible spacecraft"

@@ -14,7 +14,7 @@ import numpy as np
 import csid_jax as cj
 
 from .cases import PAPER, WELL_POSED_UU_IDS
-from .findings import Finding, paper_spacecraft
+from .findings import Finding, own_reference, paper_spacecraft
 from .results import CaseResult, scenario_fields, write_text_atomic
 
 
@@ -262,6 +262,7 @@ def write_report(
     failed = failed or {}
     base = _base_scenario(results, scenario_source)
     paper = paper_spacecraft({**results, **failed})
+    own_torque = [c for c, r in {**results, **failed}.items() if own_reference(r)]
     slew, warned = _slew_lines(results)
     lines = [
         *(_paper_heading() if paper else _own_heading(results, failed, scenario_source)),
@@ -274,6 +275,15 @@ def write_report(
                 "The weights are calibrated only so that J0(case 1) = 111.73; every other number is a prediction."
             ]
             if paper
+            else []
+        ),
+        *(
+            [
+                f"Reference torque of case(s) {', '.join(own_torque)}: each design's own (reference = 'design'), so "
+                "its rigid reference performs the commanded slew; the paper's values are for its fixed torque "
+                "(reference = 'nominal'), a different problem."
+            ]
+            if own_torque
             else []
         ),
         "",

@@ -1,6 +1,7 @@
 """The sweep's report from hand-made case files (nothing is simulated): the paper's
 spacecraft against another one, the slew check per case, and `python -m experiments.report`."""
 
+import dataclasses
 import math
 import subprocess
 import sys
@@ -164,3 +165,11 @@ def test_report_command_refuses_a_folder_without_case_files(tmp_path, capsys):
     run = subprocess.run([sys.executable, "-m", "experiments.report", str(tmp_path / "absent")],
                          capture_output=True, text=True, timeout=120, cwd=Path(__file__).parents[1])
     assert run.returncode == 2 and "is not a folder" in run.stdout
+
+
+def test_a_design_reference_is_named_as_another_problem(tmp_path):
+    results = cases()
+    results["1"].settings = dataclasses.replace(results["1"].settings, scenario_overrides={"reference": "design"})
+    text = written(tmp_path, results)
+    assert "Reference torque of case(s) 1: each design's own (reference = 'design')" in text
+    assert "Reference torque of" not in written(tmp_path, cases())
