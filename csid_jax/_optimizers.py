@@ -40,7 +40,9 @@ from ._constraints import ConstraintSet
 from ._fea import beam_mass
 from ._performance import cost_breakdown
 from ._scenario import Scenario
+from ._scenario_file import scenario_to_mapping
 from ._sensitivity import sensitivities
+from ._stiffness import solve_failure, start_failure
 from ._slew import SlewCheck, slew_check
 
 
@@ -97,6 +99,16 @@ class _BudgetSpent(Exception):
     """A trial design's solve ran out of its step budget."""
 
 
+class _SolveFailed(Exception):
+    """A solve failed; the message says why (see `_stiffness.solve_failure`)."""
+
+
+def _kind(value) -> str:
+    """`type name value` for a message, the value's repr cut short."""
+    text = repr(value)
+    return f"{type(value).__name__} {text if len(text) <= 60 else text[:57] + '...'}"
+
+
 class Problem:
     """min J(z) over the scaled design z with the areas in a constraint set.
 
@@ -131,11 +143,31 @@ class Problem:
         *,
         trial_step_factor: float | None = 2.0,
     ):
-        if trial_step_factor is not None and not trial_step_factor >= 1:
-            raise ValueError(f"Problem.trial_step_factor must be >= 1 or None, got {trial_step_factor!r}.")
+        custom = [f for f in (value, value_and_grad, value_grad_hessian) if f is not None]
+        if not isinstance(scenario, Scenario):
+            n = getattr(scenario, "n_sections", None)
+            if not custom or isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+                raise TypeError(
+                    "Problem: scenario must be a csid_jax.Scenario (cj.Scenario(...), or cj.load_scenario(path) "
+                    f"for a TOML file), got {_kind(scenario)}"
+                    + (". A stand-in for custom value functions needs an int n_sections >= 1." if custom else ".")
+                )
+        if isinstance(constraint, str) or not callable(getattr(constraint, "project", None)):
+            hint = f"cj.ConstraintSet({constraint!r})" if isinstance(constraint, str) else "cj.ConstraintSet('CU')"
+            raise TypeError(
+                f"Problem: constraint must be a csid_jax.ConstraintSet (e.g. {hint}) or an object with "
+                f"project(xi), bounds() and mass_fixed; got {_kind(constraint)}."
+            )
+        for name, f in (("value", value), ("value_and_grad", value_and_grad), ("value_grad_hessian", value_grad_hessian)):
+            if f is not None and not callable(f):
+                raise TypeError(f"Problem: {name} must be a function of z or None, got {_kind(f)}.")
+        factor = None if trial_step_factor is None else _real(trial_step_factor)
+        if trial_step_factor is not None and not (factor is not None and factor >= 1 and math.isfinite(factor)):
+            raise ValueError(f"Problem.trial_step_factor must be a finite number >= 1 or None, got {trial_step_factor!r}.")
         self.scenario = scenario
         self.constraint = constraint
-        self.n_sections = scenario.n_sections
+        self.n_sections = int(scenario.n_sections)
+        self.simulated = not custom  # J and its derivatives from the simulation of `scenario`
         self.trial_step_factor = trial_step_factor
         self.reference_steps: int | None = None  # steps of the last gradient evaluation
         self._value = value or self._simulated_value
@@ -170,19 +202,25 @@ class Problem:
                     f"step budget: the solve needed more than {budget} steps "
                     f"({self.trial_step_factor:g} x the {self.reference_steps} of the last accepted design)"
                 )
-            raise _BudgetSpent(f"the solve reached Scenario.max_steps = {budget}")
+        self._check_solved(z, f, steps, budget)
         return f
+
+    def _check_solved(self, z, f, steps, limit: int) -> None:
+        """Raise `_SolveFailed` saying why, if the solve of `z` failed (J not finite)."""
+        if not math.isfinite(float(f)):
+            gamma = from_scaled(np.asarray(z, dtype=np.float64), self.n_sections)
+            raise _SolveFailed(solve_failure(gamma, self.scenario, int(steps), limit))
 
     def _simulated_value_and_grad(self, z):
         (f, steps), g = _value_and_grad(jnp.asarray(z), self.scenario)
-        if math.isfinite(float(f)):
-            self.reference_steps = int(steps)
+        self._check_solved(z, f, steps, self.scenario.max_steps)
+        self.reference_steps = int(steps)
         return f, g
 
     def _simulated_value_grad_hessian(self, z):
         f, g, h, steps = _value_grad_hessian(jnp.asarray(z), self.scenario)
-        if math.isfinite(float(f)):
-            self.reference_steps = int(steps)
+        self._check_solved(z, f, steps, self.scenario.max_steps)
+        self.reference_steps = int(steps)
         return f, g, h
 
     def project(self, z) -> np.ndarray:
@@ -200,12 +238,19 @@ class Problem:
     def _evaluate(self, function, z):
         """`function(z)`, or None (a counted failure) if z or the evaluation is not usable."""
         z = np.asarray(z, dtype=np.float64)
-        if not np.all(np.isfinite(z)) or np.any(z[self.n_sections :] >= _LOG_MAX):
+        areas, log_gains = z[: self.n_sections], z[self.n_sections :]
+        if not np.all(np.isfinite(areas)):
+            self._fail("non-finite design: an area ratio xi is NaN or inf")
+            return None
+        if not np.all(np.isfinite(log_gains)):
+            self._fail("non-finite design: a log-gain log G is NaN or inf")
+            return None
+        if np.any(log_gains >= _LOG_MAX):
             self._fail("non-finite design (a gain exp(log G) overflows)")
             return None
         try:
             return function(z)
-        except _BudgetSpent as error:
+        except (_BudgetSpent, _SolveFailed) as error:
             self._fail(str(error))
             return None
         except Exception as error:  # an eqx.error_if check, an XLA runtime error, ...
@@ -255,6 +300,142 @@ class Problem:
         return float(np.max(np.abs(self.project(np.asarray(z) - g) - z)))
 
 
+_RECORD_KEYS = ("optimizer", "iteration", "state", "history", "n_values", "n_gradients", "n_failures", "reason")
+
+
+def _problem_identity(problem: Problem) -> dict:
+    """What the problem is, as plain JSON: `n_sections`, the constraint set (its kind and
+    values) and the scenario's fields (None for a stand-in scenario)."""
+    constraint = problem.constraint
+    if isinstance(constraint, ConstraintSet):
+        values = {k: float(getattr(constraint, k)) for k in ("xi_min", "xi_max", "xi_floor", "area_sum")}
+        described = {"type": "ConstraintSet", "label": constraint.label, **values}
+    else:
+        numbers = (int, float, np.ndarray, np.generic, jax.Array)
+        leaves = [np.asarray(x).tolist() for x in jax.tree_util.tree_leaves(constraint) if isinstance(x, numbers)]
+        described = {"type": type(constraint).__qualname__, "values": leaves}
+    scenario = scenario_to_mapping(problem.scenario) if isinstance(problem.scenario, Scenario) else None
+    return {"n_sections": problem.n_sections, "constraint": described, "scenario": scenario}
+
+
+def _problem_differences(saved: dict, now: dict) -> list[str]:
+    """`what: saved -> now` for each part of two problem identities that differs; a
+    scenario field recorded on one side only (a field added since) is not compared."""
+    out = []
+    for key in ("n_sections", "constraint"):
+        if saved.get(key) != now[key]:
+            out.append(f"{key}: {saved.get(key)} -> {now[key]}")
+    before, after = saved.get("scenario"), now["scenario"]
+    if (before is None) != (after is None):
+        out.append(f"scenario: {'a stand-in' if before is None else 'a Scenario'} -> {'a stand-in' if after is None else 'a Scenario'}")
+    elif before is not None:
+        out += [f"scenario.{k}: {before[k]!r} -> {after[k]!r}" for k in after if k in before and before[k] != after[k]]
+    return out
+
+
+def _check_run(problem, optimizer, z0, state, max_iter, gtol, callback, stop):
+    """`(z0 as an array or None, max_iter as an int)`, or a clear error for what is wrong
+    with `minimize`'s arguments, before anything is computed."""
+    if not isinstance(problem, Problem):
+        raise TypeError(
+            f"minimize: problem must be a csid_jax.Problem, e.g. cj.Problem(scenario, cj.ConstraintSet('CU')); "
+            f"got {_kind(problem)}."
+        )
+    if isinstance(optimizer, type | str):
+        by_class = {cls: name for name, cls in OPTIMIZERS.items()}
+        name = optimizer if isinstance(optimizer, str) else by_class.get(optimizer)
+        what = f"the name {optimizer!r}" if isinstance(optimizer, str) else f"the class {optimizer.__name__}"
+        make = f"cj.OPTIMIZERS[{name!r}]()" if name in OPTIMIZERS else "an instance, e.g. cj.ProjectedGaussNewton()"
+        raise TypeError(
+            f"minimize: optimizer must be an optimizer instance, got {what}; pass {make} (settings as its "
+            f"arguments). cj.OPTIMIZERS maps the names {', '.join(map(repr, OPTIMIZERS))} to their classes."
+        )
+    missing = [m for m in ("name", "evaluate", "init", "step", "terminate") if not hasattr(optimizer, m)]
+    if missing:
+        raise TypeError(
+            f"minimize: optimizer must be a csid_jax optimizer (see cj.AbstractOptimizer and cj.OPTIMIZERS), "
+            f"got {_kind(optimizer)}, which has no {', '.join(missing)}."
+        )
+    if isinstance(max_iter, np.integer):
+        max_iter = int(max_iter)
+    if not isinstance(max_iter, int) or isinstance(max_iter, bool) or max_iter < 0:
+        raise ValueError(f"minimize: max_iter must be an int >= 0, got {max_iter!r}.")
+    tolerance = _real(gtol)
+    if tolerance is None or not (math.isfinite(tolerance) and tolerance >= 0):
+        raise ValueError(f"minimize: gtol must be a finite number >= 0, got {gtol!r}.")
+    for name, f in (("callback", callback), ("stop", stop)):
+        if f is not None and not callable(f):
+            raise TypeError(f"minimize: {name} must be a function of the record or None, got {_kind(f)}.")
+    if state is not None:
+        _check_resume(problem, optimizer, state)
+        return None, max_iter
+    n = problem.n_sections
+    scaled = f"cj.to_scaled(gamma, {n})"
+    if z0 is None:
+        raise ValueError(
+            f"minimize needs z0, the scaled start [xi, log G] ({scaled} of a design gamma), or state, a record to resume."
+        )
+    try:
+        z = np.asarray(z0, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"minimize: z0 must be an array of {n + 4} numbers, got {_kind(z0)}.") from None
+    if z.shape != (n + 4,):
+        raise ValueError(
+            f"minimize: z0 must have shape ({n + 4},) = n_sections areas + 4 log-gains, got {z.shape}; "
+            f"{scaled} scales a design gamma."
+        )
+    if not np.all(np.isfinite(z)):
+        raise ValueError(f"minimize: z0 must be finite, got {z}.")
+    if np.any(np.abs(z[n:]) > _LOG_GAIN_LIMIT):
+        raise ValueError(
+            f"minimize: z0's last four entries are log-gains log G, which must lie within +-{_LOG_GAIN_LIMIT:g} "
+            f"(gains e^+-{_LOG_GAIN_LIMIT:g}); got {z[n:]}. For a design gamma in physical units pass {scaled}."
+        )
+    return z, max_iter
+
+
+# |log G| beyond this is a gain of 5e21 or 2e-22: surely not a scaled start.
+_LOG_GAIN_LIMIT = 50.0
+
+
+def _check_start(problem: Problem, z) -> None:
+    """Refuse a projected start whose solve surely cannot finish (see `_stiffness`)."""
+    if not (problem.simulated and isinstance(problem.scenario, Scenario)):
+        return
+    why = start_failure(from_scaled(z, problem.n_sections), problem.scenario)
+    if why is not None:
+        raise ValueError(
+            f"minimize: z0 is a design that cannot be solved: {why}. z0 is the scaled design [xi, log G], "
+            f"gains exp(z0[{problem.n_sections}:]): for a design gamma in physical units pass "
+            f"cj.to_scaled(gamma, {problem.n_sections})."
+        )
+
+
+def _check_resume(problem: Problem, optimizer, state) -> None:
+    """Refuse a `state` that is not a record, is another optimizer's, or was saved under
+    another problem (its `problem` entry; records without one resume as before)."""
+    if not isinstance(state, dict):
+        raise TypeError(f"minimize: state must be a record that minimize returned (or passed to its callback), got {_kind(state)}.")
+    missing = [k for k in _RECORD_KEYS if k not in state]
+    if missing:
+        raise ValueError(
+            f"minimize: state must be a record that minimize returned (or passed to its callback); it has no {', '.join(missing)}."
+        )
+    if state["optimizer"] != optimizer.name:
+        raise ValueError(
+            f"minimize: state is a record of the {state['optimizer']!r} optimizer, not of {optimizer.name!r}; resume it "
+            f"with the optimizer that made it (cj.OPTIMIZERS[{state['optimizer']!r}]() for a built-in one)."
+        )
+    saved = state.get("problem")
+    if saved is not None:
+        differences = _problem_differences(saved, _problem_identity(problem))
+        if differences:
+            raise ValueError(
+                "minimize: state was saved under another problem; resuming it here would mix two problems in one "
+                "history. What differs (saved -> now): " + "; ".join(differences) + "."
+            )
+
+
 class StopReason(enum.StrEnum):
     """Why [`csid_jax.minimize`][] ended a run. A `str`: it equals, prints and saves as
     its value (case files hold the plain string)."""
@@ -300,9 +481,45 @@ def _floats(x):
     return [float(v) for v in np.asarray(x).ravel()]
 
 
+def _real(value) -> float | None:
+    """`float(value)` of a real number (Python, numpy or a JAX scalar); None for anything else."""
+    if isinstance(value, bool | str):
+        return None
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return None
+
+
+def _check_positive(optimizer, *names: str, zero: bool = False) -> None:
+    """Each setting `names` of `optimizer` a finite number > 0 (>= 0 with `zero`)."""
+    for name in names:
+        value = _real(getattr(optimizer, name))
+        if value is None or not math.isfinite(value) or not (value >= 0 if zero else value > 0):
+            raise ValueError(
+                f"{type(optimizer).__name__}.{name} must be a finite number {'>= 0' if zero else '> 0'}, "
+                f"got {getattr(optimizer, name)!r}."
+            )
+
+
+def _check_count(optimizer, name: str, minimum: int = 1) -> None:
+    """The setting `name` an int >= `minimum` (a numpy integer becomes an int)."""
+    value = getattr(optimizer, name)
+    if isinstance(value, np.integer):
+        value = int(value)
+        setattr(optimizer, name, value)
+    if not isinstance(value, int) or isinstance(value, bool) or value < minimum:
+        raise ValueError(f"{type(optimizer).__name__}.{name} must be an int >= {minimum}, got {value!r}.")
+
+
+def _check_armijo(optimizer) -> None:
+    value = _real(optimizer.armijo)
+    if value is None or not 0 < value < 1:
+        raise ValueError(f"{type(optimizer).__name__}.armijo must lie in (0, 1), got {optimizer.armijo!r}.")
+
+
 def _check_max_step(optimizer) -> None:
-    if not optimizer.max_step > 0:
-        raise ValueError(f"{type(optimizer).__name__}.max_step must be positive, got {optimizer.max_step!r}.")
+    _check_positive(optimizer, "max_step")
 
 
 def _bounded(d, max_step: float):
@@ -371,6 +588,12 @@ class SpectralProjectedGradient(AbstractOptimizer):
 
     def __post_init__(self):
         _check_max_step(self)
+        _check_positive(self, "alpha_min", "alpha_max", "first_step")
+        if not self.alpha_min < self.alpha_max:
+            raise ValueError(f"SpectralProjectedGradient needs alpha_min < alpha_max, got {self.alpha_min!r} and {self.alpha_max!r}.")
+        _check_armijo(self)
+        _check_count(self, "memory")
+        _check_count(self, "max_backtracks")
 
     def init(self, problem: Problem, z, f, g) -> dict:
         alpha = self.first_step / max(float(np.max(np.abs(g))), 1e-300)
@@ -422,6 +645,10 @@ class ProjectedBFGS(AbstractOptimizer):
 
     def __post_init__(self):
         _check_max_step(self)
+        _check_positive(self, "first_step")
+        _check_positive(self, "active_tol", zero=True)
+        _check_armijo(self)
+        _check_count(self, "max_backtracks")
 
     def _identity_scale(self, g) -> float:
         # So that a step -g / scale changes no scaled variable by more than first_step.
@@ -532,8 +759,7 @@ class ProjectedGaussNewton(ProjectedBFGS):
 
     def __post_init__(self):
         super().__post_init__()
-        if not self.damping >= 0:
-            raise ValueError(f"ProjectedGaussNewton.damping must be >= 0, got {self.damping!r}.")
+        _check_positive(self, "damping", zero=True)
 
     def evaluate(self, problem: Problem, z) -> tuple:
         return problem.value_grad_hessian(z)
@@ -615,6 +841,9 @@ class PaperDescent(AbstractOptimizer):
     step_size: float = 0.05
     name: str = "paper"
 
+    def __post_init__(self):
+        _check_positive(self, "step_size")
+
     def init(self, problem: Problem, z, f, g) -> dict:
         return {"z": _floats(z), "f": f, "g": _floats(g), "scale": 1.0}
 
@@ -638,6 +867,14 @@ class OptaxProjected(AbstractOptimizer):
     learning_rate: float = 0.02
     transform: str = "adam"
     name: str = "adam"
+
+    def __post_init__(self):
+        _check_positive(self, "learning_rate")
+        if not (isinstance(self.transform, str) and callable(getattr(optax, self.transform, None))):
+            raise ValueError(
+                f"OptaxProjected.transform must name an optax optimizer taking a learning rate, such as "
+                f"'adam' or 'sgd', got {self.transform!r}."
+            )
 
     def _optimizer(self):
         return getattr(optax, self.transform)(self.learning_rate)
@@ -724,7 +961,9 @@ class OptimizationRecord(dict):
     serialisable, resumable: pass it back as `minimize(..., state=record)`) with readable
     accessors and a summary (`print(record)`).
 
-    Keys: `optimizer`; `iteration` (completed iterations); `state` (the optimizer's);
+    Keys: `optimizer`; `problem` (what the run solves: `n_sections`, the constraint set
+    and the scenario's fields; `minimize` refuses to resume a record under another
+    problem); `iteration` (completed iterations); `state` (the optimizer's);
     `history` (per iteration `f` = J, `pg_norm`, scaled `z` = [xi, log G], elapsed `time`
     s); `gamma` (the current design in physical units: xi_1..xi_n, then G1 N m/rad,
     G2 N m s/rad, G3 N/m, G4 N s/m); `J`; `beam_mass` kg; `elapsed` s; the counts
@@ -849,7 +1088,16 @@ def minimize(
 
     **Returns:** the final [`csid_jax.OptimizationRecord`][]: `record.gamma` (physical
     units), `record.J`, `record.reason`, the counts; `print(record)` summarises it.
+
+    **Raises:** `TypeError` or `ValueError` naming the argument, before anything is
+    computed, for a `problem` that is not a Problem, an optimizer class or name instead of
+    an instance, a `max_iter` that is not an int >= 0, a `gtol` that is not finite and
+    >= 0, no `z0` without `state`, a `z0` of the wrong shape, not finite, or with log-gains
+    beyond +-50, or whose projected design is surely too stiff to solve (physical gains
+    passed as log-gains; use `to_scaled`); a `state` that is not a record, is another
+    optimizer's, or was saved under another problem (`record["problem"]`).
     """
+    z0, max_iter = _check_run(problem, optimizer, z0, state, max_iter, gtol, callback, stop)
     seen = len(problem.failures)  # failures of earlier runs on this problem are not ours
 
     def finish_check(record):
@@ -883,6 +1131,7 @@ def minimize(
     if state is None:
         start = time.perf_counter()
         z = problem.project(z0)
+        _check_start(problem, z)
         first = optimizer.evaluate(problem, z)
         f, g = first[0], first[1]
         if not math.isfinite(f):
@@ -890,6 +1139,7 @@ def minimize(
         opt_state = optimizer.init(problem, z, *first)
         record = OptimizationRecord(
             optimizer=optimizer.name,
+            problem=_problem_identity(problem),
             iteration=0,
             state=opt_state,
             history=[{"f": f, "pg_norm": problem.projected_gradient_norm(z, g), "z": _floats(z), "time": 0.0}],
@@ -902,6 +1152,7 @@ def minimize(
     else:
         record = OptimizationRecord(state)
         record.setdefault("failures", [])
+        record.setdefault("problem", _problem_identity(problem))
         if record["reason"] == StopReason.ITERATION_LIMIT and record["iteration"] < max_iter:
             record["reason"] = None  # resumed with a larger iteration budget
         problem.n_values = record["n_values"]

@@ -10,7 +10,7 @@ import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from ._scenario import Scenario, initial_design
-from ._simulate import check_solution, closed_loop, readable_summary, solve
+from ._simulate import _diagnosis, check_solution, closed_loop, readable_summary, solve
 
 PAPER_J0_CASE1 = 111.73
 
@@ -61,7 +61,7 @@ def cost_breakdown(
     scenario = scenario.checked()
     field = closed_loop(gamma, scenario)
     sol = solve(field, scenario, diffrax.SaveAt(t1=True), adjoint, step_budget=step_budget)
-    integrals, succeeded = check_solution(sol.ys[-1, field.layout.costs], sol, throw)
+    integrals, succeeded = check_solution(sol.ys[-1, field.layout.costs], sol, throw, _diagnosis(gamma, scenario))
     q_int, r_int, s_int = integrals
     m_b = field.flexible.beam.mass
     mass = scenario.mass_weight * m_b

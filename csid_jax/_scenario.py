@@ -129,7 +129,8 @@ class Scenario(eqx.Module):
         oscillatory dynamics at tight tolerance take ~4x fewer steps than with Tsit5),
         `"tsit5"` or `"dopri5"`.
 
-    **Structure (static):** `n_sections` (design sections), `elements_per_section`,
+    **Structure (static):** `n_sections` (design sections), `elements_per_section` (finite
+    elements in each section),
     `n_modes` (modes kept), `quadrature_points` (Gauss points per element along the
     beam), `geometric_stiffening` (keep the foreshortening term; `False` gives the
     classic linear model that is wrong for rotating beams), `gravity` (`"expanded"`,
@@ -286,6 +287,11 @@ class Scenario(eqx.Module):
         return self.hub_radius + self.beam_length
 
 
+# Exclusive upper bounds beyond a field's rule: a relative tolerance of 1 accepts 100 %
+# errors, and the step-size controller then stalls (measured: 5000 steps for 8 s of 180).
+_BELOW = {"rtol": 1.0}
+
+
 def _check_field(name: str, value, shape: tuple[int, ...], rule: str) -> Float[Array, ...]:
     array = jnp.asarray(value, dtype=jnp.float64)
     if array.shape != shape:
@@ -298,12 +304,16 @@ def _check_field(name: str, value, shape: tuple[int, ...], rule: str) -> Float[A
             raise ValueError(f"Scenario.{name} must be positive, got {concrete}.")
         if rule == "non-negative" and not np.all(concrete >= 0):
             raise ValueError(f"Scenario.{name} must be non-negative, got {concrete}.")
+        if name in _BELOW and not np.all(concrete < _BELOW[name]):
+            raise ValueError(f"Scenario.{name} must be below {_BELOW[name]:g}, got {concrete}.")
         return array
     bad = ~jnp.all(jnp.isfinite(array))
     if rule == "positive":
         bad = bad | ~jnp.all(array > 0)
     elif rule == "non-negative":
         bad = bad | ~jnp.all(array >= 0)
+    if name in _BELOW:
+        bad = bad | ~jnp.all(array < _BELOW[name])
     return eqx.error_if(array, bad, f"Scenario.{name} is invalid (NaN or out of range).")
 
 

@@ -229,20 +229,45 @@ def solve(
     )
 
 
-def check_solution(value, sol: diffrax.Solution, throw: bool):
-    """`(value, succeeded)`; with `throw`, a failed or non-finite solve raises."""
+def _diagnosis(gamma, scenario: Scenario):
+    """`diagnose` for `check_solution`: why a solve of `gamma` failed."""
+
+    def diagnose(steps: int, limit: int) -> str:
+        from ._stiffness import solve_failure  # it builds on this module
+
+        return solve_failure(gamma, scenario, steps, limit)
+
+    return diagnose
+
+
+def check_solution(value, sol: diffrax.Solution, throw: bool, diagnose=None):
+    """`(value, succeeded)`; with `throw`, a failed or non-finite solve raises.
+
+    `diagnose(steps, limit) -> str`, where given, says why a concrete (untraced) solve
+    failed, as a `RuntimeError`: a design too stiff for the explicit solver, a step limit
+    too small, or a non-finite state. Traced solves raise at run time with a fixed message."""
     finite = jnp.all(jnp.isfinite(sol.ys))
+    reached = sol.result == diffrax.RESULTS.max_steps_reached
     succeeded = (sol.result == diffrax.RESULTS.successful) & finite
+    if throw and diagnose is not None and not isinstance(succeeded, jax.core.Tracer):
+        if not bool(succeeded):
+            steps = int(sol.stats["num_steps"])
+            limit = steps if bool(reached) else sol.stats["max_steps"]
+            raise RuntimeError(f"csid_jax: {diagnose(steps, limit)}.")
+        return value, succeeded
     if throw:
         value = eqx.error_if(
             value,
-            sol.result == diffrax.RESULTS.max_steps_reached,
-            "csid_jax: the ODE solve reached Scenario.max_steps; increase it or loosen rtol/atol.",
+            reached,
+            f"csid_jax: the ODE solve reached its step limit (Scenario.max_steps = {sol.stats['max_steps']}, or "
+            "the step_budget) before t_final. For a sound design, increase max_steps (or loosen rtol/atol); a "
+            "design with huge gains or tiny areas is too stiff for the explicit solver, which must then take "
+            "tiny steps, and more steps would only take longer.",
         )
         value = eqx.error_if(
             value,
-            ~succeeded,
-            "csid_jax: the ODE solve failed (non-finite state or solver error).",
+            ~succeeded & ~reached,
+            "csid_jax: the ODE solve failed: its state became non-finite (NaN or inf).",
         )
     return value, succeeded
 
@@ -308,6 +333,12 @@ def simulate(
     ts = jnp.asarray(ts, dtype=jnp.float64)
     if ts.ndim != 1 or ts.shape[0] < 1:
         raise ValueError(f"ts must be a non-empty 1-D array of times, got shape {ts.shape}.")
+    if not isinstance(ts, jax.core.Tracer):
+        t_np = np.asarray(ts)
+        if not np.all(np.isfinite(t_np)):
+            raise ValueError(f"ts must be finite times in s, got {np.sum(~np.isfinite(t_np))} NaN or inf of {t_np.size}.")
+    else:
+        ts = eqx.error_if(ts, ~jnp.all(jnp.isfinite(ts)), "ts must be finite times in s.")
     if not isinstance(ts, jax.core.Tracer) and not isinstance(scenario.t_final, jax.core.Tracer):
         t_np = np.asarray(ts)
         if np.any(np.diff(t_np) < 0) or t_np[0] < 0 or t_np[-1] > float(scenario.t_final) * (1 + 1e-12):
@@ -315,7 +346,7 @@ def simulate(
     scenario = scenario.checked()
     field = closed_loop(gamma, scenario)
     sol = solve(field, scenario, diffrax.SaveAt(ts=ts), adjoint)
-    ys, succeeded = check_solution(sol.ys, sol, throw)
+    ys, succeeded = check_solution(sol.ys, sol, throw, _diagnosis(gamma, scenario))
     q, u, q_ref, u_ref, costs = field.layout.split(ys)
     torque, t_rb, force = jax.vmap(field.controls)(ts, ys)
     energy, momentum = jax.vmap(lambda a, b: mechanical_energy_and_momentum(field.flexible, a, b))(

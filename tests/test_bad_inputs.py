@@ -86,3 +86,203 @@ def test_calibrate_weights_refuses_a_scenario_with_nothing_to_calibrate_on(short
     calibrated = cj.calibrate_weights(shaken)
     terms = cj.cost_breakdown(cj.initial_design("uniform"), calibrated)
     np.testing.assert_allclose([terms.q, terms.r, terms.s], 111.73 / 3, rtol=1e-6)
+
+
+# Optimizers, minimize and Problem: on a quadratic stand-in for J (no simulation) unless
+# a test is about the simulation.
+
+
+def quadratic(scenario=None, label="CU", n=3):
+    """J(z) = |z - c|^2 over z = [xi(n), log G(4)] on a stand-in scenario (or `scenario`)."""
+    center = jnp.linspace(0.6, 1.4, n + 4)
+    vg = jax.jit(jax.value_and_grad(lambda z: jnp.sum((z - center) ** 2)))
+    stand_in = type("StandIn", (), {"n_sections": n})()
+    return cj.Problem(
+        stand_in if scenario is None else scenario,
+        cj.ConstraintSet(label, area_sum=float(n)),
+        value=lambda z: vg(z)[0],
+        value_and_grad=vg,
+        value_grad_hessian=lambda z: (*vg(z), 2 * np.eye(n + 4)),
+    )
+
+
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (lambda: cj.PaperDescent(step_size=-0.05), "PaperDescent.step_size must be a finite number > 0"),
+        (lambda: cj.PaperDescent(step_size=np.nan), "PaperDescent.step_size"),
+        (lambda: cj.OptaxProjected(learning_rate=-0.02), "OptaxProjected.learning_rate must be a finite number > 0"),
+        (lambda: cj.OptaxProjected(transform="adma"), "OptaxProjected.transform must name an optax optimizer"),
+        (lambda: cj.SpectralProjectedGradient(memory=0), "SpectralProjectedGradient.memory must be an int >= 1"),
+        (lambda: cj.SpectralProjectedGradient(max_backtracks=2.5), "max_backtracks must be an int >= 1"),
+        (lambda: cj.SpectralProjectedGradient(first_step=np.inf), "first_step must be a finite number > 0"),
+        (lambda: cj.SpectralProjectedGradient(alpha_min=1.0, alpha_max=0.5), "alpha_min < alpha_max"),
+        (lambda: cj.ProjectedBFGS(armijo=1.5), "ProjectedBFGS.armijo must lie in \\(0, 1\\)"),
+        (lambda: cj.ProjectedBFGS(max_step=np.inf), "ProjectedBFGS.max_step must be a finite number > 0"),
+        (lambda: cj.ProjectedBFGS(active_tol=-1e-2), "active_tol must be a finite number >= 0"),
+        (lambda: cj.ProjectedGaussNewton(damping=np.nan), "ProjectedGaussNewton.damping"),
+        (lambda: cj.ProjectedGaussNewton(first_step="0.05"), "ProjectedGaussNewton.first_step"),
+    ],
+)
+def test_optimizer_settings_are_checked(make, message):
+    with pytest.raises(ValueError, match=message):
+        make()
+
+
+def test_optimizer_settings_accept_numpy_numbers():
+    spg = cj.SpectralProjectedGradient(memory=np.int64(3), max_backtracks=np.int32(10), first_step=np.float64(0.1))
+    assert type(spg.memory) is int and spg.memory == 3 and type(spg.max_backtracks) is int
+
+
+@pytest.mark.parametrize("max_iter", [-5, 2.5, "3", True])
+def test_max_iter_must_be_a_non_negative_int(max_iter):
+    with pytest.raises(ValueError, match="minimize: max_iter must be an int >= 0"):
+        cj.minimize(quadratic(), cj.ProjectedBFGS(), np.ones(7), max_iter=max_iter)
+
+
+@pytest.mark.parametrize("gtol", [-1.0, np.nan, np.inf, None])
+def test_gtol_must_be_finite_and_non_negative(gtol):
+    with pytest.raises(ValueError, match="minimize: gtol must be a finite number >= 0"):
+        cj.minimize(quadratic(), cj.ProjectedBFGS(), np.ones(7), gtol=gtol)
+
+
+def test_max_iter_accepts_numpy_ints():
+    record = cj.minimize(quadratic(), cj.ProjectedBFGS(), np.ones(7), max_iter=np.int64(2), gtol=0.0)
+    assert record.iterations == 2 and record.reason == cj.StopReason.ITERATION_LIMIT
+    assert cj.minimize(quadratic(), cj.ProjectedBFGS(), np.ones(7), max_iter=np.int64(0)).iterations == 0
+
+
+@pytest.mark.parametrize(
+    "z0, error, message",
+    [
+        (None, ValueError, "minimize needs z0, the scaled start"),
+        (np.ones(6), ValueError, "z0 must have shape \\(7,\\) = n_sections areas \\+ 4 log-gains, got \\(6,\\)"),
+        (np.ones((7, 1)), ValueError, "z0 must have shape \\(7,\\)"),
+        (np.array([1.0, np.nan, 1, 0, 0, 0, 0]), ValueError, "z0 must be finite"),
+        (np.array([1.0, 1, 1, 0, 60, 0, 0]), ValueError, "log-gains log G, which must lie within \\+-50"),
+        ("abc", TypeError, "z0 must be an array of 7 numbers"),
+    ],
+)
+def test_bad_starts_are_refused_before_any_evaluation(z0, error, message):
+    problem = quadratic()
+    with pytest.raises(error, match=message):
+        cj.minimize(problem, cj.ProjectedBFGS(), z0)
+    assert problem.n_values == problem.n_gradients == 0
+
+
+@pytest.mark.parametrize("optimizer", [cj.ProjectedBFGS, "bfgs", cj.OPTIMIZERS["spg"]])
+def test_an_optimizer_class_or_name_is_refused_with_how_to_make_one(optimizer):
+    name = optimizer if isinstance(optimizer, str) else {v: k for k, v in cj.OPTIMIZERS.items()}[optimizer]
+    with pytest.raises(TypeError, match=f"pass cj.OPTIMIZERS\\['{name}'\\]\\(\\).*cj.OPTIMIZERS maps the names"):
+        cj.minimize(quadratic(), optimizer, np.ones(7))
+    with pytest.raises(TypeError, match="optimizer must be a csid_jax optimizer"):
+        cj.minimize(quadratic(), object(), np.ones(7))
+
+
+def test_problem_arguments_are_checked():
+    with pytest.raises(TypeError, match="minimize: problem must be a csid_jax.Problem"):
+        cj.minimize("case1", cj.ProjectedBFGS(), np.ones(7))
+    with pytest.raises(TypeError, match="Problem: scenario must be a csid_jax.Scenario .*cj.load_scenario.*got str"):
+        cj.Problem("heavy_long.toml", cj.ConstraintSet("CU"))
+    with pytest.raises(TypeError, match="Problem: constraint must be a csid_jax.ConstraintSet \\(e.g. cj.ConstraintSet\\('CU'\\)\\)"):
+        cj.Problem(cj.Scenario(), "CU")
+    with pytest.raises(TypeError, match="value_and_grad must be a function"):
+        cj.Problem(cj.Scenario(), cj.ConstraintSet("CU"), value_and_grad=3.0)
+    with pytest.raises(ValueError, match="trial_step_factor must be a finite number >= 1"):
+        cj.Problem(cj.Scenario(), cj.ConstraintSet("CU"), trial_step_factor=np.nan)
+
+
+def test_a_state_that_is_not_this_optimizers_record_is_refused():
+    record = cj.minimize(quadratic(), cj.ProjectedBFGS(), np.ones(7), max_iter=1)
+    with pytest.raises(ValueError, match="state is a record of the 'bfgs' optimizer, not of 'spg'.*cj.OPTIMIZERS\\['bfgs'\\]"):
+        cj.minimize(quadratic(), cj.SpectralProjectedGradient(), state=record, max_iter=3)
+    with pytest.raises(ValueError, match="state must be a record that minimize returned.*it has no iteration"):
+        cj.minimize(quadratic(), cj.ProjectedBFGS(), state={"optimizer": "bfgs", "z": [1.0] * 7})
+    with pytest.raises(TypeError, match="state must be a record"):
+        cj.minimize(quadratic(), cj.ProjectedBFGS(), state=[1.0] * 7)
+
+
+def test_resuming_under_another_problem_is_refused_naming_what_differs():
+    import json
+
+    nominal = cj.Scenario()
+    n = nominal.n_sections
+    record = cj.minimize(quadratic(nominal, n=n), cj.ProjectedBFGS(), np.ones(n + 4), max_iter=1)
+    assert record["problem"]["constraint"]["label"] == "CU" and record["problem"]["scenario"]["hub_mass"] == 120.0
+    saved = json.loads(json.dumps(record))  # as a checkpoint file holds it
+    resumed = cj.minimize(quadratic(cj.Scenario(), n=n), cj.ProjectedBFGS(), state=saved, max_iter=3, gtol=0.0)
+    assert resumed.iterations == 3
+    with pytest.raises(ValueError, match="another problem.*scenario.hub_mass: 120.0 -> 300.0"):
+        cj.minimize(quadratic(cj.Scenario(hub_mass=300.0), n=n), cj.ProjectedBFGS(), state=saved, max_iter=3)
+    with pytest.raises(ValueError, match="another problem.*constraint: .*'CU'.* -> .*'CC'"):
+        cj.minimize(quadratic(nominal, label="CC", n=n), cj.ProjectedBFGS(), state=saved, max_iter=3)
+    # A record saved before the problem was recorded resumes as before.
+    old = {k: v for k, v in saved.items() if k != "problem"}
+    assert cj.minimize(quadratic(cj.Scenario(hub_mass=300.0), n=n), cj.ProjectedBFGS(), state=old, max_iter=2, gtol=0.0).iterations == 2
+
+
+def test_physical_gamma_for_z0_is_refused_at_once_suggesting_to_scaled(nominal):
+    gamma = np.asarray(cj.initial_design("uniform"))  # gains 1.5, 15, 0.035, 0.35: as log G, G2 = e^15
+    problem = cj.Problem(nominal, cj.ConstraintSet("CU"))
+    with pytest.raises(ValueError, match="too stiff for the explicit solver.*G2 = 3.27e\\+06.*cj.to_scaled\\(gamma, 10\\)"):
+        cj.minimize(problem, cj.ProjectedGaussNewton(), gamma)
+    assert problem.n_values == problem.n_gradients == 0
+
+
+def test_non_finite_designs_are_told_apart(nominal):
+    problem = cj.Problem(nominal, cj.ConstraintSet("CU"))
+    z = cj.to_scaled(cj.initial_design("uniform"), 10)
+    assert problem.value(np.where(np.arange(14) == 2, np.nan, z)) == np.inf
+    assert problem.last_failure == "non-finite design: an area ratio xi is NaN or inf"
+    assert problem.value(np.where(np.arange(14) == 12, np.nan, z)) == np.inf
+    assert "a log-gain log G is NaN or inf" in problem.last_failure
+    assert problem.value(np.where(np.arange(14) == 12, 800.0, z)) == np.inf
+    assert "a gain exp(log G) overflows" in problem.last_failure and problem.n_failures == 3
+
+
+def test_a_step_limit_too_small_is_told_from_a_design_too_stiff():
+    gamma = cj.initial_design("uniform")
+    starved = cj.Scenario(t_final=40.0, slew_time=30.0, max_steps=1)
+    with pytest.raises(RuntimeError, match="step limit, 1 steps \\(Scenario.max_steps = 1\\).*not too stiff.*increase Scenario.max_steps"):
+        cj.performance_index(gamma, starved)
+    stiff = cj.Scenario(t_final=40.0, slew_time=30.0, max_steps=2000)
+    for degenerate in (gamma.at[10:].set(1e12), gamma.at[:10].set(1e-12)):
+        with pytest.raises(RuntimeError, match="too stiff for the explicit solver.*Huge gains or tiny areas"):
+            cj.performance_index(degenerate, stiff)
+    # The optimizers' Problem says the same of a failed evaluation.
+    problem = cj.Problem(stiff, cj.ConstraintSet("UU"))
+    assert problem.value(cj.to_scaled(gamma.at[:10].set(1e-12), 10)) == np.inf
+    assert "too stiff for the explicit solver" in problem.last_failure
+    problem = cj.Problem(starved, cj.ConstraintSet("UU"))
+    assert problem.value(cj.to_scaled(gamma, 10)) == np.inf
+    assert "Scenario.max_steps = 1" in problem.last_failure and "increase Scenario.max_steps" in problem.last_failure
+    # Under jit the message is fixed, and names the limit and both causes.
+    with pytest.raises(Exception, match="step limit \\(Scenario.max_steps = 1, or the step_budget\\).*too stiff"):
+        jax.jit(cj.performance_index)(gamma, starved)
+
+
+def test_bad_save_times_and_tolerances_are_refused(short):
+    gamma = cj.initial_design("uniform")
+    with pytest.raises(ValueError, match="ts must be finite times in s, got 1 NaN or inf of 2"):
+        cj.simulate(gamma, short, jnp.array([0.0, jnp.nan]))
+    with pytest.raises(ValueError, match="Scenario.rtol must be below 1"):
+        cj.Scenario(rtol=1.0)
+    with pytest.raises(Exception, match="Scenario.rtol is invalid"):
+        jax.jit(lambda s: s.checked().rtol)(eqx.tree_at(lambda s: s.rtol, short, jnp.asarray(2.0)))
+
+
+def test_stability_radii_are_those_of_the_tableaux():
+    import diffrax
+
+    from csid_jax._stiffness import STABILITY_RADIUS
+
+    for name, solver in (("dopri8", diffrax.Dopri8), ("tsit5", diffrax.Tsit5), ("dopri5", diffrax.Dopri5)):
+        tableau = solver.tableau
+        b = np.asarray(tableau.b_sol)
+        a = np.zeros((b.size, b.size))
+        for i, row in enumerate(tableau.a_lower):
+            a[i + 1, : len(row)] = row
+        z = np.outer(np.linspace(0.01, 8.0, 1600), np.exp(1j * np.linspace(np.pi / 2, np.pi, 91)))
+        stable = np.array([[abs(1 + w * b @ np.linalg.solve(np.eye(b.size) - w * a, np.ones(b.size))) <= 1 for w in r] for r in z])
+        radius = np.max(np.abs(z[stable]))
+        assert radius == pytest.approx(STABILITY_RADIUS[name], abs=0.02), name
