@@ -154,3 +154,64 @@ def test_a_case_file_without_a_scenario_reads_as_the_nominal_scenario():
     assert settings.differences(nominal) == []
     heavy = case_settings("1", RunOptions(max_iter=1, scenario={**nominal.scenario, "hub_mass": 300.0}))
     assert settings.differences(heavy) == ["scenario.hub_mass: 120.0 (saved) != 300.0 (this command)"]
+
+
+OWN_CRAFT = """\
+# Not the paper's spacecraft: a 500 kg hub with a 12 m beam, a 30-degree slew in 10 s.
+hub_mass = 500.0
+hub_inertia = 800.0
+beam_length = 12.0
+theta0 = 0.5235987755982988
+slew_angle = -0.5235987755982988
+slew_time = 10.0
+t_final = 20.0
+rtol = 1e-7
+atol = 1e-7
+altitude = 700e3
+calibrate_weights = true
+"""
+
+
+def test_own_spacecraft_through_the_sweep_and_through_the_api_is_the_same_problem(tmp_path, capsys):
+    import csid_jax as cj
+
+    craft = tmp_path / "own.toml"
+    craft.write_text(OWN_CRAFT)
+    out = tmp_path / "out"
+    argv = ["--cases", "1", "--max-iter", "2", "--jobs", "1", "--no-figures", "--no-progress"]
+    assert sweep.main([*argv, "--scenario", str(craft), "--out", str(out)]) == 0
+    said = capsys.readouterr().out
+    swept = read_case(out / "case_1.json")
+
+    # The API recipe (README): the spacecraft, csid_jax.starting_point, Problem, minimize.
+    own = cj.Scenario.at_altitude(
+        700e3, hub_mass=500.0, hub_inertia=800.0, beam_length=12.0, theta0=0.5235987755982988,
+        slew_angle=-0.5235987755982988, slew_time=10.0, t_final=20.0, rtol=1e-7, atol=1e-7, reference="design",
+    )
+    scenario, gamma0 = cj.starting_point(own)
+    record = cj.minimize(
+        cj.Problem(scenario, cj.ConstraintSet("CU")), cj.ProjectedGaussNewton(), cj.to_scaled(gamma0, 10),
+        max_iter=2, gtol=1e-3,
+    )
+
+    # The same start: the uniform areas with starting_gains, not the paper's Table 2 gains.
+    np.testing.assert_allclose(swept.settings.start_gains, np.asarray(gamma0[10:]), rtol=1e-12)
+    assert not np.allclose(swept.settings.start_gains, cj.initial_design("uniform")[10:], rtol=1e-3)
+    np.testing.assert_allclose(swept.record["history"][0]["z"], cj.to_scaled(gamma0, 10), rtol=1e-12)
+    # The same weights, calibrated there: J0 is the paper's 111.73 on this spacecraft too.
+    for w in ("w_q", "w_r", "w_s"):
+        assert swept.settings.scenario[w] == pytest.approx(float(getattr(scenario, w)), rel=1e-12)
+    assert swept.final["J0"] == pytest.approx(111.73, rel=1e-9)
+    assert swept.settings.scenario["reference"] == "design"
+    # The same run (the worker runs XLA with configure_cpu's flags, this process without:
+    # the last digits of z differ).
+    np.testing.assert_allclose([h["f"] for h in swept.record["history"]], [h["f"] for h in record["history"]], rtol=1e-9)
+    np.testing.assert_allclose(swept.record["state"]["z"], record["state"]["z"], rtol=1e-7, atol=1e-12)
+    assert swept.record["reason"] == record["reason"] and swept.record["iteration"] == record["iteration"]
+    # What the sweep said about it.
+    g1 = float(gamma0[10])
+    assert f"starting gains (csid_jax.starting_gains of {craft}): G1 = {g1:.6g} N m/rad, G2 = " in said
+    assert "N m s/rad, G3 = " in said and "N/m, G4 = " in said
+    assert f"weights at the start (calibrated at the uniform areas with these gains): w_q = {float(scenario.w_q):.6g}" in said
+    assert "reference: design" in said
+    assert "case 1: rigid reference ends at " in said
