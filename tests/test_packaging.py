@@ -19,6 +19,7 @@ PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
 COMMANDS = [
     "experiments.cli",  # python -m experiments.sweep
     "experiments.compare",
+    "experiments.report",
     "benchmarks.simulation",
     "benchmarks.gradients",
     "benchmarks.optimizers",
