@@ -386,7 +386,7 @@ def _check_run(problem, optimizer, z0, state, max_iter, gtol, callback, stop):
         )
     if not np.all(np.isfinite(z)):
         raise ValueError(f"minimize: z0 must be finite, got {z}.")
-    if np.any(np.abs(z[n:]) > _LOG_GAIN_LIMIT):
+    if problem.simulated and np.any(np.abs(z[n:]) > _LOG_GAIN_LIMIT):  # a stand-in J may mean z otherwise
         raise ValueError(
             f"minimize: z0's last four entries are log-gains log G, which must lie within +-{_LOG_GAIN_LIMIT:g} "
             f"(gains e^+-{_LOG_GAIN_LIMIT:g}); got {z[n:]}. For a design gamma in physical units pass {scaled}."
@@ -394,7 +394,7 @@ def _check_run(problem, optimizer, z0, state, max_iter, gtol, callback, stop):
     return z, max_iter
 
 
-# |log G| beyond this is a gain of 5e21 or 2e-22: surely not a scaled start.
+# |log G| beyond this is a gain of 5e21 or 2e-22: surely not a scaled start of the simulation.
 _LOG_GAIN_LIMIT = 50.0
 
 
@@ -929,7 +929,9 @@ class MassRayStop:
     name = StopReason.NO_FINITE_MINIMIZER
 
     def __post_init__(self):
-        if not (isinstance(self.every, int) and self.every >= 1):
+        if isinstance(self.every, np.integer):
+            self.every = int(self.every)
+        if not (isinstance(self.every, int) and not isinstance(self.every, bool) and self.every >= 1):
             raise ValueError(f"MassRayStop.every must be an int >= 1, got {self.every!r}.")
         if not self.factor > 1:
             raise ValueError(f"MassRayStop.factor must be > 1 (a heavier design), got {self.factor!r}.")

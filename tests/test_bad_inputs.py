@@ -159,7 +159,6 @@ def test_max_iter_accepts_numpy_ints():
         (np.ones(6), ValueError, "z0 must have shape \\(7,\\) = n_sections areas \\+ 4 log-gains, got \\(6,\\)"),
         (np.ones((7, 1)), ValueError, "z0 must have shape \\(7,\\)"),
         (np.array([1.0, np.nan, 1, 0, 0, 0, 0]), ValueError, "z0 must be finite"),
-        (np.array([1.0, 1, 1, 0, 60, 0, 0]), ValueError, "log-gains log G, which must lie within \\+-50"),
         ("abc", TypeError, "z0 must be an array of 7 numbers"),
     ],
 )
@@ -219,6 +218,14 @@ def test_resuming_under_another_problem_is_refused_naming_what_differs():
     # A record saved before the problem was recorded resumes as before.
     old = {k: v for k, v in saved.items() if k != "problem"}
     assert cj.minimize(quadratic(cj.Scenario(hub_mass=300.0), n=n), cj.ProjectedBFGS(), state=old, max_iter=2, gtol=0.0).iterations == 2
+
+
+def test_log_gains_beyond_50_are_refused_for_the_simulation(nominal):
+    problem = cj.Problem(nominal, cj.ConstraintSet("CU"))
+    z0 = cj.to_scaled(cj.initial_design("uniform"), 10)
+    with pytest.raises(ValueError, match="log-gains log G, which must lie within \\+-50.*cj.to_scaled\\(gamma, 10\\)"):
+        cj.minimize(problem, cj.ProjectedBFGS(), np.where(np.arange(14) == 11, 60.0, z0))
+    assert problem.n_values == problem.n_gradients == 0
 
 
 def test_physical_gamma_for_z0_is_refused_at_once_suggesting_to_scaled(nominal):

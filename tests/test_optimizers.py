@@ -210,9 +210,9 @@ def test_mass_ray_stop_ends_a_run_without_finite_minimizer_and_only_that():
 
 
 def test_new_options_refuse_bad_values():
-    with pytest.raises(ValueError, match="SpectralProjectedGradient.max_step must be positive"):
+    with pytest.raises(ValueError, match="SpectralProjectedGradient.max_step must be a finite number > 0"):
         cj.SpectralProjectedGradient(max_step=0.0)
-    with pytest.raises(ValueError, match="ProjectedBFGS.max_step must be positive"):
+    with pytest.raises(ValueError, match="ProjectedBFGS.max_step must be a finite number > 0"):
         cj.ProjectedBFGS(max_step=-1.0)
     problem = quadratic_problem("UU", CENTER, WEIGHTS)
     with pytest.raises(ValueError, match="MassRayStop.every must be an int >= 1"):
