@@ -14,6 +14,8 @@ from __future__ import annotations
 import os
 import warnings
 
+import numpy as np
+
 XLA_CPU_FLAGS = (
     "--xla_cpu_enable_concurrency_optimized_scheduler=false",
     "--xla_cpu_experimental_ynn_fusion_type=",
@@ -42,7 +44,18 @@ def configure_cpu(core: int | None = None) -> bool:
     Call it before the first JAX computation: XLA reads its flags once, when JAX starts
     its CPU client. **Returns:** True if the flags took effect, False (with a warning)
     if JAX had already started.
+
+    **Raises:** `TypeError` if `core` is not an int (or None), `ValueError` if it is not in
+    0 .. os.cpu_count() - 1.
     """
+    if core is not None:
+        if isinstance(core, np.integer):
+            core = int(core)
+        if not isinstance(core, int) or isinstance(core, bool):
+            raise TypeError(f"configure_cpu: core must be an int (a CPU core index) or None, got {type(core).__name__} {core!r}.")
+        count = os.cpu_count() or 1
+        if not 0 <= core < count:
+            raise ValueError(f"configure_cpu: core must be in 0 .. {count - 1} (this machine has {count} cores), got {core}.")
     if core is not None and hasattr(os, "sched_setaffinity"):
         cores = sorted(os.sched_getaffinity(0))
         os.sched_setaffinity(0, {cores[core % len(cores)]})

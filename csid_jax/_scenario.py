@@ -105,6 +105,9 @@ class Scenario(eqx.Module):
         reference ends near `theta0 + slew_angle` (the paper: pi/4 to 0, slew_angle =
         -pi/4), up to the gravity-gradient drift after the slew and, for a design whose
         inertia differs from the uniform one, the changed slew of the fixed torque.
+        `Scenario` takes any finite `slew_angle` and `theta0` (a slew of more than a
+        turn is physics), but a scenario file refuses them beyond +-2 pi as degrees
+        written as radians; there, `slew_angle_deg` and `theta0_deg` give degrees.
     - `slew_time`: t_m, s. `t_final`: t_f, s.
     - `reference` (static): the amplitude of the bang-bang reference torque, T* = 4
         slew_angle I* / t_m^2. `"nominal"` (default, the paper's): I* of the nominal

@@ -8,9 +8,13 @@ import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 
+import numpy as np
+
 from ._scenario import _FLOATS, _STATICS, Scenario
 
-_EXTRAS = ("altitude", "calibrate_weights")
+# Angles a file may give in degrees instead, converted to the field in radians.
+_DEGREES = {"slew_angle_deg": "slew_angle", "theta0_deg": "theta0"}
+_EXTRAS = ("altitude", "calibrate_weights", *_DEGREES)
 _WEIGHTS = ("w_q", "w_r", "w_s")
 
 
@@ -29,7 +33,11 @@ def load_scenario(path) -> Scenario:
     calibrate_weights = true   # instead of w_q, w_r, w_s
     ```
 
-    Two keys are not fields: `altitude` (m, exclusive with `orbit_radius`; see
+    Angles are in radians; `slew_angle` or `theta0` beyond +-2 pi is refused as a likely
+    unit mistake (-30 for -30 degrees). For degrees write `slew_angle_deg` or `theta0_deg`
+    instead (not both forms of one angle): they are converted to radians, any size.
+
+    Two more keys are not fields: `altitude` (m, exclusive with `orbit_radius`; see
     [`Scenario.at_altitude`][csid_jax.Scenario.at_altitude]) and `calibrate_weights`
     (exclusive with `w_q`, `w_r`, `w_s`: sets them as [`starting_point`][csid_jax.starting_point]
     does, so that each integral term of J is 111.73/3 at the uniform areas with
@@ -67,8 +75,9 @@ def load_scenario(path) -> Scenario:
 def scenario_from_mapping(mapping: Mapping, source: str = "scenario mapping") -> Scenario:
     """The [`Scenario`][csid_jax.Scenario] of `mapping`: Scenario field names to values
     (numbers for the floats, lists of `n_modes` numbers for `eta0` and `eta_rate0`, ints,
-    bools and strings for the static fields), plus the optional `altitude` (m) and
-    `calibrate_weights` (bool).
+    bools and strings for the static fields), plus the optional `altitude` (m),
+    `calibrate_weights` (bool), `slew_angle_deg` and `theta0_deg` (degrees, instead of
+    the field in radians; `slew_angle` and `theta0` themselves must lie within +-2 pi).
 
     `source` names the mapping in error messages (`load_scenario` passes the file).
     **Raises:** `ValueError` naming `source` and the key at fault.
@@ -81,9 +90,22 @@ def scenario_from_mapping(mapping: Mapping, source: str = "scenario mapping") ->
         hints = [_hint(k, [*fields, *_EXTRAS]) for k in unknown]
         raise ValueError(
             f"{source}: unknown key(s) {', '.join(hints)}. Its keys are the Scenario fields "
-            f"({', '.join(fields)}) and {' and '.join(_EXTRAS)}."
+            f"({', '.join(fields)}) and {', '.join(_EXTRAS)}."
         )
     values = {key: _value(key, value, source) for key, value in mapping.items() if key not in _EXTRAS}
+    for field in _DEGREES.values():
+        # Beyond a full turn is almost surely degrees written as radians (-30 for -30 degrees).
+        if field in values and abs(values[field]) > 2 * math.pi:
+            raise ValueError(
+                f"{source}: {field} = {values[field]:g} rad is beyond +-2 pi (it would be "
+                f"{math.degrees(values[field]):.4g} degrees): angles are in radians; for degrees write "
+                f"{field}_deg = {values[field]:g}."
+            )
+    for key, field in _DEGREES.items():
+        if key in mapping:
+            if field in mapping:
+                raise ValueError(f"{source}: give {field} (rad) or {key} (degrees), not both.")
+            values[field] = math.radians(_number(key, mapping[key], source))
     altitude = mapping.get("altitude")
     if altitude is not None:
         if "orbit_radius" in mapping:
@@ -131,6 +153,8 @@ def _value(key, value, source):
         return [_number(f"{key}[{i}]", v, source) for i, v in enumerate(value)]
     default, allowed = _STATICS[key]
     if isinstance(allowed, int):  # an integer count: 3.0 is refused rather than rounded
+        if isinstance(value, np.integer):  # a mapping built in numpy code
+            value = int(value)
         if isinstance(value, bool) or not isinstance(value, int):
             raise ValueError(f"{source}: {key} must be an integer >= {allowed}, got {_describe(value)}.")
     elif type(value) is not type(default):

@@ -293,3 +293,52 @@ def test_stability_radii_are_those_of_the_tableaux():
         stable = np.array([[abs(1 + w * b @ np.linalg.solve(np.eye(b.size) - w * a, np.ones(b.size))) <= 1 for w in r] for r in z])
         radius = np.max(np.abs(z[stable]))
         assert radius == pytest.approx(STABILITY_RADIUS[name], abs=0.02), name
+
+
+@pytest.mark.parametrize(
+    "core, error, message",
+    [
+        ("0", TypeError, "configure_cpu: core must be an int \\(a CPU core index\\) or None, got str '0'"),
+        (1.0, TypeError, "core must be an int"),
+        (True, TypeError, "core must be an int"),
+        (-1, ValueError, "configure_cpu: core must be in 0 \\.\\. "),
+        (10_000, ValueError, "this machine has"),
+    ],
+)
+def test_configure_cpu_checks_core(core, error, message):
+    import os
+
+    before = (os.environ.get("XLA_FLAGS"), os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None)
+    with pytest.raises(error, match=message):
+        cj.configure_cpu(core=core)
+    assert (os.environ.get("XLA_FLAGS"), os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None) == before
+
+
+def test_scenario_file_angles_beyond_a_turn_are_refused_and_degrees_accepted(tmp_path):
+    def load(text):
+        path = tmp_path / "craft.toml"
+        path.write_text(text)
+        return cj.load_scenario(path)
+
+    with pytest.raises(ValueError, match="slew_angle = -30 rad is beyond \\+-2 pi.*radians; for degrees write slew_angle_deg = -30"):
+        load("slew_angle = -30\n")
+    with pytest.raises(ValueError, match="theta0 = 45 rad is beyond \\+-2 pi.*theta0_deg = 45"):
+        load("theta0 = 45.0\n")
+    scenario = load("slew_angle_deg = -30\ntheta0_deg = 30.0\n")
+    assert float(scenario.slew_angle) == pytest.approx(-np.pi / 6, rel=1e-15)
+    assert float(scenario.theta0) == pytest.approx(np.pi / 6, rel=1e-15)
+    with pytest.raises(ValueError, match="give slew_angle \\(rad\\) or slew_angle_deg \\(degrees\\), not both"):
+        load("slew_angle = -0.5\nslew_angle_deg = -30\n")
+    with pytest.raises(ValueError, match="slew_angle_deg must be a number"):
+        load('slew_angle_deg = "-30"\n')
+    with pytest.raises(ValueError, match="did you mean 'slew_angle_deg'"):
+        load("slew_angle_degs = -30\n")
+    # Within a turn, radians are taken as they are; Scenario itself takes any slew.
+    assert float(load("slew_angle = -6.0\n").slew_angle) == -6.0
+    assert float(cj.Scenario(slew_angle=-4 * np.pi).slew_angle) == pytest.approx(-4 * np.pi)
+
+
+def test_scenario_mapping_takes_numpy_ints():
+    from csid_jax._scenario_file import scenario_from_mapping
+
+    assert scenario_from_mapping({"n_modes": np.int64(2), "max_steps": np.int32(5000)}).max_steps == 5000
