@@ -7,6 +7,7 @@ from typing import Literal
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 _LABELS = ("CU", "UC", "CC", "UU")
@@ -32,8 +33,22 @@ class ConstraintSet(eqx.Module):
     def __init__(self, label, area_sum=10.0, xi_min=0.5, xi_max=1.5, xi_floor=0.05):
         if label not in _LABELS:
             raise ValueError(f"ConstraintSet label must be one of {_LABELS}, got {label!r}.")
-        if not 0 < xi_floor <= xi_min < xi_max:
-            raise ValueError("ConstraintSet needs 0 < xi_floor <= xi_min < xi_max.")
+        values = {"area_sum": area_sum, "xi_min": xi_min, "xi_max": xi_max, "xi_floor": xi_floor}
+        concrete = {}
+        for name, value in values.items():
+            if isinstance(value, jax.core.Tracer):
+                continue
+            if isinstance(value, bool | str) or np.ndim(value) != 0 or not np.isreal(value):
+                raise TypeError(f"ConstraintSet.{name} must be a number, got {type(value).__name__} {value!r}.")
+            concrete[name] = float(value)
+        if len(concrete) == len(values):
+            if not 0 < concrete["xi_floor"] <= concrete["xi_min"] < concrete["xi_max"]:
+                raise ValueError(
+                    f"ConstraintSet needs 0 < xi_floor <= xi_min < xi_max, got xi_floor = {xi_floor!r}, "
+                    f"xi_min = {xi_min!r}, xi_max = {xi_max!r}."
+                )
+            if not (np.isfinite(concrete["area_sum"]) and concrete["area_sum"] > 0):
+                raise ValueError(f"ConstraintSet.area_sum must be a finite sum(xi) > 0, got {area_sum!r}.")
         self.label = label
         self.xi_min = jnp.asarray(xi_min, dtype=jnp.float64)
         self.xi_max = jnp.asarray(xi_max, dtype=jnp.float64)

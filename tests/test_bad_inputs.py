@@ -342,3 +342,19 @@ def test_scenario_mapping_takes_numpy_ints():
     from csid_jax._scenario_file import scenario_from_mapping
 
     assert scenario_from_mapping({"n_modes": np.int64(2), "max_steps": np.int32(5000)}).max_steps == 5000
+
+
+@pytest.mark.parametrize(
+    "kwargs, error, message",
+    [
+        ({"area_sum": np.nan}, ValueError, "ConstraintSet.area_sum must be a finite sum\\(xi\\) > 0, got nan"),
+        ({"area_sum": -10.0}, ValueError, "area_sum must be a finite"),
+        ({"xi_min": 2.0}, ValueError, "0 < xi_floor <= xi_min < xi_max, got xi_floor = 0.05, xi_min = 2.0, xi_max = 1.5"),
+        ({"xi_max": np.nan}, ValueError, "xi_max = nan"),
+        ({"xi_min": "0.5"}, TypeError, "ConstraintSet.xi_min must be a number, got str '0.5'"),
+    ],
+)
+def test_constraint_set_values_are_checked(kwargs, error, message):
+    with pytest.raises(error, match=message):
+        cj.ConstraintSet("CC", **kwargs)
+    assert float(cj.ConstraintSet("CC", area_sum=np.float64(12.0)).area_sum) == 12.0
