@@ -321,7 +321,11 @@ def _start_lines(args, options, scenario: cj.Scenario) -> list[str]:
     import tomllib
 
     calibrated = tomllib.loads(Path(args.scenario).read_text()).get("calibrate_weights", False)
-    how = "calibrated at the uniform areas with these gains" if calibrated else f"as {args.scenario} gives them"
+    how = (
+        "calibrated at the uniform areas with these gains"
+        if calibrated
+        else f"as {args.scenario} gives them, the paper's where it gives none: not calibrated for this spacecraft"
+    )
     return [
         f"starting gains (csid_jax.starting_gains of {args.scenario}): {listed}",
         f"weights at the start ({how}): {weights}",

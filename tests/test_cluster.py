@@ -73,7 +73,7 @@ def test_sweep_on_an_existing_cluster_matches_the_embedded_one(scheduler, embedd
     _assert_same(read_case(tmp_path / "case_1.json"), embedded_result)
 
 
-def test_a_worker_killed_mid_case_changes_nothing(scheduler, embedded_result, tmp_path):
+def test_a_worker_killed_mid_case_changes_nothing(scheduler, embedded_result, tmp_path, capsys):
     status = {}
     argv = [*ARGV, "--max-iter", "6", "--scheduler", scheduler, "--out", str(tmp_path)]
     # A daemon: should the sweep hang, the test fails and pytest can still exit.
@@ -97,6 +97,9 @@ def test_a_worker_killed_mid_case_changes_nothing(scheduler, embedded_result, tm
     assert killed is not None, "the case finished before a worker could be killed"
     assert status["code"] == 0
     _assert_same(read_case(path), embedded_result)
+    # Said, not silent: the case is rerun from where this sweep started it.
+    reruns = [line for line in capsys.readouterr().out.splitlines() if "worker was lost" in line]
+    assert len(reruns) == 1 and reruns[0].startswith("case 1: its worker was lost; Dask reruns the case"), reruns
 
 
 def test_ctrl_c_cancels_the_sweep_and_leaves_no_process(tmp_path):
@@ -126,3 +129,14 @@ def test_ctrl_c_cancels_the_sweep_and_leaves_no_process(tmp_path):
     gone, alive = psutil.wait_procs(children, timeout=30)
     assert not alive, [p.pid for p in alive]
     assert read_case(path).record["reason"] is None  # the last checkpoint, for --resume
+
+
+def test_the_scheduler_probe_knows_a_scheduler_from_a_worker(scheduler):
+    from experiments.cluster import check_scheduler
+    from experiments.results import ResultsError
+
+    check_scheduler(scheduler)  # answers as a scheduler
+    with Client(scheduler) as client:
+        worker = next(iter(client.scheduler_info()["workers"]))
+    with pytest.raises(ResultsError, match="that is a Dask Worker, not a scheduler"):
+        check_scheduler(worker)

@@ -107,11 +107,12 @@ def test_a_failing_case_fails_alone(tmp_path):
     assert status == 1
     assert read_case(tmp_path / "case_1.json").record["reason"] == "iteration limit"
     five = read_case(tmp_path / "case_5.json")
-    assert five.failure["error"].startswith("KeyError") and five.record["state"] == {}  # kept for inspection
+    kind = five.failure["error"].split(":")[0]  # KeyError, or minimize's own check of the state
+    assert kind in ("KeyError", "ValueError") and five.record["state"] == {}  # kept for inspection
     nine = read_case(tmp_path / "case_9.json")
     assert nine.failure["error"] == "starts from case 5, which failed"
     report = (tmp_path / "report.md").read_text()
-    assert "## Failed cases" in report and "**case 5**: KeyError" in report
+    assert "## Failed cases" in report and f"**case 5**: {kind}" in report
     assert "Traceback" in report and "**case 9**: starts from case 5, which failed" in report
     assert "| 1 | CU |" in report  # the finished case is still reported
 

@@ -423,3 +423,46 @@ def test_benchmark_json_is_written_atomically(tmp_path, monkeypatch):
     with pytest.raises(OSError):
         write_json(path, {"J": 2.0})
     assert json.loads(path.read_text()) == {"J": 1.0} and [p.name for p in tmp_path.iterdir()] == ["bench.json"]
+
+
+# --- a full disk mid-run (one short sweep) -----------------------------------------
+
+
+def test_a_disk_that_fills_mid_run_ends_it_in_one_line_keeping_what_was_written(tmp_path, capsys, monkeypatch):
+    from experiments.evaluations import Evaluations
+
+    real_write, written = cluster.write_case, []
+
+    def filling(out, result):  # the first checkpoint fits, then the disk is full
+        if written:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        written.append(result.record["iteration"])
+        return real_write(out, result)
+
+    monkeypatch.setattr(cluster, "write_case", filling)
+    argv = ["--cases", "1", "--max-iter", "3", "--jobs", "1", "--no-figures", "--no-progress", "--t-final", "20",
+            "--slew-time", str(20 / 3), "--rtol", "1e-7", "--out", str(tmp_path)]
+    assert cli.main(argv) == 2
+    captured = capsys.readouterr()
+    errors = [line for line in captured.out.splitlines() if line.startswith("error:")]
+    assert errors == [
+        f"error: cannot write {tmp_path / 'case_1.json'} (No space left on device): the run stops here; every case "
+        "file keeps its last saved iteration. Free some space, then continue with --resume."
+    ]
+    assert "Traceback" not in captured.out + captured.err
+    assert results.read_case(tmp_path / "case_1.json").record["iteration"] == written[0]  # valid, as last saved
+    assert not (tmp_path / ".sweep.lock").exists() and not (tmp_path / "report.md").exists()
+
+    # Space for the case files again, but not for evaluations.json: the report is still written.
+    monkeypatch.setattr(cluster, "write_case", real_write)
+
+    def full(self, out):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(Evaluations, "save", full)
+    assert cli.main([*argv, "--resume"]) == 2
+    said = capsys.readouterr().out
+    assert f"error: cannot write {tmp_path / 'evaluations.json'} (No space left on device)" in said
+    assert results.read_case(tmp_path / "case_1.json").finished
+    assert (tmp_path / "report.md").stat().st_size > 0 and not (tmp_path / "evaluations.json").exists()
+    assert all(p.stat().st_size > 0 for p in tmp_path.iterdir() if p.is_file())  # never a 0-byte file
