@@ -42,8 +42,8 @@ from ._performance import cost_breakdown
 from ._scenario import Scenario
 from ._scenario_file import scenario_to_mapping
 from ._sensitivity import sensitivities
-from ._stiffness import solve_failure, start_failure
 from ._slew import SlewCheck, slew_check
+from ._stiffness import solve_failure, start_failure
 
 
 def to_scaled(gamma, n_sections: int) -> np.ndarray:
