@@ -407,7 +407,7 @@ def _sweep(args, out: Path, options, saved: dict) -> int:
     unwritten = _write_outputs(args, out, options, finished, Evaluations(known), failed, wall)
     if unwritten:
         print(
-            f"error: {'; '.join(unwritten)}. The case files are complete: free some space, then "
+            f"error: {'; '.join(unwritten)}. The case files are written: free some space, then "
             f"`--resume --out {out}` writes the rest without optimizing again."
         )
         return 2
