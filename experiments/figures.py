@@ -3,6 +3,7 @@ saved trajectories (`evaluations.json`); nothing is simulated here."""
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +11,7 @@ import numpy as np
 from .cases import PAPER, WELL_POSED_UU_IDS
 from .evaluations import Evaluations
 from .findings import paper_spacecraft
-from .results import CaseResult
+from .results import CaseResult, write_bytes_atomic
 
 
 def draw(results: dict[str, CaseResult], evaluations: Evaluations, out: Path) -> list[tuple[str, str]]:
@@ -24,7 +25,9 @@ def draw(results: dict[str, CaseResult], evaluations: Evaluations, out: Path) ->
 
     def save(fig, name, caption):
         fig.tight_layout()
-        fig.savefig(Path(out) / name, dpi=110)
+        png = io.BytesIO()  # rendered first, then written atomically: never a partial file
+        fig.savefig(png, format="png", dpi=110)
+        write_bytes_atomic(Path(out) / name, png.getvalue())
         plt.close(fig)
         made.append((name, caption))
 
