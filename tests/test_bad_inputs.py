@@ -256,6 +256,10 @@ def test_a_step_limit_too_small_is_told_from_a_design_too_stiff():
     for degenerate in (gamma.at[10:].set(1e12), gamma.at[:10].set(1e-12)):
         with pytest.raises(RuntimeError, match="too stiff for the explicit solver.*Huge gains or tiny areas"):
             cj.performance_index(degenerate, stiff)
+    # A state that overflows at once: every step is rejected, and the message says why.
+    blown = cj.Scenario(eta0=[1e150, 0.0, 0.0], t_final=40.0, slew_time=30.0, max_steps=2000)
+    with pytest.raises(RuntimeError, match="the dynamics are not finite at t = 0.*check the initial state"):
+        cj.performance_index(gamma, blown)
     # The optimizers' Problem says the same of a failed evaluation.
     problem = cj.Problem(stiff, cj.ConstraintSet("UU"))
     assert problem.value(cj.to_scaled(gamma.at[:10].set(1e-12), 10)) == np.inf
@@ -290,7 +294,11 @@ def test_stability_radii_are_those_of_the_tableaux():
         for i, row in enumerate(tableau.a_lower):
             a[i + 1, : len(row)] = row
         z = np.outer(np.linspace(0.01, 8.0, 1600), np.exp(1j * np.linspace(np.pi / 2, np.pi, 91)))
-        stable = np.array([[abs(1 + w * b @ np.linalg.solve(np.eye(b.size) - w * a, np.ones(b.size))) <= 1 for w in r] for r in z])
+        # R(z) = 1 + z b.k with k = 1 + z A k, solved stage by stage (A strictly lower).
+        k = []
+        for i in range(b.size):
+            k.append(1 + z * sum(a[i, j] * k[j] for j in range(i)))
+        stable = np.abs(1 + z * sum(b[i] * k[i] for i in range(b.size))) <= 1
         radius = np.max(np.abs(z[stable]))
         assert radius == pytest.approx(STABILITY_RADIUS[name], abs=0.02), name
 
