@@ -379,7 +379,8 @@ def _check_run(problem, optimizer, z0, state, max_iter, gtol, callback, stop):
         z = np.asarray(z0, dtype=np.float64)
     except (TypeError, ValueError):
         raise TypeError(f"minimize: z0 must be an array of {n + 4} numbers, got {_kind(z0)}.") from None
-    if z.shape != (n + 4,):
+    # A stand-in J (custom value functions) may have other variables after the areas.
+    if z.ndim != 1 or (z.size != n + 4 if problem.simulated else z.size < n):
         raise ValueError(
             f"minimize: z0 must have shape ({n + 4},) = n_sections areas + 4 log-gains, got {z.shape}; "
             f"{scaled} scales a design gamma."

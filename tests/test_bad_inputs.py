@@ -156,7 +156,7 @@ def test_max_iter_accepts_numpy_ints():
     "z0, error, message",
     [
         (None, ValueError, "minimize needs z0, the scaled start"),
-        (np.ones(6), ValueError, "z0 must have shape \\(7,\\) = n_sections areas \\+ 4 log-gains, got \\(6,\\)"),
+        (np.ones(2), ValueError, "z0 must have shape \\(7,\\) = n_sections areas \\+ 4 log-gains, got \\(2,\\)"),
         (np.ones((7, 1)), ValueError, "z0 must have shape \\(7,\\)"),
         (np.array([1.0, np.nan, 1, 0, 0, 0, 0]), ValueError, "z0 must be finite"),
         ("abc", TypeError, "z0 must be an array of 7 numbers"),
@@ -223,6 +223,8 @@ def test_resuming_under_another_problem_is_refused_naming_what_differs():
 def test_log_gains_beyond_50_are_refused_for_the_simulation(nominal):
     problem = cj.Problem(nominal, cj.ConstraintSet("CU"))
     z0 = cj.to_scaled(cj.initial_design("uniform"), 10)
+    with pytest.raises(ValueError, match="z0 must have shape \\(14,\\) = n_sections areas \\+ 4 log-gains, got \\(13,\\)"):
+        cj.minimize(problem, cj.ProjectedBFGS(), z0[:-1])
     with pytest.raises(ValueError, match="log-gains log G, which must lie within \\+-50.*cj.to_scaled\\(gamma, 10\\)"):
         cj.minimize(problem, cj.ProjectedBFGS(), np.where(np.arange(14) == 11, 60.0, z0))
     assert problem.n_values == problem.n_gradients == 0
