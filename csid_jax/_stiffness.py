@@ -55,7 +55,7 @@ def _jacobian(gamma, scenario: Scenario):
 
 
 def stiffness(gamma, scenario: Scenario) -> Stiffness:
-    """The [`Stiffness`][] of design `gamma` (physical units) in a concrete `scenario`."""
+    """The `Stiffness` of design `gamma` (physical units) in a concrete `scenario`."""
     jacobian, beam_rate = _jacobian(jnp.asarray(gamma, dtype=jnp.float64), scenario)
     if not np.all(np.isfinite(np.asarray(jacobian))):
         raise FloatingPointError("the vector field's Jacobian at t = 0 is not finite")
