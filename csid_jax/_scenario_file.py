@@ -176,12 +176,8 @@ def _describe(value) -> str:
 def _calibrated(scenario: Scenario, source: str) -> Scenario:
     from ._starting_point import starting_point
 
-    calibrated, _ = starting_point(scenario)
-    for name in _WEIGHTS:
-        weight = float(getattr(calibrated, name))
-        if not (math.isfinite(weight) and weight > 0):
-            raise ValueError(
-                f"{source}: calibrate_weights gives {name} = {weight}: its integral term is zero or not finite "
-                "at the uniform design (no slew and no initial motion?). Give w_q, w_r and w_s instead."
-            )
+    try:  # calibrate_weights refuses a scenario it cannot balance (no slew, at rest)
+        calibrated, _ = starting_point(scenario)
+    except ValueError as error:
+        raise ValueError(f"{source}: calibrate_weights = true: {error} Give w_q, w_r and w_s instead.") from None
     return calibrated

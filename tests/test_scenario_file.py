@@ -32,7 +32,9 @@ def test_a_file_sets_its_fields_and_keeps_the_rest_nominal(tmp_path):
     fields = scenario_to_mapping(sc)
     nominal = scenario_to_mapping(cj.Scenario())
     changed = {k for k in fields if fields[k] != nominal[k]}
-    assert changed == {"hub_mass", "beam_length", "eta0", "solver", "orbit_radius"}
+    # A file's reference defaults to "design" (its own spacecraft), Scenario()'s to "nominal".
+    assert changed == {"hub_mass", "beam_length", "eta0", "solver", "orbit_radius", "reference"}
+    assert sc.reference == "design"
     # The mapping the sweep sends to its workers gives the same scenario back.
     assert scenario_to_mapping(scenario_from_mapping(fields)) == fields
 
@@ -45,9 +47,10 @@ def test_the_example_file_and_its_sign_conventions():
     assert float(sc.theta0) == pytest.approx(math.pi / 2) and float(sc.slew_angle) == pytest.approx(-math.pi / 2)
     # Its comments say: the slew turns the beam from along-track (Theta = 90 deg, toward
     # the orbital motion) to the local vertical; the rigid reference ends the slew there.
-    # Checked on a short, coarse run to the end of the slew (t_final = slew_time).
-    short = scenario_from_mapping({**mapping, "t_final": 60.0, "n_modes": 1, "rtol": 1e-6, "atol": 1e-6})
-    traj = cj.simulate(cj.initial_design("uniform"), short, ts=jnp.array([0.0, 30.0, 60.0]))
+    # Checked on a short, coarse run to the end of the slew (t_final = slew_time = 90 s).
+    assert float(sc.slew_time) == 90.0 and sc.reference == "design"
+    short = scenario_from_mapping({**mapping, "t_final": 90.0, "n_modes": 1, "rtol": 1e-6, "atol": 1e-6})
+    traj = cj.simulate(cj.initial_design("uniform"), short, ts=jnp.array([0.0, 45.0, 90.0]))
     np.testing.assert_allclose(np.degrees(traj.theta_ref), [90.0, 45.0, 0.0], atol=0.5)
 
 
@@ -55,7 +58,9 @@ def test_calibrate_weights_gives_three_equal_terms(tmp_path):
     path = _write(tmp_path, "hub_mass = 200.0\nt_final = 20.0\nslew_time = 10.0\nn_modes = 1\nrtol = 1e-6\natol = 1e-6\ncalibrate_weights = true\n")
     sc = cj.load_scenario(path)
     assert float(sc.w_q) != pytest.approx(float(cj.Scenario().w_q), rel=1e-3)  # recalibrated, not the nominal
-    terms = cj.cost_breakdown(cj.initial_design("uniform"), sc)
+    # At the recipe's start (cj.starting_point): uniform areas, the carried-over gains.
+    _, gamma0 = cj.starting_point(sc, calibrate=False)
+    terms = cj.cost_breakdown(gamma0, sc)
     # To the solve's tolerance (rtol 1e-6): the step control of the cost states is scaled
     # by the weights, so the recalibrated scenario's solve takes slightly other steps.
     for term in (terms.q, terms.r, terms.s):
@@ -78,7 +83,7 @@ def test_calibrate_weights_gives_three_equal_terms(tmp_path):
         ("altitude = 5e5\norbit_radius = 7e6\n", ["altitude or orbit_radius, not both"]),
         ("calibrate_weights = true\nw_s = 1.0\n", ["calibrate_weights", "w_s"]),
         ('calibrate_weights = "yes"\n', ["calibrate_weights must be true or false"]),
-        ("calibrate_weights = true\nn_sections = 5\n", ["calibrate_weights", "n_sections is 5"]),
+        ("calibrate_weights = true\nslew_angle = 0.0\n", ["calibrate_weights = true", "w_q, w_r and w_s"]),
         ("[hub]\nmass = 300.0\n", ["unknown key(s) 'hub'"]),
     ],
 )
