@@ -79,6 +79,15 @@ def _limit_message(s: Stiffness, gamma, scenario: Scenario, limit: int, reached:
             f"areas make the explicit solver take tiny steps ({_design(gamma, scenario.n_sections)}); a "
             "larger max_steps would only take longer"
         )
+    if s.stiff:  # stability alone fits in the limit, but the rates are far beyond the beam's
+        return (
+            f"{reached} its step limit, {limit} steps (Scenario.max_steps = {scenario.max_steps}), most likely "
+            f"because the design is stiff: its fastest closed-loop rate, {s.rate:.3g} 1/s, is {s.rate / s.beam_rate:.3g} "
+            f"times the beam's highest kept mode, so the explicit solver takes tiny steps (at least {s.min_steps} "
+            f"for stability alone; accuracy asks more). Check the design first "
+            f"({_design(gamma, scenario.n_sections)}): huge gains or tiny areas; a larger max_steps only helps "
+            "a design that is meant to be this stiff"
+        )
     return (
         f"{reached} its step limit, {limit} steps (Scenario.max_steps = {scenario.max_steps}), before "
         f"t_final = {float(scenario.t_final):g} s; the design is not too stiff (it needs at least {s.min_steps} "

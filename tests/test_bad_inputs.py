@@ -368,3 +368,16 @@ def test_constraint_set_values_are_checked(kwargs, error, message):
     with pytest.raises(error, match=message):
         cj.ConstraintSet("CC", **kwargs)
     assert float(cj.ConstraintSet("CC", area_sum=np.float64(12.0)).area_sum) == 12.0
+
+
+def test_a_stiff_design_within_the_stability_bound_is_still_named_stiff():
+    # The physical gamma passed as z on a short manoeuvre: the stability bound (76 246
+    # steps) is below the limit, yet the loop is 3.4e4 times faster than the beam.
+    from csid_jax._stiffness import Stiffness, _limit_message
+
+    scenario = cj.Scenario(t_final=20.0, slew_time=10.0)
+    gamma = np.concatenate([np.ones(10), np.exp([1.5, 15.0, 0.035, 0.35])])
+    message = _limit_message(Stiffness(21006.0, 0.62, 76_246), gamma, scenario, 100_000, "the solve reached")
+    assert "most likely because the design is stiff" in message and "not too stiff" not in message
+    sound = _limit_message(Stiffness(10.0, 20.0, 500), gamma, scenario, 100, "the solve reached")
+    assert "not too stiff" in sound and "increase Scenario.max_steps" in sound
