@@ -212,6 +212,14 @@ class Scenario(eqx.Module):
             name: _check_field(name, getattr(self, name), (self.n_modes,) if rule == "modes" else (), rule)
             for name, (_, rule) in _FLOATS.items()
         }
+        mu, radius = values["mu"], values["orbit_radius"]
+        if _is_concrete(mu) and _is_concrete(radius) and float(mu) == _FLOATS["mu"][0]:
+            if not float(radius) > EARTH_RADIUS:  # the Earth's mu: the orbit must clear it
+                raise ValueError(
+                    f"Scenario.orbit_radius = {float(radius):g} m is inside the Earth (EARTH_RADIUS = "
+                    f"{EARTH_RADIUS:g} m): it is measured from the Earth's centre (Scenario.at_altitude takes the "
+                    "altitude); for another central body set its mu too."
+                )
         t_final, slew_time = values["t_final"], values["slew_time"]
         if _is_concrete(t_final) and _is_concrete(slew_time):
             if float(t_final) < float(slew_time):

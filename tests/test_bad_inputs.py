@@ -381,3 +381,10 @@ def test_a_stiff_design_within_the_stability_bound_is_still_named_stiff():
     assert "most likely because the design is stiff" in message and "not too stiff" not in message
     sound = _limit_message(Stiffness(10.0, 20.0, 500), gamma, scenario, 100, "the solve reached")
     assert "not too stiff" in sound and "increase Scenario.max_steps" in sound
+
+
+def test_an_orbit_inside_the_earth_is_refused():
+    with pytest.raises(ValueError, match="orbit_radius = 1e\\+06 m is inside the Earth"):
+        cj.Scenario(orbit_radius=1e6)
+    assert float(cj.Scenario(orbit_radius=1e6, mu=4.9048695e12).orbit_radius) == 1e6  # the Moon's mu: its choice
+    assert float(cj.Scenario(orbit_radius=1e6, mu=0.0).orbit_radius) == 1e6  # no orbit: R only places the hub
