@@ -43,10 +43,12 @@ def load_scenario(path) -> Scenario:
     does, so that each integral term of J is 111.73/3 at the uniform areas with
     [`starting_gains`][csid_jax.starting_gains], from one simulation of the scenario).
 
-    `reference` defaults to `"design"` in a file (not `"nominal"` as in `Scenario()`): a
-    file describes your own spacecraft, whose reference should perform the commanded slew
-    for every design (see [`Scenario`][csid_jax.Scenario]); write `reference = "nominal"`
-    for the paper's fixed torque.
+    A file describes your own spacecraft, so it follows the own-spacecraft recipe unless
+    it says otherwise (see `file_defaults`): `reference` defaults to `"design"` (not
+    `"nominal"` as in `Scenario()`: the reference performs the commanded slew for every
+    design; write `reference = "nominal"` for the paper's fixed torque), and a file that
+    gives none of `w_q`, `w_r`, `w_s` is calibrated (`calibrate_weights = false` keeps the
+    paper's weights).
 
     **Raises:** `FileNotFoundError` if `path` does not exist; `ValueError` naming the file
     (and the key, where one is at fault) for a file that is not UTF-8 TOML, an unknown
@@ -65,11 +67,21 @@ def load_scenario(path) -> Scenario:
         raise ValueError(f"Scenario file {path} is not UTF-8 text ({error.reason} at byte {error.start}).") from None
     except tomllib.TOMLDecodeError as error:
         raise ValueError(f"Scenario file {path} is not valid TOML: {error}.") from None
-    # A file is a spacecraft of the user's own: its reference performs the commanded slew
-    # for every design unless the file asks for the paper's fixed torque.
-    if isinstance(mapping, dict):
-        mapping = {"reference": "design", **mapping}
-    return scenario_from_mapping(mapping, source=f"Scenario file {path}")
+    return scenario_from_mapping(file_defaults(mapping), source=f"Scenario file {path}")
+
+
+def file_defaults(mapping):
+    """`mapping` (a scenario file's table) with the defaults of a file, which describes a
+    spacecraft of the user's own and so follows the own-spacecraft recipe
+    ([`starting_point`][csid_jax.starting_point]) unless it says otherwise:
+    `reference = "design"` (every design performs the commanded slew) and, when it gives
+    none of w_q, w_r, w_s, `calibrate_weights = true`."""
+    if not isinstance(mapping, Mapping):
+        return mapping  # scenario_from_mapping names the error
+    defaults = {"reference": "design"}
+    if not any(w in mapping for w in _WEIGHTS):
+        defaults["calibrate_weights"] = True
+    return {**defaults, **mapping}
 
 
 def scenario_from_mapping(mapping: Mapping, source: str = "scenario mapping") -> Scenario:

@@ -290,18 +290,27 @@ def _overrides(args, base: cj.Scenario) -> dict:
 def _with_flags(path: str, base: cj.Scenario, overrides: dict) -> cj.Scenario:
     """The file's scenario with the flags' fields set; a file with `calibrate_weights =
     true` is calibrated again with them, as csid_jax.starting_point does, so that the
-    weights are those of the problem the sweep solves."""
+    weights are those of the problem the sweep solves (a file that gives no weights is
+    calibrated by default)."""
     if not overrides:
         return base
-    import tomllib
-
     from csid_jax._scenario_file import scenario_from_mapping
 
     mapping = {**_mapping(base), **overrides}
-    if tomllib.loads(Path(path).read_text()).get("calibrate_weights", False):
+    if _calibrated_file(path):
         mapping = {k: v for k, v in mapping.items() if k not in ("w_q", "w_r", "w_s")} | {"calibrate_weights": True}
     flags = ", ".join(f"{k} = {v!r}" for k, v in overrides.items())
     return scenario_from_mapping(mapping, source=f"--scenario: Scenario file {path} with {flags}")
+
+
+def _calibrated_file(path: str) -> bool:
+    """Whether the scenario file's weights are calibrated (`calibrate_weights`, by default
+    when it gives no weights: `csid_jax._scenario_file.file_defaults`)."""
+    import tomllib
+
+    from csid_jax._scenario_file import file_defaults
+
+    return bool(file_defaults(tomllib.loads(Path(path).read_text())).get("calibrate_weights", False))
 
 
 def _mapping(scenario: cj.Scenario) -> dict:
@@ -318,9 +327,7 @@ def _start_lines(args, options, scenario: cj.Scenario) -> list[str]:
     reference = f"reference: {scenario.reference} ({REFERENCES[scenario.reference]})"
     if args.scenario is None:
         return [f"starting gains (the paper's Table 2): {listed}", f"weights (the paper's): {weights}", reference]
-    import tomllib
-
-    calibrated = tomllib.loads(Path(args.scenario).read_text()).get("calibrate_weights", False)
+    calibrated = _calibrated_file(args.scenario)
     how = (
         "calibrated at the uniform areas with these gains"
         if calibrated

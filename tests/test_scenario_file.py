@@ -23,7 +23,8 @@ def _write(tmp_path, text, name="craft.toml"):
 def test_a_file_sets_its_fields_and_keeps_the_rest_nominal(tmp_path):
     path = _write(
         tmp_path,
-        'hub_mass = 300\nbeam_length = 30.0\neta0 = [0.0, 1e-3, 0]\nsolver = "tsit5"\nn_modes = 3\naltitude = 500e3\n',
+        'hub_mass = 300\nbeam_length = 30.0\neta0 = [0.0, 1e-3, 0]\nsolver = "tsit5"\nn_modes = 3\naltitude = 500e3\n'
+        "calibrate_weights = false\n",  # a file that gives no weights is calibrated unless it says so
     )
     sc = cj.load_scenario(path)
     assert float(sc.hub_mass) == 300.0 and float(sc.beam_length) == 30.0 and sc.solver == "tsit5"
@@ -58,6 +59,10 @@ def test_calibrate_weights_gives_three_equal_terms(tmp_path):
     path = _write(tmp_path, "hub_mass = 200.0\nt_final = 20.0\nslew_time = 10.0\nn_modes = 1\nrtol = 1e-6\natol = 1e-6\ncalibrate_weights = true\n")
     sc = cj.load_scenario(path)
     assert float(sc.w_q) != pytest.approx(float(cj.Scenario().w_q), rel=1e-3)  # recalibrated, not the nominal
+    # A file that gives no weights is calibrated by default: the same weights.
+    path.write_text(path.read_text().replace("calibrate_weights = true\n", ""))
+    default = cj.load_scenario(path)
+    assert [float(default.w_q), float(default.w_r), float(default.w_s)] == [float(sc.w_q), float(sc.w_r), float(sc.w_s)]
     # At the recipe's start (cj.starting_point): uniform areas, the carried-over gains.
     _, gamma0 = cj.starting_point(sc, calibrate=False)
     terms = cj.cost_breakdown(gamma0, sc)
