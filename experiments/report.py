@@ -230,13 +230,23 @@ def _own_heading(results: dict, failed: dict, source: str | None) -> list[str]:
     where = f"`{source}`" if source else "the case files' `scenario` (the file it came from is not recorded)"
     fields = next((r.settings.scenario for r in {**results, **failed}.values() if r.settings and r.settings.scenario), {})
     weights = ", ".join(f"{k} = {_value(fields[k])}" for k in ("w_q", "w_r", "w_s") if k in fields)
+    gains = next((r.settings.start_gains for r in {**results, **failed}.values() if r.settings and r.settings.start_gains), None)
+    units = ("N m/rad", "N m s/rad", "N/m", "N s/m")
+    start = (
+        ""
+        if gains is None
+        else " Every case starts from the gains csid_jax.starting_gains gives this spacecraft: "
+        + ", ".join(f"G{i} = {g:.6g} {u}" for i, (g, u) in enumerate(zip(gains, units), 1))
+        + "."
+    )
     return [
         f"# csid_jax: the paper's eleven cases on another spacecraft ({source or 'own scenario'})",
         "",
         f"Spacecraft: {where}. This is **not the paper's spacecraft**: the paper's values (its Tables 4-6), its "
         "designs (Fig. 5) and its numbers are left out, and its findings below are claims about the paper's "
         "spacecraft, tested on this one. Every number here is this package's, on this spacecraft"
-        + (f"; weights {weights}." if weights else "."),
+        + (f"; weights {weights}." if weights else ".")
+        + start,
         "",
     ]
 

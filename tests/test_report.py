@@ -82,6 +82,11 @@ def test_another_spacecraft_drops_the_papers_values_and_names_its_file(tmp_path)
     assert "| case 1 | case 2 |" in text
     assert "## The paper's findings, checked on this spacecraft" in text
     assert "Findings of the paper, checked with this model" not in text
+    assert "starts from the gains" not in first  # these hand-made cases record none
+    gains = [2.0, 20.0, 0.05, 0.5]
+    with_gains = {c: dataclasses.replace(r, settings=dataclasses.replace(r.settings, start_gains=gains)) for c, r in results.items()}
+    first = written(tmp_path, with_gains, scenario_source="craft.toml").splitlines()[2]
+    assert "G1 = 2 N m/rad, G2 = 20 N m s/rad, G3 = 0.05 N/m, G4 = 0.5 N s/m" in first
     # Rebuilt without the file's name, the report still says it is another spacecraft.
     text = written(tmp_path, results)
     assert "Section V" not in text.splitlines()[0] and "file it came from is not recorded" in text
