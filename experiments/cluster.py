@@ -183,7 +183,7 @@ class _Progress:
         now = time.monotonic()
         if self.interval is not None:
             if running and now - self.shown >= self.interval:
-                done = f"{self.bar.n}/{self.bar.total} cases done"
+                done = f"{len(self.closed)}/{self.bar.total} cases done"  # a disabled bar counts nothing
                 print(f"{time.strftime('%H:%M:%S')} {done}; running: {running}", flush=True)
                 self.shown = now
             return

@@ -326,12 +326,12 @@ def test_an_unused_port_as_scheduler_is_refused_in_one_line():
 # --- what the sweep says while running ---------------------------------------------
 
 
-def _event(iteration, attempt=None, failures=()):
+def _event(iteration, attempt=None, failures=(), case="1"):
     record = {"iteration": iteration, "state": {"z": [1.0] * 14}, "reason": None, "n_values": 3, "n_gradients": 2,
               "n_failures": len(failures), "failures": list(failures),
-              "history": [{"f": 2.0, "pg_norm": 1.0, "z": [1.0] * 14}] * (iteration + 1)}
-    result = CaseResult("1", case_settings("1", SHORT_OPTIONS), record).to_json()
-    message = result if attempt is None else {"case": "1", "attempt": attempt, "result": result}
+              "history": [{"f": float(iteration), "pg_norm": 1.0, "z": [1.0] * 14}] * (iteration + 1)}
+    result = CaseResult(case, case_settings(case, SHORT_OPTIONS), record).to_json()
+    message = result if attempt is None else {"case": case, "attempt": attempt, "result": result}
     return None, json.dumps(message)
 
 
@@ -358,11 +358,13 @@ def test_off_a_terminal_there_is_no_bar_but_status_lines(tmp_path, capsys):
     progress.checkpoint(_event(1))
     progress.checkpoint(_event(2))
     progress.finish("1", "case 1: done")
+    progress.checkpoint(_event(1, case="2"))
     progress.close()
     out = capsys.readouterr()
     assert "\r" not in out.out + out.err
     lines = out.out.splitlines()
     assert any(line.endswith("0/2 cases done; running: 1: it 2 J 2 pg 1.0e+00") for line in lines), lines
+    assert any(line.endswith("1/2 cases done; running: 2: it 1 J 1 pg 1.0e+00") for line in lines), lines
     assert "case 1: done" in lines
 
 
