@@ -116,6 +116,7 @@ nav:
       - Sensitivity: studies/sensitivity/sensitivity.md
       - Orbit: studies/orbit/orbit.md
       - Pareto front: studies/pareto/pareto.md
+      - The reference slew: studies/reference.md
   - Performance:
       - Benchmarks: benchmarks.md
       - Where the time goes: performance.md
