@@ -117,6 +117,7 @@ nav:
       - Orbit: studies/orbit/orbit.md
       - Pareto front: studies/pareto/pareto.md
       - The reference slew: studies/reference.md
+      - "The reference slew: the report": studies/reference/report.md
   - Performance:
       - Benchmarks: benchmarks.md
       - Where the time goes: performance.md
