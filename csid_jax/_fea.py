@@ -114,7 +114,11 @@ def beam_modes(xi: Float[Array, " sections"], scenario: Scenario):
     with phi^T M phi = I and positive tip deflection.
     """
     scenario = scenario.checked()  # a field set by eqx.tree_at is checked here
-    xi = _check_areas(xi, scenario)
+    return _modes(_check_areas(xi, scenario), scenario)
+
+
+def _modes(xi, scenario: Scenario):
+    """`beam_modes` of areas and a scenario already checked."""
     stiffness, mass = assemble(xi, scenario)
     chol = jnp.linalg.cholesky(stiffness)
     half = jsl.solve_triangular(chol, mass, lower=True)
@@ -158,7 +162,7 @@ def beam_model(xi: Float[Array, " sections"], scenario: Scenario) -> BeamModel:
     """Build the [`csid_jax.BeamModel`][] of design `xi` (FEA, then quadrature data)."""
     scenario = scenario.checked()
     xi = _check_areas(xi, scenario)
-    omega, shapes = beam_modes(xi, scenario)
+    omega, shapes = _modes(xi, scenario)
     n_el = scenario.n_elements
     h = scenario.beam_length / n_el
     nu = scenario.n_modes

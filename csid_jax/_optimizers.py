@@ -356,10 +356,7 @@ def _check_run(problem, optimizer, z0, state, max_iter, gtol, callback, stop):
             f"minimize: optimizer must be a csid_jax optimizer (see cj.AbstractOptimizer and cj.OPTIMIZERS), "
             f"got {_kind(optimizer)}, which has no {', '.join(missing)}."
         )
-    if isinstance(max_iter, np.integer):
-        max_iter = int(max_iter)
-    if not isinstance(max_iter, int) or isinstance(max_iter, bool) or max_iter < 0:
-        raise ValueError(f"minimize: max_iter must be an int >= 0, got {max_iter!r}.")
+    max_iter = _count(max_iter, "minimize: max_iter", 0)
     tolerance = _real(gtol)
     if tolerance is None or not (math.isfinite(tolerance) and tolerance >= 0):
         raise ValueError(f"minimize: gtol must be a finite number >= 0, got {gtol!r}.")
@@ -503,24 +500,25 @@ def _check_positive(optimizer, *names: str, zero: bool = False) -> None:
             )
 
 
-def _check_count(optimizer, name: str, minimum: int = 1) -> None:
-    """The setting `name` an int >= `minimum` (a numpy integer becomes an int)."""
-    value = getattr(optimizer, name)
+def _count(value, what: str, minimum: int = 1) -> int:
+    """`value` as an int >= `minimum` (a numpy integer too, not a bool); **raises**
+    `ValueError` naming `what`."""
     if isinstance(value, np.integer):
         value = int(value)
-        setattr(optimizer, name, value)
     if not isinstance(value, int) or isinstance(value, bool) or value < minimum:
-        raise ValueError(f"{type(optimizer).__name__}.{name} must be an int >= {minimum}, got {value!r}.")
+        raise ValueError(f"{what} must be an int >= {minimum}, got {value!r}.")
+    return value
+
+
+def _check_count(optimizer, name: str, minimum: int = 1) -> None:
+    """The setting `name` an int >= `minimum` (a numpy integer becomes an int)."""
+    setattr(optimizer, name, _count(getattr(optimizer, name), f"{type(optimizer).__name__}.{name}", minimum))
 
 
 def _check_armijo(optimizer) -> None:
     value = _real(optimizer.armijo)
     if value is None or not 0 < value < 1:
         raise ValueError(f"{type(optimizer).__name__}.armijo must lie in (0, 1), got {optimizer.armijo!r}.")
-
-
-def _check_max_step(optimizer) -> None:
-    _check_positive(optimizer, "max_step")
 
 
 def _bounded(d, max_step: float):
@@ -588,8 +586,7 @@ class SpectralProjectedGradient(AbstractOptimizer):
     name: str = "spg"
 
     def __post_init__(self):
-        _check_max_step(self)
-        _check_positive(self, "alpha_min", "alpha_max", "first_step")
+        _check_positive(self, "max_step", "alpha_min", "alpha_max", "first_step")
         if not self.alpha_min < self.alpha_max:
             raise ValueError(f"SpectralProjectedGradient needs alpha_min < alpha_max, got {self.alpha_min!r} and {self.alpha_max!r}.")
         _check_armijo(self)
@@ -645,8 +642,7 @@ class ProjectedBFGS(AbstractOptimizer):
     name: str = "bfgs"
 
     def __post_init__(self):
-        _check_max_step(self)
-        _check_positive(self, "first_step")
+        _check_positive(self, "max_step", "first_step")
         _check_positive(self, "active_tol", zero=True)
         _check_armijo(self)
         _check_count(self, "max_backtracks")
@@ -930,10 +926,7 @@ class MassRayStop:
     name = StopReason.NO_FINITE_MINIMIZER
 
     def __post_init__(self):
-        if isinstance(self.every, np.integer):
-            self.every = int(self.every)
-        if not (isinstance(self.every, int) and not isinstance(self.every, bool) and self.every >= 1):
-            raise ValueError(f"MassRayStop.every must be an int >= 1, got {self.every!r}.")
+        _check_count(self, "every")
         if not self.factor > 1:
             raise ValueError(f"MassRayStop.factor must be > 1 (a heavier design), got {self.factor!r}.")
 

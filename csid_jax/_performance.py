@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import diffrax
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-from ._scenario import Scenario, initial_design
+from ._scenario import Scenario, _is_concrete, initial_design
 from ._simulate import _diagnosis, check_solution, closed_loop, readable_summary, solve
 
 PAPER_J0_CASE1 = 111.73
@@ -183,7 +182,3 @@ def calibrate_weights(
                 "finite at gamma; give w_q, w_r and w_s yourself."
             )
     return eqx.tree_at(lambda s: (s.w_q, s.w_r, s.w_s), scenario, tuple(weights))
-
-
-def _is_concrete(x) -> bool:
-    return not isinstance(x, jax.core.Tracer)

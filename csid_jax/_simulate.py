@@ -333,15 +333,16 @@ def simulate(
     ts = jnp.asarray(ts, dtype=jnp.float64)
     if ts.ndim != 1 or ts.shape[0] < 1:
         raise ValueError(f"ts must be a non-empty 1-D array of times, got shape {ts.shape}.")
-    if not isinstance(ts, jax.core.Tracer):
+    if isinstance(ts, jax.core.Tracer):
+        ts = eqx.error_if(ts, ~jnp.all(jnp.isfinite(ts)), "ts must be finite times in s.")
+    else:
         t_np = np.asarray(ts)
         if not np.all(np.isfinite(t_np)):
             raise ValueError(f"ts must be finite times in s, got {np.sum(~np.isfinite(t_np))} NaN or inf of {t_np.size}.")
-    else:
-        ts = eqx.error_if(ts, ~jnp.all(jnp.isfinite(ts)), "ts must be finite times in s.")
-    if not isinstance(ts, jax.core.Tracer) and not isinstance(scenario.t_final, jax.core.Tracer):
-        t_np = np.asarray(ts)
-        if np.any(np.diff(t_np) < 0) or t_np[0] < 0 or t_np[-1] > float(scenario.t_final) * (1 + 1e-12):
+        t_final = scenario.t_final  # traced: its range is not known here
+        if not isinstance(t_final, jax.core.Tracer) and (
+            np.any(np.diff(t_np) < 0) or t_np[0] < 0 or t_np[-1] > float(t_final) * (1 + 1e-12)
+        ):
             raise ValueError("ts must be non-decreasing and lie within [0, scenario.t_final].")
     scenario = scenario.checked()
     field = closed_loop(gamma, scenario)

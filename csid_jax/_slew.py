@@ -12,7 +12,7 @@ from jaxtyping import Array, Bool, Float
 
 from ._closed_loop import reference_torque
 from ._scenario import Scenario
-from ._simulate import closed_loop, initial_state
+from ._simulate import closed_loop, initial_state, state_scales
 
 SLEW_MISS_TOLERANCE = 0.02
 """The miss, as a fraction of the commanded slew, above which [`csid_jax.SlewCheck`][]
@@ -111,8 +111,8 @@ def slew_check(gamma: Float[Array, " design"], scenario: Scenario) -> SlewCheck:
         torque = reference_torque(t, field.torque_amplitude, field.slew_time)
         return jnp.concatenate([u, field.flexible.rigid_accelerations(q, u, torque)])
 
-    # R ~ 7e6 m and the angles ~ 1 rad: per-component absolute tolerances.
-    scales = jnp.concatenate([jnp.stack([scenario.orbit_radius, 1.0, 1.0]), jnp.array([1e-3, 1e-3, 1e-2])])
+    # R ~ 7e6 m and the angles ~ 1 rad: the reference's own per-component sizes.
+    scales = state_scales(scenario)[field.layout.reference]
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(rigid),
         diffrax.Tsit5(),

@@ -29,6 +29,15 @@ ALL_IDS = [*CASE_IDS, *HEADLINE_IDS, *WELL_POSED_UU_IDS]
 # and, on cases 7-8 (no finite minimizer), far from where BFGS is when the mass-ray test
 # stops them. (Gauss-Newton finds a lower stationary point of 7-mass: see the README.)
 DEFAULT_OPTIMIZER = {"CU": "gauss-newton", "CC": "gauss-newton", "UC": "gauss-newton", "UU": "bfgs"}
+GAIN_UNITS = ("N m/rad", "N m s/rad", "N/m", "N s/m")
+"""The units of G1..G4."""
+
+
+def gains_text(gains) -> str:
+    """`G1 = ... N m/rad, G2 = ... N m s/rad, G3 = ... N/m, G4 = ... N s/m` (6 digits)."""
+    return ", ".join(f"G{i} = {g:.6g} {unit}" for i, (g, unit) in enumerate(zip(gains, GAIN_UNITS), 1))
+
+
 # Mass weight a (per kg): 0 for cases 1-8, 40 for case 9 (mass only), 0.1 for 10-11.
 MASS_WEIGHT = {"no_mass": 0.0, "mass_only": 40.0, "full": 0.1}
 

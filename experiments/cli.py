@@ -54,7 +54,7 @@ from pathlib import Path
 
 import csid_jax as cj
 
-from .cases import ALL_IDS, HEADLINE_IDS, WELL_POSED_UU_IDS, get_case, run_order
+from .cases import ALL_IDS, HEADLINE_IDS, WELL_POSED_UU_IDS, gains_text, get_case, run_order
 from .results import (
     ResultsError,
     case_path,
@@ -69,7 +69,6 @@ from .results import (
 # The paper's spacecraft: a failing line-search trial (absurd gains, say) runs to the
 # step limit; 20000 (13x the nominal 1570) keeps it cheap. Its J values were computed so.
 PAPER_MAX_STEPS = 20_000
-GAIN_UNITS = ("N m/rad", "N m s/rad", "N/m", "N s/m")
 REFERENCES = {
     "nominal": "the paper's reference torque, the same for every design",
     "design": "from each design's own rigid inertia, so the reference performs the commanded slew",
@@ -322,7 +321,7 @@ def _mapping(scenario: cj.Scenario) -> dict:
 def _start_lines(args, options, scenario: cj.Scenario) -> list[str]:
     """What every case starts from: the gains (with units), the weights and the reference."""
     gains = options.start_gains or [float(g) for g in cj.initial_design("uniform")[10:]]
-    listed = ", ".join(f"G{i} = {g:.6g} {unit}" for i, (g, unit) in enumerate(zip(gains, GAIN_UNITS), 1))
+    listed = gains_text(gains)
     weights = ", ".join(f"{w} = {float(getattr(scenario, w)):.6g}" for w in ("w_q", "w_r", "w_s"))
     reference = f"reference: {scenario.reference} ({REFERENCES[scenario.reference]})"
     if args.scenario is None:

@@ -13,7 +13,7 @@ import numpy as np
 
 import csid_jax as cj
 
-from .cases import PAPER, WELL_POSED_UU_IDS
+from .cases import PAPER, WELL_POSED_UU_IDS, gains_text
 from .findings import Finding, own_reference, paper_spacecraft
 from .results import CaseResult, scenario_fields, write_text_atomic
 
@@ -231,14 +231,7 @@ def _own_heading(results: dict, failed: dict, source: str | None) -> list[str]:
     fields = next((r.settings.scenario for r in {**results, **failed}.values() if r.settings and r.settings.scenario), {})
     weights = ", ".join(f"{k} = {_value(fields[k])}" for k in ("w_q", "w_r", "w_s") if k in fields)
     gains = next((r.settings.start_gains for r in {**results, **failed}.values() if r.settings and r.settings.start_gains), None)
-    units = ("N m/rad", "N m s/rad", "N/m", "N s/m")
-    start = (
-        ""
-        if gains is None
-        else " Every case starts from the gains csid_jax.starting_gains gives this spacecraft: "
-        + ", ".join(f"G{i} = {g:.6g} {u}" for i, (g, u) in enumerate(zip(gains, units), 1))
-        + "."
-    )
+    start = "" if gains is None else f" Every case starts from the gains csid_jax.starting_gains gives this spacecraft: {gains_text(gains)}."
     return [
         f"# csid_jax: the paper's eleven cases on another spacecraft ({source or 'own scenario'})",
         "",

@@ -69,7 +69,6 @@ AGREEMENT = 0.05  # relative agreement required of IFT and re-optimization
 BOUND_TOL = 1e-6  # an area closer than this to a bound is on it
 MARGIN = 1e-3  # strict complementarity: the active areas' outward gradient must exceed this
 GAIN_NAMES = ("G1", "G2", "G3", "G4")
-GAIN_UNITS = ("N m/rad", "N m s/rad", "N/m", "N s/m")
 FORMAT = "csid_jax.study-sensitivity-hessian/1"
 
 
