@@ -45,6 +45,7 @@ from ._closed_loop import reference_torque_amplitude as reference_torque_amplitu
 from ._closed_loop import rigid_inertia as rigid_inertia
 from ._constraints import ConstraintSet as ConstraintSet
 from ._constraints import project_design as project_design
+from ._design import DesignLayout as DesignLayout
 from ._dynamics import FlexibleSpacecraft as FlexibleSpacecraft
 from ._dynamics import relative_gravity as relative_gravity
 from ._fea import BeamModel as BeamModel

@@ -12,6 +12,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ._design import DesignLayout
+
 # Weights calibrated by `csid_jax.calibrate_weights(Scenario())` so that each integral
 # term of J equals 111.73 / 3 at the uniform initial design (docs/model.md). They are
 # frozen here; `tests/test_performance.py` re-runs the calibration and checks them.
@@ -278,9 +280,15 @@ class Scenario(eqx.Module):
         return self.n_sections * self.elements_per_section
 
     @property
+    def design(self) -> DesignLayout:
+        """The layout of this scenario's design vector gamma: `n_sections` areas, then the
+        four gains G1..G4."""
+        return DesignLayout(self.n_sections)
+
+    @property
     def n_design(self) -> int:
-        """Length of the design vector gamma: `n_sections` areas then 4 gains."""
-        return self.n_sections + 4
+        """Length of the design vector gamma (`design.size`)."""
+        return self.design.size
 
     @property
     def flexural_rigidity_ref(self) -> Float[Array, ""]:
@@ -349,11 +357,6 @@ def initial_design(name: Literal["uniform", "tailored"]) -> Float[Array, " 14"]:
 def split_design(gamma, scenario: Scenario):
     """Check `gamma`'s shape and split it into areas xi `(n_sections,)` and gains `(4,)`."""
     gamma = jnp.asarray(gamma)
-    if gamma.shape != (scenario.n_design,):
-        raise ValueError(
-            f"gamma must have shape ({scenario.n_design},) = n_sections areas + 4 gains,"
-            f" got {gamma.shape}."
-        )
     if not jnp.issubdtype(gamma.dtype, jnp.floating):
         gamma = gamma.astype(jnp.float64)
-    return gamma[: scenario.n_sections], gamma[scenario.n_sections :]
+    return scenario.design.split(gamma)
