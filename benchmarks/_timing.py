@@ -34,18 +34,22 @@ def add_runtime_argument(parser) -> None:
 
 
 def apply_runtime(args) -> dict:
-    """Apply the runtime choice of `add_runtime_argument` before any JAX computation;
-    **returns** what was applied, for the benchmark's JSON."""
+    """Apply the runtime choice of `add_runtime_argument`; call it before any JAX
+    computation, as the benchmarks' `main` does. **Returns** what was applied, for the
+    benchmark's JSON: `xla_flags_applied` is False where JAX had already started (then
+    `csid_jax.configure_cpu` warns and the flags take no effect)."""
     import os
 
     import csid_jax as cj
-    from csid_jax._runtime import _backend_started
 
-    # Called from a process whose JAX has started (a test), leave it as it is.
-    if not args.xla_defaults and not _backend_started():
-        cj.configure_cpu(core=0)
+    applied = False if args.xla_defaults else cj.configure_cpu(core=0)
     cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
-    return {"xla_defaults": bool(args.xla_defaults), "XLA_FLAGS": os.environ.get("XLA_FLAGS", ""), "cores": cores}
+    return {
+        "xla_defaults": bool(args.xla_defaults),
+        "xla_flags_applied": applied,
+        "XLA_FLAGS": os.environ.get("XLA_FLAGS", ""),
+        "cores": cores,
+    }
 
 
 def count(low: int = 1):

@@ -1,15 +1,16 @@
-"""Gradient of J over all 14 design variables: autodiff against finite differences.
+"""Gradient of J over every design variable: autodiff against finite differences.
 
     python -m benchmarks.gradients [--quick] [--json PATH]
 
 Methods: reverse mode (jax.grad, the default RecursiveCheckpointAdjoint), forward mode
-(jax.jacfwd through diffrax.ForwardMode), forward differences (15 solves, as the paper)
-and central differences (28 solves) at several relative steps. Accuracy is measured
-against a reference gradient: Richardson-extrapolated central differences at tightened
-solver tolerances (rtol = atol = 1e-12; 1e-9 with --quick), which removes the O(h^2) truncation error and
-most of the solver noise; the table also shows how far autodiff at those tolerances is
-from it. J's noise floor is the scatter of J about a straight line under perturbations
-of 1e-9 relative; it sets the best FD steps (sqrt(noise) forward, noise^(1/3) central).
+(jax.jacfwd through diffrax.ForwardMode), forward differences (n + 1 solves for n design
+variables, as the paper) and central differences (2 n solves) at several relative steps.
+Accuracy is measured against a reference gradient: Richardson-extrapolated central
+differences at tightened solver tolerances (rtol = atol = 1e-12; 1e-9 with --quick),
+which removes the O(h^2) truncation error and most of the solver noise; the table also
+shows how far autodiff at those tolerances is from it. J's noise floor is the scatter of
+J about a straight line under perturbations of 1e-9 relative; it sets the best FD steps
+(sqrt(noise) forward, noise^(1/3) central).
 """
 
 from __future__ import annotations
@@ -33,6 +34,8 @@ from ._timing import (
     compile_time,
     write_json,
 )
+from .peers import parameters
+from .peers.numpy_peer import peer_cost, peer_fd_gradient
 
 _J = eqx.filter_jit(cj.performance_index)
 _grad = eqx.filter_jit(jax.grad(cj.performance_index))
@@ -124,19 +127,18 @@ def benchmark_design(gamma, scenario, steps, repeats, reference_tol=1e-12) -> di
     return out
 
 
-def peer_speed(scenario, gamma, reverse_s, j_s, full: bool) -> dict:
-    """The NumPy/SciPy peer's J and central-FD gradient against csid_jax's J and adjoint."""
-    from tests.peer import peer_cost, peer_fd_gradient, scenario_numbers
-
-    p = scenario_numbers(scenario)
-    rtol = float(scenario.rtol)
+def peer_speed(gamma, reverse_s, j_s, full: bool) -> dict:
+    """The NumPy/SciPy peer's J and central-FD gradient at the nominal scenario (its own
+    numbers, `benchmarks.peers.parameters`) against csid_jax's J and adjoint."""
+    p = parameters.numbers()
+    rtol = p["rtol"]
     (j_peer, steps), t_j = _timed(lambda: peer_cost(np.asarray(gamma), p, rtol=rtol, atol=rtol, return_steps=True))
     out = {"peer_J": j_peer, "peer_steps": steps, "peer_J_s": t_j, "csid_J_s": j_s, "csid_reverse_s": reverse_s}
     if full:
         _, t_g = _timed(lambda: peer_fd_gradient(np.asarray(gamma), p, rtol=rtol, atol=rtol))
         out["peer_fd_gradient_measured"] = True
     else:
-        t_g = 28 * t_j  # 28 solves of the same cost
+        t_g = 2 * np.size(gamma) * t_j  # 2 n solves of the same cost
         out["peer_fd_gradient_measured"] = False
     out["peer_fd_gradient_s"] = t_g
     out["peer_J_over_csid_J"] = t_j / j_s
@@ -166,10 +168,11 @@ def main(argv=None):
     scenario = cj.Scenario()
     designs = {"uniform": cj.initial_design("uniform")}
     if not args.quick:
+        layout = scenario.design
         k1, k2 = jax.random.split(jax.random.PRNGKey(0))
-        xi = jax.random.uniform(k1, (10,), minval=0.5, maxval=1.5)
-        gains = cj.initial_design("uniform")[10:] * jnp.exp(jax.random.uniform(k2, (4,), minval=-0.5, maxval=0.5))
-        designs["random"] = jnp.concatenate([xi, gains])
+        xi = jax.random.uniform(k1, (layout.n_sections,), minval=0.5, maxval=1.5)
+        noise = jnp.exp(jax.random.uniform(k2, (layout.n_gains,), minval=-0.5, maxval=0.5))
+        designs["random"] = layout.join(xi, layout.gains(cj.initial_design("uniform")) * noise)
     steps = (1e-3,) if args.quick else (1e-2, 1e-3, 1e-4, 1e-6, 1e-8)
     result = {"device": str(jax.devices()[0]), "runtime": runtime, "rtol": float(scenario.rtol), "designs": {}}
     for name, gamma in designs.items():
@@ -190,12 +193,12 @@ def main(argv=None):
         print("\npeer: skipped with --quick")
         return _write(result, args.json)
     nominal = result["designs"]["uniform"]
-    peer = peer_speed(scenario, designs["uniform"], nominal["methods"]["reverse"]["time_s"], nominal["J_s"], True)
+    peer = peer_speed(designs["uniform"], nominal["methods"]["reverse"]["time_s"], nominal["J_s"], True)
     result["peer"] = peer
     print(
         f"\npeer (NumPy + solve_ivp DOP853, rtol {float(scenario.rtol):g}): J = {peer['peer_J']:.6f} in "
         f"{peer['peer_J_s']:.2f} s ({peer['peer_steps']} steps); FD gradient {peer['peer_fd_gradient_s']:.1f} s"
-        f" ({'measured' if peer['peer_fd_gradient_measured'] else '28 x J'})"
+        f" ({'measured' if peer['peer_fd_gradient_measured'] else '2 n x J'})"
     )
     print(
         f"peer J / csid_jax J = {peer['peer_J_over_csid_J']:.1f}; peer FD gradient / csid_jax adjoint gradient = "

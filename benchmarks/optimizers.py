@@ -43,16 +43,18 @@ from ._timing import (
 _SCIPY = {"slsqp": "SLSQP", "trust-constr": "trust-constr"}
 
 
-def _problem(case_id: str, max_steps: int):
+def case_problem(case_id: str, max_steps: int):
+    """`(problem, z0)`: the `csid_jax.Problem` of study case `case_id` (its scenario with
+    the solver's step limit `max_steps`) and its scaled start z0 = [xi, log G]."""
     case = get_case(case_id)
     scenario = case.scenario(max_steps=max_steps)
     gamma0 = np.asarray(case.initial_design({}))
     constraint = case.constraint(gamma0)
-    return cj.Problem(scenario, constraint), cj.to_scaled(gamma0, 10)
+    return cj.Problem(scenario, constraint), scenario.design.to_scaled(gamma0)
 
 
 def run_csid(name: str, case_id: str, max_iter: int, gtol: float, max_steps: int) -> dict:
-    problem, z0 = _problem(case_id, max_steps)
+    problem, z0 = case_problem(case_id, max_steps)
     optimizer = cj.OPTIMIZERS[name]()
     optimizer.evaluate(problem, problem.project(z0))  # compile what it evaluates first
     problem.value(problem.project(z0))
@@ -73,7 +75,7 @@ def run_csid(name: str, case_id: str, max_iter: int, gtol: float, max_steps: int
 
 
 def run_scipy(method: str, case_id: str, max_iter: int, max_steps: int) -> dict:
-    problem, z0 = _problem(case_id, max_steps)
+    problem, z0 = case_problem(case_id, max_steps)
     n = problem.n_sections
     z0 = problem.project(z0)
     lower, upper = (float(b) for b in problem.constraint.bounds())

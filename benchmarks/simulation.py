@@ -135,8 +135,9 @@ def main(argv=None):
         batched = eqx.filter_jit(jax.vmap(cj.performance_index, in_axes=(0, None)))
         key = jax.random.PRNGKey(0)
         for batch in (1, 4, 16):
-            xi = jax.random.uniform(key, (batch, 10), minval=0.5, maxval=1.5)
-            gammas = jnp.concatenate([xi, jnp.tile(gamma[10:], (batch, 1))], axis=1)
+            layout = nominal.design
+            xi = jax.random.uniform(key, (batch, layout.n_sections), minval=0.5, maxval=1.5)
+            gammas = jnp.concatenate([xi, jnp.tile(layout.gains(gamma), (batch, 1))], axis=1)
             jax.block_until_ready(batched(gammas, nominal))
             t = best_time(batched, gammas, nominal, repeats=2)
             batch_rows.append({"value": batch, "total_s": t, "per_design_s": t / batch})

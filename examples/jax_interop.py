@@ -3,8 +3,9 @@ your own optax loop over the gains.
 
     python examples/jax_interop.py [--quick]
 
-`csid_jax.performance_index(gamma, scenario)` is a pure JAX function of the 14 design
-variables and of every float of the Scenario, so JAX's transformations compose with it.
+`csid_jax.performance_index(gamma, scenario)` is a pure JAX function of the design
+variables (`scenario.design`: the section areas, then the gains) and of every float of
+the Scenario, so JAX's transformations compose with it.
 `--quick` shortens the manoeuvre and the loop (a smoke run for the tests).
 It calls `cj.configure_cpu()` first, before any JAX computation, as every script should
 (about 3x faster J on a CPU).
@@ -32,10 +33,11 @@ def main(argv=None):
     cj.configure_cpu()
 
     scenario = cj.Scenario(t_final=60.0, slew_time=30.0) if args.quick else cj.Scenario()
-    gamma = cj.initial_design("uniform")  # (14,): xi_1..xi_10, G1..G4
+    gamma = cj.initial_design("uniform")  # the section areas xi_1..xi_n, then G1..G4
+    layout = scenario.design  # names the parts of gamma: areas, gains, their units
 
     # vmap: J of several designs in one compiled call (here, the beam thickened 0.8-1.2x).
-    designs = jnp.stack([gamma.at[:10].multiply(s) for s in (0.8, 1.0, 1.2)])
+    designs = jnp.stack([layout.join(layout.areas(gamma) * s, layout.gains(gamma)) for s in (0.8, 1.0, 1.2)])
     print("J over designs:", jax.jit(jax.vmap(cj.performance_index, in_axes=(0, None)))(designs, scenario))
 
     # Forward mode: a directional derivative of J along a change of all four gains. The
@@ -43,7 +45,7 @@ def main(argv=None):
     def J_forward(g):
         return cj.performance_index(g, scenario, adjoint=diffrax.ForwardMode())
 
-    direction = jnp.zeros(14).at[10:].set(gamma[10:])  # d/ds J(G * (1 + s)) at s = 0
+    direction = layout.join(jnp.zeros(layout.n_sections), layout.gains(gamma))  # d/ds J(G (1 + s)) at s = 0
     value, slope = jax.jit(jax.jvp, static_argnums=0)(J_forward, (gamma,), (direction,))
     print(f"J = {value:.6g}; dJ/ds along G (1 + s): {slope:.6g}")
 
@@ -57,13 +59,13 @@ def main(argv=None):
     print(f"dJ/d(hub inertia) = {d_inertia:.4g} per kg m^2; dJ/d(orbit radius) = {d_radius:.4g} per m")
 
     # Your own optimizer: optax Adam on log G with the areas fixed (log keeps gains > 0).
-    areas = gamma[:10]
+    areas = layout.areas(gamma)
 
     def loss(log_gains):
-        return cj.performance_index(jnp.concatenate([areas, jnp.exp(log_gains)]), scenario)
+        return cj.performance_index(layout.join(areas, jnp.exp(log_gains)), scenario)
 
     optimizer = optax.adam(0.05)
-    log_gains = jnp.log(gamma[10:])
+    log_gains = jnp.log(layout.gains(gamma))
     state = optimizer.init(log_gains)
 
     @jax.jit

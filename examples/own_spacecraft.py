@@ -6,7 +6,7 @@ A 300 kg hub with a 30 m beam slews 90 degrees in a 500 km orbit (the same space
 examples/scenarios/heavy_long.toml). The steps: build the Scenario from physical inputs,
 choose the reference that performs the commanded slew for every design, start where
 `cj.starting_point` starts (the paper's gains carried over, the weights of J recalibrated),
-optimize the 10 areas and 4 gains under the box constraints (the paper's CU set), print
+optimize the section areas and the gains under the box constraints (the paper's CU set), print
 the design in physical units and where its slew ends, and plot the manoeuvre before and
 after. `--quick` shortens the manoeuvre and stops after 2 iterations (a smoke run for the
 tests); the README gives the full run's time.
@@ -68,15 +68,16 @@ def main(argv=None):
     print("with the paper's weights:", cj.cost_breakdown(jnp.concatenate(
         [jnp.ones(scenario.n_sections), cj.starting_gains(scenario)]), scenario), sep="\n")
     scenario, gamma0 = cj.starting_point(scenario)
-    g1, g2, g3, g4 = (float(g) for g in gamma0[-4:])
-    print(f"starting gains: G1 = {g1:.4g} N m/rad, G2 = {g2:.4g} N m s/rad, G3 = {g3:.4g} N/m, G4 = {g4:.4g} N s/m")
+    layout = scenario.design  # names the parts of gamma0: the areas, then the gains
+    gains = zip(layout.gain_names, layout.gains(gamma0).tolist(), layout.gain_units, strict=True)
+    print("starting gains:", ", ".join(f"{name} = {g:.4g} {unit}" for name, g, unit in gains))
     print(f"weights: w_q = {float(scenario.w_q):.4g}, w_r = {float(scenario.w_r):.4g}, w_s = {float(scenario.w_s):.4g}")
     print("recalibrated:", cj.cost_breakdown(gamma0, scenario), sep="\n")
 
     # 3. Optimize under CU: 0.5 <= xi <= 1.5, mass free; gains free (in log variables).
     problem = cj.Problem(scenario, cj.ConstraintSet("CU"))
     record = cj.minimize(
-        problem, cj.ProjectedGaussNewton(), cj.to_scaled(gamma0, scenario.n_sections),
+        problem, cj.ProjectedGaussNewton(), layout.to_scaled(gamma0),
         max_iter=2 if args.quick else 200, gtol=1e-3, verbose=True,
     )
     print(record)  # J, the design in physical units, the stop reason, the counts, the slew

@@ -1,10 +1,11 @@
-"""An independent peer: the same model written with NumPy and SciPy, no csid_jax code.
+"""The NumPy/SciPy peer: the same model written with NumPy and SciPy, no csid_jax code.
 
 What a user would write without csid_jax: hub position in inertial Cartesian
 coordinates, gravity evaluated directly on each mass point, `scipy.linalg.eigh(K, M)`
 for the modes, `scipy.integrate.solve_ivp` (DOP853) integrating piecewise between the
-torque switches, and finite differences for gradients. Only the scenario's numbers are
-shared with csid_jax (passed in as a plain dict).
+torque switches, and finite differences for gradients. It takes the scenario as plain
+numbers (`benchmarks.peers.parameters.numbers()`, a dict); it starts at rest in the
+modes and charges the feedback torque only, and refuses numbers that say otherwise.
 """
 
 from __future__ import annotations
@@ -13,17 +14,15 @@ import numpy as np
 import scipy.integrate
 import scipy.linalg
 
+N_GAINS = 4  # G1, G2 (attitude, on the hub) and G3, G4 (tip force): the feedback law below
 
-def scenario_numbers(scenario) -> dict:
-    """Plain floats from a csid_jax.Scenario (the only thing the peer takes from it)."""
-    names = [
-        "mu", "orbit_radius", "hub_mass", "hub_inertia", "hub_radius", "beam_length", "area_ref",
-        "density", "youngs_modulus", "inertia_ref", "theta0", "theta_rate0", "slew_angle",
-        "slew_time", "t_final", "mass_weight", "w_q", "w_r", "w_s",
-    ]
-    out = {n: float(getattr(scenario, n)) for n in names}
-    out.update(n_sections=scenario.n_sections, per_section=scenario.elements_per_section, n_modes=scenario.n_modes)
-    return out
+
+def _check_modelled(p: dict) -> None:
+    """Raise ValueError on numbers this peer does not model."""
+    if any(p["eta0"]) or any(p["eta_rate0"]):
+        raise ValueError("The NumPy peer starts with the modes at rest: eta0 and eta_rate0 must be zero.")
+    if p["control_cost"] != "feedback" or not p["geometric_stiffening"]:
+        raise ValueError("The NumPy peer models control_cost 'feedback' with geometric stiffening only.")
 
 
 class PeerModel:
@@ -31,10 +30,10 @@ class PeerModel:
 
     def __init__(self, p: dict, xi: np.ndarray):
         self.p = p
-        n_el = p["n_sections"] * p["per_section"]
+        n_el = p["n_sections"] * p["elements_per_section"]
         h = p["beam_length"] / n_el
-        ei = p["youngs_modulus"] * p["inertia_ref"] * np.repeat(xi, p["per_section"])
-        rho_a = p["density"] * p["area_ref"] * np.repeat(xi, p["per_section"])
+        ei = p["youngs_modulus"] * p["inertia_ref"] * np.repeat(xi, p["elements_per_section"])
+        rho_a = p["density"] * p["area_ref"] * np.repeat(xi, p["elements_per_section"])
         k_e = np.array([[12, 6 * h, -12, 6 * h], [6 * h, 4 * h * h, -6 * h, 2 * h * h],
                         [-12, -6 * h, 12, -6 * h], [6 * h, 2 * h * h, -6 * h, 4 * h * h]]) / h**3
         m_e = np.array([[156, 22 * h, 54, -13 * h], [22 * h, 4 * h * h, 13 * h, -3 * h * h],
@@ -55,7 +54,7 @@ class PeerModel:
             dn = np.array([(-6 * s + 6 * s**2) / h, 1 - 4 * s + 3 * s**2, (6 * s - 6 * s**2) / h, 3 * s**2 - 2 * s])
             return n, dn
 
-        gx, gw = np.polynomial.legendre.leggauss(4)
+        gx, gw = np.polynomial.legendre.leggauss(p["quadrature_points"])
         gx, gw = (gx + 1) / 2, gw / 2
         sub_x, sub_w = np.polynomial.legendre.leggauss(3)
         sub_x, sub_w = (sub_x + 1) / 2, sub_w / 2
@@ -140,8 +139,15 @@ def _attitude(y):
 
 
 def peer_cost(gamma, p: dict, rtol=1e-10, atol=1e-12, return_steps=False):
-    """J of design gamma `(14,)` for the scenario numbers `p` (a dict), by solve_ivp."""
+    """J of design gamma `(n_sections + N_GAINS,)` (areas, then the gains G1..G4) for the scenario
+    numbers `p` (a dict), by solve_ivp."""
+    _check_modelled(p)
     gamma = np.asarray(gamma, dtype=float)
+    if gamma.shape != (p["n_sections"] + N_GAINS,):
+        raise ValueError(
+            f"gamma must have shape ({p['n_sections'] + N_GAINS},): {p['n_sections']} areas, then "
+            f"G1..G4, got {gamma.shape}."
+        )
     xi, gains = gamma[: p["n_sections"]], gamma[p["n_sections"] :]
     model = PeerModel(p, xi)
     uniform = PeerModel(p, np.ones(p["n_sections"]))
@@ -191,7 +197,7 @@ def peer_cost(gamma, p: dict, rtol=1e-10, atol=1e-12, return_steps=False):
 
 
 def peer_fd_gradient(gamma, p: dict, rel_step=1e-5, **kwargs):
-    """Central-difference gradient of the peer's J (28 solves)."""
+    """Central-difference gradient of the peer's J (two solves per design entry)."""
     gamma = np.asarray(gamma, dtype=float)
     grad = np.zeros_like(gamma)
     for i in range(gamma.size):
