@@ -9,6 +9,9 @@ import pytest
 
 import csid_jax as cj
 
+from .problems import quadratic as weighted_quadratic
+from .problems import unit_quadratic as quadratic
+
 
 def set_field(scenario, name, value):
     return eqx.tree_at(lambda s: getattr(s, name), scenario, jnp.asarray(value))
@@ -16,7 +19,7 @@ def set_field(scenario, name, value):
 
 @pytest.mark.parametrize("bad", [-1.0, 0.0, np.nan, np.inf])
 def test_fea_helpers_refuse_bad_areas(nominal, bad):
-    xi = jnp.ones(10).at[3].set(bad)
+    xi = jnp.ones(nominal.n_sections).at[3].set(bad)
     for helper in (cj.beam_modes, cj.beam_model, cj.beam_mass):
         with pytest.raises(ValueError, match="xi: every area ratio"):
             helper(xi, nominal)
@@ -24,8 +27,8 @@ def test_fea_helpers_refuse_bad_areas(nominal, bad):
 
 def test_beam_mass_of_negative_areas_is_refused_not_negative(nominal):
     with pytest.raises(ValueError, match="finite and positive"):
-        cj.beam_mass(-jnp.ones(10), nominal)
-    assert float(cj.beam_mass(jnp.ones(10), nominal)) == pytest.approx(2800 * 7.143e-5 * 20)
+        cj.beam_mass(-jnp.ones(nominal.n_sections), nominal)
+    assert float(cj.beam_mass(jnp.ones(nominal.n_sections), nominal)) == pytest.approx(2800 * 7.143e-5 * 20)
 
 
 def test_fea_helpers_check_fields_set_by_tree_at(nominal):
@@ -33,14 +36,14 @@ def test_fea_helpers_check_fields_set_by_tree_at(nominal):
         bad = set_field(nominal, name, -1.0)
         for helper in (cj.beam_modes, cj.beam_model, cj.beam_mass):
             with pytest.raises(ValueError, match=f"Scenario.{name} must be positive"):
-                helper(jnp.ones(10), bad)
+                helper(jnp.ones(nominal.n_sections), bad)
 
 
 def test_traced_bad_areas_raise_at_run_time(nominal):
     modes = jax.jit(lambda xi: cj.beam_modes(xi, nominal)[0])
-    assert np.all(np.isfinite(np.asarray(modes(jnp.ones(10)))))
+    assert np.all(np.isfinite(np.asarray(modes(jnp.ones(nominal.n_sections)))))
     with pytest.raises(Exception, match="xi: every area ratio must be finite and positive"):
-        modes(-jnp.ones(10))
+        modes(-jnp.ones(nominal.n_sections))
 
 
 def test_starting_gains_checks_the_scenario(nominal):
@@ -88,22 +91,8 @@ def test_calibrate_weights_refuses_a_scenario_with_nothing_to_calibrate_on(short
     np.testing.assert_allclose([terms.q, terms.r, terms.s], 111.73 / 3, rtol=1e-6)
 
 
-# Optimizers, minimize and Problem: on a quadratic stand-in for J (no simulation) unless
-# a test is about the simulation.
-
-
-def quadratic(scenario=None, label="CU", n=3):
-    """J(z) = |z - c|^2 over z = [xi(n), log G(4)] on a stand-in scenario (or `scenario`)."""
-    center = jnp.linspace(0.6, 1.4, n + 4)
-    vg = jax.jit(jax.value_and_grad(lambda z: jnp.sum((z - center) ** 2)))
-    stand_in = type("StandIn", (), {"n_sections": n})()
-    return cj.Problem(
-        stand_in if scenario is None else scenario,
-        cj.ConstraintSet(label, area_sum=float(n)),
-        value=lambda z: vg(z)[0],
-        value_and_grad=vg,
-        value_grad_hessian=lambda z: (*vg(z), 2 * np.eye(n + 4)),
-    )
+# Optimizers, minimize and Problem: on the catalogue's quadratic objective (no
+# simulation; tests/problems.py) unless a test is about the simulation.
 
 
 @pytest.mark.parametrize(
@@ -181,14 +170,19 @@ def test_an_optimizer_class_or_name_is_refused_with_how_to_make_one(optimizer):
 def test_problem_arguments_are_checked():
     with pytest.raises(TypeError, match="minimize: problem must be a csid_jax.Problem"):
         cj.minimize("case1", cj.ProjectedBFGS(), np.ones(7))
-    with pytest.raises(TypeError, match="Problem: scenario must be a csid_jax.Scenario .*cj.load_scenario.*got str"):
+    with pytest.raises(TypeError, match="Problem: objective must be a csid_jax.Scenario .*cj.load_scenario.*got str"):
         cj.Problem("heavy_long.toml", cj.ConstraintSet("CU"))
+    with pytest.raises(TypeError, match="Problem: objective must be .* or a csid_jax.AbstractObjective, got function"):
+        cj.Problem(lambda z: z @ z, cj.ConstraintSet("CU"))
     with pytest.raises(TypeError, match="Problem: constraint must be a csid_jax.ConstraintSet \\(e.g. cj.ConstraintSet\\('CU'\\)\\)"):
         cj.Problem(cj.Scenario(), "CU")
-    with pytest.raises(TypeError, match="value_and_grad must be a function"):
-        cj.Problem(cj.Scenario(), cj.ConstraintSet("CU"), value_and_grad=3.0)
-    with pytest.raises(ValueError, match="trial_step_factor must be a finite number >= 1"):
+    with pytest.raises(ValueError, match="PerformanceObjective.trial_step_factor must be a finite number >= 1"):
         cj.Problem(cj.Scenario(), cj.ConstraintSet("CU"), trial_step_factor=np.nan)
+    with pytest.raises(TypeError, match="PerformanceObjective: scenario must be a csid_jax.Scenario"):
+        cj.PerformanceObjective(quadratic().objective)
+    # The step budget is the simulated J's: an objective brings its own.
+    with pytest.raises(TypeError, match="trial_step_factor is the simulated J's setting"):
+        cj.Problem(quadratic().objective, cj.ConstraintSet("CU"), trial_step_factor=3.0)
 
 
 def test_a_state_that_is_not_this_optimizers_record_is_refused():
@@ -206,46 +200,56 @@ def test_resuming_under_another_problem_is_refused_naming_what_differs():
 
     nominal = cj.Scenario()
     n = nominal.n_sections
-    record = cj.minimize(quadratic(nominal, n=n), cj.ProjectedBFGS(), np.ones(n + 4), max_iter=1)
+    record = cj.minimize(quadratic(n=n, scenario=nominal), cj.ProjectedBFGS(), np.ones(nominal.design.size), max_iter=1)
     assert record["problem"]["constraint"]["label"] == "CU" and record["problem"]["scenario"]["hub_mass"] == 120.0
     saved = json.loads(json.dumps(record))  # as a checkpoint file holds it
-    resumed = cj.minimize(quadratic(cj.Scenario(), n=n), cj.ProjectedBFGS(), state=saved, max_iter=3, gtol=0.0)
+    resumed = cj.minimize(quadratic(n=n, scenario=cj.Scenario()), cj.ProjectedBFGS(), state=saved, max_iter=3, gtol=0.0)
     assert resumed.iterations == 3
     with pytest.raises(ValueError, match="another problem.*scenario.hub_mass: 120.0 -> 300.0"):
-        cj.minimize(quadratic(cj.Scenario(hub_mass=300.0), n=n), cj.ProjectedBFGS(), state=saved, max_iter=3)
+        cj.minimize(quadratic(n=n, scenario=cj.Scenario(hub_mass=300.0)), cj.ProjectedBFGS(), state=saved, max_iter=3)
     with pytest.raises(ValueError, match="another problem.*constraint: .*'CU'.* -> .*'CC'"):
-        cj.minimize(quadratic(nominal, label="CC", n=n), cj.ProjectedBFGS(), state=saved, max_iter=3)
+        cj.minimize(quadratic("CC", n=n, scenario=nominal), cj.ProjectedBFGS(), state=saved, max_iter=3)
+    # Another objective (same areas, same set) is another problem too.
+    unit = cj.minimize(quadratic(), cj.ProjectedBFGS(), np.ones(7), max_iter=1)
+    with pytest.raises(ValueError, match="another problem.*objective: 'unit quadratic' -> 'quadratic CENTER/WEIGHTS'\\.$"):
+        cj.minimize(weighted_quadratic("CU"), cj.ProjectedBFGS(), state=unit, max_iter=3)
     # A record saved before the problem was recorded resumes as before.
     old = {k: v for k, v in saved.items() if k != "problem"}
-    assert cj.minimize(quadratic(cj.Scenario(hub_mass=300.0), n=n), cj.ProjectedBFGS(), state=old, max_iter=2, gtol=0.0).iterations == 2
+    assert cj.minimize(quadratic(n=n, scenario=cj.Scenario(hub_mass=300.0)), cj.ProjectedBFGS(), state=old, max_iter=2, gtol=0.0).iterations == 2
 
 
 def test_log_gains_beyond_50_are_refused_for_the_simulation(nominal):
     problem = cj.Problem(nominal, cj.ConstraintSet("CU"))
-    z0 = cj.to_scaled(cj.initial_design("uniform"), 10)
-    with pytest.raises(ValueError, match="z0 must have shape \\(14,\\) = n_sections areas \\+ 4 log-gains, got \\(13,\\)"):
+    layout = nominal.design
+    n, size = layout.n_sections, layout.size
+    z0 = cj.to_scaled(cj.initial_design("uniform"), layout)
+    shape = f"z0 must have shape \\({size},\\) = n_sections areas \\+ 4 log-gains, got \\({size - 1},\\)"
+    with pytest.raises(ValueError, match=shape):
         cj.minimize(problem, cj.ProjectedBFGS(), z0[:-1])
-    with pytest.raises(ValueError, match="log-gains log G, which must lie within \\+-50.*cj.to_scaled\\(gamma, 10\\)"):
-        cj.minimize(problem, cj.ProjectedBFGS(), np.where(np.arange(14) == 11, 60.0, z0))
+    with pytest.raises(ValueError, match=f"log-gains log G must lie within \\+-50.*cj.to_scaled\\(gamma, {n}\\)"):
+        cj.minimize(problem, cj.ProjectedBFGS(), np.where(np.arange(size) == layout.names.index("G2"), 60.0, z0))
     assert problem.n_values == problem.n_gradients == 0
 
 
 def test_physical_gamma_for_z0_is_refused_at_once_suggesting_to_scaled(nominal):
     gamma = np.asarray(cj.initial_design("uniform"))  # gains 1.5, 15, 0.035, 0.35: as log G, G2 = e^15
     problem = cj.Problem(nominal, cj.ConstraintSet("CU"))
-    with pytest.raises(ValueError, match="too stiff for the explicit solver.*G2 = 3.27e\\+06.*cj.to_scaled\\(gamma, 10\\)"):
+    stiff = f"too stiff for the explicit solver.*G2 = 3.27e\\+06.*cj.to_scaled\\(gamma, {nominal.n_sections}\\)"
+    with pytest.raises(ValueError, match=stiff):
         cj.minimize(problem, cj.ProjectedGaussNewton(), gamma)
     assert problem.n_values == problem.n_gradients == 0
 
 
 def test_non_finite_designs_are_told_apart(nominal):
     problem = cj.Problem(nominal, cj.ConstraintSet("CU"))
-    z = cj.to_scaled(cj.initial_design("uniform"), 10)
-    assert problem.value(np.where(np.arange(14) == 2, np.nan, z)) == np.inf
+    layout = nominal.design
+    z = cj.to_scaled(cj.initial_design("uniform"), layout)
+    entry = np.arange(layout.size)
+    assert problem.value(np.where(entry == 2, np.nan, z)) == np.inf
     assert problem.last_failure == "non-finite design: an area ratio xi is NaN or inf"
-    assert problem.value(np.where(np.arange(14) == 12, np.nan, z)) == np.inf
+    assert problem.value(np.where(entry == layout.names.index("G3"), np.nan, z)) == np.inf
     assert "a log-gain log G is NaN or inf" in problem.last_failure
-    assert problem.value(np.where(np.arange(14) == 12, 800.0, z)) == np.inf
+    assert problem.value(np.where(entry == layout.names.index("G3"), 800.0, z)) == np.inf
     assert "a gain exp(log G) overflows" in problem.last_failure and problem.n_failures == 3
 
 
@@ -255,7 +259,10 @@ def test_a_step_limit_too_small_is_told_from_a_design_too_stiff():
     with pytest.raises(RuntimeError, match="step limit, 1 steps \\(Scenario.max_steps = 1\\).*not too stiff.*increase Scenario.max_steps"):
         cj.performance_index(gamma, starved)
     stiff = cj.Scenario(t_final=40.0, slew_time=30.0, max_steps=2000)
-    for degenerate in (gamma.at[10:].set(1e12), gamma.at[:10].set(1e-12)):
+    layout = stiff.design
+    huge_gains = layout.join(layout.areas(gamma), jnp.full(layout.n_gains, 1e12))
+    tiny_areas = layout.join(jnp.full(layout.n_sections, 1e-12), layout.gains(gamma))
+    for degenerate in (huge_gains, tiny_areas):
         with pytest.raises(RuntimeError, match="too stiff for the explicit solver.*Huge gains or tiny areas"):
             cj.performance_index(degenerate, stiff)
     # A state that overflows at once: every step is rejected, and the message says why.
@@ -264,10 +271,10 @@ def test_a_step_limit_too_small_is_told_from_a_design_too_stiff():
         cj.performance_index(gamma, blown)
     # The optimizers' Problem says the same of a failed evaluation.
     problem = cj.Problem(stiff, cj.ConstraintSet("UU"))
-    assert problem.value(cj.to_scaled(gamma.at[:10].set(1e-12), 10)) == np.inf
+    assert problem.value(cj.to_scaled(tiny_areas, layout)) == np.inf
     assert "too stiff for the explicit solver" in problem.last_failure
     problem = cj.Problem(starved, cj.ConstraintSet("UU"))
-    assert problem.value(cj.to_scaled(gamma, 10)) == np.inf
+    assert problem.value(cj.to_scaled(gamma, layout)) == np.inf
     assert "Scenario.max_steps = 1" in problem.last_failure and "increase Scenario.max_steps" in problem.last_failure
     # Under jit the message is fixed, and names the limit and both causes.
     with pytest.raises(Exception, match="step limit \\(Scenario.max_steps = 1, or the step_budget\\).*too stiff"):
@@ -376,7 +383,7 @@ def test_a_stiff_design_within_the_stability_bound_is_still_named_stiff():
     from csid_jax._stiffness import Stiffness, _limit_message
 
     scenario = cj.Scenario(t_final=20.0, slew_time=10.0)
-    gamma = np.concatenate([np.ones(10), np.exp([1.5, 15.0, 0.035, 0.35])])
+    gamma = scenario.design.join(np.ones(scenario.n_sections), np.exp([1.5, 15.0, 0.035, 0.35]))
     message = _limit_message(Stiffness(21006.0, 0.62, 76_246), gamma, scenario, 100_000, "the solve reached")
     assert "most likely because the design is stiff" in message and "not too stiff" not in message
     sound = _limit_message(Stiffness(10.0, 20.0, 500), gamma, scenario, 100, "the solve reached")

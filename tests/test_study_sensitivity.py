@@ -4,8 +4,6 @@ study's optimizer; and the smoke version of the whole study on an in-process Das
 
 import json
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -13,53 +11,22 @@ import csid_jax as cj
 from experiments.studies import sensitivity as study
 
 from .helpers import run_smoke_study
-
-
-class FakeScenario:
-    n_sections = 4
-
-
-# J(z, s) = 1/2 (z - c(s))^T A (z - c(s)), c(s) = c0 + s c1, areas z[:4] in [0.5, 1.5]:
-# the optimum z* is chosen (two areas on bounds, two inside, two unbounded "gains") and c0
-# is set so that z* is its KKT point with outward gradients on the bounds.
-RNG = np.random.default_rng(0)
-_B = RNG.normal(size=(6, 6))
-A = _B @ _B.T + 6 * np.eye(6)
-Z_STAR = np.array([1.5, 0.9, 0.5, 1.2, 0.3, -0.7])
-G_STAR = np.array([-2.0, 0.0, 3.0, 0.0, 0.0, 0.0])  # outward at 1.5 (negative) and 0.5 (positive)
-C0 = Z_STAR - np.linalg.solve(A, G_STAR)
-C1 = np.array([0.4, -1.0, 0.3, 2.0, 0.5, -1.5])
-FREE, ACTIVE = [1, 3, 4, 5], [0, 2]
+from .problems import ACTIVE, C0, C1, FREE, SENSITIVITY_LAYOUT, Z_STAR, A
+from .problems import sensitivity_quadratic as quadratic_problem
 
 
 def closed_form_dz_ds():
     """The free part solves A_FF (z_F - c_F) + A_FA (z_A - c_A) = 0 with z_A fixed."""
-    dz = np.zeros(6)
+    dz = np.zeros(len(Z_STAR))
     dz[FREE] = C1[FREE] + np.linalg.solve(
         A[np.ix_(FREE, FREE)], A[np.ix_(FREE, ACTIVE)] @ C1[ACTIVE]
     )
     return dz
 
 
-def quadratic_problem(s):
-    a, c = jnp.asarray(A), jnp.asarray(C0 + s * C1)
-
-    def f(z):
-        return 0.5 * (z - c) @ a @ (z - c)
-
-    vg = jax.jit(jax.value_and_grad(f))
-    return cj.Problem(
-        FakeScenario(),
-        cj.ConstraintSet("CU", area_sum=4.0),
-        value=jax.jit(f),
-        value_and_grad=vg,
-        value_grad_hessian=lambda z: (*vg(z), A),
-    )
-
-
 def test_ift_matches_closed_form_and_reoptimization():
     g = A @ (Z_STAR - C0)
-    sets = study.free_set(Z_STAR, g, 4, 0.5, 1.5)
+    sets = study.free_set(Z_STAR, g, SENSITIVITY_LAYOUT.n_sections, 0.5, 1.5)
     assert sets["free"] == FREE and sets["active"] == ACTIVE
     assert sets["margin"] == pytest.approx(2.0)
     ift = study.implicit_derivatives(A[:, FREE], (-A @ C1)[:, None], sets["free"], sets["active"])
