@@ -5,8 +5,9 @@ whole process, your own JAX code included: arrays made without a dtype become fl
 The orbit radius (6.8e6 m) and the beam's deflections (1e-3 m) cannot share float32.
 
 A rigid hub with a flexible beam, in a circular orbit, slews through a commanded angle
-under feedback control. The design gamma holds the beam's 10 section area ratios xi and
-the 4 feedback gains G1..G4; csid_jax simulates the manoeuvre (Kane's equations of hub,
+under feedback control. The design gamma holds the area ratios xi of the beam's
+`n_sections` sections, then the feedback gains G1..G4 (`Scenario.design` names its
+layout); csid_jax simulates the manoeuvre (Kane's equations of hub,
 beam and orbit, solved by diffrax) and makes the performance index J(gamma), which
 charges the beam's vibration, the control effort, the tracking error and optionally the
 beam's mass, a pure JAX function: jax.grad, jit, vmap and jvp apply to it.
@@ -14,13 +15,13 @@ beam's mass, a pure JAX function: jax.grad, jit, vmap and jvp apply to it.
 Where to start:
 
     import csid_jax as cj
-    cj.configure_cpu()                        # first thing in a script: ~3x faster on a CPU
+    cj.configure_cpu()                        # first thing in a script: faster on a CPU
     scenario = cj.Scenario()                  # the paper's spacecraft; every field in SI units
-    gamma = cj.initial_design("uniform")      # (14,): xi_1..xi_10, then G1..G4
+    gamma = cj.initial_design("uniform")      # (n_design,): xi_1..xi_n, then G1..G4
     J = cj.performance_index(gamma, scenario) # 111.73; jax.grad of it is the adjoint gradient
     trajectory = cj.simulate(gamma, scenario) # the manoeuvre: attitude, tip deflection, torque
     problem = cj.Problem(scenario, cj.ConstraintSet("CU"))  # or "UC", "CC", "UU"
-    record = cj.minimize(problem, cj.ProjectedGaussNewton(), cj.to_scaled(gamma, 10))
+    record = cj.minimize(problem, cj.ProjectedGaussNewton(), scenario.design.to_scaled(gamma))
 
 - Scenario: every parameter, initial condition, weight and solver setting (help(cj.Scenario)).
 - performance_index, cost_breakdown, sensitivities: J, its terms, its derivatives.
@@ -38,14 +39,15 @@ import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
-from ._bfgs import ProjectedBFGS as ProjectedBFGS
 from ._closed_loop import ClosedLoop as ClosedLoop
 from ._closed_loop import StateLayout as StateLayout
+from ._closed_loop import closed_loop as closed_loop
+from ._closed_loop import initial_state as initial_state
 from ._closed_loop import reference_torque as reference_torque
 from ._closed_loop import reference_torque_amplitude as reference_torque_amplitude
 from ._closed_loop import rigid_inertia as rigid_inertia
+from ._closed_loop import state_scales as state_scales
 from ._constraints import ConstraintSet as ConstraintSet
-from ._constraints import project_design as project_design
 from ._design import DesignLayout as DesignLayout
 from ._dynamics import FlexibleSpacecraft as FlexibleSpacecraft
 from ._dynamics import relative_gravity as relative_gravity
@@ -55,43 +57,45 @@ from ._fea import beam_mass as beam_mass
 from ._fea import beam_model as beam_model
 from ._fea import beam_modes as beam_modes
 from ._gains import starting_gains as starting_gains
-from ._gauss_newton import ProjectedGaussNewton as ProjectedGaussNewton
+from ._integrals import IntegralLayout as IntegralLayout
 from ._integrals import ModalIntegrals as ModalIntegrals
 from ._integrals import modal_integrals as modal_integrals
-from ._minimize import minimize as minimize
-from ._objective import AbstractObjective as AbstractObjective
-from ._objective import PerformanceObjective as PerformanceObjective
-from ._optax_projected import OptaxProjected as OptaxProjected
-from ._optimizer import AbstractOptimizer as AbstractOptimizer
-from ._optimizer import StopReason as StopReason
-from ._paper_descent import PaperDescent as PaperDescent
+from ._optimizers import OPTIMIZERS as OPTIMIZERS
+from ._optimizers import AbstractOptimizer as AbstractOptimizer
+from ._optimizers import MassRayStop as MassRayStop
+from ._optimizers import OptaxProjected as OptaxProjected
+from ._optimizers import OptimizationRecord as OptimizationRecord
+from ._optimizers import PaperDescent as PaperDescent
+from ._optimizers import Problem as Problem
+from ._optimizers import ProjectedBFGS as ProjectedBFGS
+from ._optimizers import ProjectedGaussNewton as ProjectedGaussNewton
+from ._optimizers import SpectralProjectedGradient as SpectralProjectedGradient
+from ._optimizers import StopReason as StopReason
+from ._optimizers import from_scaled as from_scaled
+from ._optimizers import minimize as minimize
+from ._optimizers import to_scaled as to_scaled
 from ._performance import CostBreakdown as CostBreakdown
 from ._performance import calibrate_weights as calibrate_weights
 from ._performance import cost_breakdown as cost_breakdown
 from ._performance import performance_index as performance_index
-from ._problem import Problem as Problem
-from ._problem import from_scaled as from_scaled
-from ._problem import to_scaled as to_scaled
-from ._record import OptimizationRecord as OptimizationRecord
-from ._registry import OPTIMIZERS as OPTIMIZERS
 from ._runtime import XLA_CPU_FLAGS as XLA_CPU_FLAGS
 from ._runtime import configure_cpu as configure_cpu
 from ._scenario import EARTH_RADIUS as EARTH_RADIUS
+from ._scenario import SOLVERS as SOLVERS
 from ._scenario import Scenario as Scenario
 from ._scenario import initial_design as initial_design
+from ._scenario import scenario_fields as scenario_fields
 from ._scenario_file import load_scenario as load_scenario
+from ._scenario_file import scenario_file_defaults as scenario_file_defaults
+from ._scenario_file import scenario_from_mapping as scenario_from_mapping
+from ._scenario_file import scenario_to_mapping as scenario_to_mapping
 from ._sensitivity import Sensitivities as Sensitivities
 from ._sensitivity import sensitivities as sensitivities
 from ._simulate import Trajectory as Trajectory
-from ._simulate import closed_loop as closed_loop
-from ._simulate import initial_state as initial_state
 from ._simulate import simulate as simulate
-from ._simulate import state_scales as state_scales
 from ._slew import SLEW_MISS_TOLERANCE as SLEW_MISS_TOLERANCE
 from ._slew import SlewCheck as SlewCheck
 from ._slew import slew_check as slew_check
-from ._spg import SpectralProjectedGradient as SpectralProjectedGradient
 from ._starting_point import starting_point as starting_point
-from ._stop import MassRayStop as MassRayStop
 
 __version__ = "0.2.0"

@@ -1,4 +1,5 @@
-"""The controlled system: bang-bang reference slew, output feedback, and the ODE vector field."""
+"""The controlled system: its state, the bang-bang reference slew, output feedback, and the
+ODE vector field of a design, `closed_loop`."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ._dynamics import FlexibleSpacecraft
-from ._fea import BeamModel
+from ._fea import BeamModel, beam_model
 from ._integrals import modal_integrals
 from ._scenario import Scenario
 
@@ -28,11 +29,6 @@ class StateLayout(eqx.Module):
     def n_dof(self) -> int:
         """Degrees of freedom of the flexible spacecraft, `3 + n_modes` (R, Phi, Theta, eta)."""
         return 3 + self.n_modes
-
-    @property
-    def flex(self) -> slice:
-        """The flexible spacecraft's `[q, u]`."""
-        return slice(0, 2 * self.n_dof)
 
     @property
     def reference(self) -> slice:
@@ -54,6 +50,43 @@ class StateLayout(eqx.Module):
         n = self.n_dof
         ref = y[..., self.reference]
         return y[..., :n], y[..., n : 2 * n], ref[..., :3], ref[..., 3:], y[..., self.costs]
+
+    def join(self, q, u, q_ref, u_ref, costs) -> Float[Array, " state"]:
+        """The state vector of its parts, the inverse of `split` (one state, unbatched)."""
+        parts = (q, u, q_ref, u_ref, costs)
+        sizes = (self.n_dof, self.n_dof, 3, 3, 3)
+        shapes = tuple(jnp.shape(p) for p in parts)
+        if shapes != tuple((n,) for n in sizes):
+            raise ValueError(f"StateLayout.join needs parts of lengths {sizes}, got shapes {shapes}.")
+        return jnp.concatenate(parts)
+
+
+def initial_state(scenario: Scenario) -> Float[Array, " state"]:
+    """The ODE state at t = 0 (see [`csid_jax.StateLayout`][]): circular orbit, or at
+    rest in inertial space when `mu = 0`."""
+    s = scenario
+    orbit_rate = jnp.sqrt(s.mu / s.orbit_radius**3)
+    rigid_q = jnp.stack([s.orbit_radius, jnp.zeros(()), s.theta0])
+    rigid_u = jnp.stack([jnp.zeros(()), orbit_rate, s.theta_rate0])
+    return StateLayout(s.n_modes).join(
+        jnp.concatenate([rigid_q, s.eta0]), jnp.concatenate([rigid_u, s.eta_rate0]), rigid_q, rigid_u, jnp.zeros(3)
+    )
+
+
+def state_scales(scenario: Scenario) -> Float[Array, " state"]:
+    """Characteristic size of each state component; `atol * state_scales` is the
+    absolute tolerance of each. Lengths m, angles rad, rates per s; the cost integrals
+    are scaled by 1/weight so their tolerance is in units of J."""
+    s = scenario
+    rigid_q = jnp.stack([s.orbit_radius, jnp.ones(()), jnp.ones(())])
+    rigid_u = jnp.array([1e-3, 1e-3, 1e-2])
+    eta = jnp.full(s.n_modes, 1e-3)
+    weights = jnp.stack([s.w_q, s.w_r, s.w_s])
+    positive = weights > 0
+    cost = jnp.where(positive, 1.0 / jnp.where(positive, weights, 1.0), 1e30)
+    return StateLayout(s.n_modes).join(
+        jnp.concatenate([rigid_q, eta]), jnp.concatenate([rigid_u, eta]), rigid_q, rigid_u, cost
+    )
 
 
 def spacecraft(beam: BeamModel, scenario: Scenario) -> FlexibleSpacecraft:
@@ -113,6 +146,12 @@ def reference_torque(t, amplitude, slew_time):
     return jnp.where(t < 0.5 * slew_time, amplitude, jnp.where(t < slew_time, -amplitude, 0.0))
 
 
+def torque_switch_times(slew_time) -> Float[Array, " 2"]:
+    """Where `reference_torque` jumps, t_m/2 and t_m (s): the solves' step-size
+    controllers are told of them."""
+    return jnp.stack([0.5 * slew_time, slew_time])
+
+
 class ClosedLoop(eqx.Module):
     """Vector field `(t, y, args) -> dy/dt` of the flexible spacecraft, its rigid reference
     and the integrand of J, under the reference torque and output feedback:
@@ -124,7 +163,7 @@ class ClosedLoop(eqx.Module):
     """
 
     flexible: FlexibleSpacecraft
-    gains: Float[Array, " 4"]
+    gains: Float[Array, " n_gains"]
     torque_amplitude: Float[Array, ""]
     slew_time: Float[Array, ""]
     lever_arm: Float[Array, ""]
@@ -163,3 +202,25 @@ class ClosedLoop(eqx.Module):
         accel_ref = self.flexible.rigid_accelerations(q_ref, u_ref, t_rb)
         rates = jnp.stack([r @ r for r in self.residuals(t, y, controls)])
         return jnp.concatenate([u, accel, u_ref, accel_ref, rates])
+
+
+def closed_loop(gamma: Float[Array, " n_design"], scenario: Scenario) -> ClosedLoop:
+    """The [`csid_jax.ClosedLoop`][] vector field of design `gamma` `(n_design,)`: the
+    areas and gains of `scenario.design`."""
+    gamma = jnp.asarray(gamma)
+    if not jnp.issubdtype(gamma.dtype, jnp.floating):
+        gamma = gamma.astype(jnp.float64)
+    xi, gains = scenario.design.split(gamma)
+    xi = eqx.error_if(xi, ~jnp.all(jnp.isfinite(xi)), "gamma: area ratios xi must be finite.")
+    xi = eqx.error_if(xi, ~jnp.all(xi > 0), "gamma: every area ratio xi must be positive.")
+    gains = eqx.error_if(gains, ~jnp.all(jnp.isfinite(gains)), "gamma: gains must be finite.")
+    beam = beam_model(xi, scenario)
+    return ClosedLoop(
+        flexible=spacecraft(beam, scenario),
+        gains=gains,
+        torque_amplitude=reference_torque_amplitude(scenario, beam),
+        slew_time=scenario.slew_time,
+        lever_arm=scenario.lever_arm,
+        layout=StateLayout(scenario.n_modes),
+        control_cost=scenario.control_cost,
+    )

@@ -114,8 +114,3 @@ class ConstraintSet(eqx.Module):
         free = (projected > lower) & (projected < upper)
         n_free = jnp.maximum(jnp.sum(free), 1)
         return projected + free * (target - jnp.sum(projected)) / n_free
-
-
-def project_design(gamma: Float[Array, " m"], constraint: ConstraintSet, n_sections: int = 10):
-    """Project the areas of `gamma` (first `n_sections` entries); gains pass unchanged."""
-    return jnp.concatenate([constraint.project(gamma[:n_sections]), gamma[n_sections:]])

@@ -232,29 +232,28 @@ class FlexibleSpacecraft(eqx.Module):
         pairs = jnp.stack(
             [jnp.outer(a, b).ravel() for a, b in ((eta, eta), (eta, eta_dot), (eta_dot, eta), (eta_dot, eta_dot))], 1
         )  # vec(a b^T), (modes^2, 4)
-        lin = ig.linear @ x
-        quad = ig.quadratic @ pairs
-        psi_rows, psi_k_rows = slice(3, 3 + nu), slice(3 + nu, 3 + 2 * nu)
-        d_rows, d_pair_rows = slice(3 + 2 * nu, 3 + 2 * nu + nu * nu), slice(3 + 2 * nu + nu * nu, None)
-        psi_s = 0.5 * quad[psi_rows, 0]  # sum m s psi
-        s_g = 0.5 * quad[d_rows, 0].reshape(nu, nu)  # sum m s G
-        r_g = quad[d_rows, 3].reshape(nu, nu)  # sum m G (deta^T G deta)
-        second = jnp.concatenate([psi_s[None], quad[psi_rows, 3][None], r_g, s_g]) @ x
+        lin = ig.linear @ x  # columns: eta, deta
+        quad = ig.quadratic @ pairs  # columns: the four pairs above
+        ln, qd = ig.layout.linear_rows, ig.layout.quadratic_rows
+        psi_s = 0.5 * quad[qd["psi_g"], 0]  # sum m s psi
+        s_g = 0.5 * quad[qd["g_g"], 0].reshape(nu, nu)  # sum m s G
+        r_g = quad[qd["g_g"], 3].reshape(nu, nu)  # sum m G (deta^T G deta)
+        second = jnp.concatenate([psi_s[None], quad[qd["psi_g"], 3][None], r_g, s_g]) @ x
         s_g_pairs = s_g.reshape(1, -1) @ pairs[:, :2]  # eta^T s_g eta, eta^T s_g deta
         # Point sums in hub axes, X = a - s and Y = psi.eta the point's coordinates:
-        y_sum = lin[0, 0]
-        g_eta = lin[2 : 2 + nu, 0]  # sum m G eta
-        a_g_eta = lin[2 + nu : 2 + 2 * nu, 0]  # sum m a G eta
-        psi_psi_eta = lin[2 + 2 * nu :, 0]  # sum m Y psi
-        s_g_eta = second[2 + nu :, 0]  # sum m s G eta
-        x_sum = ig.first - 0.5 * quad[0, 0]
-        yy = quad[2, 0]
-        xy = lin[1, 0] - second[0, 0]
-        xx = ig.second - quad[1, 0] + 0.5 * s_g_pairs[0, 0]
+        y_sum = lin[ln["psi"], 0]
+        g_eta = lin[ln["g"], 0]  # sum m G eta
+        a_g_eta = lin[ln["a_g"], 0]  # sum m a G eta
+        psi_psi_eta = lin[ln["psi_psi"], 0]  # sum m Y psi
+        s_g_eta = second[2 + nu :, 0]  # sum m s G eta (the rows of s_g in `second`)
+        x_sum = ig.first - 0.5 * quad[qd["g"], 0]
+        yy = quad[qd["psi_psi"], 0]
+        xy = lin[ln["a_psi"], 0] - second[0, 0]
+        xx = ig.second - quad[qd["a_g"], 0] + 0.5 * s_g_pairs[0, 0]
         x_g_eta = a_g_eta - s_g_eta  # sum m X G eta
-        y_g_eta = quad[psi_k_rows, 0]  # sum m Y G eta
+        y_g_eta = quad[qd["psi_g_kjl"], 0]  # sum m Y G eta
         x_psi = ig.a_psi - psi_s  # sum m X psi
-        g_eta_g_eta = quad[d_pair_rows, 0].reshape(nu, nu)  # sum m (G eta)(G eta)^T
+        g_eta_g_eta = quad[qd["g_g_ikjl"], 0].reshape(nu, nu)  # sum m (G eta)(G eta)^T
 
         hub = self.hub_mass + ig.mass
         zero = jnp.zeros(())
@@ -269,20 +268,20 @@ class FlexibleSpacecraft(eqx.Module):
         mass_matrix = jnp.block([[top, coupling], [coupling.T, g_eta_g_eta + ig.psi_psi]])
 
         # -sum m P^T (velocity-dependent acceleration of each point).
-        x_g_eta_dot = quad[1, 1] - s_g_pairs[0, 1]  # (sum m X G eta) . deta
+        x_g_eta_dot = quad[qd["a_g"], 1] - s_g_pairs[0, 1]  # (sum m X G eta) . deta
         inertial = jnp.concatenate(
             [
                 jnp.stack(
                     [
-                        quad[0, 3] + 2 * w * lin[0, 1] + w**2 * x_sum,
-                        2 * w * quad[0, 1] + w**2 * y_sum,
-                        -second[1, 0] - 2 * w * (quad[2, 1] - x_g_eta_dot),
+                        quad[qd["g"], 3] + 2 * w * lin[ln["psi"], 1] + w**2 * x_sum,
+                        2 * w * quad[qd["g"], 1] + w**2 * y_sum,
+                        -second[1, 0] - 2 * w * (quad[qd["psi_psi"], 1] - x_g_eta_dot),
                     ]
                 ),
                 -second[2 : 2 + nu, 0]
-                - 2 * w * quad[psi_k_rows, 2]
+                - 2 * w * quad[qd["psi_g_kjl"], 2]
                 - w**2 * x_g_eta
-                + 2 * w * quad[psi_rows, 1]
+                + 2 * w * quad[qd["psi_g"], 1]
                 + w**2 * psi_psi_eta,
             ]
         )

@@ -8,10 +8,10 @@ from jaxtyping import Array, Float
 
 from ._closed_loop import nominal_rigid_inertia
 from ._fea import beam_model
-from ._scenario import Scenario, initial_design
+from ._scenario import PAPER_GAINS, Scenario
 
 
-def _gain_scales(scenario: Scenario) -> Float[Array, " 4"]:
+def _gain_scales(scenario: Scenario) -> Float[Array, " n_gains"]:
     """What each gain is measured against: I* / t_m^2, I* / t_m, omega_1^2 / Psi_1(L)^2,
     omega_1 / Psi_1(L)^2 of the uniform design."""
     inertia = nominal_rigid_inertia(scenario)
@@ -21,7 +21,7 @@ def _gain_scales(scenario: Scenario) -> Float[Array, " 4"]:
     return jnp.stack([inertia / t_m**2, inertia / t_m, omega**2 / tip**2, omega / tip**2])
 
 
-def starting_gains(scenario: Scenario, reference: Scenario | None = None) -> Float[Array, " 4"]:
+def starting_gains(scenario: Scenario, reference: Scenario | None = None) -> Float[Array, " n_gains"]:
     """The paper's starting gains (Table 2) carried over to `scenario`.
 
     They keep, for the uniform design, what the gains do on the `reference` spacecraft
@@ -37,10 +37,9 @@ def starting_gains(scenario: Scenario, reference: Scenario | None = None) -> Flo
     On the paper's spacecraft they are the Table 2 gains exactly. A starting point for the
     optimizer, not a tuned design.
 
-    **Returns:** `(4,)`: G1 (N m/rad), G2 (N m s/rad), G3 (N/m), G4 (N s/m).
+    **Returns:** `(n_gains,)`: G1 (N m/rad), G2 (N m s/rad), G3 (N/m), G4 (N s/m).
     """
     # Fields set by eqx.tree_at (a negative hub inertia, say) are checked here.
     scenario = scenario.checked()
     reference = Scenario() if reference is None else reference.checked()
-    paper_gains = initial_design("uniform")[10:]
-    return paper_gains * _gain_scales(scenario) / _gain_scales(reference)
+    return jnp.asarray(PAPER_GAINS) * _gain_scales(scenario) / _gain_scales(reference)

@@ -17,6 +17,75 @@ from jaxtyping import Array, Float
 from ._fea import BeamModel
 
 
+class IntegralLayout(eqx.Module):
+    """Which moment each row of [`ModalIntegrals`][csid_jax.ModalIntegrals]' stacked
+    matrices holds, for `n_modes` modes nu; written once, for the matrices' builder
+    (`modal_integrals`) and their reader (`FlexibleSpacecraft.mass_matrix_and_forces`).
+
+    - `linear` `(2 + 3 nu, nu)`, contracted with a vector of the modes: `psi`, `a_psi`
+        (one row each), `g`, `a_g`, `psi_psi` (nu rows each).
+    - `quadratic` `(3 + 2 nu + 2 nu^2, nu^2)`, contracted with vec(a b^T): `g`, `a_g`,
+        `psi_psi` (one row each, the matrix flattened), `psi_g` (psi_g[j, (k, l)]) and
+        `psi_g_kjl` (psi_g[k, (j, l)]) (nu rows each), `g_g` (g_g[(i, j), (k, l)]) and
+        `g_g_ikjl` (g_g[(i, k), (j, l)]) (nu^2 rows each).
+    """
+
+    n_modes: int = eqx.field(static=True)
+
+    @property
+    def linear_blocks(self) -> tuple[tuple[str, int | None], ...]:
+        """`(name, rows)` of `linear` in order; rows None: one row, indexed by an int."""
+        nu = self.n_modes
+        return (("psi", None), ("a_psi", None), ("g", nu), ("a_g", nu), ("psi_psi", nu))
+
+    @property
+    def quadratic_blocks(self) -> tuple[tuple[str, int | None], ...]:
+        """`(name, rows)` of `quadratic` in order; rows None: one row, indexed by an int."""
+        nu = self.n_modes
+        return (
+            ("g", None),
+            ("a_g", None),
+            ("psi_psi", None),
+            ("psi_g", nu),
+            ("psi_g_kjl", nu),
+            ("g_g", nu * nu),
+            ("g_g_ikjl", nu * nu),
+        )
+
+    @property
+    def linear_rows(self) -> dict[str, int | slice]:
+        """Name -> its row of `linear` (an int) or rows (a slice)."""
+        return _rows(self.linear_blocks)
+
+    @property
+    def quadratic_rows(self) -> dict[str, int | slice]:
+        """Name -> its row of `quadratic` (an int) or rows (a slice)."""
+        return _rows(self.quadratic_blocks)
+
+    def stack_linear(self, parts: dict) -> Float[Array, "rows modes"]:
+        """`linear` from `parts`, name -> its moment (each flattened to its rows)."""
+        return _stack(self.linear_blocks, parts, self.n_modes)
+
+    def stack_quadratic(self, parts: dict) -> Float[Array, "rows modes2"]:
+        """`quadratic` from `parts`, name -> its moment (each flattened to its rows)."""
+        return _stack(self.quadratic_blocks, parts, self.n_modes**2)
+
+
+def _rows(blocks) -> dict[str, int | slice]:
+    rows, start = {}, 0
+    for name, count in blocks:
+        rows[name] = start if count is None else slice(start, start + count)
+        start += 1 if count is None else count
+    return rows
+
+
+def _stack(blocks, parts: dict, width: int):
+    names = [name for name, _ in blocks]
+    if sorted(parts) != sorted(names):
+        raise ValueError(f"IntegralLayout: the moments are {names}, got {sorted(parts)}.")
+    return jnp.concatenate([parts[name].reshape(count or 1, width) for name, count in blocks])
+
+
 class ModalIntegrals(eqx.Module):
     """Moments sum_p m_p (...) of the beam's mass points (m_p in kg, a_p in m, psi_p in
     kg^(-1/2), G_p in 1/(m kg)).
@@ -28,11 +97,9 @@ class ModalIntegrals(eqx.Module):
     - `psi_g[j, k, l]` = sum m psi_j G_kl, `(modes, modes, modes)`.
     - `g_g[i, j, k, l]` = sum m G_ij G_kl, `(modes,) * 4`.
 
-    The vector field contracts them in two matrix products: `linear` stacks the rows
-    contracted with a vector of the modes (psi, a_psi, g, a_g, psi_psi), `quadratic` those
-    contracted with vec(a b^T) (vec g, vec a_g, vec psi_psi, psi_g[j, (k, l)],
-    psi_g[k, (j, l)], g_g[(i, j), (k, l)], g_g[(i, k), (j, l)]); see
-    `FlexibleSpacecraft.mass_matrix_and_forces`.
+    The vector field contracts them in two matrix products, `linear` with vectors of the
+    modes and `quadratic` with vec(a b^T); `layout` (an [`IntegralLayout`][csid_jax.IntegralLayout])
+    says which moment each of their rows holds.
     """
 
     mass: Float[Array, ""]
@@ -49,6 +116,7 @@ class ModalIntegrals(eqx.Module):
     g_g: Float[Array, "modes modes modes modes"]
     linear: Float[Array, "rows modes"]
     quadratic: Float[Array, "rows modes2"]
+    layout: IntegralLayout
 
 
 def modal_integrals(beam: BeamModel, hub_radius: Float[Array, ""]) -> ModalIntegrals:
@@ -62,18 +130,20 @@ def modal_integrals(beam: BeamModel, hub_radius: Float[Array, ""]) -> ModalInteg
     psi_psi = jnp.einsum("p,pi,pj->ij", m, psi, psi)
     psi_g = jnp.einsum("p,pj,pkl->jkl", m, psi, g)
     g_g = jnp.einsum("p,pij,pkl->ijkl", m, g, g)
-    nu = psi.shape[1]
-    linear = jnp.concatenate([psi_m, a_psi, g_sum, a_g, psi_psi])
-    quadratic = jnp.concatenate(
-        [
-            g_sum.reshape(1, -1),
-            a_g.reshape(1, -1),
-            psi_psi.reshape(1, -1),
-            psi_g.reshape(nu, nu * nu),
-            psi_g.transpose(1, 0, 2).reshape(nu, nu * nu),
-            g_g.reshape(nu * nu, nu * nu),
-            g_g.transpose(0, 2, 1, 3).reshape(nu * nu, nu * nu),
-        ]
+    layout = IntegralLayout(psi.shape[1])
+    linear = layout.stack_linear(
+        {"psi": psi_m, "a_psi": a_psi, "g": g_sum, "a_g": a_g, "psi_psi": psi_psi}
+    )
+    quadratic = layout.stack_quadratic(
+        {
+            "g": g_sum,
+            "a_g": a_g,
+            "psi_psi": psi_psi,
+            "psi_g": psi_g,
+            "psi_g_kjl": psi_g.transpose(1, 0, 2),
+            "g_g": g_g,
+            "g_g_ikjl": g_g.transpose(0, 2, 1, 3),
+        }
     )
     return ModalIntegrals(
         mass=jnp.sum(m),
@@ -90,4 +160,5 @@ def modal_integrals(beam: BeamModel, hub_radius: Float[Array, ""]) -> ModalInteg
         g_g=g_g,
         linear=linear,
         quadratic=quadratic,
+        layout=layout,
     )

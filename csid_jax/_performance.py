@@ -8,8 +8,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-from ._scenario import Scenario, _is_concrete, initial_design
-from ._simulate import _diagnosis, check_solution, closed_loop, readable_summary, solve
+from ._scenario import PAPER_GAINS, Scenario, _is_concrete
+from ._simulate import readable_summary, solve_design
 
 PAPER_J0_CASE1 = 111.73
 
@@ -49,7 +49,7 @@ def _cost_lines(c) -> list[str]:
 
 
 def cost_breakdown(
-    gamma: Float[Array, " 14"],
+    gamma: Float[Array, " n_design"],
     scenario: Scenario,
     *,
     adjoint: diffrax.AbstractAdjoint | None = None,
@@ -58,10 +58,10 @@ def cost_breakdown(
 ) -> CostBreakdown:
     """J and its terms for design `gamma`; see [`csid_jax.performance_index`][]."""
     scenario = scenario.checked()
-    field = closed_loop(gamma, scenario)
-    sol = solve(field, scenario, diffrax.SaveAt(t1=True), adjoint, step_budget=step_budget)
-    integrals, succeeded = check_solution(sol.ys[-1, field.layout.costs], sol, throw, _diagnosis(gamma, scenario))
-    q_int, r_int, s_int = integrals
+    field, sol, ys, succeeded = solve_design(
+        gamma, scenario, diffrax.SaveAt(t1=True), adjoint, throw=throw, step_budget=step_budget
+    )
+    q_int, r_int, s_int = ys[-1, field.layout.costs]
     m_b = field.flexible.beam.mass
     mass = scenario.mass_weight * m_b
     q = 0.5 * scenario.w_q * q_int
@@ -87,7 +87,7 @@ def cost_breakdown(
 
 
 def performance_index(
-    gamma: Float[Array, " 14"],
+    gamma: Float[Array, " n_design"],
     scenario: Scenario,
     *,
     adjoint: diffrax.AbstractAdjoint | None = None,
@@ -105,10 +105,12 @@ def performance_index(
 
     **Arguments:**
 
-    - `gamma`: design `(n_sections + 4,)`: area ratios xi_1..xi_10, then G1..G4.
+    - `gamma`: design `(n_design,)` (`scenario.design`): area ratios xi_1..xi_n (root
+        first), then the gains G1..G4.
     - `scenario`: a [`csid_jax.Scenario`][] (weights, a, solver settings).
-    - `adjoint`: how to differentiate through the solve. Default (`None`):
-        `diffrax.RecursiveCheckpointAdjoint()`, reverse mode, for `jax.grad`/`jax.vjp`.
+    - `adjoint`: how to differentiate through the solve. Default (`None`): reverse mode
+        for `jax.grad`/`jax.vjp` with one checkpoint per step,
+        `diffrax.RecursiveCheckpointAdjoint(checkpoints=min(Scenario.max_steps, 16384))`.
         `diffrax.ForwardMode()` for forward mode (`jax.jvp`, `jax.jacfwd`).
     - `throw`: raise on a failed solve; with `throw=False` a failed solve returns NaN
         (and a NaN gradient).
@@ -123,7 +125,7 @@ def performance_index(
 
 
 def calibrate_weights(
-    scenario: Scenario, gamma: Float[Array, " 14"] | None = None, target: float = PAPER_J0_CASE1
+    scenario: Scenario, gamma: Float[Array, " n_design"] | None = None, target: float = PAPER_J0_CASE1
 ) -> Scenario:
     """Weights making each integral term of J equal `target / 3` at design `gamma`.
 
@@ -131,10 +133,7 @@ def calibrate_weights(
     its start; the frozen defaults do that for the nominal scenario (uniform start, J0 =
     111.73, a = 0; [the model][model-weights]). **For your own spacecraft, recalibrate**: the terms
     scale with the inertia, the slew and the beam, so the paper's weights leave the terms
-    unequal and J0 far from the paper's (the spacecraft of `examples/own_spacecraft.py`,
-    a 300 kg hub with a 30 m beam slewing 90 degrees in 90 s, starts at J0 = 1917.5 =
-    Q 947.0 + R 691.3 + S 279.2; after calibration 111.73 in three equal terms).
-    Calibrate once, at your starting design and after choosing its gains
+    unequal and J0 far from the paper's. Calibrate once, at your starting design and after choosing its gains
     (the terms depend on them; see [`csid_jax.starting_gains`][]), then keep the weights
     for the whole optimization: recalibrating during it changes the problem. A J is
     comparable only with J's of the same weights. The trajectory does not depend on the
@@ -143,7 +142,7 @@ def calibrate_weights(
     **Arguments:**
 
     - `scenario`: the scenario whose weights are replaced.
-    - `gamma`: the design to calibrate at, `(n_sections + 4,)`; default the uniform areas
+    - `gamma`: the design to calibrate at, `(n_design,)`; default the uniform areas
         (xi = 1) with the paper's starting gains (Table 2).
     - `target`: J at `gamma` with the mass term left out; default 111.73 (the paper's J0
         of case 1).
@@ -171,7 +170,7 @@ def calibrate_weights(
             "give w_q, w_r and w_s yourself (or a slew, or an initial motion to calibrate on)."
         )
     if gamma is None:
-        gamma = jnp.concatenate([jnp.ones(scenario.n_sections), initial_design("uniform")[10:]])
+        gamma = scenario.design.join(jnp.ones(scenario.n_sections), jnp.asarray(PAPER_GAINS))
     terms = cost_breakdown(gamma, scenario)
     share = target / 3.0
     weights = [2 * share / terms.q_integral, 2 * share / terms.r_integral, 2 * share / terms.s_integral]

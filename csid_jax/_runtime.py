@@ -1,12 +1,12 @@
 """XLA CPU runtime settings for small-state ODE solves: `configure_cpu`.
 
-A J evaluation is ~20 000 vector-field calls of ~50 tiny kernels each (state size 21).
-On the CPU their cost is dispatch, not arithmetic, and XLA's defaults are tuned for big
-kernels: its concurrency-optimised scheduler hands independent kernels to other threads,
-and its YNNPACK dot fusions and multi-threaded Eigen dots wake other cores. Each such
-hand-off costs more than the kernel (`python -m benchmarks.simulation --xla-defaults`
-measures the difference; the README gives the figures). The settings change scheduling
-only, never a result.
+A J evaluation is thousands of vector-field calls, each a few dozen tiny kernels on a
+state of 2 (3 + n_modes) + 9 numbers. On the CPU their cost is dispatch, not arithmetic,
+and XLA's defaults are tuned for big kernels: its concurrency-optimised scheduler hands
+independent kernels to other threads, and its YNNPACK dot fusions and multi-threaded
+Eigen dots wake other cores. Each such hand-off costs more than the kernel (`python -m
+benchmarks.simulation --xla-defaults` measures the difference; docs/ gives the figures).
+The settings change scheduling only, never a result.
 """
 
 from __future__ import annotations

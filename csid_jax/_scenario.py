@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import inspect
 import math
-from typing import Literal
+from collections.abc import Mapping
+from types import MappingProxyType
+from typing import Literal, NamedTuple
 
+import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -25,6 +28,11 @@ EARTH_RADIUS = 6_378_137.0
 """The Earth's equatorial radius (WGS 84), m: [`csid_jax.Scenario.at_altitude`][] and
 `Scenario.altitude` measure the orbit from it. The nominal orbit radius, 6 778 137 m, is a
 400 km orbit."""
+
+SOLVERS: Mapping[str, type[diffrax.AbstractSolver]] = MappingProxyType(
+    {"dopri8": diffrax.Dopri8, "tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5}
+)
+"""The explicit Runge-Kutta methods `Scenario.solver` may name: name -> diffrax solver class."""
 
 # Every float of a Scenario, declared once: name -> (default, rule). "modes" fields are
 # arrays of shape (n_modes,), default zeros; every other float is a scalar.
@@ -62,7 +70,7 @@ _STATICS: dict[str, tuple[object, object]] = {
     "geometric_stiffening": (True, (True, False)),
     "control_cost": ("feedback", ("feedback", "total")),
     "max_steps": (100_000, 1),
-    "solver": ("dopri8", ("dopri8", "tsit5", "dopri5")),
+    "solver": ("dopri8", tuple(SOLVERS)),
     "gravity": ("expanded", ("expanded", "exact")),
     "reference": ("nominal", ("nominal", "design")),
 }
@@ -130,9 +138,9 @@ class Scenario(eqx.Module):
     - `rtol`, `atol`: tolerances of the adaptive step-size controller. `atol` is scaled
         per state component by its characteristic size (see `state_scales`).
     - `max_steps`: step limit of one solve.
-    - `solver`: explicit Runge-Kutta method, `"dopri8"` (default: the smooth, mildly
-        oscillatory dynamics at tight tolerance take ~4x fewer steps than with Tsit5),
-        `"tsit5"` or `"dopri5"`.
+    - `solver`: explicit Runge-Kutta method ([`csid_jax.SOLVERS`][]), `"dopri8"`
+        (default: the smooth, mildly oscillatory dynamics at tight tolerance take far
+        fewer steps than with Tsit5), `"tsit5"` or `"dopri5"`.
 
     **Structure (static):** `n_sections` (design sections), `elements_per_section` (finite
     elements in each section),
@@ -307,7 +315,7 @@ class Scenario(eqx.Module):
 
 
 # Exclusive upper bounds beyond a field's rule: a relative tolerance of 1 accepts 100 %
-# errors, and the step-size controller then stalls (measured: 5000 steps for 8 s of 180).
+# errors, and the step-size controller then stalls.
 _BELOW = {"rtol": 1.0}
 
 
@@ -336,27 +344,51 @@ def _check_field(name: str, value, shape: tuple[int, ...], rule: str) -> Float[A
     return eqx.error_if(array, bad, f"Scenario.{name} is invalid (NaN or out of range).")
 
 
-_DESIGNS = {
-    "uniform": [1.00] * 10,
-    "tailored": [1.15, 1.25, 1.25, 1.15, 1.00, 1.00, 1.00, 0.95, 0.78, 0.52],
+# The paper's Table 2: the initial area ratios of its ten sections (root first) and gains.
+_PAPER_AREAS = {
+    "uniform": (1.00,) * 10,
+    "tailored": (1.15, 1.25, 1.25, 1.15, 1.00, 1.00, 1.00, 0.95, 0.78, 0.52),
 }
-_INITIAL_GAINS = [1.50, 15.0, 0.035, 0.35]
+PAPER_GAINS = (1.50, 15.0, 0.035, 0.35)
+"""Table 2's starting gains G1 (N m/rad), G2 (N m s/rad), G3 (N/m), G4 (N s/m)."""
 
 
-def initial_design(name: Literal["uniform", "tailored"]) -> Float[Array, " 14"]:
+def paper_areas(name: Literal["uniform", "tailored"]) -> tuple[float, ...]:
+    """The area ratios of the paper's Table 2 initial design `name`, root first."""
+    if name not in _PAPER_AREAS:
+        raise ValueError(f"initial_design name must be one of {sorted(_PAPER_AREAS)}, got {name!r}.")
+    return _PAPER_AREAS[name]
+
+
+def initial_design(name: Literal["uniform", "tailored"]) -> Float[Array, " n_design"]:
     """The paper's Table 2 initial designs.
 
-    **Returns:** gamma, shape `(14,)`: area ratios xi_1 (root) .. xi_10 (tip), then the
-    gains G1 (N m/rad), G2 (N m s/rad), G3 (N/m), G4 (N s/m).
+    **Returns:** gamma `(n_design,)` of the paper's [`DesignLayout`][csid_jax.DesignLayout]
+    (`Scenario().design`): area ratios xi_1 (root) .. xi_n (tip), then the gains G1
+    (N m/rad), G2 (N m s/rad), G3 (N/m), G4 (N s/m).
     """
-    if name not in _DESIGNS:
-        raise ValueError(f"initial_design name must be one of {sorted(_DESIGNS)}, got {name!r}.")
-    return jnp.asarray(_DESIGNS[name] + _INITIAL_GAINS, dtype=jnp.float64)
+    areas = paper_areas(name)
+    return DesignLayout(len(areas)).join(
+        jnp.asarray(areas, dtype=jnp.float64), jnp.asarray(PAPER_GAINS, dtype=jnp.float64)
+    )
 
 
-def split_design(gamma, scenario: Scenario):
-    """Check `gamma`'s shape and split it into areas xi `(n_sections,)` and gains `(4,)`."""
-    gamma = jnp.asarray(gamma)
-    if not jnp.issubdtype(gamma.dtype, jnp.floating):
-        gamma = gamma.astype(jnp.float64)
-    return scenario.design.split(gamma)
+class ScenarioField(NamedTuple):
+    """One field of a [`csid_jax.Scenario`][], as [`csid_jax.scenario_fields`][] lists it.
+
+    `default` (None for `eta0`, `eta_rate0`: zeros `(n_modes,)`); `allowed`: for a float,
+    `"positive"`, `"non-negative"`, `"finite"` or `"modes"` (an array `(n_modes,)`, finite);
+    for a static field the tuple of its values or, for an int, its minimum; `static`.
+    """
+
+    name: str
+    default: object
+    allowed: object
+    static: bool
+
+
+def scenario_fields() -> tuple[ScenarioField, ...]:
+    """Every field of a [`csid_jax.Scenario`][] with its default and allowed values, the
+    floats first, in the order of the class (the docs' table of fields is made from it)."""
+    floats = [ScenarioField(n, d, rule, False) for n, (d, rule) in _FLOATS.items()]
+    return (*floats, *(ScenarioField(n, d, allowed, True) for n, (d, allowed) in _STATICS.items()))

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ._scenario import _FLOATS, _STATICS, Scenario
+from ._starting_point import starting_point
 
 # Angles a file may give in degrees instead, converted to the field in radians.
 _DEGREES = {"slew_angle_deg": "slew_angle", "theta0_deg": "theta0"}
@@ -44,11 +45,11 @@ def load_scenario(path) -> Scenario:
     [`starting_gains`][csid_jax.starting_gains], from one simulation of the scenario).
 
     A file describes your own spacecraft, so it follows the own-spacecraft recipe unless
-    it says otherwise (see `file_defaults`): `reference` defaults to `"design"` (not
-    `"nominal"` as in `Scenario()`: the reference performs the commanded slew for every
-    design; write `reference = "nominal"` for the paper's fixed torque), and a file that
-    gives none of `w_q`, `w_r`, `w_s` is calibrated (`calibrate_weights = false` keeps the
-    paper's weights).
+    it says otherwise ([`scenario_file_defaults`][csid_jax.scenario_file_defaults]):
+    `reference` defaults to `"design"` (not `"nominal"` as in `Scenario()`: the reference
+    performs the commanded slew for every design; write `reference = "nominal"` for the
+    paper's fixed torque), and a file that gives none of `w_q`, `w_r`, `w_s` is calibrated
+    (`calibrate_weights = false` keeps the paper's weights).
 
     **Raises:** `FileNotFoundError` if `path` does not exist; `ValueError` naming the file
     (and the key, where one is at fault) for a file that is not UTF-8 TOML, an unknown
@@ -67,21 +68,26 @@ def load_scenario(path) -> Scenario:
         raise ValueError(f"Scenario file {path} is not UTF-8 text ({error.reason} at byte {error.start}).") from None
     except tomllib.TOMLDecodeError as error:
         raise ValueError(f"Scenario file {path} is not valid TOML: {error}.") from None
-    return scenario_from_mapping(file_defaults(mapping), source=f"Scenario file {path}")
+    return scenario_from_mapping(scenario_file_defaults(mapping), source=f"Scenario file {path}")
 
 
-def file_defaults(mapping):
+def scenario_file_defaults(mapping: Mapping) -> dict:
     """`mapping` (a scenario file's table) with the defaults of a file, which describes a
     spacecraft of the user's own and so follows the own-spacecraft recipe
     ([`starting_point`][csid_jax.starting_point]) unless it says otherwise:
     `reference = "design"` (every design performs the commanded slew) and, when it gives
-    none of w_q, w_r, w_s, `calibrate_weights = true`."""
+    none of w_q, w_r, w_s, `calibrate_weights = true`. `load_scenario(path)` is
+    `scenario_from_mapping(scenario_file_defaults(table))` of the file's table."""
     if not isinstance(mapping, Mapping):
         return mapping  # scenario_from_mapping names the error
     defaults = {"reference": "design"}
     if not any(w in mapping for w in _WEIGHTS):
         defaults["calibrate_weights"] = True
     return {**defaults, **mapping}
+
+
+# The old private name, until experiments/cli.py imports cj.scenario_file_defaults.
+file_defaults = scenario_file_defaults
 
 
 def scenario_from_mapping(mapping: Mapping, source: str = "scenario mapping") -> Scenario:
@@ -186,8 +192,6 @@ def _describe(value) -> str:
 
 
 def _calibrated(scenario: Scenario, source: str) -> Scenario:
-    from ._starting_point import starting_point
-
     try:  # calibrate_weights refuses a scenario it cannot balance (no slew, at rest)
         calibrated, _ = starting_point(scenario)
     except ValueError as error:

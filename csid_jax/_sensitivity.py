@@ -7,7 +7,7 @@ integrand (J = a M_B + 1/2 int |r|^2 dt). The step-size controller sees only the
 state, so the augmented solve takes the steps of J's own solve (a step right at the
 acceptance threshold may round the other way in the other compiled program), and its
 gradient is the derivative of that discrete solution: the one reverse mode gives, to
-round-off (tested to 1e-8; 8e-13 measured at the nominal design).
+round-off (tests/test_sensitivity.py holds them to 1e-8).
 
 G is the Gauss-Newton approximation of J's Hessian: it drops the terms in the residuals'
 second derivatives, is positive semi-definite, and costs nothing beyond the gradient's
@@ -23,9 +23,9 @@ import jax.numpy as jnp
 import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int
 
-from ._closed_loop import ClosedLoop
+from ._closed_loop import ClosedLoop, closed_loop, initial_state, state_scales
 from ._scenario import Scenario
-from ._simulate import check_solution, closed_loop, initial_state, solve, state_scales
+from ._simulate import check_solution, solve
 
 
 class Sensitivities(eqx.Module):
@@ -82,15 +82,15 @@ def sensitivities(
 
     **Arguments:**
 
-    - `gamma`: design `(n_sections + 4,)`, as for [`csid_jax.performance_index`][].
+    - `gamma`: design `(n_design,)`, as for [`csid_jax.performance_index`][].
     - `scenario`: a [`csid_jax.Scenario`][].
     - `directions`: `(k, n_design)` tangent directions d gamma / dc; default the
-        identity (the full gradient and the 14 x 14 matrix in gamma). An optimizer in
-        scaled variables z passes d gamma / dz.
+        identity (the full gradient and the `(n_design, n_design)` matrix in gamma). An
+        optimizer in scaled variables z passes d gamma / dz.
     - `throw`: as for `performance_index`; with `throw=False` a failed solve gives NaN.
 
-    The state grows from `n` to `n (1 + k) + k^2` (21 to 511 for k = 14), the steps
-    stay those of J's solve. **Returns:** [`csid_jax.Sensitivities`][].
+    The ODE state grows from `n` to `n (1 + k) + k^2`, the steps stay those of J's solve.
+    **Returns:** [`csid_jax.Sensitivities`][].
     """
     scenario = scenario.checked()
     gamma = jnp.asarray(gamma, dtype=jnp.float64)

@@ -9,39 +9,13 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-from ._closed_loop import ClosedLoop, StateLayout, reference_torque_amplitude, spacecraft
+from ._closed_loop import ClosedLoop, closed_loop, initial_state, state_scales, torque_switch_times
 from ._dynamics import FlexibleSpacecraft
-from ._fea import beam_model
-from ._scenario import Scenario, split_design
+from ._scenario import SOLVERS, Scenario
+from ._stiffness import solve_failure
 
-_SOLVERS = {"dopri8": diffrax.Dopri8, "tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5}
-
-
-def initial_state(scenario: Scenario) -> Float[Array, " state"]:
-    """The ODE state at t = 0 (see [`csid_jax.StateLayout`][]): circular orbit, or at
-    rest in inertial space when `mu = 0`."""
-    s = scenario
-    orbit_rate = jnp.sqrt(s.mu / s.orbit_radius**3)
-    rigid_q = jnp.stack([s.orbit_radius, jnp.zeros(()), s.theta0])
-    rigid_u = jnp.stack([jnp.zeros(()), orbit_rate, s.theta_rate0])
-    return jnp.concatenate(
-        [rigid_q, s.eta0, rigid_u, s.eta_rate0, rigid_q, rigid_u, jnp.zeros(3)]
-    )
-
-
-def state_scales(scenario: Scenario) -> Float[Array, " state"]:
-    """Characteristic size of each state component; `atol * state_scales` is the
-    absolute tolerance of each. Lengths m, angles rad, rates per s; the cost integrals
-    are scaled by 1/weight so their tolerance is in units of J."""
-    s = scenario
-    nu = s.n_modes
-    rigid_q = jnp.stack([s.orbit_radius, jnp.ones(()), jnp.ones(())])
-    rigid_u = jnp.array([1e-3, 1e-3, 1e-2])
-    eta = jnp.full(nu, 1e-3)
-    weights = jnp.stack([s.w_q, s.w_r, s.w_s])
-    positive = weights > 0
-    cost = jnp.where(positive, 1.0 / jnp.where(positive, weights, 1.0), 1e30)
-    return jnp.concatenate([rigid_q, eta, rigid_u, eta, rigid_q, rigid_u, cost])
+# The old private name, until benchmarks/simulation.py imports cj.SOLVERS.
+_SOLVERS = SOLVERS
 
 
 class Trajectory(eqx.Module):
@@ -106,37 +80,20 @@ def readable_summary(module: eqx.Module, lines) -> str:
     return "\n".join([f"{name}: {first}", *rest])
 
 
-def closed_loop(gamma, scenario: Scenario) -> ClosedLoop:
-    """The [`csid_jax.ClosedLoop`][] vector field of design `gamma` `(14,)`."""
-    xi, gains = split_design(gamma, scenario)
-    xi = eqx.error_if(xi, ~jnp.all(jnp.isfinite(xi)), "gamma: area ratios xi must be finite.")
-    xi = eqx.error_if(xi, ~jnp.all(xi > 0), "gamma: every area ratio xi must be positive.")
-    gains = eqx.error_if(gains, ~jnp.all(jnp.isfinite(gains)), "gamma: gains must be finite.")
-    beam = beam_model(xi, scenario)
-    return ClosedLoop(
-        flexible=spacecraft(beam, scenario),
-        gains=gains,
-        torque_amplitude=reference_torque_amplitude(scenario, beam),
-        slew_time=scenario.slew_time,
-        lever_arm=scenario.lever_arm,
-        layout=StateLayout(scenario.n_modes),
-        control_cost=scenario.control_cost,
-    )
-
-
 # A checkpoint of the solve's carry is ~1 kB for SaveAt(t1=True): 16384 of them cost
-# ~16 MB and cover every step of any design seen in the study (nominal 1570 steps).
-_MAX_CHECKPOINTS = 16_384
+# ~16 MB and cover more steps than a sound design takes (docs/performance.md).
+MAX_CHECKPOINTS = 16_384
 
 
 def default_adjoint(scenario: Scenario, saveat: diffrax.SaveAt) -> diffrax.AbstractAdjoint:
-    """Reverse mode with one checkpoint per step (up to `_MAX_CHECKPOINTS`) when only the
-    final state is saved: the backward pass then re-runs each step once, where the
-    default (binomial checkpointing for `max_steps`) re-runs steps several times
-    (measured grad/J 3.75 against 3.04 with 1600 checkpoints at 1570 steps). Saving
-    dense output keeps diffrax's default, whose checkpoints do not copy the save buffer."""
+    """The adjoint a solve uses when none is given. When only the final state is saved:
+    reverse mode with one checkpoint per step, up to `min(Scenario.max_steps,
+    MAX_CHECKPOINTS)`, so the backward pass re-runs each step once, where diffrax's
+    default (binomial checkpointing for `max_steps`) re-runs steps several times.
+    Otherwise diffrax's default `RecursiveCheckpointAdjoint()`, whose checkpoints do not
+    copy the save buffer."""
     if saveat.subs.ts is None and not saveat.subs.steps and not saveat.dense:
-        return diffrax.RecursiveCheckpointAdjoint(checkpoints=min(scenario.max_steps, _MAX_CHECKPOINTS))
+        return diffrax.RecursiveCheckpointAdjoint(checkpoints=min(scenario.max_steps, MAX_CHECKPOINTS))
     return diffrax.RecursiveCheckpointAdjoint()
 
 
@@ -207,7 +164,7 @@ def solve(
             atol=scenario.atol * state_scales(scenario) if atol is None else atol,
             **({} if norm is None else {"norm": norm}),
         ),
-        jump_ts=jnp.stack([0.5 * scenario.slew_time, scenario.slew_time]),
+        jump_ts=torque_switch_times(scenario.slew_time),
     )
     if step_budget is not None:
         budget = jnp.asarray(step_budget, dtype=jnp.int32)
@@ -216,7 +173,7 @@ def solve(
         controller = _StepBudget(controller, budget)
     return diffrax.diffeqsolve(
         diffrax.ODETerm(field),
-        _SOLVERS[scenario.solver](),
+        SOLVERS[scenario.solver](),
         t0=0.0,
         t1=scenario.t_final,
         dt0=None,
@@ -227,17 +184,6 @@ def solve(
         max_steps=scenario.max_steps,
         throw=False,
     )
-
-
-def _diagnosis(gamma, scenario: Scenario):
-    """`diagnose` for `check_solution`: why a solve of `gamma` failed."""
-
-    def diagnose(steps: int, limit: int) -> str:
-        from ._stiffness import solve_failure  # it builds on this module
-
-        return solve_failure(gamma, scenario, steps, limit)
-
-    return diagnose
 
 
 def check_solution(value, sol: diffrax.Solution, throw: bool, diagnose=None):
@@ -270,6 +216,28 @@ def check_solution(value, sol: diffrax.Solution, throw: bool, diagnose=None):
             "csid_jax: the ODE solve failed: its state became non-finite (NaN or inf).",
         )
     return value, succeeded
+
+
+def solve_design(
+    gamma: Float[Array, " n_design"],
+    scenario: Scenario,
+    saveat: diffrax.SaveAt,
+    adjoint: diffrax.AbstractAdjoint | None = None,
+    *,
+    throw: bool = True,
+    step_budget: Int[Array, ""] | None = None,
+) -> tuple[ClosedLoop, diffrax.Solution, Float[Array, "times state"], Bool[Array, ""]]:
+    """The closed loop of design `gamma` in a checked `scenario`, solved and checked:
+    `(field, sol, ys, succeeded)`, `ys` the saved states as `check_solution` passes them
+    (with `throw`, a failed concrete solve raises saying why: `solve_failure`)."""
+    field = closed_loop(gamma, scenario)
+    sol = solve(field, scenario, saveat, adjoint, step_budget=step_budget)
+
+    def diagnose(steps: int, limit: int) -> str:
+        return solve_failure(gamma, scenario, steps, limit)
+
+    ys, succeeded = check_solution(sol.ys, sol, throw, diagnose)
+    return field, sol, ys, succeeded
 
 
 def mechanical_energy_and_momentum(sc: FlexibleSpacecraft, q, u):
@@ -307,7 +275,7 @@ def mechanical_energy_and_momentum(sc: FlexibleSpacecraft, q, u):
 
 
 def simulate(
-    gamma: Float[Array, " 14"],
+    gamma: Float[Array, " n_design"],
     scenario: Scenario,
     ts: Float[Array, " times"] | None = None,
     *,
@@ -318,7 +286,8 @@ def simulate(
 
     **Arguments:**
 
-    - `gamma`: design `(n_sections + 4,)`: area ratios xi (root first), then G1..G4.
+    - `gamma`: design `(n_design,)` (`scenario.design`): area ratios xi (root first),
+        then the gains G1..G4.
     - `scenario`: a [`csid_jax.Scenario`][].
     - `ts`: save times in [0, t_final], s, increasing; default 361 points.
     - `adjoint`: a diffrax adjoint; default `RecursiveCheckpointAdjoint()` (reverse mode),
@@ -345,9 +314,7 @@ def simulate(
         ):
             raise ValueError("ts must be non-decreasing and lie within [0, scenario.t_final].")
     scenario = scenario.checked()
-    field = closed_loop(gamma, scenario)
-    sol = solve(field, scenario, diffrax.SaveAt(ts=ts), adjoint)
-    ys, succeeded = check_solution(sol.ys, sol, throw, _diagnosis(gamma, scenario))
+    field, sol, ys, succeeded = solve_design(gamma, scenario, diffrax.SaveAt(ts=ts), adjoint, throw=throw)
     q, u, q_ref, u_ref, costs = field.layout.split(ys)
     torque, t_rb, force = jax.vmap(field.controls)(ts, ys)
     energy, momentum = jax.vmap(lambda a, b: mechanical_energy_and_momentum(field.flexible, a, b))(

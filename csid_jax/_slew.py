@@ -10,9 +10,14 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float
 
-from ._closed_loop import reference_torque
+from ._closed_loop import (
+    closed_loop,
+    initial_state,
+    reference_torque,
+    state_scales,
+    torque_switch_times,
+)
 from ._scenario import Scenario
-from ._simulate import closed_loop, initial_state, state_scales
 
 SLEW_MISS_TOLERANCE = 0.02
 """The miss, as a fraction of the commanded slew, above which [`csid_jax.SlewCheck`][]
@@ -91,8 +96,8 @@ class SlewCheck(eqx.Module):
     __repr__ = __str__
 
 
-def slew_check(gamma: Float[Array, " design"], scenario: Scenario) -> SlewCheck:
-    """Fly the rigid reference of design `gamma` `(n_sections + 4,)` through the slew.
+def slew_check(gamma: Float[Array, " n_design"], scenario: Scenario) -> SlewCheck:
+    """Fly the rigid reference of design `gamma` `(n_design,)` through the slew.
 
     The rigid reference is the design's own spacecraft flown rigid under the reference
     torque (orbit and gravity included), the motion J's tracking term measures against;
@@ -122,7 +127,9 @@ def slew_check(gamma: Float[Array, " design"], scenario: Scenario) -> SlewCheck:
         y0=y0,
         saveat=diffrax.SaveAt(t1=True),
         stepsize_controller=diffrax.ClipStepSizeController(
-            diffrax.PIDController(rtol=1e-10, atol=1e-12 * scales), jump_ts=jnp.stack([0.5 * scenario.slew_time])
+            # The solve ends at t_m, so only the torque's first switch lies inside it.
+            diffrax.PIDController(rtol=1e-10, atol=1e-12 * scales),
+            jump_ts=torque_switch_times(scenario.slew_time)[:1],
         ),
         max_steps=100_000,
     )

@@ -9,19 +9,19 @@ from jaxtyping import Array, Float
 
 from ._gains import starting_gains
 from ._performance import calibrate_weights
-from ._scenario import Scenario, initial_design
+from ._scenario import Scenario, paper_areas
 
 
 def starting_point(
     scenario: Scenario,
     initial: Literal["uniform", "tailored"] = "uniform",
     calibrate: bool = True,
-) -> tuple[Scenario, Float[Array, " design"]]:
+) -> tuple[Scenario, Float[Array, " n_design"]]:
     """Where an optimization of your own spacecraft starts, as the API, the example and
     `python -m experiments.sweep --scenario` all do it:
 
     1. the areas of the paper's `initial` design (`"uniform"`: xi = 1; `"tailored"`: the
-        paper's Table 2 taper, 10 sections only);
+        paper's Table 2 taper, for a scenario of its ten sections only);
     2. the gains [`csid_jax.starting_gains`][]`(scenario)`: the paper's carried over to
         this spacecraft by what they do (on the paper's spacecraft, its Table 2 gains);
     3. with `calibrate`, the weights w_q, w_r, w_s from
@@ -29,21 +29,22 @@ def starting_point(
         at 111.73 / 3. Keep them for the whole optimization.
 
     **Returns:** `(scenario, gamma0)`: the scenario (weights replaced when `calibrate`)
-    and the starting design `(n_sections + 4,)`, areas then G1 (N m/rad), G2 (N m s/rad),
+    and the starting design `(n_design,)`, areas then G1 (N m/rad), G2 (N m s/rad),
     G3 (N/m), G4 (N s/m).
     """
     if initial == "uniform":
         areas = jnp.ones(scenario.n_sections)
     elif initial == "tailored":
-        if scenario.n_sections != 10:
+        tailored = paper_areas("tailored")
+        if len(tailored) != scenario.n_sections:
             raise ValueError(
-                f"starting_point: the tailored design has 10 sections; this scenario has n_sections = "
-                f"{scenario.n_sections}. Use initial='uniform'."
+                f"starting_point: the tailored design has {len(tailored)} sections; this scenario has "
+                f"n_sections = {scenario.n_sections}. Use initial='uniform'."
             )
-        areas = initial_design("tailored")[:10]
+        areas = jnp.asarray(tailored, dtype=jnp.float64)
     else:
         raise ValueError(f"starting_point: initial must be 'uniform' or 'tailored', got {initial!r}.")
-    gamma0 = jnp.concatenate([areas, starting_gains(scenario)])
+    gamma0 = scenario.design.join(areas, starting_gains(scenario))
     if calibrate:
         scenario = calibrate_weights(scenario, gamma0)
     return scenario, gamma0

@@ -5,8 +5,8 @@ An explicit Runge-Kutta step h is stable only while h lambda lies in the method'
 of absolute stability for every eigenvalue lambda of the vector field's Jacobian, so a
 solve over [0, t_f] takes at least t_f rho / r steps, rho the Jacobian's spectral radius
 and r the region's largest radius. rho is taken at t = 0 (the feedback and the beam are
-nearly linear, so it barely changes along the manoeuvre); measured on the paper's
-spacecraft with one gain raised 1e3-1e4 times, the adaptive solve took 1.4 times this bound.
+nearly linear, so it barely changes along the manoeuvre). An adaptive solve takes more
+steps than this bound (docs/ gives the measured ratio).
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._closed_loop import closed_loop, initial_state
 from ._scenario import Scenario
-from ._simulate import closed_loop, initial_state
 
 STABILITY_RADIUS = {"dopri8": 5.51, "tsit5": 3.55, "dopri5": 3.40}
 """The largest |z| with |R(z)| <= 1, R the stability function of each `Scenario.solver`
@@ -28,8 +28,7 @@ STABILITY_RADIUS = {"dopri8": 5.51, "tsit5": 3.55, "dopri5": 3.40}
 
 STIFF_RATIO = 100.0
 """A design is too stiff when its fastest closed-loop rate exceeds this many times the
-highest kept natural frequency of its beam: the feedback, not the structure, sets the step
-(the paper's start: 1.0 times)."""
+highest kept natural frequency of its beam: the feedback, not the structure, sets the step."""
 
 
 class Stiffness(NamedTuple):
@@ -64,10 +63,10 @@ def stiffness(gamma, scenario: Scenario) -> Stiffness:
     return Stiffness(rate, float(beam_rate), math.ceil(steps) if math.isfinite(steps) else 2**62)
 
 
-def _design(gamma, n: int) -> str:
+def _design(gamma, scenario: Scenario) -> str:
     gamma = np.asarray(gamma, dtype=np.float64)
-    gains = ", ".join(f"{g:.3g}" for g in gamma[n:])
-    return f"gains G = [{gains}], smallest area ratio {np.min(gamma[:n]):.3g}"
+    gains = ", ".join(f"{g:.3g}" for g in scenario.design.gains(gamma))
+    return f"gains G = [{gains}], smallest area ratio {np.min(scenario.design.areas(gamma)):.3g}"
 
 
 def _limit_message(s: Stiffness, gamma, scenario: Scenario, limit: int, reached: str) -> str:
@@ -76,7 +75,7 @@ def _limit_message(s: Stiffness, gamma, scenario: Scenario, limit: int, reached:
             f"{reached} its step limit, {limit} steps, because the design is too stiff for the explicit "
             f"solver: its fastest closed-loop rate, {s.rate:.3g} 1/s ({s.rate / s.beam_rate:.3g} times the "
             f"beam's highest kept mode), needs at least {s.min_steps} steps over t_final. Huge gains or tiny "
-            f"areas make the explicit solver take tiny steps ({_design(gamma, scenario.n_sections)}); a "
+            f"areas make the explicit solver take tiny steps ({_design(gamma, scenario)}); a "
             "larger max_steps would only take longer"
         )
     if s.stiff:  # stability alone fits in the limit, but the rates are far beyond the beam's
@@ -85,7 +84,7 @@ def _limit_message(s: Stiffness, gamma, scenario: Scenario, limit: int, reached:
             f"because the design is stiff: its fastest closed-loop rate, {s.rate:.3g} 1/s, is {s.rate / s.beam_rate:.3g} "
             f"times the beam's highest kept mode, so the explicit solver takes tiny steps (at least {s.min_steps} "
             f"for stability alone; accuracy asks more). Check the design first "
-            f"({_design(gamma, scenario.n_sections)}): huge gains or tiny areas; a larger max_steps only helps "
+            f"({_design(gamma, scenario)}): huge gains or tiny areas; a larger max_steps only helps "
             "a design that is meant to be this stiff"
         )
     return (
@@ -135,9 +134,8 @@ def start_failure(gamma, scenario: Scenario) -> str | None:
     least G2 / M and sqrt(G1 / M) (M the attitude's mass-matrix entry; e^T M^-1 e >= 1 /
     e^T M e) once these gains dominate, which they must for the bound to bind."""
     gamma = np.asarray(gamma, dtype=np.float64)
-    n = scenario.n_sections
-    inertia = hub_inertia_about_centre(gamma[:n], scenario)
-    g1, g2 = gamma[n], gamma[n + 1]
+    inertia = hub_inertia_about_centre(scenario.design.areas(gamma), scenario)
+    g1, g2 = scenario.design.gains(gamma)[:2]  # the attitude gains
     rate = max(g2 / inertia, math.sqrt(max(g1, 0.0) / inertia))
     steps = float(scenario.t_final) * rate / STABILITY_RADIUS[scenario.solver]
     if not steps > scenario.max_steps:

@@ -10,7 +10,8 @@ import csid_jax as cj
 
 from .helpers import simulate
 
-FREE = jnp.array([1.0] * 10 + [0.0, 0.0, 0.0, 0.0])  # uniform beam, feedback off
+_DESIGN = cj.Scenario().design
+FREE = _DESIGN.join(jnp.ones(_DESIGN.n_sections), jnp.zeros(_DESIGN.n_gains))  # uniform beam, feedback off
 
 
 def test_relative_gravity_keeps_the_tidal_digits():
@@ -90,6 +91,54 @@ def test_modal_integrals_reproduce_the_point_sums(nominal, seed):
     np.testing.assert_allclose(free.mass_matrix_and_forces(q, u)[1], inertial_ref, rtol=1e-12, atol=1e-12 * scale)
 
 
+@pytest.mark.parametrize("n_modes", [1, 3])
+def test_integral_layout_names_the_rows_of_the_stacked_moments(n_modes):
+    # The layout that mass_matrix_and_forces reads must be the one modal_integrals wrote:
+    # each named block holds its moment, and the blocks tile the matrices' rows.
+    sc = cj.Scenario(n_modes=n_modes)
+    ig = cj.modal_integrals(cj.beam_model(jnp.ones(sc.n_sections), sc), sc.hub_radius)
+    nu = n_modes
+    linear = {"psi": ig.psi, "a_psi": ig.a_psi, "g": ig.g, "a_g": ig.a_g, "psi_psi": ig.psi_psi}
+    quadratic = {
+        "g": ig.g.ravel(),
+        "a_g": ig.a_g.ravel(),
+        "psi_psi": ig.psi_psi.ravel(),
+        "psi_g": ig.psi_g.reshape(nu, nu * nu),
+        "psi_g_kjl": np.swapaxes(ig.psi_g, 0, 1).reshape(nu, nu * nu),
+        "g_g": ig.g_g.reshape(nu * nu, nu * nu),
+        "g_g_ikjl": np.swapaxes(ig.g_g, 1, 2).reshape(nu * nu, nu * nu),
+    }
+    for matrix, rows, moments in (
+        (ig.linear, ig.layout.linear_rows, linear),
+        (ig.quadratic, ig.layout.quadratic_rows, quadratic),
+    ):
+        assert sorted(rows) == sorted(moments)
+        covered = np.zeros(matrix.shape[0], int)
+        for name, where in rows.items():
+            np.testing.assert_array_equal(matrix[where], moments[name], err_msg=name)
+            covered[where] += 1
+        assert covered.tolist() == [1] * matrix.shape[0]
+    with pytest.raises(ValueError, match="IntegralLayout: the moments are"):
+        ig.layout.stack_linear({"psi": ig.psi})
+
+
+def test_state_layout_joins_what_it_splits(nominal):
+    layout = cj.StateLayout(nominal.n_modes)
+    y0 = cj.initial_state(nominal)
+    assert y0.shape == (layout.size,)
+    q, u, q_ref, u_ref, costs = layout.split(y0)
+    np.testing.assert_array_equal(layout.join(q, u, q_ref, u_ref, costs), y0)
+    # The circular orbit's start: the flexible spacecraft and its rigid reference agree.
+    np.testing.assert_array_equal(q[:3], q_ref)
+    np.testing.assert_array_equal(u[:3], u_ref)
+    np.testing.assert_allclose(u[1], np.sqrt(nominal.mu / nominal.orbit_radius**3), rtol=1e-15)
+    np.testing.assert_array_equal(costs, 0.0)
+    scales = layout.split(cj.state_scales(nominal))[4]
+    np.testing.assert_allclose(scales, 1 / np.array([nominal.w_q, nominal.w_r, nominal.w_s]), rtol=1e-15)
+    with pytest.raises(ValueError, match="StateLayout.join needs parts of lengths"):
+        layout.join(q, u, q_ref, u_ref, costs[:2])
+
+
 def test_expanded_gravity_of_the_rigid_reference(nominal):
     sc = cj.closed_loop(cj.initial_design("uniform"), nominal).flexible
     q, u = jnp.array([nominal.orbit_radius, 0.2, 0.9]), jnp.array([1.0, 1.1e-3, 0.02])
@@ -111,7 +160,7 @@ def test_energy_and_angular_momentum_conserved_without_control(mu):
     assert bool(tr.succeeded)
     e, h = np.asarray(tr.energy), np.asarray(tr.angular_momentum)
     # The motion is not trivial: energy flows between beam, attitude and orbit.
-    elastic = 0.5 * np.sum((np.asarray(cj.beam_modes(jnp.ones(10), sc)[0]) * np.asarray(tr.eta)) ** 2, -1)
+    elastic = 0.5 * np.sum((np.asarray(cj.beam_modes(jnp.ones(sc.n_sections), sc)[0]) * np.asarray(tr.eta)) ** 2, -1)
     assert np.ptp(elastic) > 1e-4
     assert np.ptp(np.asarray(tr.theta)) > 0.1
     # Conserved to round-off of the state size (|E| ~ 4e9 J in orbit).

@@ -15,7 +15,7 @@ def analytic_omega(sc):
 
 
 def test_uniform_cantilever_matches_euler_bernoulli(nominal):
-    omega, _ = cj.beam_modes(jnp.ones(10), nominal)
+    omega, _ = cj.beam_modes(jnp.ones(nominal.n_sections), nominal)
     np.testing.assert_allclose(omega, analytic_omega(nominal), rtol=2e-5)
     np.testing.assert_allclose(omega, [0.6215, 3.895, 10.907], rtol=1e-3)
 
@@ -24,7 +24,7 @@ def test_frequency_error_converges_at_fourth_order():
     sizes, errors = [], []
     for per_section in (1, 2, 4, 8):
         sc = cj.Scenario(elements_per_section=per_section)
-        omega, _ = cj.beam_modes(jnp.ones(10), sc)
+        omega, _ = cj.beam_modes(jnp.ones(sc.n_sections), sc)
         errors.append(np.abs(np.asarray(omega) / analytic_omega(sc) - 1))
         sizes.append(1.0 / sc.n_elements)
     errors = np.array(errors)
@@ -58,8 +58,8 @@ def test_matrices_symmetric_positive_definite_with_right_mass(nominal, seed):
 
 def test_uniform_stiffening_matches_independent_integral(nominal):
     """G(L)_11 = int (dPsi_1/dx)^2 dx, here by a fine midpoint rule on the Hermite field."""
-    _, shapes = cj.beam_modes(jnp.ones(10), nominal)
-    model = cj.beam_model(jnp.ones(10), nominal)
+    _, shapes = cj.beam_modes(jnp.ones(nominal.n_sections), nominal)
+    model = cj.beam_model(jnp.ones(nominal.n_sections), nominal)
     full = np.concatenate([np.zeros((2, 3)), np.asarray(shapes)])
     h = 1.0
     s = (np.arange(2000) + 0.5) / 2000
@@ -72,11 +72,11 @@ def test_uniform_stiffening_matches_independent_integral(nominal):
 
 
 def test_modes_depend_on_areas_and_are_differentiable(nominal):
-    xi = jnp.linspace(1.4, 0.6, 10)
+    xi = jnp.linspace(1.4, 0.6, nominal.n_sections)
     def omega_fn(x):
         return cj.beam_modes(x, nominal)[0]
     jac = jax.jacrev(omega_fn)(xi)
-    for i in (0, 4, 9):
+    for i in (0, nominal.n_sections // 2 - 1, nominal.n_sections - 1):
         # The eigensolver's round-off (~1e-13 rad/s) limits the step: Richardson-
         # extrapolated central differences at h = 2e-3 and 1e-3 instead.
         d = [
@@ -86,10 +86,11 @@ def test_modes_depend_on_areas_and_are_differentiable(nominal):
         fd = (4 * d[1] - d[0]) / 3
         np.testing.assert_allclose(jac[:, i], fd, rtol=1e-6, atol=1e-9)
     # Stiffness and mass scale together: uniform xi leaves omega unchanged.
-    np.testing.assert_allclose(omega_fn(2 * jnp.ones(10)), omega_fn(jnp.ones(10)), rtol=1e-11)
+    uniform = jnp.ones(nominal.n_sections)
+    np.testing.assert_allclose(omega_fn(2 * uniform), omega_fn(uniform), rtol=1e-11)
     assert float(jnp.abs(jac).max()) > 1e-3
 
 
 def test_bad_areas_shape_raises(nominal):
     with pytest.raises(ValueError, match="xi must have shape"):
-        cj.beam_modes(jnp.ones(9), nominal)
+        cj.beam_modes(jnp.ones(nominal.n_sections - 1), nominal)

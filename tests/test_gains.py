@@ -26,7 +26,7 @@ def _invariants(gains, scenario):
 
 
 def test_starting_gains_are_table_2_on_the_paper_spacecraft():
-    np.testing.assert_allclose(cj.starting_gains(cj.Scenario()), cj.initial_design("uniform")[10:], rtol=1e-12)
+    np.testing.assert_allclose(cj.starting_gains(cj.Scenario()), cj.Scenario().design.gains(cj.initial_design("uniform")), rtol=1e-12)
 
 
 def test_starting_gains_keep_the_closed_loop_of_the_paper_spacecraft():

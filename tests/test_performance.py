@@ -31,7 +31,7 @@ def test_mass_term(nominal):
 def test_every_design_variable_changes_j(short):
     gamma = cj.initial_design("tailored")
     j0 = float(J(gamma, short))
-    for i in range(14):
+    for i in range(short.n_design):
         j1 = float(J(gamma.at[i].multiply(1.05), short))
         assert abs(j1 - j0) > 1e-6 * abs(j0), i
 
@@ -41,7 +41,7 @@ def test_reverse_gradient_matches_central_differences(short):
     g = np.asarray(grad_J(gamma, short))
     def f(x):
         return float(J(x, short))
-    fd = np.array([central_difference(f, gamma, i, rel_step=1e-4) for i in range(14)])
+    fd = np.array([central_difference(f, gamma, i, rel_step=1e-4) for i in range(short.n_design)])
     scale = np.abs(g).max()
     np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-7 * scale)
 
@@ -139,7 +139,7 @@ def test_failed_solve_without_throw_has_a_nan_gradient():
 
 def test_reference_torque_needs_no_eigensolve(nominal):
     # The closed form of the uniform rigid spacecraft's inertia against its point sums.
-    uniform = cj.beam_model(jnp.ones(10), nominal)
+    uniform = cj.beam_model(jnp.ones(nominal.n_sections), nominal)
     inertia = cj.rigid_inertia(uniform, nominal)
     expected = 4 * nominal.slew_angle * inertia / nominal.slew_time**2
     np.testing.assert_allclose(cj.reference_torque_amplitude(nominal), expected, rtol=1e-13)

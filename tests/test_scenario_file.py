@@ -1,15 +1,18 @@
 """Scenarios from TOML files (`csid_jax.load_scenario`), the example file among them."""
 
+import dataclasses
+import inspect
 import math
 import tomllib
 from pathlib import Path
 
+import diffrax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import csid_jax as cj
-from csid_jax._scenario_file import scenario_from_mapping, scenario_to_mapping
+from csid_jax import scenario_from_mapping, scenario_to_mapping
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "scenarios" / "heavy_long.toml"
 
@@ -38,6 +41,29 @@ def test_a_file_sets_its_fields_and_keeps_the_rest_nominal(tmp_path):
     assert sc.reference == "design"
     # The mapping the sweep sends to its workers gives the same scenario back.
     assert scenario_to_mapping(scenario_from_mapping(fields)) == fields
+
+
+def test_a_file_defaults_to_the_own_spacecraft_recipe():
+    assert cj.scenario_file_defaults({"hub_mass": 300.0}) == {
+        "reference": "design", "calibrate_weights": True, "hub_mass": 300.0
+    }
+    # Weights of its own: not calibrated; what the file says wins over the defaults.
+    assert cj.scenario_file_defaults({"w_q": 1.0, "reference": "nominal"}) == {"reference": "nominal", "w_q": 1.0}
+
+
+def test_scenario_fields_and_solvers_describe_the_scenario():
+    from csid_jax._stiffness import STABILITY_RADIUS
+
+    fields = cj.scenario_fields()
+    parameters = inspect.signature(cj.Scenario).parameters
+    assert [f.name for f in fields] == list(parameters)
+    assert all(parameters[f.name].default == f.default for f in fields)
+    static = {f.name for f in dataclasses.fields(cj.Scenario) if f.metadata.get("static")}
+    assert {f.name for f in fields if f.static} == static
+    (solver,) = [f for f in fields if f.name == "solver"]
+    assert solver.allowed == tuple(cj.SOLVERS) == tuple(STABILITY_RADIUS)
+    for name, method in cj.SOLVERS.items():
+        assert cj.Scenario(solver=name).solver == name and isinstance(method(), diffrax.AbstractSolver)
 
 
 def test_the_example_file_and_its_sign_conventions():

@@ -13,11 +13,14 @@ import csid_jax as cj
 _sensitivities = eqx.filter_jit(cj.sensitivities)
 
 
+DESIGN = cj.Scenario().design  # the layout of the paper's designs
+
+
 def random_design(seed=3):
     k1, k2 = jax.random.split(jax.random.PRNGKey(seed))
-    xi = jax.random.uniform(k1, (10,), minval=0.6, maxval=1.4)
-    gains = cj.initial_design("uniform")[10:] * jnp.exp(jax.random.uniform(k2, (4,), minval=-0.4, maxval=0.4))
-    return jnp.concatenate([xi, gains])
+    xi = jax.random.uniform(k1, (DESIGN.n_sections,), minval=0.6, maxval=1.4)
+    spread = jnp.exp(jax.random.uniform(k2, (DESIGN.n_gains,), minval=-0.4, maxval=0.4))
+    return DESIGN.join(xi, DESIGN.gains(cj.initial_design("uniform")) * spread)
 
 
 @pytest.mark.parametrize("design", ["uniform", "random"])
@@ -35,7 +38,7 @@ def test_value_and_gradient_match_reverse_mode(short, design):
 
 def test_directions_give_directional_derivatives(short):
     gamma = random_design(5)
-    directions = jnp.array(np.random.default_rng(0).normal(size=(2, 14)))
+    directions = jnp.array(np.random.default_rng(0).normal(size=(2, DESIGN.size)))
     full = _sensitivities(gamma, short)
     along = _sensitivities(gamma, short, directions)
     np.testing.assert_allclose(along.gradient, directions @ full.gradient, rtol=1e-9)
@@ -46,13 +49,13 @@ def test_gauss_newton_is_the_integral_of_the_residual_sensitivities(short):
     """G = int Dr^T Dr dt, checked against forward-mode derivatives of the residuals on a
     fine time grid, integrated by Simpson's rule (independent of the augmented system)."""
     gamma = random_design(7)
-    directions = jnp.eye(14)[jnp.array([2, 11, 13])]  # one area, G2, G4
+    directions = jnp.eye(DESIGN.size)[jnp.array([DESIGN.names.index(n) for n in ("xi_3", "G2", "G4")])]
     ts = jnp.linspace(0.0, short.t_final, 2001)
 
     def residuals(c):
         g = gamma + c @ directions
         traj = cj.simulate(g, short, ts, adjoint=diffrax.ForwardMode())
-        omega = cj.beam_model(g[:10], short).omega
+        omega = cj.beam_model(short.design.areas(g), short).omega
         feedback = traj.torque - traj.reference_torque
         blocks = [
             jnp.sqrt(short.w_q) * jnp.concatenate([traj.eta_rate, traj.eta * omega], 1),

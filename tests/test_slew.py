@@ -16,7 +16,7 @@ UNIFORM = cj.initial_design("uniform")
 
 
 def _rigid_inertia(gamma, scenario):
-    return float(cj.rigid_inertia(cj.beam_model(gamma[:10], scenario), scenario))
+    return float(cj.rigid_inertia(cj.beam_model(scenario.design.areas(gamma), scenario), scenario))
 
 
 @pytest.mark.parametrize("reference", ["nominal", "design"])
@@ -27,7 +27,7 @@ def test_reference_end_matches_the_rigid_body_closed_form(reference):
     # Control, 2nd ed., Sec. 7.3, rest-to-rest bang-bang slews).
     scenario = cj.Scenario(mu=0.0, reference=reference)
     inertia = _rigid_inertia(TAILORED, scenario)
-    amplitude = float(cj.reference_torque_amplitude(scenario, cj.beam_model(TAILORED[:10], scenario)))
+    amplitude = float(cj.reference_torque_amplitude(scenario, cj.beam_model(scenario.design.areas(TAILORED), scenario)))
     expected_turn = amplitude * float(scenario.slew_time) ** 2 / (4 * inertia)
     check = cj.slew_check(TAILORED, scenario)
     # Theta is measured from the local vertical, which turns by Phi = (A*'s sideways
@@ -56,7 +56,7 @@ def test_design_reference_is_the_paper_torque_for_the_uniform_beam():
     # I*(xi = 1) from the quadrature points equals the closed-form uniform-beam inertia
     # (the integrand is quadratic along the beam), so J is unchanged there.
     nominal, design = cj.Scenario(), cj.Scenario(reference="design")
-    beam = cj.beam_model(UNIFORM[:10], design)
+    beam = cj.beam_model(design.design.areas(UNIFORM), design)
     np.testing.assert_allclose(
         cj.reference_torque_amplitude(design, beam), cj.reference_torque_amplitude(nominal), rtol=1e-13
     )
@@ -70,16 +70,16 @@ def test_design_reference_changes_J_and_its_gradient_matches_central_differences
     f = jax.jit(lambda g: cj.performance_index(g, scenario))
     assert abs(float(f(TAILORED)) - float(cj.performance_index(TAILORED, cj.Scenario()))) > 1e-3
     grad = jax.grad(f)(TAILORED)
-    for i in (0, 9):  # the root section (most of I*) and the tip
+    for i in (0, scenario.n_sections - 1):  # the root section (most of I*) and the tip
         h = 1e-5
-        step = jnp.zeros(14).at[i].set(h)
+        step = jnp.zeros(scenario.n_design).at[i].set(h)
         fd = (float(f(TAILORED + step)) - float(f(TAILORED - step))) / (2 * h)
         assert float(grad[i]) == pytest.approx(fd, rel=1e-5, abs=1e-7)
 
 
 def test_minimize_records_and_prints_the_slew(capsys):
     problem = cj.Problem(cj.Scenario(), cj.ConstraintSet("CU"))
-    record = cj.minimize(problem, cj.ProjectedGaussNewton(), cj.to_scaled(TAILORED, 10), max_iter=0, verbose=True)
+    record = cj.minimize(problem, cj.ProjectedGaussNewton(), cj.Scenario().design.to_scaled(TAILORED), max_iter=0, verbose=True)
     assert record.reason == cj.StopReason.ITERATION_LIMIT
     assert record["slew"]["ok"] is False and record["slew"]["fraction"] > 0.02
     out = capsys.readouterr().out
@@ -95,13 +95,22 @@ def test_starting_point_is_the_paper_start_on_the_paper_spacecraft():
     )
 
 
+def test_the_tailored_start_needs_the_paper_sections():
+    fewer = cj.Scenario(n_sections=5)
+    with pytest.raises(ValueError, match="tailored design has .* sections; this scenario has n_sections = 5"):
+        cj.starting_point(fewer, "tailored", calibrate=False)
+    _, gamma0 = cj.starting_point(fewer, calibrate=False)
+    assert gamma0.shape == (fewer.n_design,)
+    np.testing.assert_array_equal(fewer.design.areas(gamma0), 1.0)
+
+
 def test_starting_point_balances_the_terms_of_another_spacecraft(tmp_path):
     own = cj.Scenario.at_altitude(
         700e3, hub_mass=500.0, hub_inertia=800.0, beam_length=12.0, slew_angle=-math.radians(30),
         theta0=math.radians(30), slew_time=40.0, t_final=120.0, reference="design",
     )
     scenario, gamma0 = cj.starting_point(own)
-    np.testing.assert_allclose(gamma0[-4:], cj.starting_gains(own), rtol=0)
+    np.testing.assert_allclose(own.design.gains(gamma0), cj.starting_gains(own), rtol=0)
     terms = cj.cost_breakdown(gamma0, scenario)
     for term in (terms.q, terms.r, terms.s):
         assert float(term) == pytest.approx(float(cj.performance_index(gamma0, scenario)) / 3, rel=1e-9)
