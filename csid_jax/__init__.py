@@ -39,6 +39,7 @@ import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
+from ._bfgs import ProjectedBFGS as ProjectedBFGS
 from ._closed_loop import ClosedLoop as ClosedLoop
 from ._closed_loop import StateLayout as StateLayout
 from ._closed_loop import closed_loop as closed_loop
@@ -57,27 +58,26 @@ from ._fea import beam_mass as beam_mass
 from ._fea import beam_model as beam_model
 from ._fea import beam_modes as beam_modes
 from ._gains import starting_gains as starting_gains
+from ._gauss_newton import ProjectedGaussNewton as ProjectedGaussNewton
 from ._integrals import IntegralLayout as IntegralLayout
 from ._integrals import ModalIntegrals as ModalIntegrals
 from ._integrals import modal_integrals as modal_integrals
-from ._optimizers import OPTIMIZERS as OPTIMIZERS
-from ._optimizers import AbstractOptimizer as AbstractOptimizer
-from ._optimizers import MassRayStop as MassRayStop
-from ._optimizers import OptaxProjected as OptaxProjected
-from ._optimizers import OptimizationRecord as OptimizationRecord
-from ._optimizers import PaperDescent as PaperDescent
-from ._optimizers import Problem as Problem
-from ._optimizers import ProjectedBFGS as ProjectedBFGS
-from ._optimizers import ProjectedGaussNewton as ProjectedGaussNewton
-from ._optimizers import SpectralProjectedGradient as SpectralProjectedGradient
-from ._optimizers import StopReason as StopReason
-from ._optimizers import from_scaled as from_scaled
-from ._optimizers import minimize as minimize
-from ._optimizers import to_scaled as to_scaled
+from ._minimize import minimize as minimize
+from ._objective import AbstractObjective as AbstractObjective
+from ._objective import PerformanceObjective as PerformanceObjective
+from ._optax_projected import OptaxProjected as OptaxProjected
+from ._optimizer import AbstractOptimizer as AbstractOptimizer
+from ._optimizer import StopReason as StopReason
+from ._paper_descent import PaperDescent as PaperDescent
 from ._performance import CostBreakdown as CostBreakdown
 from ._performance import calibrate_weights as calibrate_weights
 from ._performance import cost_breakdown as cost_breakdown
 from ._performance import performance_index as performance_index
+from ._problem import Problem as Problem
+from ._problem import from_scaled as from_scaled
+from ._problem import to_scaled as to_scaled
+from ._record import OptimizationRecord as OptimizationRecord
+from ._registry import OPTIMIZERS as OPTIMIZERS
 from ._runtime import XLA_CPU_FLAGS as XLA_CPU_FLAGS
 from ._runtime import configure_cpu as configure_cpu
 from ._scenario import EARTH_RADIUS as EARTH_RADIUS
@@ -96,6 +96,8 @@ from ._simulate import simulate as simulate
 from ._slew import SLEW_MISS_TOLERANCE as SLEW_MISS_TOLERANCE
 from ._slew import SlewCheck as SlewCheck
 from ._slew import slew_check as slew_check
+from ._spg import SpectralProjectedGradient as SpectralProjectedGradient
 from ._starting_point import starting_point as starting_point
+from ._stop import MassRayStop as MassRayStop
 
 __version__ = "0.2.0"
