@@ -86,10 +86,6 @@ def scenario_file_defaults(mapping: Mapping) -> dict:
     return {**defaults, **mapping}
 
 
-# The old private name, until experiments/cli.py imports cj.scenario_file_defaults.
-file_defaults = scenario_file_defaults
-
-
 def scenario_from_mapping(mapping: Mapping, source: str = "scenario mapping") -> Scenario:
     """The [`Scenario`][csid_jax.Scenario] of `mapping`: Scenario field names to values
     (numbers for the floats, lists of `n_modes` numbers for `eta0` and `eta_rate0`, ints,

@@ -14,9 +14,6 @@ from ._dynamics import FlexibleSpacecraft
 from ._scenario import SOLVERS, Scenario
 from ._stiffness import solve_failure
 
-# The old private name, until benchmarks/simulation.py imports cj.SOLVERS.
-_SOLVERS = SOLVERS
-
 
 class Trajectory(eqx.Module):
     """A simulated manoeuvre, every field an array over the save times `t` (s).
