@@ -1,4 +1,6 @@
-"""The eleven cases of the paper's Table 3 (docs/model.md), as runnable setups."""
+"""The eleven cases of the paper's Table 3 (docs/model.md) and the sweep's reruns, each a
+[`Run`][experiments.tasks.Run] ([`case_run`][]); their files `case_<id>.json` in the
+sweep's `--out` ([`store`][], [`read_folder`][])."""
 
 from __future__ import annotations
 
@@ -11,6 +13,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import csid_jax as cj
+
+from .tasks import Run, RunResult, Store, dependency_order, mapping
 
 PAPER = json.loads((Path(__file__).parent / "paper_tables.json").read_text())
 CASE_IDS = [str(i) for i in range(1, 12)]
@@ -29,13 +33,16 @@ ALL_IDS = [*CASE_IDS, *HEADLINE_IDS, *WELL_POSED_UU_IDS]
 # and, on cases 7-8 (no finite minimizer), far from where BFGS is when the mass-ray test
 # stops them. (Gauss-Newton finds a lower stationary point of 7-mass: see the README.)
 DEFAULT_OPTIMIZER = {"CU": "gauss-newton", "CC": "gauss-newton", "UC": "gauss-newton", "UU": "bfgs"}
-GAIN_UNITS = ("N m/rad", "N m s/rad", "N/m", "N s/m")
-"""The units of G1..G4."""
+LAYOUT = cj.Scenario().design
+"""The paper's design vector (Table 2): its section areas, then the gains G1..G4."""
+PREFIX = "case_"
 
 
 def gains_text(gains) -> str:
     """`G1 = ... N m/rad, G2 = ... N m s/rad, G3 = ... N/m, G4 = ... N s/m` (6 digits)."""
-    return ", ".join(f"G{i} = {g:.6g} {unit}" for i, (g, unit) in enumerate(zip(gains, GAIN_UNITS), 1))
+    return ", ".join(
+        f"{name} = {g:.6g} {unit}" for name, g, unit in zip(LAYOUT.gain_names, gains, LAYOUT.gain_units, strict=True)
+    )
 
 
 # Mass weight a (per kg): 0 for cases 1-8, 40 for case 9 (mass only), 0.1 for 10-11.
@@ -51,10 +58,6 @@ class Case:
     initial: str  # "uniform", "tailored" or "case5" (case 5's final areas, Table 2 gains)
     index: str  # "no_mass", "mass_only" or "full"
     orbit: bool = True
-
-    @property
-    def paper_case(self) -> str:
-        return self.case_id.split("-")[0]
 
     @property
     def default_optimizer(self) -> str:
@@ -82,25 +85,22 @@ class Case:
             sc = eqx.tree_at(lambda s: s.mu, sc, jnp.zeros(()))
         return sc
 
-    def initial_design(self, finished: dict[str, dict], gains=None) -> np.ndarray:
-        """gamma0 `(14,)`: the case's areas (uniform, tailored, or case 5's final ones in
-        `finished`), then `gains` (G1..G4: N m/rad, N m s/rad, N/m, N s/m; None: the
-        paper's Table 2 gains, exactly)."""
-        if self.initial in ("uniform", "tailored"):
-            gamma = np.array(cj.initial_design(self.initial))
-        else:
-            source = finished.get(self.depends_on)
-            if source is None:
-                raise ValueError(f"Case {self.case_id} starts from case {self.depends_on}, which has not run.")
-            gamma = np.array(cj.initial_design("uniform"))
-            gamma[:10] = source["final"]["xi"]
-        if gains is not None:
-            gamma[10:] = np.asarray(gains, dtype=float)
-        return gamma
+    def initial_design(self, finished: dict[str, dict] | None = None, gains=None) -> np.ndarray:
+        """gamma0 `(LAYOUT.size,)`: the case's areas (uniform, tailored, or case 5's final
+        ones in `finished`, by case id: `{"5": {"final": {"xi": ...}}}`), then `gains`
+        (G1..G4: N m/rad, N m s/rad, N/m, N s/m; None: the paper's Table 2 gains, exactly)."""
+        uniform = np.array(cj.initial_design("uniform"))
+        gains = LAYOUT.gains(uniform) if gains is None else np.asarray(gains, dtype=float)
+        if self.depends_on is None:
+            return LAYOUT.join(LAYOUT.areas(np.array(cj.initial_design(self.initial))), gains)
+        source = (finished or {}).get(self.depends_on)
+        if source is None:
+            raise ValueError(f"Case {self.case_id} starts from case {self.depends_on}, which has not run.")
+        return LAYOUT.join(np.asarray(source["final"]["xi"], dtype=float), gains)
 
     def constraint(self, gamma0) -> cj.ConstraintSet:
         # The mass equality fixes M_B at the initial design's mass, M_B0.
-        return cj.ConstraintSet(self.constraints, area_sum=float(np.sum(gamma0[:10])))
+        return cj.ConstraintSet(self.constraints, area_sum=float(np.sum(LAYOUT.areas(gamma0))))
 
 
 def get_case(case_id: str, orbit: bool = True) -> Case:
@@ -120,12 +120,81 @@ def get_case(case_id: str, orbit: bool = True) -> Case:
 
 
 def run_order(case_ids: list[str]) -> list[str]:
-    """Case ids with their dependencies first (cases 9 and 11 need case 5)."""
-    ordered: list[str] = []
-    for cid in case_ids:
-        dep = get_case(cid).depends_on
-        if dep is not None and dep not in ordered:
-            ordered.append(dep)
-        if cid not in ordered:
-            ordered.append(cid)
-    return ordered
+    """Case ids with the case each starts from first (cases 9 and 11 need case 5)."""
+    return dependency_order(case_ids, lambda cid: get_case(cid).depends_on)
+
+
+@dataclasses.dataclass(frozen=True)
+class RunOptions:
+    """The sweep-wide settings of a run (`max_iter`, `gtol`, `optimizer` None for each
+    case's default, `orbit`, scenario `overrides`, and `scenario`: every field of the base
+    scenario as plain values, or None for the nominal one; a mapping, not a file, so that
+    any worker can build it). `start_gains`: G1..G4 every case starts from (N m/rad,
+    N m s/rad, N/m, N s/m; `csid_jax.starting_gains` of a `--scenario` file's spacecraft),
+    None for the paper's Table 2 gains."""
+
+    max_iter: int = 500
+    gtol: float = 1e-3
+    optimizer: str | None = None
+    orbit: bool = True
+    overrides: dict = dataclasses.field(default_factory=dict)
+    scenario: dict | None = None
+    start_gains: tuple[float, ...] | None = None
+
+
+def case_run(case_id: str, options: RunOptions) -> Run:
+    """Case `case_id` under `options` as a run: its scenario, start (cases 9 and 11: case
+    5's final areas, with the start gains), constraint set and optimizer; its labels say
+    what it is (`case`, `initial`, `index`, `orbit`, `mass_weight`, `scenario_overrides`,
+    `base_scenario`: the `--scenario` file's fields, None for the nominal spacecraft, and
+    `start_gains`, None for Table 2's)."""
+    case = get_case(case_id, orbit=options.orbit)
+    scenario = case.scenario(options.scenario, **options.overrides)
+    depends = case.depends_on is not None
+    # A case that starts from case 5 takes its areas on the worker: the uniform ones stand in.
+    uniform = np.asarray(cj.initial_design("uniform"))
+    areas = LAYOUT.areas(uniform if depends else np.asarray(cj.initial_design(case.initial)))
+    gamma0 = LAYOUT.join(areas, LAYOUT.gains(uniform) if options.start_gains is None else options.start_gains)
+    return Run(
+        key=case_id,
+        scenario=mapping(scenario),
+        constraints=case.constraints,
+        gamma0=tuple(gamma0),
+        after=case.depends_on,
+        warm="areas",
+        area_sum=None if depends else float(np.sum(LAYOUT.areas(gamma0))),
+        optimizer=options.optimizer or case.default_optimizer,
+        gtol=float(options.gtol),
+        max_iter=int(options.max_iter),
+        # Cases 7-8 have no finite minimizer at any sensible mass: stop them when J still
+        # falls along the mass ray (areas x4), checked every 20 iterations.
+        mass_ray_stop=case.unbounded_mass,
+        labels={
+            "case": case_id,
+            "initial": case.initial,
+            "index": case.index,
+            "orbit": case.orbit,
+            "mass_weight": float(scenario.mass_weight),
+            "scenario_overrides": dict(options.overrides),
+            "base_scenario": None if options.scenario is None else dict(options.scenario),
+            "start_gains": None if options.start_gains is None else [float(g) for g in options.start_gains],
+        },
+    )
+
+
+def store(out: Path) -> Store:
+    """The case files of the sweep's folder `out`: `case_<id>.json`."""
+    return Store(out, PREFIX)
+
+
+def case_order(case_id: str):
+    """Sort key: paper case number first, then its variants ("1", "1-no-orbit", "2", ...)."""
+    base, _, suffix = case_id.partition("-")
+    return (int(base), suffix) if base.isdigit() else (10**9, case_id)
+
+
+def read_folder(out: Path) -> dict[str, RunResult]:
+    """Every case file in `out`, by case id in case order; **raises** `ResultsError` at
+    the first bad one."""
+    files = store(out)
+    return {key: files.read(key) for key in sorted(files.keys(), key=case_order)}

@@ -54,20 +54,25 @@ from pathlib import Path
 
 import csid_jax as cj
 
-from .cases import ALL_IDS, HEADLINE_IDS, WELL_POSED_UU_IDS, gains_text, get_case, run_order
-from .results import (
-    ResultsError,
-    case_path,
-    check_folder,
-    check_writable,
-    existing_cases,
-    lock_folder,
-    read_case,
+from .cases import (
+    ALL_IDS,
+    HEADLINE_IDS,
+    LAYOUT,
+    WELL_POSED_UU_IDS,
+    RunOptions,
+    case_run,
+    gains_text,
+    get_case,
     read_folder,
+    run_order,
+    store,
 )
+from .results import ResultsError, check_writable, lock_folder
+from .tasks import RunResult, mapping
 
 # The paper's spacecraft: a failing line-search trial (absurd gains, say) runs to the
-# step limit; 20000 (13x the nominal 1570) keeps it cheap. Its J values were computed so.
+# step limit; this one, well above what its designs need, keeps that cheap. Its J values
+# were computed so.
 PAPER_MAX_STEPS = 20_000
 REFERENCES = {
     "nominal": "the paper's reference torque, the same for every design",
@@ -180,7 +185,7 @@ def make_parser() -> argparse.ArgumentParser:
         type=number(int, 1),
         default=None,
         help="solver step limit; a trial design that needs more is rejected as failed (default: a --scenario "
-        f"file's max_steps; {PAPER_MAX_STEPS} on the paper's spacecraft, 13x the nominal 1570)",
+        f"file's max_steps; {PAPER_MAX_STEPS} on the paper's spacecraft)",
     )
     p.add_argument(
         "--no-progress",
@@ -229,8 +234,6 @@ def _options(args):
     """The run's settings and its base scenario: the `--scenario` file's (or the paper's)
     with the flags given; **raises** `ValueError` (or `FileNotFoundError`) naming the
     file or the flag at fault."""
-    from .runner import RunOptions
-
     if args.scenario is None:
         base = cj.Scenario()
     else:
@@ -238,10 +241,10 @@ def _options(args):
             base = cj.load_scenario(args.scenario)
         except (ValueError, FileNotFoundError) as error:
             raise type(error)(f"--scenario: {error}") from None
-        if base.n_sections != 10:
+        if base.n_sections != LAYOUT.n_sections:
             raise ValueError(
-                f"--scenario: Scenario file {args.scenario}: the sweep's cases design 10 sections (the paper's "
-                f"Table 2); n_sections is {base.n_sections}."
+                f"--scenario: Scenario file {args.scenario}: the sweep's cases design {LAYOUT.n_sections} sections "
+                f"(the paper's Table 2); n_sections is {base.n_sections}."
             )
     overrides = _overrides(args, base)
     scenario = cj.Scenario(**overrides) if args.scenario is None else _with_flags(args.scenario, base, overrides)
@@ -251,7 +254,7 @@ def _options(args):
         optimizer=args.optimizer,
         orbit=not args.no_orbit,
         overrides=overrides,
-        scenario=None if args.scenario is None else _mapping(scenario),
+        scenario=None if args.scenario is None else mapping(scenario),
         start_gains=None if args.scenario is None else tuple(float(g) for g in cj.starting_gains(scenario)),
     ), scenario
 
@@ -293,34 +296,24 @@ def _with_flags(path: str, base: cj.Scenario, overrides: dict) -> cj.Scenario:
     calibrated by default)."""
     if not overrides:
         return base
-    from csid_jax._scenario_file import scenario_from_mapping
-
-    mapping = {**_mapping(base), **overrides}
+    fields = mapping(base, **overrides)
     if _calibrated_file(path):
-        mapping = {k: v for k, v in mapping.items() if k not in ("w_q", "w_r", "w_s")} | {"calibrate_weights": True}
+        fields = {k: v for k, v in fields.items() if k not in ("w_q", "w_r", "w_s")} | {"calibrate_weights": True}
     flags = ", ".join(f"{k} = {v!r}" for k, v in overrides.items())
-    return scenario_from_mapping(mapping, source=f"--scenario: Scenario file {path} with {flags}")
+    return cj.scenario_from_mapping(fields, source=f"--scenario: Scenario file {path} with {flags}")
 
 
 def _calibrated_file(path: str) -> bool:
     """Whether the scenario file's weights are calibrated (`calibrate_weights`, by default
-    when it gives no weights: `csid_jax._scenario_file.file_defaults`)."""
+    when it gives no weights, as `load_scenario` reads a file)."""
     import tomllib
 
-    from csid_jax._scenario_file import file_defaults
-
-    return bool(file_defaults(tomllib.loads(Path(path).read_text())).get("calibrate_weights", False))
-
-
-def _mapping(scenario: cj.Scenario) -> dict:
-    from csid_jax._scenario_file import scenario_to_mapping
-
-    return scenario_to_mapping(scenario)
+    return bool(cj.scenario_file_defaults(tomllib.loads(Path(path).read_text())).get("calibrate_weights", False))
 
 
 def _start_lines(args, options, scenario: cj.Scenario) -> list[str]:
     """What every case starts from: the gains (with units), the weights and the reference."""
-    gains = options.start_gains or [float(g) for g in cj.initial_design("uniform")[10:]]
+    gains = options.start_gains or [float(g) for g in LAYOUT.gains(cj.initial_design("uniform"))]
     listed = gains_text(gains)
     weights = ", ".join(f"{w} = {float(getattr(scenario, w)):.6g}" for w in ("w_q", "w_r", "w_s"))
     reference = f"reference: {scenario.reference} ({REFERENCES[scenario.reference]})"
@@ -339,11 +332,30 @@ def _start_lines(args, options, scenario: cj.Scenario) -> list[str]:
     ]
 
 
-def _saved_cases(out: Path, order: list[str], options, args) -> dict:
-    """The case files `--resume` continues, checked against this command's settings."""
-    from .runner import case_settings, resumable
+def check_folder(out: Path, replacing=()) -> None:
+    """Before any computing: every `case_*.json` in `out` must be a readable case file of
+    a sweep case (the report reads them all), except those of `replacing` (the cases
+    `--force` reruns); **raises** `ResultsError` naming the first that is not."""
+    files = store(out)
+    for key in files.keys():
+        if key in replacing:
+            continue
+        try:
+            get_case(key)
+        except ValueError:
+            raise ResultsError(
+                f"{files.path(key)} is not a file of the sweep (there is no case {key!r}), and the report reads every "
+                "case_*.json in --out: move it away or rename it."
+            ) from None
+        files.read(key)
 
-    existing = existing_cases(out, order)
+
+def _saved_cases(out: Path, runs: list, args) -> dict[str, RunResult]:
+    """The case files `--resume` continues, checked against this command's runs;
+    **raises** `ResultsError` for existing results without `--resume` or `--force`, and for
+    a case saved with other settings."""
+    files = store(out)
+    existing = [r.key for r in runs if files.path(r.key).exists()]
     if not args.resume:
         if existing and not args.force:
             raise ResultsError(
@@ -351,13 +363,19 @@ def _saved_cases(out: Path, order: list[str], options, args) -> dict:
                 "or --force to run them again and replace their files."
             )
         return {}
-    saved = {cid: read_case(case_path(out, cid)) for cid in existing}
-    for cid, result in saved.items():
-        dep = get_case(cid).depends_on
-        start = saved.get(dep) if dep else None
-        if dep is not None and (start is None or start.final is None):
-            continue  # its mass target depends on a case not finished yet: checked on the worker
-        resumable(result, case_settings(cid, options, start.final["xi"] if start else None))
+    saved = {}
+    for run in runs:
+        result = files.read(run.key)
+        if result is None or result.record is None:
+            continue  # never saved, or failed before its first iteration: start again
+        differences = result.run.differences(run)
+        if differences:
+            raise ResultsError(
+                f"case {run.key}: the saved case was run with other settings, so --resume cannot continue it: "
+                + "; ".join(differences)
+                + ". Rerun it with --force, or use another --out."
+            )
+        saved[run.key] = result
     return saved
 
 
@@ -376,41 +394,40 @@ def main(argv=None) -> int:
         print(f"case {cid} starts from case {dep}'s final areas: case {dep} runs too")
     for line in _start_lines(args, options, scenario):
         print(line)
+    runs = [case_run(cid, options) for cid in args.order]
     try:
         check_writable(out)
         with lock_folder(out):
             check_folder(out, replacing=args.order if args.force else ())
-            saved = _saved_cases(out, args.order, options, args)
-            return _sweep(args, out, options, saved)
+            saved = _saved_cases(out, runs, args)
+            return _sweep(args, out, options, runs, saved)
     except ResultsError as error:
         print(f"error: {error}")
         return 2
 
 
-def _sweep(args, out: Path, options, saved: dict) -> int:
+def _sweep(args, out: Path, options, runs: list, saved: dict) -> int:
     """The cases, the evaluations, the figures and the report, in the locked `out`."""
-    from .cluster import connect, evaluate_all, run_cases
-    from .evaluations import Evaluations, needed, spec_key
+    from .cluster import compute, connect, run_all
+    from .evaluations import FILE, needed
+    from .results import Values
+    from .tasks import evaluate
 
-    order = args.order
     start = time.perf_counter()
     try:
-        with connect(args.scheduler, min(args.jobs, len(order)), out) as client:
-            _, failed = run_cases(client, order, options, out, saved=saved, progress=not args.no_progress)
+        with connect(args.scheduler, min(args.jobs, len(runs)), out) as client:
+            ran = run_all(client, runs, store(out), saved=saved, progress=not args.no_progress)
             every = read_folder(out)
             finished = {c: r for c, r in every.items() if r.finished}
-            specs = needed(finished, options.overrides, options.orbit, options.scenario)
-            evaluations = Evaluations.load(out)
-            missing = [s for s in specs if evaluations.get(s) is None]
-            values = evaluate_all(client, missing) if missing else []
+            specs = needed(finished)
+            evaluations = Values.load(out / FILE)
+            compute(client, evaluate, specs, evaluations)
     except KeyboardInterrupt:
         print(f"interrupted: every task cancelled; `--resume --out {out}` continues from the last saved iterations")
         return 130
     wall = time.perf_counter() - start
-    known = {spec_key(s): evaluations.get(s) for s in specs if evaluations.get(s) is not None}
-    known.update({spec_key(s): v for s, v in zip(missing, values)})
-    failed = {**{c: r for c, r in every.items() if r.failure is not None}, **failed}
-    unwritten = _write_outputs(args, out, options, finished, Evaluations(known), failed, wall)
+    failed = {c: r for c, r in {**every, **ran}.items() if r.failure is not None}
+    unwritten = _write_outputs(args, out, options, finished, evaluations.only(specs), failed, wall)
     if unwritten:
         print(
             f"error: {'; '.join(unwritten)}. The case files are written: free some space, then "
@@ -427,6 +444,7 @@ def _sweep(args, out: Path, options, saved: dict) -> int:
 def _write_outputs(args, out: Path, options, finished: dict, evaluations, failed: dict, wall: float) -> list[str]:
     """evaluations.json, the figures and report.md, each attempted even when another
     could not be written (a full disk); **returns** what could not be written."""
+    from .evaluations import FILE
     from .figures import draw
     from .findings import all_findings
     from .report import write_report
@@ -457,5 +475,6 @@ def _write_outputs(args, out: Path, options, finished: dict, evaluations, failed
             failed=failed,
         ),
     )
-    attempt(out / "evaluations.json", lambda: evaluations.save(out))
+    evaluations.path = out / FILE
+    attempt(evaluations.path, evaluations.save)
     return unwritten

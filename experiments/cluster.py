@@ -1,15 +1,18 @@
-"""Running many cases on Dask: an embedded `LocalCluster` by default, or any existing
-scheduler (`dask scheduler` / `dask worker`, dask-jobqueue on SLURM or PBS).
+"""Running tasks on Dask: an embedded `LocalCluster` by default, or any existing scheduler
+(`dask scheduler` / `dask worker`, dask-jobqueue on SLURM or PBS).
 
-Each case is one task; a case that starts from another's result (9 and 11 from 5) takes
-that task's future as its argument, so Dask orders them. Workers report every iteration
-as a Dask event; the client writes it to the case file (atomically) and shows it in the
-progress bar (on a terminal; otherwise a line per finished case and a status line every
-minute), and writes each result as it arrives. A case file that cannot be written (a full
-disk) ends the run at once with one line, the files keeping their last good iteration.
-A worker that dies has its case rerun on another worker by the scheduler (up to
-`distributed.scheduler.allowed-failures` times), which is said in a line; the case then
-starts from where this sweep started it, so its result is the same.
+[`run_all`][] runs [`Run`][experiments.tasks.Run]s, the sweep's cases and the studies'
+optimizations alike: each is one task; a run that starts from another's result (the
+sweep's 9 and 11 from 5, a study's warm starts) takes that task's future as its argument,
+so Dask orders them. Workers report every iteration as a Dask event; the client writes it
+to the run's file (atomically) and shows it in the progress bar (on a terminal; otherwise
+a line per finished run and a status line every minute), and writes each result as it
+arrives. A run file that cannot be written (a full disk) ends the run at once with one
+line, the files keeping their last good iteration. A worker that dies has its task rerun
+on another worker by the scheduler (up to `distributed.scheduler.allowed-failures`
+times), which is said in a line; the run then starts from where this command started it,
+so its result is the same. [`compute`][] runs plain tasks (simulations) beside them,
+keeping their values in a [`Values`][experiments.results.Values] table.
 
 An existing scheduler (`--scheduler`) is first asked who it is, within
 [`CONNECT_TIMEOUT`][] seconds: an address that does not answer, or answers as something
@@ -35,10 +38,9 @@ from distributed import Client, LocalCluster, get_worker, wait
 from distributed.diagnostics.plugin import WorkerPlugin
 from tqdm import tqdm
 
-from .cases import get_case, run_order
-from .evaluations import evaluate
-from .results import CaseResult, ResultsError, case_path, read_case, write_case
-from .runner import RunOptions, run_case
+from . import tasks
+from .results import ResultsError, Values
+from .tasks import Run, RunResult, Store
 
 PROGRESS_TOPIC = "csid-jax-iteration"
 _FuturesCancelled = getattr(distributed.client, "FuturesCancelledError", ())
@@ -75,47 +77,39 @@ class WorkerSetup(WorkerPlugin):
 
 def use_compilation_cache(folder) -> None:
     """Share compiled J and gradients between cases (and workers): the cases differ in
-    array values (weights, mu, bounds) but mostly not in program, and one compile costs
-    5-20 s against ~0.1 s to load it."""
+    array values (weights, mu, bounds) but mostly not in program, and loading a compiled
+    program is far cheaper than compiling it again."""
     import jax
 
     jax.config.update("jax_compilation_cache_dir", str(Path(folder) / ".xla-cache"))
 
 
-def _case_task(case_id: str, options: RunOptions, saved: dict | None, start: dict | None) -> dict:
-    """The Dask task of one case: plain JSON in and out (any worker, any machine)."""
-    try:
-        worker = get_worker()
-    except ValueError:  # run outside a worker (tests): no events
-        worker = None
-
-    # One id per attempt: a second attempt of a case is Dask rerunning it (a lost worker).
+def _task(spec: dict, saved: dict | None, after: dict | None) -> dict:
+    """The Dask task of one run (`tasks.run`): plain JSON in and out (any worker, any
+    machine); each iteration is sent to the client as an event."""
+    worker = get_worker()
+    run = Run.from_json(spec)
+    # One id per attempt: a second attempt of a run is Dask rerunning it (a lost worker).
     attempt = uuid.uuid4().hex
-    start_iteration = (saved.get("record") or {}).get("iteration", 0) if saved is not None else 0
 
     def send(message: dict) -> None:
-        if worker is not None:
-            # As JSON text: Dask's events travel as msgpack, which takes no str enums.
-            worker.log_event(PROGRESS_TOPIC, json.dumps({"case": case_id, "attempt": attempt, **message}))
+        # As JSON text: Dask's events travel as msgpack, which takes no str enums.
+        worker.log_event(PROGRESS_TOPIC, json.dumps({"key": run.key, "attempt": attempt, **message}))
 
-    def checkpoint(result: CaseResult) -> None:
-        send({"result": result.to_json()})
-
-    send({"start": start_iteration})
-    saved_result = CaseResult.from_json(saved) if saved is not None else None
-    start_xi = start["final"]["xi"] if start is not None else None
-    return run_case(case_id, options, saved=saved_result, start_xi=start_xi, checkpoint=checkpoint).to_json()
+    send({"start": saved["iteration"] if saved is not None else 0})
+    start = RunResult.from_json(after, f"the result {run.after} passed to {run.key}") if after is not None else None
+    return tasks.run(run, saved, start, checkpoint=lambda result: send({"result": result.to_json()})).to_json()
 
 
 class _Progress:
-    """Each running case's latest iteration, J and projected-gradient norm: a bar over
-    cases on a terminal, else (unless `enabled` is False) a status line every
-    `interval` s; a line per failed trial, per rerun and per finished case. Writes each
-    checkpoint to its case file (never over a finished one); the first write that fails
-    is kept in `error` and nothing more is written."""
+    """Each running run's latest iteration, J and projected-gradient norm: a bar over
+    runs on a terminal, else (unless `enabled` is False) a status line every `interval` s;
+    a line per failed trial, per rerun and per finished run, each naming it "<noun> <key>".
+    Writes each checkpoint to its file in `store` (never over a finished one); the first
+    write that fails is kept in `error` and nothing more is written."""
 
-    def __init__(self, out: Path, total: int, enabled: bool, interval: float = STATUS_INTERVAL):
-        self.out, self.lock = out, threading.Lock()
+    def __init__(self, store: Store, total: int, enabled: bool, noun: str = "case", interval: float = STATUS_INTERVAL):
+        self.store, self.noun, self.lock = store, noun, threading.Lock()
         self.latest: dict[str, tuple[int, float, float]] = {}
         self.closed: set[str] = set()
         self.failures_shown: dict[str, int] = {}
@@ -125,55 +119,53 @@ class _Progress:
         terminal = sys.stdout.isatty()
         self.interval = interval if enabled and not terminal else None
         self.shown = time.monotonic() if self.interval else 0.0
-        self.bar = tqdm(total=total, desc="cases", unit="case", disable=not (enabled and terminal), dynamic_ncols=True)
+        self.bar = tqdm(total=total, desc=f"{noun}s", unit=noun, disable=not (enabled and terminal), dynamic_ncols=True)
 
     def checkpoint(self, event) -> None:
-        _, text = event
-        message = json.loads(text)
-        if "format" in message:  # a bare case, as tests send it
-            message = {"case": message["case"], "result": message}
+        """A worker's event (`(time, JSON text)`): a run's start, or its latest iteration."""
+        message = json.loads(event[1])
         with self.lock:
             if self.error is not None:
                 return
             self._attempt(message)
             if "result" not in message:
                 return
-            result = CaseResult.from_json(message["result"], "a worker's checkpoint")
+            result = RunResult.from_json(message["result"], "a worker's checkpoint")
             record = result.record
-            previous = self.latest.get(result.case, (-1, 0.0, 0.0))[0]
-            if result.case in self.closed or record["iteration"] < previous:
-                return  # late: the case has finished (or a rerun restarted it behind)
+            previous = self.latest.get(result.key, (-1, 0.0, 0.0))[0]
+            if result.key in self.closed or record["iteration"] < previous:
+                return  # late: the run has finished (or a rerun restarted it behind)
             try:
-                write_case(self.out, result)
-            except OSError as error:  # a full disk, say: the run ends (run_cases reads it)
-                self.error = f"cannot write {case_path(self.out, result.case)} ({error.strerror or error})"
+                self.store.write(result)
+            except OSError as error:  # a full disk, say: the run ends (run_all reads it)
+                self.error = f"cannot write {self.store.path(result.key)} ({error.strerror or error})"
                 return
             failures = record.get("failures", [])
-            for failure in failures[self.failures_shown.get(result.case, 0) :]:
-                tqdm.write(f"case {result.case}: failed trial in iteration {failure['iteration']}: {failure['why']}")
-            self.failures_shown[result.case] = len(failures)
+            for failure in failures[self.failures_shown.get(result.key, 0) :]:
+                tqdm.write(f"{self.noun} {result.key}: failed trial in iteration {failure['iteration']}: {failure['why']}")
+            self.failures_shown[result.key] = len(failures)
             last = record["history"][-1]
-            self.latest[result.case] = (record["iteration"], last["f"], last["pg_norm"])
+            self.latest[result.key] = (record["iteration"], last["f"], last["pg_norm"])
             self._show()
 
     def _attempt(self, message: dict) -> None:
-        """Say so when a case starts a second time: Dask reruns it after losing its worker."""
-        case, attempt = message.get("case"), message.get("attempt")
-        if attempt is None or case in self.closed:
+        """Say so when a run starts a second time: Dask reruns it after losing its worker."""
+        key, attempt = message.get("key"), message.get("attempt")
+        if attempt is None or key in self.closed:
             return
-        seen = self.attempts.setdefault(case, attempt)
+        seen = self.attempts.setdefault(key, attempt)
         if seen != attempt:
-            self.attempts[case] = attempt
-            saved = self.latest.get(case, (None,))[0]
-            kept = f"; its case file keeps iteration {saved} until the rerun passes it" if saved is not None else ""
+            self.attempts[key] = attempt
+            saved = self.latest.get(key, (None,))[0]
+            kept = f"; its file keeps iteration {saved} until the rerun passes it" if saved is not None else ""
             start = message.get("start")
-            where = f" from iteration {start}, where this sweep started it" if start is not None else ""
-            tqdm.write(f"case {case}: its worker was lost; Dask reruns the case on another worker{where}{kept}")
+            where = f" from iteration {start}, where this command started it" if start is not None else ""
+            tqdm.write(f"{self.noun} {key}: its worker was lost; Dask reruns it on another worker{where}{kept}")
 
-    def finish(self, case_id: str, line: str) -> None:
+    def finish(self, key: str, line: str) -> None:
         with self.lock:
-            self.closed.add(case_id)
-            self.latest.pop(case_id, None)
+            self.closed.add(key)
+            self.latest.pop(key, None)
             self.bar.update(1)
             tqdm.write(line)
             self._show(force=True)
@@ -183,7 +175,7 @@ class _Progress:
         now = time.monotonic()
         if self.interval is not None:
             if running and now - self.shown >= self.interval:
-                done = f"{len(self.closed)}/{self.bar.total} cases done"  # a disabled bar counts nothing
+                done = f"{len(self.closed)}/{self.bar.total} {self.noun}s done"  # a disabled bar counts nothing
                 print(f"{time.strftime('%H:%M:%S')} {done}; running: {running}", flush=True)
                 self.shown = now
             return
@@ -196,62 +188,30 @@ class _Progress:
         self.bar.close()
 
 
-def _line(result: CaseResult) -> str:
-    """The finished case in a line, and where its rigid reference ends against the
+def line(result: RunResult, noun: str = "case") -> str:
+    """The finished run in a line, and where its rigid reference ends against the
     commanded attitude in a second (with a warning past a 2 % miss)."""
+    name = f"{noun} {result.key}"
     if result.failure is not None:
-        return f"case {result.case}: FAILED: {result.failure['error']}"
+        return f"{name}: FAILED: {result.failure['error']}"
     r, f = result.record, result.final
-    line = (
-        f"case {result.case}: J {f['J0']:.4g} -> {f['Jf']:.4g}, {r['iteration']} it, "
+    text = (
+        f"{name}: J {f['J0']:.4g} -> {f['Jf']:.4g}, {r['iteration']} it, "
         f"{r['n_gradients']} gradients + {r['n_values']} values, {r.get('n_failures', 0)} failed trials, "
         f"{r['reason']}, {r.get('elapsed', 0.0):.0f} s"
     )
     if f.get("slew") is not None:
         import csid_jax as cj
 
-        line += f"\ncase {result.case}: {cj.SlewCheck.from_dict(f['slew'])}"
-    return line
+        text += f"\n{name}: {cj.SlewCheck.from_dict(f['slew'])}"
+    return text
 
 
-def _collect(future, cid: str, futures: dict, out: Path, bar: _Progress) -> CaseResult:
-    """The finished (or failed) case of `future`, written to its case file."""
-    if future.status == "finished":
-        result = CaseResult.from_json(future.result(), f"case {cid}'s result")
-        bar.finish(cid, _line(result))  # close it to late checkpoints first
-        write_case(out, result)
-        return result
-    error = future.exception()
-    dep = get_case(cid).depends_on
-    if dep is not None and futures[dep].status == "error":
-        message, trace = f"starts from case {dep}, which failed", ""
-    else:
-        message = f"{type(error).__name__}: {error}"
-        trace = "".join(traceback.format_exception(error))
-    bar.finish(cid, f"case {cid}: FAILED: {message}")
-    return _failure(out, cid, message, trace)
-
-
-def _write_error(what: str) -> ResultsError:
+def write_error(what: str) -> ResultsError:
     return ResultsError(
-        f"{what}: the run stops here; every case file keeps its last saved iteration. "
+        f"{what}: the run stops here; every file keeps its last saved iteration. "
         "Free some space, then continue with --resume."
     )
-
-
-def _failure(out: Path, case_id: str, error: str, trace: str) -> CaseResult:
-    """Record a failure in the case file, keeping its last checkpoint for --resume."""
-    path = case_path(out, case_id)
-    base = CaseResult(case_id)
-    if path.exists():
-        try:
-            base = read_case(path)
-        except ValueError:
-            return CaseResult(case_id, failure={"error": error, "traceback": trace})  # left for inspection
-    base.failure = {"error": error, "traceback": trace}
-    base.final = None
-    write_case(out, base)
-    return base
 
 
 @contextlib.contextmanager
@@ -328,70 +288,87 @@ def _one_line(error: Exception) -> str:
     return " ".join(str(error).split()) or type(error).__name__
 
 
-def evaluate_all(client: Client, specs: list[dict]) -> list[dict]:
-    """Run the [`experiments.evaluations.evaluate`][] specs as tasks; **returns** their
-    values in order."""
-    futures = client.map(evaluate, specs, pure=False)
+def compute(client: Client, function, specs: list[dict], values: Values | None = None) -> list:
+    """`function(spec)` of each of `specs` as Dask tasks, but for those whose value
+    `values` already holds; new values go into `values` (saved by the caller). **Returns:**
+    the values in order; a task that failed gives its exception instead (nothing kept)."""
+    values = Values() if values is None else values
+    missing = [s for s in specs if values.get(s) is None]
+    futures = client.map(function, missing, pure=False)
     try:
-        return client.gather(futures)
+        wait(futures)
     except KeyboardInterrupt:
         client.cancel(futures, force=True)
         raise
+    errors = {}
+    for spec, future in zip(missing, futures):
+        if future.status == "finished":
+            values.put(spec, future.result())
+        else:
+            errors[id(spec)] = future.exception()
+    return [errors.get(id(s)) or values.get(s) for s in specs]
 
 
-def run_cases(
+def run_all(
     client: Client,
-    case_ids: list[str],
-    options: RunOptions,
-    out: Path,
+    runs: list[Run],
+    store: Store,
     *,
-    saved: dict[str, CaseResult] | None = None,
+    saved: dict[str, RunResult] | None = None,
     progress: bool = True,
-) -> tuple[dict[str, CaseResult], dict[str, CaseResult]]:
-    """Run `case_ids` (and the cases they start from) on Dask, continuing `saved` ones.
+    noun: str = "case",
+) -> dict[str, RunResult]:
+    """Run `runs` on Dask, each after the run it starts from, continuing the `saved`
+    results (by key; one that already answers its run is used as it is), writing every
+    checkpoint and result into `store`.
 
-    **Returns:** `(finished, failed)` by case id, in run order. Ctrl-C cancels every
-    task and closes the embedded cluster (no process is left behind).
+    **Returns:** every result by key, in dependency order; a failed run (and every run
+    that starts from it) has its `failure` set, the others still run. Ctrl-C cancels
+    every task. **Raises** `ResultsError` at the first file that cannot be written.
     """
+    by_key = {r.key: r for r in runs}
+    if len(by_key) != len(runs):
+        raise ValueError("Run keys must be unique.")
+    for r in runs:
+        if r.after is not None and r.after not in by_key:
+            raise ValueError(f"Run {r.key!r} starts from {r.after!r}, which is not among the runs.")
+    order = tasks.dependency_order(list(by_key), lambda key: by_key[key].after)
     saved = saved or {}
-    order = run_order(case_ids)
-    bar = _Progress(out, len(order), progress)
-    results: dict[str, CaseResult] = {}
+    bar = _Progress(store, len(order), progress, noun)
+    results: dict[str, RunResult] = {}
     futures = {}
+    client.subscribe_topic(PROGRESS_TOPIC, bar.checkpoint)
     try:
-        _submit_and_collect(client, order, options, out, saved, bar, futures, results)
+        for key in order:
+            run, previous = by_key[key], saved.get(key)
+            if previous is not None and previous.answers(run):
+                results[key] = previous
+                bar.finish(key, line(previous, noun))
+                continue
+            start = None if run.after is None else futures.get(run.after, results.get(run.after))
+            futures[key] = client.submit(
+                _task,
+                run.to_json(),
+                None if previous is None else previous.record,
+                start.to_json() if isinstance(start, RunResult) else start,
+                key=f"run-{key}-{os.getpid()}-{id(futures)}",
+                pure=False,
+            )
+        _collect(futures, by_key, order, store, bar, results, noun)
     except (KeyboardInterrupt, ResultsError):
         client.cancel(list(futures.values()), force=True)
         raise
     finally:
         bar.close()
-        try:
+        with contextlib.suppress(Exception):  # the client may already be gone
             client.unsubscribe_topic(PROGRESS_TOPIC)
-        except Exception:  # the client may already be gone
-            pass
-    ordered = {cid: results[cid] for cid in order}
-    finished = {c: r for c, r in ordered.items() if r.failure is None}
-    failed = {c: r for c, r in ordered.items() if r.failure is not None}
-    return finished, failed
+    return {key: results[key] for key in order}
 
 
-def _submit_and_collect(client, order, options, out, saved, bar, futures, results) -> None:
-    """Submit every case, then write each result as it arrives; **raises** `ResultsError`
-    at the first case file that cannot be written (checked every second)."""
-    client.subscribe_topic(PROGRESS_TOPIC, bar.checkpoint)
-    for cid in order:
-        dep = get_case(cid).depends_on
-        previous = saved.get(cid)
-        futures[cid] = client.submit(
-            _case_task,
-            cid,
-            options,
-            previous.to_json() if previous is not None else None,
-            futures[dep] if dep is not None else None,
-            key=f"case-{cid}-{os.getpid()}-{id(futures)}",
-            pure=False,
-        )
-    names = {future.key: cid for cid, future in futures.items()}
+def _collect(futures, by_key, order, store, bar, results, noun) -> None:
+    """Write each result as it arrives; **raises** `ResultsError` at the first file that
+    cannot be written (checked every second)."""
+    names = {future.key: key for key, future in futures.items()}
     pending = set(futures.values())
     while pending:
         with contextlib.suppress(TimeoutError, _FuturesCancelled):  # cancelled: collected as such below
@@ -399,10 +376,34 @@ def _submit_and_collect(client, order, options, out, saved, bar, futures, result
         done = {f for f in pending if f.status != "pending"}
         pending -= done
         if bar.error is not None:
-            raise _write_error(bar.error)
+            raise write_error(bar.error)
         for future in sorted(done, key=lambda f: order.index(names[f.key])):
-            cid = names[future.key]
+            key = names[future.key]
             try:
-                results[cid] = _collect(future, cid, futures, out, bar)
+                results[key] = _result(future, by_key[key], results, store, bar, noun)
             except OSError as error:
-                raise _write_error(f"cannot write {case_path(out, cid)} ({error.strerror or error})") from None
+                raise write_error(f"cannot write {store.path(key)} ({error.strerror or error})") from None
+
+
+def _result(future, run: Run, results: dict, store: Store, bar: _Progress, noun: str) -> RunResult:
+    """The finished (or failed) run of `future`, written to its file; a failure keeps the
+    file's last checkpoint, for --resume."""
+    if future.status == "finished":
+        result = RunResult.from_json(future.result(), f"{noun} {run.key}'s result")
+        bar.finish(run.key, line(result, noun))  # close it to late checkpoints first
+        store.write(result)
+        return result
+    error = future.exception()
+    if run.after is not None and results.get(run.after, RunResult(run)).failure is not None:
+        message, trace = f"starts from {noun} {run.after}, which failed", ""
+    else:
+        message, trace = f"{type(error).__name__}: {error}", "".join(traceback.format_exception(error))
+    bar.finish(run.key, f"{noun} {run.key}: FAILED: {message}")
+    failure = {"error": message, "traceback": trace}
+    try:
+        base = store.read(run.key) or RunResult(run)
+    except ResultsError:
+        return RunResult(run, failure=failure)  # an unreadable file is left for inspection
+    result = RunResult(run, base.record, None, failure)
+    store.write(result)
+    return result

@@ -16,8 +16,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from .cases import get_case
-from .results import CaseResult, ResultsError, case_order, read_folder, write_text_atomic
+from .cases import case_order, get_case, read_folder
+from .results import ResultsError, write_text_atomic
+from .tasks import RunResult
 
 
 def _case_key(row: dict):
@@ -36,17 +37,16 @@ def _check_folders(folders: list[Path]) -> None:
         seen[key] = folder
 
 
-def _failed_row(result: CaseResult) -> dict:
+def _failed_row(result: RunResult) -> dict:
     """The row of a case without an optimizer record (it failed before its first iteration)."""
-    settings = result.settings
-    reason = ("failed: " + result.failure["error"]) if result.failure else "not started"
+    run = result.run
     return {
-        "case": result.case,
-        "constraints": settings.constraints if settings else None,
-        "optimizer": settings.optimizer if settings else None,
+        "case": result.key,
+        "constraints": run.constraints,
+        "optimizer": run.optimizer,
         **dict.fromkeys(("iterations", "values", "gradients", "failures", "J0", "Jf", "pg_norm", "wall"), None),
-        "reason": reason,
-        "gtol": settings.gtol if settings else None,
+        "reason": ("failed: " + result.failure["error"]) if result.failure else "not started",
+        "gtol": run.gtol,
     }
 
 
@@ -72,8 +72,8 @@ def load_rows(folders: list[Path], cases: set[str] | None = None) -> list[dict]:
             rows.append(
                 {
                     "case": cid,
-                    "constraints": result.settings.constraints,
-                    "optimizer": result.settings.optimizer,
+                    "constraints": result.run.constraints,
+                    "optimizer": result.run.optimizer,
                     "iterations": rec["iteration"],
                     "values": rec["n_values"],
                     "gradients": rec["n_gradients"],
@@ -83,7 +83,7 @@ def load_rows(folders: list[Path], cases: set[str] | None = None) -> list[dict]:
                     "Jf": rec["history"][-1]["f"],
                     "pg_norm": rec["history"][-1]["pg_norm"],
                     "wall": rec["elapsed"],
-                    "gtol": result.settings.gtol,
+                    "gtol": result.run.gtol,
                 }
             )
     absent = sorted(set(cases or ()) - found, key=case_order)

@@ -8,13 +8,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .cases import PAPER, WELL_POSED_UU_IDS
-from .evaluations import Evaluations
+from .cases import LAYOUT, PAPER, WELL_POSED_UU_IDS
 from .findings import paper_spacecraft
-from .results import CaseResult, write_bytes_atomic
+from .results import Values, write_bytes_atomic
+from .tasks import RunResult
 
 
-def draw(results: dict[str, CaseResult], evaluations: Evaluations, out: Path) -> list[tuple[str, str]]:
+def draw(results: dict[str, RunResult], evaluations: Values, out: Path) -> list[tuple[str, str]]:
     """Draw every figure the results allow into `out`; **returns** (file, caption) pairs."""
     import matplotlib
 
@@ -74,7 +74,7 @@ def draw(results: dict[str, CaseResult], evaluations: Evaluations, out: Path) ->
         # The paper's designs are for the paper's spacecraft: overlaid only on it.
         paper = paper_spacecraft(results)
         fig, ax = plt.subplots(figsize=(6, 3.6))
-        x = np.arange(1, 11)
+        x = np.arange(1, LAYOUT.n_sections + 1)
         for c in ("1", "2"):
             if c in results:
                 ax.step(x, results[c].final["xi"], where="mid", label=f"case {c} model")

@@ -2,7 +2,8 @@
 
 Each returns a [`Finding`][] (the claim, whether it holds, its numbers and a sentence
 that gives them) or None when the cases it needs are not in the results. They read the
-case results and the saved [`Evaluations`][]; none of them simulates.
+case results and the saved evaluations ([`Values`][experiments.results.Values]); none
+of them simulates.
 """
 
 from __future__ import annotations
@@ -12,19 +13,18 @@ import json
 
 import numpy as np
 
-from .cases import WELL_POSED_UU_IDS
-from .evaluations import MASS_RAY_FACTORS, Evaluations, design
-from .results import CaseResult, scenario_fields
+from .cases import LAYOUT, WELL_POSED_UU_IDS
+from .evaluations import MASS_RAY_FACTORS, design
+from .results import Values
+from .tasks import RunResult, mapping
 
 
-def paper_spacecraft(results: dict[str, CaseResult]) -> bool:
+def paper_spacecraft(results: dict[str, RunResult]) -> bool:
     """Whether every case in `results` ran on the paper's spacecraft: no `--scenario`
-    (settings' `scenario` None) or one whose fields are all the nominal ones."""
-    scenarios = [r.settings.scenario for r in results.values() if r.settings is not None]
-    own = [s for s in scenarios if s is not None]
-    if not own:
-        return True
-    nominal = json.loads(json.dumps(scenario_fields(None), sort_keys=True))
+    (the label `base_scenario` None) or one whose fields are all the nominal ones."""
+    own = [r.run.labels.get("base_scenario") for r in results.values()]
+    own = [s for s in own if s is not None]
+    nominal = json.loads(json.dumps(mapping(), sort_keys=True))
     return all(json.loads(json.dumps(s, sort_keys=True)) == nominal for s in own)
 
 
@@ -124,17 +124,14 @@ def uu_gains_mass(results, evaluations):
     return Finding("UU cases gain mass", grew, numbers, detail)
 
 
-def own_reference(result: CaseResult) -> bool:
+def own_reference(result: RunResult) -> bool:
     """Whether the case's reference torque is the design's own (Scenario reference
     "design", from its scenario or the sweep's `--reference`), not the paper's fixed one
-    ("nominal", also in every case file written before the field existed)."""
-    if result.settings is None:
-        return False
-    fields = {**(result.settings.scenario or {}), **result.settings.scenario_overrides}
-    return fields.get("reference", "nominal") == "design"
+    ("nominal")."""
+    return result.run.scenario.get("reference") == "design"
 
 
-def uu_rewards_mass(results, evaluations: Evaluations):
+def uu_rewards_mass(results, evaluations: Values):
     """Cases 7-8 as specified: does J keep falling as the root sections grow?"""
     out = []
     for c in ("7", "8"):
@@ -146,7 +143,7 @@ def uu_rewards_mass(results, evaluations: Evaluations):
             if not hits:
                 return None  # not evaluated: the sweep ran without its evaluation tasks
             value = hits[0][1]
-            rows.append((k, value["beam_mass"], value["J"], value["theta_ref_end_deg"]))
+            rows.append((k, value["beam_mass"], value["J"], float(np.degrees(value["theta_ref"][-1]))))
         finite = [r for r in rows[1:] if r[2] is not None]
         best = min(finite, key=lambda r: r[2]) if finite else None
         rewards_mass = best is not None and best[2] < 0.5 * rows[0][2]
@@ -212,7 +209,7 @@ def well_posed_uu(results, evaluations):
                 f"case {c}: stop '{results[c].record['reason']}' after {results[c].record['iteration']} "
                 f"iterations, M_B {results[c].final['beam_mass_initial']:.3f} -> {results[c].final['beam_mass']:.3f} kg, "
                 f"Jf = {results[c].final['Jf']:.4f} (of which a M_B = "
-                f"{results[c].settings.mass_weight * results[c].final['beam_mass']:.4f})"
+                f"{results[c].run.scenario['mass_weight'] * results[c].final['beam_mass']:.4f})"
                 for c in wp
             )
             + ".",
@@ -266,7 +263,7 @@ def mass_term_sharpens_areas(results, evaluations):
     return out or None
 
 
-def orbit_changes_design(results, evaluations: Evaluations):
+def orbit_changes_design(results, evaluations: Values):
     """The headline: designs optimised with and without orbital dynamics, each flown in
     both worlds. Its numbers hold the two designs and the 2 x 2 table of J."""
     out = []
@@ -284,7 +281,7 @@ def orbit_changes_design(results, evaluations: Evaluations):
         g_orbit, g_free = design(results[cid]), design(results[free])
         diff = np.asarray(g_free) - np.asarray(g_orbit)
         penalty = cross[(free, cid)] - cross[(cid, cid)]
-        moved = float(np.max(np.abs(diff[:10])))
+        moved = float(np.max(np.abs(LAYOUT.areas(diff))))
         out.append(
             Finding(
                 f"Designs optimised with orbital dynamics differ from those without (case {cid})",
@@ -320,7 +317,7 @@ FINDINGS = (
 )
 
 
-def all_findings(results: dict[str, CaseResult], evaluations: Evaluations) -> list[Finding]:
+def all_findings(results: dict[str, RunResult], evaluations: Values) -> list[Finding]:
     """Every finding that the results (and evaluations) allow, in the report's order."""
     out = []
     for finding in FINDINGS:

@@ -13,9 +13,12 @@ import numpy as np
 
 import csid_jax as cj
 
-from .cases import PAPER, WELL_POSED_UU_IDS, gains_text
+from .cases import LAYOUT, PAPER, WELL_POSED_UU_IDS, gains_text
 from .findings import Finding, own_reference, paper_spacecraft
-from .results import CaseResult, scenario_fields, write_text_atomic
+from .results import write_text_atomic
+from .tasks import RunResult, mapping
+
+AREAS = [f"xi{i + 1}" for i in range(LAYOUT.n_sections)]
 
 
 def _fmt(v, digits=3):
@@ -37,13 +40,13 @@ def _side_by_side(results: dict, cases: list[str], title: str, paper: bool = Tru
         return lines + _model_table(results, present) + [""]
     header = "| |" + "|".join(f" case {c} paper | case {c} model " for c in present) + "|"
     lines += [header, "|---|" + "---|---|" * len(present)]
-    rows = [(f"xi{i + 1}", lambda p, r, i=i: (p["xi"][i], r.final["xi"][i])) for i in range(10)]
+    rows = [(name, lambda p, r, i=i: (p["xi"][i], r.final["xi"][i])) for i, name in enumerate(AREAS)]
     rows += [
         ("M_B (kg)", lambda p, r: (p["M_B"], r.final["beam_mass"])),
         ("J0", lambda p, r: (p["J0"], r.final["J0"])),
         ("Jf", lambda p, r: (p["Jf"], r.final["Jf"])),
     ]
-    rows += [(f"G{i + 1}", lambda p, r, i=i: (p["G"][i], r.final["gains"][i])) for i in range(4)]
+    rows += [(name, lambda p, r, i=i: (p["G"][i], r.final["gains"][i])) for i, name in enumerate(LAYOUT.gain_names)]
     for name, get in rows:
         cells = []
         for c in present:
@@ -56,9 +59,9 @@ def _side_by_side(results: dict, cases: list[str], title: str, paper: bool = Tru
 def _model_table(results: dict, present: list[str]) -> list[str]:
     """The final designs of `present`, one column per case (no paper values)."""
     lines = ["| |" + "|".join(f" case {c} " for c in present) + "|", "|---|" + "---|" * len(present)]
-    rows = [(f"xi{i + 1}", lambda f, i=i: f["xi"][i]) for i in range(10)]
+    rows = [(name, lambda f, i=i: f["xi"][i]) for i, name in enumerate(AREAS)]
     rows += [("M_B (kg)", lambda f: f["beam_mass"]), ("J0", lambda f: f["J0"]), ("Jf", lambda f: f["Jf"])]
-    rows += [(f"G{i + 1}", lambda f, i=i: f["gains"][i]) for i in range(4)]
+    rows += [(name, lambda f, i=i: f["gains"][i]) for i, name in enumerate(LAYOUT.gain_names)]
     for name, get in rows:
         lines.append(f"| {name} |" + "|".join(f" {_fmt(get(results[c].final), 4)} " for c in present) + "|")
     return lines
@@ -132,7 +135,7 @@ def _convergence_table(results: dict) -> list[str]:
         values = [h["f"] for h in rec["history"]]
         best = int(np.argmin(values))
         lines.append(
-            f"| {cid} | {r.settings.constraints} | {r.settings.optimizer} | {rec['iteration']} | {rec['n_gradients']} | "
+            f"| {cid} | {r.run.constraints} | {r.run.optimizer} | {rec['iteration']} | {rec['n_gradients']} | "
             f"{rec['n_values']} | {rec['n_failures']} | {rec['reason']} | {rec['history'][-1]['pg_norm']:.2e} | "
             f"{values[best]:.4f} ({best}) | {rec['elapsed']:.0f} |"
         )
@@ -160,7 +163,7 @@ def _finding_lines(findings: list[Finding], paper: bool = True) -> list[str]:
 
 def _headline_tables(f: Finding) -> list[str]:
     n = f.numbers
-    names = [f"xi{i + 1}" for i in range(10)] + ["G1", "G2", "G3", "G4"]
+    names = [*AREAS, *LAYOUT.gain_names]
     lines = [
         "",
         f"**Headline, case {n['case']}: designs optimised with and without orbital dynamics.**",
@@ -202,13 +205,13 @@ def _failures(failed: dict) -> list[str]:
 def _base_scenario(results: dict, source: str | None) -> str:
     """The base scenario of the case files in words ("" when every one is nominal): the
     fields in which it differs from the nominal scenario."""
-    scenarios = {json.dumps(r.settings.scenario, sort_keys=True) for r in results.values() if r.settings is not None}
+    scenarios = {json.dumps(r.run.labels.get("base_scenario"), sort_keys=True) for r in results.values()}
     if scenarios <= {"null"}:
         return ""
     if len(scenarios) > 1:
         return "The case files were run on different base scenarios: see each case file's `scenario`."
     fields = json.loads(scenarios.pop())
-    nominal = scenario_fields(None)
+    nominal = mapping()
     changed = [f"{k} = {_value(fields[k])}" for k in nominal if k in fields and fields[k] != nominal[k]]
     where = f" (`{source}`)" if source else ""
     return f"Base scenario{where}: the nominal one with " + (", ".join(changed) if changed else "no field changed") + "."
@@ -228,9 +231,10 @@ def _own_heading(results: dict, failed: dict, source: str | None) -> list[str]:
     """Title and first lines of a report on a spacecraft other than the paper's: the
     scenario file, and what is left out because it is the paper's."""
     where = f"`{source}`" if source else "the case files' `scenario` (the file it came from is not recorded)"
-    fields = next((r.settings.scenario for r in {**results, **failed}.values() if r.settings and r.settings.scenario), {})
+    every = [r.run.labels for r in {**results, **failed}.values()]
+    fields = next((labels["base_scenario"] for labels in every if labels.get("base_scenario")), {})
     weights = ", ".join(f"{k} = {_value(fields[k])}" for k in ("w_q", "w_r", "w_s") if k in fields)
-    gains = next((r.settings.start_gains for r in {**results, **failed}.values() if r.settings and r.settings.start_gains), None)
+    gains = next((labels["start_gains"] for labels in every if labels.get("start_gains")), None)
     start = "" if gains is None else f" Every case starts from the gains csid_jax.starting_gains gives this spacecraft: {gains_text(gains)}."
     return [
         f"# csid_jax: the paper's eleven cases on another spacecraft ({source or 'own scenario'})",
@@ -245,7 +249,7 @@ def _own_heading(results: dict, failed: dict, source: str | None) -> list[str]:
 
 
 def write_report(
-    results: dict[str, CaseResult],
+    results: dict[str, RunResult],
     out: Path,
     *,
     findings: list[Finding],
@@ -255,7 +259,7 @@ def write_report(
     scenario_source: str | None = None,
     wall: float | None = None,
     jobs: int = 1,
-    failed: dict[str, CaseResult] | None = None,
+    failed: dict[str, RunResult] | None = None,
 ) -> Path:
     """Write `out/report.md` from every finished case in `results`, the `findings` and
     the drawn `figures` ((file, caption) pairs); `wall` (s) is this invocation's wall
@@ -348,15 +352,13 @@ def make_parser():
     return p
 
 
-def _sweep_settings(results: dict[str, CaseResult]) -> tuple[dict, bool, dict | None, bool]:
+def _sweep_settings(results: dict[str, RunResult]) -> tuple[dict, bool, bool]:
     """The sweep-wide settings the case files were run with: scenario overrides, orbit,
-    base scenario, and whether every case file agrees on the overrides and scenario."""
-    settings = [r.settings for r in results.values() if r.settings is not None]
-    if not settings:
-        return {}, True, None, True
-    keys = {json.dumps([s.scenario_overrides, s.scenario], sort_keys=True) for s in settings}
+    and whether every case file agrees on the overrides and the base scenario."""
+    labels = [r.run.labels for r in results.values()]
+    keys = {json.dumps([x.get("scenario_overrides"), x.get("base_scenario")], sort_keys=True) for x in labels}
     # --no-orbit turns the orbit off in every case; otherwise only the -no-orbit reruns lack it.
-    return settings[0].scenario_overrides, any(s.orbit for s in settings), settings[0].scenario, len(keys) == 1
+    return labels[0].get("scenario_overrides") or {}, any(x.get("orbit", True) for x in labels), len(keys) == 1
 
 
 def main(argv=None) -> int:
@@ -381,21 +383,21 @@ def main(argv=None) -> int:
 
 def _rebuild(out: Path, args) -> int:
     """The report (and figures) of the case files in `out`; **raises** `ResultsError`."""
-    from .evaluations import Evaluations, needed, spec_key
+    from .cases import read_folder
+    from .evaluations import FILE, needed
     from .figures import draw
     from .findings import all_findings
-    from .results import ResultsError, read_folder
+    from .results import ResultsError, Values
 
     every = read_folder(out)
     if not every:
         raise ResultsError(f"{out} holds no case_*.json files; give a sweep's --out folder.")
-    saved = Evaluations.load(out)
     finished = {c: r for c, r in every.items() if r.finished}
     failed = {c: r for c, r in every.items() if r.failure is not None}
-    overrides, orbit, scenario, agree = _sweep_settings(every)
+    overrides, orbit, agree = _sweep_settings(every)
     # Only the evaluations of these very designs (specs hold each design's gamma).
-    specs = needed(finished, overrides, orbit, scenario)
-    evaluations = Evaluations({spec_key(s): saved.get(s) for s in specs if saved.get(s) is not None})
+    specs = needed(finished)
+    evaluations = Values.load(out / FILE).only(specs)
     figures = [] if args.no_figures else draw(finished, evaluations, out)
     path = write_report(
         finished,

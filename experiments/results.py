@@ -1,22 +1,19 @@
-"""The case file `case_<id>.json`: the one module that reads, validates and writes it.
+"""The results folder's files: written atomically, read back with errors that name them.
 
-A case file holds a typed [`CaseResult`][]: the settings the case was run with (case,
-constraint set, start, index, orbit, optimizer, gtol, scenario overrides, mass weight,
-mass target, and `scenario`, the fields of a `--scenario` file's spacecraft, absent for
-the nominal one), the optimizer's resumable record (history of J and z per iteration), the
-final design in physical units once it has finished, and a failure if it failed. Files
-are written atomically with permissions 0644; a file that is not JSON or not a case file
-raises [`ResultsError`][] naming it.
+Every file is written by [`write_text_atomic`][] (a reader sees the old or the new file,
+never half of one; permissions 0644). [`read_json`][] names a file that cannot be read or
+is not JSON. [`Values`][] is a table of task values by spec in one such file (the sweep's
+`evaluations.json`, a study's `runs/values.json`); the run files themselves are
+`experiments.tasks.Store`'s.
 
-The folder itself: [`check_writable`][] (a real 1 MiB probe, and at least
-[`MIN_FREE_BYTES`][] free) and [`check_folder`][] (no stray `case_*.json`) before any
-computing, and [`lock_folder`][] so that two sweeps never write into one folder at once.
+The folder: [`check_writable`][] (a real 1 MiB probe, and at least [`MIN_FREE_BYTES`][]
+free) before any computing, and [`lock_folder`][] so that two sweeps never write into one
+folder at once.
 """
 
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import json
 import os
 import shutil
@@ -30,11 +27,9 @@ try:
 except ImportError:  # not on Windows: the lock file's contents alone guard the folder
     fcntl = None
 
-FORMAT = "csid_jax.case/1"
 MIN_FREE_BYTES = 100 * 2**20
-"""Free space (100 MiB) a sweep asks of its `--out` disk before computing: case files (tens
-of kB each), evaluations.json (about 1 MB), the figures (about 1 MB) and JAX's
-compilation cache in `.xla-cache` (tens of MB)."""
+"""Free space (100 MiB) a sweep asks of its `--out` disk before computing: the case files,
+evaluations.json, the figures and JAX's compilation cache in `.xla-cache`."""
 PROBE_BYTES = 2**20
 LOCK_FILE = ".sweep.lock"
 
@@ -67,166 +62,58 @@ def write_bytes_atomic(path: Path, data: bytes) -> None:
         raise
 
 
-@dataclasses.dataclass(frozen=True)
-class CaseSettings:
-    """What defines a case's run. `--resume` continues a saved case only when every
-    field but `max_iter` (which may grow) is the same. `scenario`: every Scenario field
-    of the base scenario (`--scenario`), or None for the nominal scenario (and in case
-    files written before it existed, which lack the key). `start_gains`: G1..G4 the case
-    started from, or None for the paper's Table 2 gains (as in files that lack it)."""
-
-    case: str
-    constraints: str
-    initial: str
-    index: str
-    orbit: bool
-    optimizer: str
-    gtol: float
-    max_iter: int
-    scenario_overrides: dict
-    mass_weight: float
-    area_sum: float
-    scenario: dict | None = None
-    start_gains: list | None = None
-
-    def differences(self, other: CaseSettings) -> list[str]:
-        """`name: saved -> wanted` for every field that differs, `max_iter` excepted (and
-        `scenario.<field>: ...` for each Scenario field that differs)."""
-        out = [
-            f"{f.name}: {getattr(self, f.name)!r} (saved) != {getattr(other, f.name)!r} (this command)"
-            for f in dataclasses.fields(self)
-            if f.name not in ("max_iter", "scenario")
-            and _normal(getattr(self, f.name)) != _normal(getattr(other, f.name))
-        ]
-        if _normal(self.scenario) != _normal(other.scenario):
-            saved, wanted = scenario_fields(self.scenario), scenario_fields(other.scenario)
-            out += [
-                f"scenario.{k}: {saved.get(k)!r} (saved) != {wanted.get(k)!r} (this command)"
-                for k in sorted(set(saved) | set(wanted))
-                if _normal(saved.get(k)) != _normal(wanted.get(k))
-            ]
-        return out
-
-
-def _normal(value):
-    # JSON turns tuples into lists and may reorder nothing else; compare through it.
-    return json.loads(json.dumps(value, sort_keys=True))
-
-
-def scenario_fields(scenario: dict | None) -> dict:
-    """Every field of a settings' `scenario`; None stands for the nominal scenario."""
-    if scenario is not None:
-        return scenario
-    import csid_jax as cj
-    from csid_jax._scenario_file import scenario_to_mapping
-
-    return scenario_to_mapping(cj.Scenario())
-
-
-@dataclasses.dataclass
-class CaseResult:
-    """One case: its settings, the optimizer's record (None before the first
-    evaluation), the final summary (`xi`, `gains`, `beam_mass`, `J0`, `Jf`, ...; None
-    until it has finished) and a failure (`{"error", "traceback"}`) if it failed."""
-
-    case: str
-    settings: CaseSettings | None = None
-    record: dict | None = None
-    final: dict | None = None
-    failure: dict | None = None
-
-    @property
-    def finished(self) -> bool:
-        return self.failure is None and self.final is not None and self.record is not None
-
-    def to_json(self) -> dict:
-        out: dict = {"format": FORMAT, "case": self.case}
-        if self.settings is not None:
-            out.update(dataclasses.asdict(self.settings))
-            for key in ("scenario", "start_gains"):
-                if out[key] is None:
-                    del out[key]  # the nominal scenario, Table 2 gains: the file reads as before the keys existed
-        for name in ("record", "final", "failure"):
-            if getattr(self, name) is not None:
-                out[name] = getattr(self, name)
-        return out
-
-    @classmethod
-    def from_json(cls, data, source: str = "case data") -> CaseResult:
-        """Validate and read a case file's JSON; **raises** `ResultsError` naming `source`."""
-        if not isinstance(data, dict) or not isinstance(data.get("case"), str):
-            raise ResultsError(f"{source} is not a csid_jax case file (no case id).")
-        if data.get("format", FORMAT) != FORMAT:
-            raise ResultsError(f"{source} has format {data.get('format')!r}; this version reads {FORMAT!r}.")
-        names = [f.name for f in dataclasses.fields(CaseSettings)]
-        optional = {"scenario", "start_gains"}  # absent: the nominal scenario, Table 2 gains
-        settings = None
-        if any(n in data for n in names if n != "case"):
-            missing = [n for n in names if n not in data and n not in optional]
-            if missing:
-                raise ResultsError(f"{source} is not a complete csid_jax case file: it lacks {missing}.")
-            if not isinstance(data.get("scenario"), dict | None):
-                raise ResultsError(f"{source}: its scenario is not a table of Scenario fields.")
-            gains = data.get("start_gains")
-            if gains is not None and not (isinstance(gains, list) and len(gains) == 4):
-                raise ResultsError(f"{source}: its start_gains is not a list of the 4 gains G1..G4.")
-            settings = CaseSettings(**{n: data[n] for n in names if n in data})
-        record, final, failure = data.get("record"), data.get("final"), data.get("failure")
-        if record is not None:
-            keys = {"iteration", "state", "history", "reason", "n_values", "n_gradients"}
-            if not isinstance(record, dict) or not keys <= set(record) or not record["history"]:
-                raise ResultsError(f"{source}: its optimizer record is incomplete.")
-            if settings is None:
-                raise ResultsError(f"{source} holds a record but no settings.")
-        if final is not None and not (isinstance(final, dict) and {"xi", "gains", "Jf"} <= set(final)):
-            raise ResultsError(f"{source}: its final design is incomplete.")
-        if settings is None and failure is None:
-            raise ResultsError(f"{source} is not a csid_jax case file (no settings, no failure).")
-        return cls(case=data["case"], settings=settings, record=record, final=final, failure=failure)
-
-
-def case_path(out: Path, case_id: str) -> Path:
-    return Path(out) / f"case_{case_id}.json"
-
-
-def read_case(path: Path) -> CaseResult:
-    """The case in `path`; **raises** `ResultsError` naming the file if it is unreadable,
-    not JSON (a truncated write, say) or not a case file."""
+def read_json(path: Path, what: str = "results file"):
+    """The JSON in `path`; **raises** `ResultsError` naming the file when it cannot be
+    read or is not JSON (a truncated write, say)."""
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
+        return json.loads(path.read_text())
     except OSError as error:
         raise ResultsError(f"{path}: cannot read it ({error.strerror}).") from None
     except ValueError as error:
-        raise ResultsError(f"{path} is not a readable case file ({error}); move it away to rerun the case.") from None
-    result = CaseResult.from_json(data, str(path))
-    if path.name != f"case_{result.case}.json":
-        raise ResultsError(f"{path} holds case {result.case!r}, not the case its name says.")
-    return result
+        raise ResultsError(f"{path} is not a readable {what} ({error}); move it away to compute it again.") from None
 
 
-def write_case(out: Path, result: CaseResult) -> Path:
-    path = case_path(out, result.case)
-    write_text_atomic(path, json.dumps(result.to_json()))
-    return path
+def spec_key(spec: dict) -> str:
+    """A spec as the text that keys its value."""
+    return json.dumps(spec, sort_keys=True)
 
 
-def case_order(case_id: str):
-    """Sort key: paper case number first, then its variants ("1", "1-no-orbit", "2", ...)."""
-    base, _, suffix = case_id.partition("-")
-    return (int(base), suffix) if base.isdigit() else (10**9, case_id)
+class Values:
+    """Values of tasks by their spec (plain JSON), kept in the file `path` (None: in
+    memory only)."""
 
+    def __init__(self, path: Path | None = None, values: dict[str, dict] | None = None):
+        self.path, self.values = path, dict(values or {})
 
-def read_folder(out: Path) -> dict[str, CaseResult]:
-    """Every case file in `out`, by case id in case order; **raises** `ResultsError` at
-    the first bad one."""
-    results = [read_case(p) for p in Path(out).glob("case_*.json")]
-    return {r.case: r for r in sorted(results, key=lambda r: case_order(r.case))}
+    @classmethod
+    def load(cls, path: Path) -> Values:
+        """The table in `path` (empty if there is none); **raises** `ResultsError` naming
+        a file that is not one."""
+        if not Path(path).exists():
+            return cls(Path(path))
+        values = read_json(path, "table of values")
+        if not isinstance(values, dict):
+            raise ResultsError(f"{path} is not a table of values; delete it to compute them again.")
+        return cls(Path(path), values)
 
+    def get(self, spec: dict) -> dict | None:
+        return self.values.get(spec_key(spec))
 
-def existing_cases(out: Path, case_ids: list[str]) -> list[str]:
-    """Those of `case_ids` that already have a case file in `out`."""
-    return [c for c in case_ids if case_path(out, c).exists()]
+    def put(self, spec: dict, value) -> None:
+        self.values[spec_key(spec)] = value
+
+    def only(self, specs: list[dict]) -> Values:
+        """The values of `specs` alone (not saved anywhere)."""
+        return Values(None, {spec_key(s): v for s in specs if (v := self.get(s)) is not None})
+
+    def find(self, **match) -> list[tuple[dict, dict]]:
+        """(spec, value) pairs whose spec has all of `match`'s items."""
+        pairs = [(json.loads(key), value) for key, value in self.values.items()]
+        return [(spec, value) for spec, value in pairs if all(spec.get(k) == v for k, v in match.items())]
+
+    def save(self) -> None:
+        write_text_atomic(self.path, json.dumps(self.values))
 
 
 def check_writable(out: Path, min_free: int = MIN_FREE_BYTES) -> None:
@@ -250,26 +137,6 @@ def check_writable(out: Path, min_free: int = MIN_FREE_BYTES) -> None:
             f"{min_free / 2**20:.0f} MiB (case files, evaluations, figures, the compilation cache). "
             "Free some space or choose another --out."
         )
-
-
-def check_folder(out: Path, replacing=()) -> None:
-    """Before any computing: every `case_*.json` in `out` must be a readable case file of
-    a sweep case (the report reads them all), except those of `replacing` (the cases
-    `--force` reruns); **raises** `ResultsError` naming the first that is not."""
-    from .cases import get_case
-
-    for path in sorted(Path(out).glob("case_*.json")):
-        case_id = path.name.removeprefix("case_").removesuffix(".json")
-        if case_id in replacing:
-            continue
-        try:
-            get_case(case_id)
-        except ValueError:
-            raise ResultsError(
-                f"{path} is not a file of the sweep (there is no case {case_id!r}), and the report reads every "
-                "case_*.json in --out: move it away or rename it."
-            ) from None
-        read_case(path)
 
 
 @contextlib.contextmanager

@@ -17,16 +17,17 @@ def central_difference(f, x, i, rel_step=1e-5):
     return (f(x.at[i].add(h)) - f(x.at[i].add(-h))) / (2 * h)
 
 
-def run_smoke_study(study, folder):
-    """Run `study`'s smoke version (`experiments.studies.<name>.run`) on an in-process
-    one-worker Dask cluster. **Returns:** `(settings, written paths)`."""
+def run_study(study, folder, plan):
+    """Run `study` (`experiments.studies.<name>`) under `plan` (the tests' reduced
+    `study.Plan`) on an in-process one-worker Dask cluster. **Returns:** `(settings,
+    written paths)`."""
     from distributed import Client, LocalCluster
 
     import csid_jax as cj
     from experiments.studies._common import StudySettings
 
-    settings = StudySettings(quick=True, smoke=True, folder=folder, scenario=cj.Scenario(), progress=False)
+    settings = StudySettings(folder=folder, scenario=cj.Scenario(), progress=False)
     with LocalCluster(n_workers=1, processes=False, threads_per_worker=1, dashboard_address=None) as cluster:
         with Client(cluster) as client:
-            written = study.run(client, settings)
+            written = study.run(client, settings, plan)
     return settings, written

@@ -13,7 +13,7 @@ import pytest
 from distributed import Client
 
 from experiments import sweep
-from experiments.results import read_case
+from experiments.cases import store
 
 ARGV = ["--cases", "1", "--no-figures", "--no-progress", "--t-final", "20", "--slew-time", str(20 / 3), "--rtol", "1e-7"]
 
@@ -57,7 +57,7 @@ def scheduler(tmp_path_factory):
 def embedded_result(tmp_path_factory):
     out = tmp_path_factory.mktemp("embedded")
     assert sweep.main([*ARGV, "--max-iter", "6", "--jobs", "1", "--out", str(out)]) == 0
-    return read_case(out / "case_1.json")
+    return store(out).read("1")
 
 
 def _assert_same(a, b):
@@ -70,7 +70,7 @@ def _assert_same(a, b):
 
 def test_sweep_on_an_existing_cluster_matches_the_embedded_one(scheduler, embedded_result, tmp_path):
     assert sweep.main([*ARGV, "--max-iter", "6", "--scheduler", scheduler, "--out", str(tmp_path)]) == 0
-    _assert_same(read_case(tmp_path / "case_1.json"), embedded_result)
+    _assert_same(store(tmp_path).read("1"), embedded_result)
 
 
 def test_a_worker_killed_mid_case_changes_nothing(scheduler, embedded_result, tmp_path, capsys):
@@ -85,8 +85,8 @@ def test_a_worker_killed_mid_case_changes_nothing(scheduler, embedded_result, tm
         deadline = time.monotonic() + 300
         while killed is None and time.monotonic() < deadline and run.is_alive():
             if path.exists():
-                busy = [w for w, keys in client.processing().items() if any("case-1-" in str(k) for k in keys)]
-                record = read_case(path).record
+                busy = [w for w, keys in client.processing().items() if any("run-1-" in str(k) for k in keys)]
+                record = store(tmp_path).read("1").record
                 # Mid-case (iteration 1 or 2 of 6), far from the task's end: a kill while
                 # the result is in transfer can leave the future stuck (dask/distributed#3196).
                 if busy and record["reason"] is None and 1 <= record["iteration"] <= 2:
@@ -96,10 +96,10 @@ def test_a_worker_killed_mid_case_changes_nothing(scheduler, embedded_result, tm
     run.join(timeout=600)
     assert killed is not None, "the case finished before a worker could be killed"
     assert status["code"] == 0
-    _assert_same(read_case(path), embedded_result)
+    _assert_same(store(tmp_path).read("1"), embedded_result)
     # Said, not silent: the case is rerun from where this sweep started it.
     reruns = [line for line in capsys.readouterr().out.splitlines() if "worker was lost" in line]
-    assert len(reruns) == 1 and reruns[0].startswith("case 1: its worker was lost; Dask reruns the case"), reruns
+    assert len(reruns) == 1 and reruns[0].startswith("case 1: its worker was lost; Dask reruns it"), reruns
 
 
 def test_ctrl_c_cancels_the_sweep_and_leaves_no_process(tmp_path):
@@ -128,7 +128,7 @@ def test_ctrl_c_cancels_the_sweep_and_leaves_no_process(tmp_path):
     assert "--resume" in output
     gone, alive = psutil.wait_procs(children, timeout=30)
     assert not alive, [p.pid for p in alive]
-    assert read_case(path).record["reason"] is None  # the last checkpoint, for --resume
+    assert store(tmp_path).read("1").record["reason"] is None  # the last checkpoint, for --resume
 
 
 def test_the_scheduler_probe_knows_a_scheduler_from_a_worker(scheduler):

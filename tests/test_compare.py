@@ -2,8 +2,8 @@
 one too), and bad input (an unknown or absent case, a folder twice) refused with one line."""
 
 from experiments import compare
-from experiments.results import CaseResult, write_case
-from experiments.runner import RunOptions, case_settings
+from experiments.cases import RunOptions, case_run, store
+from experiments.tasks import RunResult
 
 from .test_report import case
 
@@ -11,9 +11,9 @@ from .test_report import case
 def folders(tmp_path):
     """Folder a: case 1 finished, case 5 failed before its first iteration; b: case 1."""
     a, b = tmp_path / "a", tmp_path / "b"
-    write_case(a, case("1"))
-    write_case(a, CaseResult("5", case_settings("5", RunOptions(max_iter=2)), failure={"error": "KeyError: 'z'", "traceback": ""}))
-    write_case(b, case("1"))
+    store(a).write(case("1"))
+    store(a).write(RunResult(case_run("5", RunOptions(max_iter=2)), failure={"error": "KeyError: 'z'", "traceback": ""}))
+    store(b).write(case("1"))
     return a, b
 
 

@@ -11,15 +11,15 @@ import numpy as np
 import pytest
 
 import csid_jax as cj
-from csid_jax._scenario_file import scenario_to_mapping
 from experiments import report
-from experiments.evaluations import Evaluations, needed, spec_key
+from experiments.cases import LAYOUT, RunOptions, case_run, store
+from experiments.evaluations import FILE, needed
 from experiments.figures import draw
 from experiments.findings import all_findings, paper_spacecraft
-from experiments.results import CaseResult, lock_folder, write_case
-from experiments.runner import RunOptions, case_settings
+from experiments.results import Values, lock_folder, spec_key
+from experiments.tasks import RunResult, mapping
 
-OWN = scenario_to_mapping(cj.Scenario(hub_mass=500.0, hub_inertia=800.0))
+OWN = mapping(cj.Scenario(hub_mass=500.0, hub_inertia=800.0))
 
 
 def slew(miss_fraction, angle=math.radians(30.0)):
@@ -32,19 +32,18 @@ def slew(miss_fraction, angle=math.radians(30.0)):
 
 def case(cid, scenario=None, slew_check=None, xi=None):
     """A finished case file's content: two iterations, the final design `xi`."""
-    start = [0.5] * 10 if cid in ("9", "11") else None
-    settings = case_settings(cid, RunOptions(max_iter=2, scenario=scenario), start)
-    xi = list(np.linspace(1.4, 0.6, 10)) if xi is None else xi
+    run = case_run(cid, RunOptions(max_iter=2, scenario=scenario))
+    xi = list(np.linspace(1.4, 0.6, LAYOUT.n_sections)) if xi is None else xi
     gamma = [*xi, 1.5, 15.0, 0.035, 0.35]
-    z = [float(v) for v in cj.to_scaled(np.asarray(gamma), 10)]
+    z = [float(v) for v in LAYOUT.to_scaled(np.asarray(gamma))]
     history = [{"f": 111.73, "pg_norm": 1.0, "z": z, "time": 0.0}, {"f": 42.0, "pg_norm": 1e-4, "z": z, "time": 1.0}]
     record = {"iteration": 1, "state": {"z": z}, "history": history, "reason": "gradient tolerance",
               "n_values": 3, "n_gradients": 2, "n_failures": 0, "elapsed": 5.0}
-    final = {"xi": xi, "gains": gamma[10:], "beam_mass": 4.0, "beam_mass_initial": 4.0, "J0": 111.73, "Jf": 42.0,
-             "pg_norm": 1e-4, "iterations": 1}
+    final = {"xi": xi, "gains": list(LAYOUT.gains(np.asarray(gamma))), "beam_mass": 4.0, "beam_mass_initial": 4.0,
+             "J0": 111.73, "Jf": 42.0, "pg_norm": 1e-4, "iterations": 1, "reason": "gradient tolerance"}
     if slew_check is not None:
         final["slew"] = slew_check
-    return CaseResult(cid, settings, record, final)
+    return RunResult(run, record, final)
 
 
 def cases(scenario=None):
@@ -52,12 +51,12 @@ def cases(scenario=None):
         "1": case("1", scenario, slew(0.001)),
         "2": case("2", scenario, slew(0.1)),
         "7": case("7", scenario),  # an old case file: no slew entry
-        "9": case("9", scenario, slew(0.0), xi=[0.5] * 10),
+        "9": case("9", scenario, slew(0.0), xi=[0.5] * LAYOUT.n_sections),
     }
 
 
 def written(tmp_path, results, **kwargs):
-    path = report.write_report(results, tmp_path, findings=all_findings(results, Evaluations()), figures=[], **kwargs)
+    path = report.write_report(results, tmp_path, findings=all_findings(results, Values()), figures=[], **kwargs)
     return path.read_text()
 
 
@@ -84,7 +83,10 @@ def test_another_spacecraft_drops_the_papers_values_and_names_its_file(tmp_path)
     assert "Findings of the paper, checked with this model" not in text
     assert "starts from the gains" not in first  # these hand-made cases record none
     gains = [2.0, 20.0, 0.05, 0.5]
-    with_gains = {c: dataclasses.replace(r, settings=dataclasses.replace(r.settings, start_gains=gains)) for c, r in results.items()}
+    with_gains = {
+        c: dataclasses.replace(r, run=dataclasses.replace(r.run, labels={**r.run.labels, "start_gains": gains}))
+        for c, r in results.items()
+    }
     first = written(tmp_path, with_gains, scenario_source="craft.toml").splitlines()[2]
     assert "G1 = 2 N m/rad, G2 = 20 N m s/rad, G3 = 0.05 N/m, G4 = 0.5 N s/m" in first
     # Rebuilt without the file's name, the report still says it is another spacecraft.
@@ -100,7 +102,7 @@ def test_fig5_overlays_the_papers_design_only_on_the_papers_spacecraft(tmp_path,
     monkeypatch.setattr(matplotlib.axes.Axes, "step", lambda ax, *a, **k: labels.append(k.get("label")) or step(ax, *a, **k))
     for scenario, paper in ((None, True), (OWN, False)):
         labels.clear()
-        made = dict(draw(cases(scenario), Evaluations(), tmp_path))
+        made = dict(draw(cases(scenario), Values(), tmp_path))
         caption = made["fig05_areas_cases_1_2.png"]
         assert ("case 1 paper" in labels) == paper and "case 1 model" in labels
         assert ("model against paper" in caption) == paper
@@ -124,15 +126,15 @@ def test_each_case_states_where_its_reference_ends_and_warns_past_2_percent(tmp_
 def test_report_command_rebuilds_the_report_from_a_folder(tmp_path, capsys):
     results = cases()
     for r in results.values():
-        write_case(tmp_path, r)
-    five = case_settings("5", RunOptions(max_iter=2))
-    write_case(tmp_path, CaseResult("5", five, failure={"error": "KeyError: 'z'", "traceback": ""}))
+        store(tmp_path).write(r)
+    five = case_run("5", RunOptions(max_iter=2))
+    store(tmp_path).write(RunResult(five, failure={"error": "KeyError: 'z'", "traceback": ""}))
     # evaluations.json: case 7's mass ray for its design, and one for another design.
-    ray = [s for s in needed(results, {}, True, None) if s["kind"] == "mass_ray"]
-    stale = {**ray[0], "gamma": [1.0] * 14}  # read first, it would make the ray's J rise
-    values = {spec_key(stale): {"beam_mass": 1.0, "J": 1.0, "theta_ref_end_deg": 0.0}}
-    values.update({spec_key(s): {"beam_mass": 4.0 * s["k"], "J": 42.0 / s["k"], "theta_ref_end_deg": 0.0} for s in ray})
-    Evaluations(values).save(tmp_path)
+    ray = [s for s in needed(results) if s["kind"] == "mass_ray"]
+    stale = {**ray[0], "gamma": [1.0] * LAYOUT.size}  # read first, it would make the ray's J rise
+    values = {spec_key(stale): {"beam_mass": 1.0, "J": 1.0, "theta_ref": [0.0, 0.0]}}
+    values.update({spec_key(s): {"beam_mass": 4.0 * s["k"], "J": 42.0 / s["k"], "theta_ref": [0.0, 0.0]} for s in ray})
+    Values(tmp_path / FILE, values).save()
     with lock_folder(tmp_path):  # a sweep writing into the folder: no report now
         assert report.main([str(tmp_path), "--no-figures"]) == 2
     assert "in use by another sweep" in capsys.readouterr().out and not (tmp_path / "report.md").exists()
@@ -147,7 +149,7 @@ def test_report_command_rebuilds_the_report_from_a_folder(tmp_path, capsys):
     # Another spacecraft's folder, named by --scenario-source; without evaluations.json.
     own = tmp_path / "own"
     for r in cases(OWN).values():
-        write_case(own, r)
+        store(own).write(r)
     assert report.main([str(own), "--no-figures", "--scenario-source", "craft.toml"]) == 0
     assert "not in" in capsys.readouterr().out  # the mass ray's evaluations are missing: said
     text = (own / "report.md").read_text()
@@ -162,7 +164,7 @@ def test_report_command_refuses_a_folder_without_case_files(tmp_path, capsys):
     assert "is not a folder" in capsys.readouterr().out
     (tmp_path / "case_notes.json").write_text("{}")
     assert report.main([str(tmp_path)]) == 2
-    assert "case_notes.json is not a csid_jax case file" in capsys.readouterr().out
+    assert "case_notes.json is not a csid_jax run file" in capsys.readouterr().out
     with pytest.raises(SystemExit) as exit_:
         report.main(["--help"])
     assert exit_.value.code == 0 and "usage: python -m experiments.report" in capsys.readouterr().out
@@ -174,7 +176,7 @@ def test_report_command_refuses_a_folder_without_case_files(tmp_path, capsys):
 
 def test_a_design_reference_is_named_as_another_problem(tmp_path):
     results = cases()
-    results["1"].settings = dataclasses.replace(results["1"].settings, scenario_overrides={"reference": "design"})
+    results["1"].run = dataclasses.replace(results["1"].run, scenario={**results["1"].run.scenario, "reference": "design"})
     text = written(tmp_path, results)
     assert "Reference torque of case(s) 1: each design's own (reference = 'design')" in text
     assert "Reference torque of" not in written(tmp_path, cases())

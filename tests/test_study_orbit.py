@@ -1,4 +1,4 @@
-"""The orbit study's smoke version, run as the studies run (Dask tasks, then outputs):
+"""The orbit study on a tiny plan, run as the studies run (Dask tasks, then outputs):
 its worlds, weights and cross-flights must be consistent, whatever its tiny numbers."""
 
 import json
@@ -9,14 +9,18 @@ import pytest
 
 import csid_jax as cj
 from experiments.studies import orbit
+from experiments.tasks import Store
 
-from .helpers import run_smoke_study
+from .helpers import run_study
+
+# Two short slews, both cases, two iterations: every code path, numbers that mean nothing.
+PLAN = orbit.Plan("test", slew_times=(4.0, 8.0), cases=("1", "10"), max_iter=2)
 
 
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     folder = tmp_path_factory.mktemp("orbit")
-    settings, written = run_smoke_study(orbit, folder)
+    settings, written = run_study(orbit, folder, PLAN)
     return settings, written, json.loads((folder / "orbit.json").read_text())
 
 
@@ -27,7 +31,8 @@ def test_outputs_exist_and_name_every_slew_time(study):
     assert {"orbit.json", "orbit.md", "orbit_design_difference.png"} <= names
     assert (settings.folder / "orbit_design_difference.png").stat().st_size > 1000
     markdown = (settings.folder / "orbit.md").read_text()
-    for t_m in orbit.grid(settings)["slew_times"]:
+    assert data["slew_times"] == list(PLAN.slew_times) and data["mode"] == "test"
+    for t_m in data["slew_times"]:
         assert f"| {t_m:g} |" in markdown
     assert "recalibrated on the uniform start in orbit" in markdown
     # Every (t_m, case) pair is compared; 2 cases x 2 worlds optimized at each t_m.
@@ -37,11 +42,11 @@ def test_outputs_exist_and_name_every_slew_time(study):
 
 def test_worlds_share_the_weights_and_differ_only_in_mu(study):
     settings, _, data = study
-    specs = {p.stem: json.loads(p.read_text())["spec"] for p in (settings.folder / "runs").glob("*.json")}
+    runs = Store(settings.folder / "runs")
     for t_m in data["slew_times"]:
         for case, a in orbit.CASES.items():
-            with_orbit = specs[f"case{case}-tm{t_m:g}-orbit"]["scenario"]
-            without = specs[f"case{case}-tm{t_m:g}-no-orbit"]["scenario"]
+            with_orbit = runs.read(f"case{case}-tm{t_m:g}-orbit").run.scenario
+            without = runs.read(f"case{case}-tm{t_m:g}-no-orbit").run.scenario
             assert without["mu"] == 0.0 and with_orbit["mu"] == pytest.approx(float(cj.Scenario().mu))
             assert {k for k in with_orbit if with_orbit[k] != without[k]} == {"mu"}
             assert with_orbit["slew_time"] == t_m and with_orbit["t_final"] == 3 * t_m
@@ -55,7 +60,7 @@ def test_weights_recalibrated_on_the_uniform_start(study):
         # case 10 adds a M_B of the uniform beam.
         j0 = data["runs"][f"case1-tm{p['t_m']:g}-orbit"]["J0"]
         assert j0 == pytest.approx(111.73, rel=1e-6)
-        uniform_mass = float(cj.beam_mass(np.ones(10), cj.Scenario()))
+        uniform_mass = float(cj.beam_mass(np.ones(cj.Scenario().n_sections), cj.Scenario()))
         assert data["runs"][f"case10-tm{p['t_m']:g}-orbit"]["J0"] == pytest.approx(111.73 + 0.1 * uniform_mass, rel=1e-6)
         # T* ~ 1/t_m^2, the gravity-gradient scale independent of t_m.
         t_star = float(cj.reference_torque_amplitude(cj.Scenario(slew_time=p["t_m"], t_final=3 * p["t_m"])))
@@ -79,7 +84,7 @@ def test_cross_flights_are_consistent(study):
 
 
 def test_compare_measures_areas_absolute_and_gains_relative():
-    xi = np.ones(10)
+    xi = np.ones(cj.Scenario().n_sections)
     gains = np.array([1.5, 15.0, 0.035, 0.35])
     moved = xi.copy()
     moved[3] = 1.004

@@ -4,7 +4,10 @@ import numpy as np
 
 from experiments.studies import paper_check
 
-from .helpers import run_smoke_study
+from .helpers import run_study
+
+# The first four published points on a short horizon: every code path, quickly.
+PLAN = paper_check.Plan("test", points=4, overrides={"t_final": 30.0, "slew_time": 20.0})
 
 
 def test_the_fit_recovers_known_weights_and_flags_an_impossible_ordering():
@@ -27,8 +30,8 @@ def test_the_fit_recovers_known_weights_and_flags_an_impossible_ordering():
     assert not paper_check.ordering_conflicts(points[:-1], {"feedback": values[:-1], "total": values[:-1]})
 
 
-def test_the_smoke_study_writes_its_outputs(tmp_path):
-    settings, written = run_smoke_study(paper_check, tmp_path)
+def test_the_study_on_a_small_plan_writes_its_outputs(tmp_path):
+    settings, written = run_study(paper_check, tmp_path, PLAN)
     assert {p.name for p in written} == {"paper_check.json", "paper_check.md", "paper_check_fit.png"}
     text = (tmp_path / "paper_check.md").read_text()
     assert "Table 2 uniform (case 1 J0)" in text and "**Verdict:**" in text

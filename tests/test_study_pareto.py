@@ -1,5 +1,6 @@
-"""The pareto study's smoke version, run as the studies run (Dask tasks, then outputs):
-its chains, mass weights and front must be consistent, whatever its tiny numbers."""
+"""The pareto study on a tiny plan, run as the studies run (Dask tasks, then outputs):
+its chains, mass weights and front must be consistent, whatever its tiny numbers; and its
+outputs from a front with unconverged points."""
 
 import json
 from pathlib import Path
@@ -9,14 +10,22 @@ import pytest
 
 import csid_jax as cj
 from experiments.studies import pareto
+from experiments.studies._common import StudySettings
+from experiments.tasks import Store
 
-from .helpers import run_smoke_study
+from .helpers import run_study
+
+# A 4 s slew with its weights calibrated on the uniform start (J0 = 111.73, as
+# `csid_jax.calibrate_weights` gives them), so the mass term weighs as in the study; two
+# mass weights, two iterations.
+SHORT = {"slew_time": 4.0, "t_final": 12.0, "w_q": 0.0330794, "w_r": 0.000853963, "w_s": 18.7015}
+PLAN = pareto.Plan("test", (100.0, 0.01), max_iter=2, overrides=SHORT)
 
 
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     folder = tmp_path_factory.mktemp("pareto")
-    settings, written = run_smoke_study(pareto, folder)
+    settings, written = run_study(pareto, folder, PLAN)
     return settings, written, json.loads((folder / "pareto.json").read_text())
 
 
@@ -34,23 +43,29 @@ def test_outputs_exist_and_name_every_mass_weight(study):
 
 def test_chains_run_from_the_largest_a_down_with_each_sets_optimizer(study):
     settings, _, data = study
-    specs = {p.stem: json.loads(p.read_text())["spec"] for p in (settings.folder / "runs").glob("*.json")}
+    files = Store(settings.folder / "runs")
+    runs = {key: files.read(key).run for key in files.keys()}
     weights = data["weights"]
     assert weights == sorted(weights, reverse=True)
     for constraints, optimizer in (("CU", "gauss-newton"), ("UU", "bfgs")):
-        first = specs[pareto.key(constraints, weights[0])]
-        assert first["gamma0"] == pytest.approx([float(v) for v in cj.initial_design("uniform")]) and first["after"] is None
+        first = runs[pareto.key(constraints, weights[0])]
+        assert first.gamma0 == pytest.approx([float(v) for v in cj.initial_design("uniform")]) and first.after is None
         for larger, smaller in zip(weights, weights[1:]):
-            spec = specs[pareto.key(constraints, smaller)]
-            assert spec["after"] == pareto.key(constraints, larger) and spec["gamma0"] is None
+            run = runs[pareto.key(constraints, smaller)]
+            assert run.after == pareto.key(constraints, larger) and run.gamma0 is None and run.warm == "design"
         for a in weights:
-            spec = specs[pareto.key(constraints, a)]
-            assert spec["constraints"] == constraints and spec["optimizer"] == optimizer
-            assert spec["scenario"]["mass_weight"] == a and not spec["mass_ray_stop"]
+            run = runs[pareto.key(constraints, a)]
+            assert run.constraints == constraints and run.optimizer == optimizer
+            assert run.scenario["mass_weight"] == a and not run.mass_ray_stop
+            assert run.scenario["slew_time"] == SHORT["slew_time"]  # the plan's overrides
     # a = 0: UU with the mass-ray stop from the uniform start; CU continues its chain.
-    uu0 = specs[pareto.key("UU", 0.0)]
-    assert uu0["mass_ray_stop"] and uu0["scenario"]["mass_weight"] == 0.0 and uu0["after"] is None
-    assert specs[pareto.key("CU", 0.0)]["after"] == pareto.key("CU", weights[-1])
+    uu0 = runs[pareto.key("UU", 0.0)]
+    assert uu0.mass_ray_stop and uu0.scenario["mass_weight"] == 0.0 and uu0.after is None
+    assert runs[pareto.key("CU", 0.0)].after == pareto.key("CU", weights[-1])
+    # The warm start is the previous optimum: each chain's second run starts where the first ended.
+    second = files.read(pareto.key("CU", weights[1]))
+    start = cj.Scenario().design.to_scaled(files.read(pareto.key("CU", weights[0])).gamma)
+    np.testing.assert_allclose(second.record["history"][0]["z"], start, rtol=1e-12)
 
 
 def test_front_is_consistent(study):
@@ -110,8 +125,8 @@ def test_the_full_runs_front_in_the_docs():
         assert f"| {a:.3g} |" in markdown
 
 
-def quick_like(tmp_path, converged_uu, uu_zero=None):
-    """A quick run's pareto.json (a = 100, 1, 0.01) made from the full run's points: CU
+def quick_like(converged_uu, uu_zero=None):
+    """A quick run's data (a = 100, 1, 0.01) made from the full run's points: CU
     converged, UU stopped on the iteration limit except at the a in `converged_uu`; UU at
     a = 0 also on the iteration limit, unless `uu_zero` (a stop reason) is given."""
     full = json.loads(FULL.read_text())
@@ -126,7 +141,6 @@ def quick_like(tmp_path, converged_uu, uu_zero=None):
         data["a_zero"]["UU"].update(reason="iteration limit", iterations=60)
     else:
         data["a_zero"]["UU"]["reason"] = uu_zero
-    (tmp_path / "pareto.json").write_text(json.dumps(data))
     return data
 
 
@@ -144,8 +158,8 @@ def test_unconverged_points_are_marked_and_support_no_finding(tmp_path, monkeypa
         return save(fig, settings, name)
 
     monkeypatch.setattr(pareto, "save_figure", keep)
-    quick_like(tmp_path, converged_uu=[1.0, 0.01])
-    pareto.rewrite_outputs(tmp_path)
+    settings = StudySettings(folder=tmp_path, scenario=cj.Scenario(), progress=False)
+    pareto.outputs(settings, quick_like(converged_uu=[1.0, 0.01]))
     markdown = (tmp_path / "pareto.md").read_text()
     for name in ("pareto_front.png", "pareto_mass.png"):
         legend, open_ = figures[name]
@@ -166,8 +180,7 @@ def test_unconverged_points_are_marked_and_support_no_finding(tmp_path, monkeypa
     plt.close("all")
 
     # Every run converged: the findings are stated, the fit made through its 3 points.
-    quick_like(tmp_path, converged_uu=[100.0, 1.0, 0.01], uu_zero=cj.StopReason.NO_FINITE_MINIMIZER)
-    pareto.rewrite_outputs(tmp_path)
+    pareto.outputs(settings, quick_like(converged_uu=[100.0, 1.0, 0.01], uu_zero=cj.StopReason.NO_FINITE_MINIMIZER))
     markdown = (tmp_path / "pareto.md").read_text()
     assert "UU has a finite minimizer at every a > 0 of the grid (3 values" in markdown
     assert "least squares in log-log" in markdown and "did not converge" not in markdown

@@ -1,6 +1,6 @@
 """The sensitivity study: its implicit-function-theorem derivatives on a box-constrained
 quadratic whose optimum is known in closed form, checked against re-optimizing it with the
-study's optimizer; and the smoke version of the whole study on an in-process Dask client."""
+study's optimizer; and the whole study on a small plan on an in-process Dask client."""
 
 import json
 
@@ -10,7 +10,7 @@ import pytest
 import csid_jax as cj
 from experiments.studies import sensitivity as study
 
-from .helpers import run_smoke_study
+from .helpers import run_study
 from .problems import ACTIVE, C0, C1, FREE, SENSITIVITY_LAYOUT, Z_STAR, A
 from .problems import sensitivity_quadratic as quadratic_problem
 
@@ -53,13 +53,33 @@ def test_ift_matches_closed_form_and_reoptimization():
     assert [r["verdict"] for r in bad] == ["DISAGREE", "below resolution", "within resolution"]
 
 
-def test_smoke_study_writes_its_outputs(tmp_path):
-    settings, written = run_smoke_study(study, tmp_path / "sensitivity")
+# The tests' plan: a 40 s horizon, a cheaper solver, loose tolerances, a one-mode model;
+# case 1 and one parameter. Its numbers mean nothing; it runs every code path.
+SMALL = {
+    "t_final": 40.0,
+    "slew_time": 30.0,
+    "solver": "tsit5",
+    "rtol": 1e-6,
+    "atol": 1e-6,
+    "n_modes": 1,
+    "elements_per_section": 1,
+    "geometric_stiffening": False,
+    "eta0": [0.0],
+    "eta_rate0": [0.0],
+}
+PLAN = study.Plan(
+    "test", ("1",), ("slew_time",), gtol=1e-4, reopt_gtol=1e-4, max_iter=10, reopt_max_iter=3, overrides=SMALL
+)
+
+
+def test_the_study_on_a_small_plan_writes_its_outputs(tmp_path):
+    settings, written = run_study(study, tmp_path / "sensitivity", PLAN)
     names = sorted(p.name for p in written)
     assert names == ["sensitivity.json", "sensitivity.md", "sensitivity_normalized.png"]
     data = json.loads((settings.folder / "sensitivity.json").read_text())
     case = data["cases"]["1"]
-    assert case["free"][-4:] == ["G1", "G2", "G3", "G4"]
+    gains = list(cj.Scenario().design.gain_names)
+    assert case["free"][-len(gains) :] == gains
     assert case["h_symmetry"] < 1e-6  # forward-over-forward through the solve: a symmetric Hessian
     # (The smoke optimum is not converged: H_FF need not be positive definite there.)
     np.testing.assert_allclose(

@@ -6,9 +6,8 @@ import numpy as np
 import pytest
 
 from experiments import compare, sweep
-from experiments.cases import get_case
-from experiments.results import CaseResult, read_case, write_case
-from experiments.runner import RunOptions, case_settings, run_case
+from experiments.cases import LAYOUT, RunOptions, case_run, get_case, store
+from experiments.tasks import RunResult, run
 
 SHORT = ["--t-final", "20", "--slew-time", str(20.0 / 3), "--rtol", "1e-7"]
 
@@ -23,7 +22,7 @@ def test_sweep_cli_writes_results_report_and_figures(tmp_path):
         rec = data["record"]
         assert rec["reason"] in ("gradient tolerance", "iteration limit")
         assert len(rec["history"]) == rec["iteration"] + 1
-        assert len(data["final"]["xi"]) == 10 and len(data["final"]["gains"]) == 4
+        assert len(data["final"]["xi"]) == LAYOUT.n_sections and len(data["final"]["gains"]) == LAYOUT.n_gains
         assert data["final"]["beam_mass"] > 0 and rec["n_gradients"] >= 1
     assert json.loads((tmp_path / "case_1-no-orbit.json").read_text())["orbit"] is False
     assert json.loads((tmp_path / "case_7-mass.json").read_text())["mass_weight"] == pytest.approx(0.1)
@@ -57,18 +56,19 @@ def test_sweep_cli_writes_results_report_and_figures(tmp_path):
 
 def test_resume_after_interrupt_gives_the_same_result(tmp_path):
     options = RunOptions(max_iter=4, overrides={"t_final": 20.0, "slew_time": 20.0 / 3, "rtol": 1e-7, "atol": 1e-7})
-    whole = run_case("1", options)
+    case = case_run("1", options)
+    whole = run(case)
     saved = []
 
     def interrupt(result):  # what Ctrl-C does to a running case: it stops after a checkpoint
-        saved.append(result)
+        saved.append(RunResult.from_json(json.loads(json.dumps(result.to_json()))))  # as the case file holds it
         if result.record["iteration"] >= 2:
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        run_case("1", options, checkpoint=interrupt)
+        run(case, checkpoint=interrupt)
     assert saved[-1].record["iteration"] == 2 and saved[-1].record["reason"] is None
-    resumed = run_case("1", options, saved=saved[-1])
+    resumed = run(case, saved=saved[-1].record)
     a, b = whole.record, resumed.record
     assert a["reason"] == b["reason"] and a["iteration"] == b["iteration"]
     assert [h["f"] for h in a["history"]] == [h["f"] for h in b["history"]]
@@ -99,17 +99,17 @@ def test_a_failing_case_fails_alone(tmp_path):
     options = RunOptions(
         max_iter=1, overrides={"max_steps": 20_000, "t_final": 20.0, "slew_time": 20.0 / 3, "rtol": 1e-7, "atol": 1e-7}
     )
-    broken = {"iteration": 0, "state": {}, "history": [{"f": 1.0, "pg_norm": 1.0, "z": [1.0] * 14, "time": 0.0}],
+    broken = {"iteration": 0, "state": {}, "history": [{"f": 1.0, "pg_norm": 1.0, "z": [1.0] * LAYOUT.size, "time": 0.0}],
               "reason": None, "n_values": 1, "n_gradients": 1, "n_failures": 0}
-    write_case(tmp_path, CaseResult("5", case_settings("5", options), broken))
+    store(tmp_path).write(RunResult(case_run("5", options), broken))
     argv = ["--cases", "1,9", "--resume", "--max-iter", "1", "--jobs", "2", "--no-headline", "--no-figures"]
     status = sweep.main([*argv, "--out", str(tmp_path), *SHORT])
     assert status == 1
-    assert read_case(tmp_path / "case_1.json").record["reason"] == "iteration limit"
-    five = read_case(tmp_path / "case_5.json")
+    assert store(tmp_path).read("1").record["reason"] == "iteration limit"
+    five = store(tmp_path).read("5")
     kind = five.failure["error"].split(":")[0]  # KeyError, or minimize's own check of the state
     assert kind in ("KeyError", "ValueError") and five.record["state"] == {}  # kept for inspection
-    nine = read_case(tmp_path / "case_9.json")
+    nine = store(tmp_path).read("9")
     assert nine.failure["error"] == "starts from case 5, which failed"
     report = (tmp_path / "report.md").read_text()
     assert "## Failed cases" in report and f"**case 5**: {kind}" in report
@@ -126,9 +126,11 @@ def test_scenario_file_reaches_the_case_files_and_resume_refuses_another(tmp_pat
     argv = ["--cases", "1", "--max-iter", "1", "--jobs", "1", "--no-headline", "--no-figures", "--no-progress", *SHORT]
     assert sweep.main([*argv, "--out", str(out), "--scenario", str(craft)]) == 0
     data = json.loads((out / "case_1.json").read_text())
-    assert data["scenario"]["hub_mass"] == 150.0 and data["scenario"]["w_q"] != pytest.approx(831.668, rel=1e-3)
+    # The file's spacecraft (`base_scenario`) and the case's own scenario, which the worker flew.
+    assert data["base_scenario"]["hub_mass"] == data["scenario"]["hub_mass"] == 150.0
+    assert data["scenario"]["w_q"] != pytest.approx(831.668, rel=1e-3)
     assert data["final"]["J0"] == pytest.approx(111.73, rel=1e-6)
-    assert read_case(out / "case_1.json").settings.scenario == data["scenario"]
+    assert store(out).read("1").run.scenario == data["scenario"]
     assert f"Base scenario (`{craft}`): the nominal one with hub_mass = 150, slew_time" in (out / "report.md").read_text()
     capsys.readouterr()
     other = tmp_path / "other.toml"
@@ -142,19 +144,16 @@ def test_scenario_file_reaches_the_case_files_and_resume_refuses_another(tmp_pat
     assert "missing.toml does not exist" in capsys.readouterr().out
 
 
-def test_a_case_file_without_a_scenario_reads_as_the_nominal_scenario():
-    import csid_jax as cj
-    from csid_jax._scenario_file import scenario_to_mapping
+def test_a_case_is_what_it_computes_whatever_names_its_spacecraft():
+    from experiments.tasks import mapping
 
-    options = RunOptions(max_iter=1)
-    old = CaseResult("1", case_settings("1", options)).to_json()
-    assert "scenario" not in old  # the nominal scenario writes the file as before
-    settings = CaseResult.from_json(old).settings
-    assert settings.scenario is None
-    nominal = case_settings("1", RunOptions(max_iter=1, scenario=scenario_to_mapping(cj.Scenario())))
-    assert settings.differences(nominal) == []
-    heavy = case_settings("1", RunOptions(max_iter=1, scenario={**nominal.scenario, "hub_mass": 300.0}))
-    assert settings.differences(heavy) == ["scenario.hub_mass: 120.0 (saved) != 300.0 (this command)"]
+    plain = RunResult.from_json(RunResult(case_run("1", RunOptions(max_iter=1))).to_json()).run
+    assert plain.labels["base_scenario"] is None  # the nominal spacecraft, no --scenario
+    # The nominal spacecraft given as a file's fields is the same run; another hub is not.
+    nominal = case_run("1", RunOptions(max_iter=1, scenario=mapping()))
+    assert plain.differences(nominal) == []
+    heavy = case_run("1", RunOptions(max_iter=1, scenario=mapping(hub_mass=300.0)))
+    assert plain.differences(heavy) == ["scenario.hub_mass: 120.0 (saved) != 300.0 (this command)"]
 
 
 OWN_CRAFT = """\
@@ -182,7 +181,7 @@ def test_own_spacecraft_through_the_sweep_and_through_the_api_is_the_same_proble
     argv = ["--cases", "1", "--max-iter", "2", "--jobs", "1", "--no-figures", "--no-progress"]
     assert sweep.main([*argv, "--scenario", str(craft), "--out", str(out)]) == 0
     said = capsys.readouterr().out
-    swept = read_case(out / "case_1.json")
+    swept = store(out).read("1")
 
     # The API recipe (README): the spacecraft, csid_jax.starting_point, Problem, minimize.
     own = cj.Scenario.at_altitude(
@@ -190,27 +189,29 @@ def test_own_spacecraft_through_the_sweep_and_through_the_api_is_the_same_proble
         slew_angle=-0.5235987755982988, slew_time=10.0, t_final=20.0, rtol=1e-7, atol=1e-7, reference="design",
     )
     scenario, gamma0 = cj.starting_point(own)
+    layout = scenario.design
     record = cj.minimize(
-        cj.Problem(scenario, cj.ConstraintSet("CU")), cj.ProjectedGaussNewton(), cj.to_scaled(gamma0, 10),
+        cj.Problem(scenario, cj.ConstraintSet("CU")), cj.ProjectedGaussNewton(), layout.to_scaled(gamma0),
         max_iter=2, gtol=1e-3,
     )
 
     # The same start: the uniform areas with starting_gains, not the paper's Table 2 gains.
-    np.testing.assert_allclose(swept.settings.start_gains, np.asarray(gamma0[10:]), rtol=1e-12)
-    assert not np.allclose(swept.settings.start_gains, cj.initial_design("uniform")[10:], rtol=1e-3)
-    np.testing.assert_allclose(swept.record["history"][0]["z"], cj.to_scaled(gamma0, 10), rtol=1e-12)
+    np.testing.assert_allclose(swept.run.labels["start_gains"], np.asarray(layout.gains(gamma0)), rtol=1e-12)
+    assert not np.allclose(swept.run.labels["start_gains"], layout.gains(cj.initial_design("uniform")), rtol=1e-3)
+    np.testing.assert_allclose(swept.record["history"][0]["z"], layout.to_scaled(gamma0), rtol=1e-12)
     # The same weights, calibrated there: J0 is the paper's 111.73 on this spacecraft too.
     for w in ("w_q", "w_r", "w_s"):
-        assert swept.settings.scenario[w] == pytest.approx(float(getattr(scenario, w)), rel=1e-12)
+        assert swept.run.scenario[w] == pytest.approx(float(getattr(scenario, w)), rel=1e-12)
+        assert swept.run.labels["base_scenario"][w] == swept.run.scenario[w]
     assert swept.final["J0"] == pytest.approx(111.73, rel=1e-9)
-    assert swept.settings.scenario["reference"] == "design"
+    assert swept.run.scenario["reference"] == "design"
     # The same run (the worker runs XLA with configure_cpu's flags, this process without:
     # the last digits of z differ).
     np.testing.assert_allclose([h["f"] for h in swept.record["history"]], [h["f"] for h in record["history"]], rtol=1e-9)
     np.testing.assert_allclose(swept.record["state"]["z"], record["state"]["z"], rtol=1e-7, atol=1e-12)
     assert swept.record["reason"] == record["reason"] and swept.record["iteration"] == record["iteration"]
     # What the sweep said about it.
-    g1 = float(gamma0[10])
+    g1 = float(layout.gains(gamma0)[0])
     assert f"starting gains (csid_jax.starting_gains of {craft}): G1 = {g1:.6g} N m/rad, G2 = " in said
     assert "N m s/rad, G3 = " in said and "N/m, G4 = " in said
     assert f"weights at the start (calibrated at the uniform areas with these gains): w_q = {float(scenario.w_q):.6g}" in said

@@ -14,12 +14,13 @@ import time
 
 import pytest
 
-from experiments import cli, cluster, results
-from experiments.cases import ALL_IDS
-from experiments.results import CaseResult, ResultsError, lock_folder, write_text_atomic
-from experiments.runner import RunOptions, case_settings, resumable, summarize
+from experiments import cli, cluster, results, tasks
+from experiments.cases import ALL_IDS, LAYOUT, RunOptions, case_run, store
+from experiments.results import ResultsError, lock_folder, write_text_atomic
+from experiments.tasks import RunResult, summary
 
 SHORT_OPTIONS = RunOptions(max_iter=5, overrides={"max_steps": 20_000, "t_final": 20.0, "slew_time": 20.0 / 3})
+Z = [1.0] * LAYOUT.size
 
 
 def _no_computing(monkeypatch):
@@ -131,9 +132,9 @@ def test_reference_is_set_for_every_case_and_resume_refuses_a_change(tmp_path):
     assert options.overrides["reference"] == "design" and scenario.reference == "design"
     assert get_reference(options, "1") == get_reference(options, "10-no-orbit") == "design"
     paper, _ = cli._options(cli.parse_args([]))
-    saved = CaseResult("1", case_settings("1", paper), {"iteration": 1, "history": [{}]})
-    with pytest.raises(ResultsError, match="other settings"):
-        resumable(saved, case_settings("1", options))
+    assert case_run("1", paper).differences(case_run("1", options)) == [
+        "scenario.reference: 'nominal' (saved) != 'design' (this command)"
+    ]
     # A file's spacecraft: "design" unless the file says otherwise; the flag wins.
     craft = tmp_path / "craft.toml"
     craft.write_text("hub_mass = 150.0\n")
@@ -141,13 +142,11 @@ def test_reference_is_set_for_every_case_and_resume_refuses_a_change(tmp_path):
     assert sc.reference == own.scenario["reference"] == "design" and "reference" not in own.overrides
     nominal, sc = cli._options(cli.parse_args(["--scenario", str(craft), "--reference", "nominal"]))
     assert sc.reference == nominal.scenario["reference"] == "nominal"
-    assert case_settings("1", own).differences(case_settings("1", nominal))
+    assert case_run("1", own).differences(case_run("1", nominal))
 
 
 def get_reference(options, case_id):
-    from experiments.cases import get_case
-
-    return get_case(case_id).scenario(options.scenario, **options.overrides).reference
+    return case_run(case_id, options).scenario["reference"]
 
 
 # --- the results folder ------------------------------------------------------------
@@ -202,21 +201,21 @@ def test_an_atomic_write_that_fails_leaves_the_old_file_and_no_tmp(tmp_path, mon
 
 
 def test_a_checkpoint_that_cannot_be_written_stops_the_writes_without_a_traceback(tmp_path, monkeypatch, capsys):
-    progress = cluster._Progress(tmp_path, total=1, enabled=False)
+    progress = cluster._Progress(store(tmp_path), total=1, enabled=False)
     calls = []
 
-    def full(out, result):
+    def full(self, result):
         calls.append(result.record["iteration"])
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
-    monkeypatch.setattr(cluster, "write_case", full)
+    monkeypatch.setattr(tasks.Store, "write", full)
     for iteration in (1, 2):
         progress.checkpoint(_event(iteration))
     progress.close()
     assert calls == [1]  # nothing more is tried
     assert progress.error == f"cannot write {tmp_path / 'case_1.json'} (No space left on device)"
     assert "Traceback" not in capsys.readouterr().out
-    error = cluster._write_error(progress.error)
+    error = cluster.write_error(progress.error)
     assert "the run stops here" in str(error) and "--resume" in str(error) and "\n" not in str(error)
 
 
@@ -326,34 +325,34 @@ def test_an_unused_port_as_scheduler_is_refused_in_one_line():
 # --- what the sweep says while running ---------------------------------------------
 
 
-def _event(iteration, attempt=None, failures=(), case="1"):
-    record = {"iteration": iteration, "state": {"z": [1.0] * 14}, "reason": None, "n_values": 3, "n_gradients": 2,
+def _event(iteration, attempt="a", failures=(), case="1"):
+    """A worker's event: case `case` at `iteration`, in the run attempt `attempt`."""
+    record = {"iteration": iteration, "state": {"z": Z}, "reason": None, "n_values": 3, "n_gradients": 2,
               "n_failures": len(failures), "failures": list(failures),
-              "history": [{"f": float(iteration), "pg_norm": 1.0, "z": [1.0] * 14}] * (iteration + 1)}
-    result = CaseResult(case, case_settings(case, SHORT_OPTIONS), record).to_json()
-    message = result if attempt is None else {"case": case, "attempt": attempt, "result": result}
-    return None, json.dumps(message)
+              "history": [{"f": float(iteration), "pg_norm": 1.0, "z": Z}] * (iteration + 1)}
+    result = RunResult(case_run(case, SHORT_OPTIONS), record).to_json()
+    return None, json.dumps({"key": case, "attempt": attempt, "result": result})
 
 
 def test_a_rerun_of_a_case_is_said_in_a_line(tmp_path, capsys):
-    progress = cluster._Progress(tmp_path, total=1, enabled=False)
-    progress.checkpoint((None, json.dumps({"case": "1", "attempt": "a", "start": 0})))
+    progress = cluster._Progress(store(tmp_path), total=1, enabled=False)
+    progress.checkpoint((None, json.dumps({"key": "1", "attempt": "a", "start": 0})))
     progress.checkpoint(_event(1, "a"))
     progress.checkpoint(_event(2, "a"))
     assert "worker was lost" not in capsys.readouterr().out
-    progress.checkpoint((None, json.dumps({"case": "1", "attempt": "b", "start": 0})))  # the worker died
+    progress.checkpoint((None, json.dumps({"key": "1", "attempt": "b", "start": 0})))  # the worker died
     progress.checkpoint(_event(1, "b"))
     progress.close()
     lines = [line for line in capsys.readouterr().out.splitlines() if "worker was lost" in line]
     assert lines == [
-        "case 1: its worker was lost; Dask reruns the case on another worker from iteration 0, where this sweep "
-        "started it; its case file keeps iteration 2 until the rerun passes it"
+        "case 1: its worker was lost; Dask reruns it on another worker from iteration 0, where this command "
+        "started it; its file keeps iteration 2 until the rerun passes it"
     ]
-    assert results.read_case(tmp_path / "case_1.json").record["iteration"] == 2
+    assert store(tmp_path).read("1").record["iteration"] == 2
 
 
 def test_off_a_terminal_there_is_no_bar_but_status_lines(tmp_path, capsys):
-    progress = cluster._Progress(tmp_path, total=2, enabled=True, interval=0.0)  # capsys: not a terminal
+    progress = cluster._Progress(store(tmp_path), total=2, enabled=True, interval=0.0)  # capsys: not a terminal
     assert progress.bar.disable
     progress.checkpoint(_event(1))
     progress.checkpoint(_event(2))
@@ -373,19 +372,25 @@ def test_the_case_line_states_the_slew_and_warns_past_two_percent():
 
     import csid_jax as cj
 
-    record = {"iteration": 3, "state": {"z": list(cj.to_scaled(cj.initial_design("uniform"), 10))},
-              "history": [{"f": 111.73, "pg_norm": 1.0, "z": list(cj.to_scaled(cj.initial_design("uniform"), 10))}],
-              "reason": "iteration limit", "n_values": 4, "n_gradients": 4, "n_failures": 0, "elapsed": 3.0}
+    scenario = cj.Scenario()
+    gamma = cj.initial_design("uniform")
+    z = list(scenario.design.to_scaled(gamma))
+    record = cj.OptimizationRecord(
+        iteration=3, state={"z": z, "f": 111.73}, history=[{"f": 111.73, "pg_norm": 1.0, "z": z}],
+        gamma=[float(g) for g in gamma], J=111.73, beam_mass=float(cj.beam_mass(scenario.design.areas(gamma), scenario)),
+        reason=cj.StopReason.ITERATION_LIMIT, n_values=4, n_gradients=4, n_failures=0, elapsed=3.0,
+    )
     for end, warned in ((-0.01 * math.pi / 4, False), (-0.1 * math.pi / 4, True)):
         record["slew"] = {"commanded": 0.0, "reference_end": end, "slew_angle": -math.pi / 4}
-        final = summarize(record, cj.Scenario())
+        final = summary(record, scenario)
         assert final["slew"] == record["slew"]  # for the report
-        line = cluster._line(CaseResult("1", case_settings("1", SHORT_OPTIONS), record, final))
+        assert final["xi"] == list(scenario.design.areas(gamma)) and final["beam_mass"] == final["beam_mass_initial"]
+        line = cluster.line(RunResult(case_run("1", SHORT_OPTIONS), record, final))
         first, second = line.splitlines()
         assert first.startswith("case 1: J 111.7 -> 111.7, 3 it")
         assert second.startswith("case 1: rigid reference ends at ") and ("WARNING" in second) is warned
     del record["slew"]
-    assert "slew" not in summarize(record, cj.Scenario())  # a record from before the check
+    assert "slew" not in summary(record, scenario)  # a record without a slew check
 
 
 # --- benchmarks ----------------------------------------------------------------------
@@ -431,40 +436,38 @@ def test_benchmark_json_is_written_atomically(tmp_path, monkeypatch):
 
 
 def test_a_disk_that_fills_mid_run_ends_it_in_one_line_keeping_what_was_written(tmp_path, capsys, monkeypatch):
-    from experiments.evaluations import Evaluations
+    real_write, written = tasks.Store.write, []
 
-    real_write, written = cluster.write_case, []
-
-    def filling(out, result):  # the first checkpoint fits, then the disk is full
+    def filling(self, result):  # the first checkpoint fits, then the disk is full
         if written:
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
         written.append(result.record["iteration"])
-        return real_write(out, result)
+        return real_write(self, result)
 
-    monkeypatch.setattr(cluster, "write_case", filling)
+    monkeypatch.setattr(tasks.Store, "write", filling)
     argv = ["--cases", "1", "--max-iter", "3", "--jobs", "1", "--no-figures", "--no-progress", "--t-final", "20",
             "--slew-time", str(20 / 3), "--rtol", "1e-7", "--out", str(tmp_path)]
     assert cli.main(argv) == 2
     captured = capsys.readouterr()
     errors = [line for line in captured.out.splitlines() if line.startswith("error:")]
     assert errors == [
-        f"error: cannot write {tmp_path / 'case_1.json'} (No space left on device): the run stops here; every case "
+        f"error: cannot write {tmp_path / 'case_1.json'} (No space left on device): the run stops here; every "
         "file keeps its last saved iteration. Free some space, then continue with --resume."
     ]
     assert "Traceback" not in captured.out + captured.err
-    assert results.read_case(tmp_path / "case_1.json").record["iteration"] == written[0]  # valid, as last saved
+    assert store(tmp_path).read("1").record["iteration"] == written[0]  # valid, as last saved
     assert not (tmp_path / ".sweep.lock").exists() and not (tmp_path / "report.md").exists()
 
     # Space for the case files again, but not for evaluations.json: the report is still written.
-    monkeypatch.setattr(cluster, "write_case", real_write)
+    monkeypatch.setattr(tasks.Store, "write", real_write)
 
-    def full(self, out):
+    def full(self):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
-    monkeypatch.setattr(Evaluations, "save", full)
+    monkeypatch.setattr(results.Values, "save", full)
     assert cli.main([*argv, "--resume"]) == 2
     said = capsys.readouterr().out
     assert f"error: cannot write {tmp_path / 'evaluations.json'} (No space left on device)" in said
-    assert results.read_case(tmp_path / "case_1.json").finished
+    assert store(tmp_path).read("1").finished
     assert (tmp_path / "report.md").stat().st_size > 0 and not (tmp_path / "evaluations.json").exists()
     assert all(p.stat().st_size > 0 for p in tmp_path.iterdir() if p.is_file())  # never a 0-byte file

@@ -10,8 +10,9 @@
   fitted to its published J values.
 
 Each writes `<out>/<name>/`: `<name>.json`, its figures (`*.png`) and `<name>.md`, a
-markdown section for the README. The optimizations run as Dask tasks
-(`experiments.studies._tasks`) on the sweep's embedded cluster or on `--scheduler`.
+markdown section for the README. The optimizations run as Dask tasks (the sweep's own,
+`experiments.tasks` and `experiments.cluster`) on an embedded cluster or on `--scheduler`;
+each study's `PLANS` holds its full and its `--quick` version.
 """
 
 STUDIES = ("orbit", "pareto", "sensitivity", "paper-check")

@@ -1,4 +1,12 @@
-"""What every study shares: its settings and its outputs."""
+"""What every study shares: its settings, its runs and evaluations, its outputs.
+
+A study's plan (each study's `Plan`: its grid, budgets and cases) is given to its `run`;
+each study defines `PLANS["full"]` and `PLANS["quick"]` (`--quick`), and the tests build
+smaller ones. Its optimizations are [`experiments.tasks.Run`][]s, run by
+[`optimize`][] with their files in `<folder>/runs/`, and its simulations go through
+[`compute`][] with their values in `<folder>/runs/values.json`: a rerun with the same
+settings reuses both, so an interrupted study continues where it stopped.
+"""
 
 from __future__ import annotations
 
@@ -8,25 +16,56 @@ from pathlib import Path
 
 import csid_jax as cj
 
-from ..results import write_text_atomic
+from .. import cluster
+from ..results import ResultsError, Values, write_text_atomic
+from ..tasks import Run, RunResult, Store
 
 
 @dataclasses.dataclass
 class StudySettings:
-    """`quick`: the reduced version (<= 3 min on 2 cores); `smoke`: the tests' version
-    (smaller still: a couple of grid points, a short horizon, few iterations; its numbers
-    mean nothing, it runs every code path in well under a minute); `folder`: where the study
-    writes; `scenario`: the base spacecraft (`--scenario`, default the paper's);
-    `scenario_source`: where it came from, for the report; `progress`: show bars;
-    `failures`: what failed (the study lists it in its outputs; the command exits 1)."""
+    """`folder`: where the study writes; `scenario`: the base spacecraft (`--scenario`,
+    default the paper's); `scenario_source`: where it came from, for the report;
+    `progress`: show bars; `failures`: what failed (the study lists it in its outputs;
+    the command exits 1)."""
 
-    quick: bool
     folder: Path
     scenario: cj.Scenario
     scenario_source: str = "the paper's spacecraft (nominal Scenario)"
     progress: bool = True
-    smoke: bool = False
     failures: list[str] = dataclasses.field(default_factory=list)
+
+
+def optimize(client, settings: StudySettings, runs: list[Run], what: str) -> dict[str, RunResult]:
+    """Run `runs` (`cluster.run_all`), continuing or reusing the saved run of each that
+    has the same settings (a saved run of other settings, or a file that cannot be read,
+    is run again and replaced). **Returns:** the finished results by key; each failure is
+    added to `settings.failures` as "<what> <key>: <error>" (`what`: "orbit: optimization")."""
+    store = Store(settings.folder / "runs")
+    saved = {}
+    for run in runs:
+        try:
+            result = store.read(run.key)
+        except ResultsError:
+            continue
+        if result is not None and result.record is not None and not result.run.differences(run):
+            saved[run.key] = result
+    results = cluster.run_all(client, runs, store, saved=saved, progress=settings.progress, noun="run")
+    for key, result in results.items():
+        if result.failure is not None:
+            settings.failures.append(f"{what} {key}: {result.failure['error']}")
+    return {key: result for key, result in results.items() if result.finished}
+
+
+def compute(client, settings: StudySettings, function, specs: list[dict]) -> list:
+    """`cluster.compute` of `specs`, the values kept in `<folder>/runs/values.json`;
+    **raises** the error of the first task that failed (after saving the others)."""
+    values = Values.load(settings.folder / "runs" / "values.json")
+    out = cluster.compute(client, function, specs, values)
+    values.save()
+    for value in out:
+        if isinstance(value, Exception):
+            raise value
+    return out
 
 
 def write_outputs(settings: StudySettings, name: str, data: dict, markdown: str) -> list[Path]:

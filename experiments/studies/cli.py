@@ -7,9 +7,9 @@ NAME is orbit, pareto, sensitivity or paper-check (see experiments/studies/__ini
 the README's "Beyond the paper"). Writes DIR/NAME/: NAME.json, figures NAME_*.png and
 NAME.md (a markdown section with the findings in numbers). Optimizations run as Dask tasks,
 on an embedded cluster of --jobs worker processes or on an existing --scheduler; results of
-finished optimizations are kept in DIR/NAME/runs/ and reused by a rerun with the same
-settings, so an interrupted study continues. --quick runs a reduced version (at most about
-3 minutes on 2 cores).
+optimizations (checkpointed after every iteration) and simulations are kept in
+DIR/NAME/runs/ and reused by a rerun with the same settings, so an interrupted study
+continues. --quick runs a reduced version (each study's PLANS["quick"]).
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ class _Formatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaults
 def make_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m experiments.studies", description=__doc__, formatter_class=_Formatter)
     p.add_argument("name", choices=STUDIES, metavar="NAME", help="the study: " + ", ".join(STUDIES))
-    p.add_argument("--quick", action="store_true", help="the reduced version (at most ~3 min on 2 cores)")
+    p.add_argument("--quick", action="store_true", help="the reduced version of the study")
     p.add_argument("--out", default="results/studies", help="output folder; the study writes into OUT/NAME/")
     p.add_argument("--scenario", default=None, metavar="FILE", help="TOML file of Scenario fields: the base spacecraft (not for paper-check)")
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="worker processes of the embedded Dask cluster")
@@ -51,6 +51,7 @@ def main(argv=None) -> int:
         parser.error("--jobs must be at least 1")
     import csid_jax as cj
 
+    from ..cases import LAYOUT
     from ..cluster import connect
     from ..results import ResultsError, check_writable
 
@@ -62,8 +63,12 @@ def main(argv=None) -> int:
         except (OSError, ValueError) as error:
             print(f"experiments.studies: {error}", file=sys.stderr)
             return 2
-        if scenario.n_sections != 10:
-            print(f"experiments.studies: {args.scenario}: the studies need n_sections = 10.", file=sys.stderr)
+        if scenario.n_sections != LAYOUT.n_sections:
+            print(
+                f"experiments.studies: {args.scenario}: the studies start from the paper's designs, "
+                f"n_sections = {LAYOUT.n_sections}.",
+                file=sys.stderr,
+            )
             return 2
         source = f"`{args.scenario}`"
     else:
@@ -74,12 +79,10 @@ def main(argv=None) -> int:
     except ResultsError as error:
         print(f"experiments.studies: {error}", file=sys.stderr)
         return 2
-    settings = StudySettings(
-        quick=args.quick, folder=folder, scenario=scenario, scenario_source=source, progress=not args.no_progress
-    )
+    settings = StudySettings(folder=folder, scenario=scenario, scenario_source=source, progress=not args.no_progress)
     study = importlib.import_module(f".{args.name.replace('-', '_')}", __package__)
     with connect(args.scheduler, args.jobs, folder) as client:
-        written = study.run(client, settings)
+        written = study.run(client, settings, study.PLANS["quick" if args.quick else "full"])
     for path in written:
         print(f"wrote {path}")
     for failure in settings.failures:

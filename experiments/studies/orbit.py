@@ -13,7 +13,7 @@ with orbit).
 
 from __future__ import annotations
 
-import json
+import dataclasses
 import math
 import time
 from pathlib import Path
@@ -22,49 +22,45 @@ import numpy as np
 from distributed import Client
 
 import csid_jax as cj
-from csid_jax._scenario_file import scenario_from_mapping
 
-from ..cases import MASS_WEIGHT
-from ..results import write_text_atomic
-from ._common import StudySettings, save_figure, write_outputs
-from ._tasks import Optimization, evaluate_many, run_optimizations, scenario_mapping
+from ..cases import LAYOUT, MASS_WEIGHT
+from ..tasks import Run, evaluate, mapping
+from ._common import StudySettings, compute, optimize, save_figure, write_outputs
 
 NAME = "orbit"
 CASES = {"1": MASS_WEIGHT["no_mass"], "10": MASS_WEIGHT["full"]}  # case -> a, per kg
 WORLDS = ("orbit", "no-orbit")
-GAINS = ("G1", "G2", "G3", "G4")
 THRESHOLD = 0.01  # "the designs differ": some variable differs by more than 1 % (relative)
 
 
-def grid(settings: StudySettings) -> dict:
-    """The slew times and optimizer settings of each version (full, quick, smoke)."""
-    if settings.smoke:
-        return {"mode": "smoke", "slew_times": [4.0, 8.0], "cases": ["1", "10"], "gtol": 1e-3, "max_iter": 2}
-    if settings.quick:
-        return {"mode": "quick", "slew_times": [60.0, 120.0], "cases": ["1"], "gtol": 1e-3, "max_iter": 40}
-    return {
-        "mode": "full",
-        "slew_times": [60.0, 120.0, 300.0, 600.0, 1200.0],
-        "cases": ["1", "10"],
-        "gtol": 1e-3,
-        "max_iter": 200,
-    }
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """What the study runs: its `name`, the slew times t_m (s; t_f = 3 t_m), the cases
+    (of `CASES`), and the optimizer's gtol and iteration limit."""
+
+    name: str
+    slew_times: tuple[float, ...]
+    cases: tuple[str, ...] = tuple(CASES)
+    gtol: float = 1e-3
+    max_iter: int = 200
 
 
-_calibrate = cj.calibrate_weights  # unjitted: it shares its compiled solve with the evaluations
+PLANS = {
+    "full": Plan("full", (60.0, 120.0, 300.0, 600.0, 1200.0)),
+    "quick": Plan("quick", (60.0, 120.0), ("1",), max_iter=40),
+}
 
 
-def slew_physics(mapping: dict) -> dict:
-    """The Dask task of one slew time: the weights calibrated on the uniform start in
-    `mapping`'s world (the orbit), the reference torque T* = 4 dTheta I* / t_m^2 and the
+def slew_physics(spec: dict) -> dict:
+    """The task of one slew time: the weights calibrated on the uniform start in the
+    world of `spec["scenario"]` (the orbit), the reference torque T* = 4 dTheta I* / t_m^2 and the
     gravity-gradient torque scale 3/2 n^2 (I* - J3) (I* the uniform rigid spacecraft's
     in-plane inertia about its mass centre, J3 the hub's own: I* - J3 is the inertia of
     the mass spread along the beam axis, the part the gravity gradient acts on; the torque
     is this times sin 2 Theta, largest at the start's 45 degrees)."""
-    scenario = scenario_from_mapping(mapping, "orbit study")
+    scenario = cj.scenario_from_mapping(spec["scenario"], "orbit study")
     n = scenario.n_sections
-    gamma0 = np.asarray(cj.initial_design("uniform"))
-    calibrated = _calibrate(scenario, gamma0)
+    calibrated = cj.calibrate_weights(scenario, np.asarray(cj.initial_design("uniform")))
     inertia = float(cj.rigid_inertia(cj.beam_model(np.ones(n), scenario), scenario))
     rate2 = float(scenario.mu) / float(scenario.orbit_radius) ** 3
     t_star = float(cj.reference_torque_amplitude(scenario))
@@ -106,65 +102,47 @@ def compare(xi_o, g_o, xi_n, g_n) -> dict:
         "max_dxi_rel": float(dxi_rel[kr]),
         "max_dxi_rel_section": kr + 1,
         "max_dG_rel": float(dg_rel[j]),
-        "max_dG_rel_gain": GAINS[j],
+        "max_dG_rel_gain": LAYOUT.gain_names[j],
         "dG_rel": [float(v) for v in dg_rel],
         "largest_relative_difference": largest,
         "differs": bool(largest > THRESHOLD),
     }
 
 
-def run(client: Client, settings: StudySettings) -> list[Path]:
+def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
     start = time.perf_counter()
-    g = grid(settings)
     base = settings.scenario
     gamma0 = tuple(float(v) for v in np.asarray(cj.initial_design("uniform")))
-    slew_times = g["slew_times"]
-    orbit_worlds = {t_m: scenario_mapping(base, slew_time=t_m, t_final=3 * t_m, mass_weight=0.0) for t_m in slew_times}
-    physics = dict(zip(slew_times, client.gather(client.map(slew_physics, list(orbit_worlds.values()), pure=False))))
+    slew_times = list(plan.slew_times)
+    worlds = [{"kind": "slew_physics", "scenario": mapping(base, slew_time=t, t_final=3 * t, mass_weight=0.0)} for t in slew_times]
+    physics = dict(zip(slew_times, compute(client, settings, slew_physics, worlds)))
 
     def world(t_m: float, case: str, name: str) -> dict:
         p = physics[t_m]
         overrides = {"w_q": p["w_q"], "w_r": p["w_r"], "w_s": p["w_s"], "mass_weight": CASES[case]}
         if name == "no-orbit":
             overrides["mu"] = 0.0
-        return scenario_mapping(base, slew_time=t_m, t_final=3 * t_m, **overrides)
+        return mapping(base, slew_time=t_m, t_final=3 * t_m, **overrides)
 
-    specs = [
-        Optimization(
-            key=_key(case, t_m, name),
-            scenario=world(t_m, case, name),
-            constraints="CU",
-            gamma0=gamma0,
-            optimizer="gauss-newton",
-            gtol=g["gtol"],
-            max_iter=g["max_iter"],
-        )
+    runs = [
+        Run(_key(case, t_m, name), world(t_m, case, name), "CU", gamma0, gtol=plan.gtol, max_iter=plan.max_iter)
         # The longest slews first: Dask starts them first, so they do not finish last alone.
         for t_m in sorted(slew_times, reverse=True)
-        for case in g["cases"]
+        for case in plan.cases
         for name in WORLDS
     ]
-    results, failed = run_optimizations(
-        client, specs, settings.folder / "runs", progress=settings.progress, label=f"{NAME} optimizations"
-    )
-    for key, error in failed.items():
-        settings.failures.append(f"{NAME}: optimization {key}: {error}")
+    results = optimize(client, settings, runs, f"{NAME}: optimization")
 
     # Each pair's two optima, each flown in both worlds.
-    pairs = [
-        (t_m, case)
-        for t_m in slew_times
-        for case in g["cases"]
-        if all(_key(case, t_m, w) in results for w in WORLDS)
+    pairs = [(t_m, case) for t_m in slew_times for case in plan.cases if all(_key(case, t_m, w) in results for w in WORLDS)]
+    specs = [
+        {"kind": "flight", "scenario": world(t_m, case, flown), "gamma": results[_key(case, t_m, design)].gamma}
+        for t_m, case in pairs
+        for design in WORLDS
+        for flown in WORLDS
     ]
-    items = []
-    for t_m, case in pairs:
-        for design in WORLDS:
-            for flown in WORLDS:
-                items.append((world(t_m, case, flown), results[_key(case, t_m, design)]["gamma"]))
-    flights = iter(evaluate_many(client, items)) if items else iter(())
+    flights = iter(compute(client, settings, evaluate, specs))
     comparisons = []
-    n = base.n_sections
     for t_m, case in pairs:
         # J[design][flown in]
         J = {d: {f: next(flights) for f in WORLDS} for d in WORLDS}
@@ -172,9 +150,9 @@ def run(client: Client, settings: StudySettings) -> list[Path]:
             for f in WORLDS:
                 if not J[d][f]["succeeded"]:
                     settings.failures.append(f"{NAME}: case {case}, t_m = {t_m:g} s: the {d} optimum flown in the {f} world failed")
-        go, gn = results[_key(case, t_m, "orbit")]["gamma"], results[_key(case, t_m, "no-orbit")]["gamma"]
+        go, gn = results[_key(case, t_m, "orbit")].final, results[_key(case, t_m, "no-orbit")].final
         row = {"t_m": t_m, "case": case, "mass_weight": CASES[case]}
-        row.update(compare(go[:n], go[n:], gn[:n], gn[n:]))
+        row.update(compare(go["xi"], go["gains"], gn["xi"], gn["gains"]))
         own_o, own_n = J["orbit"]["orbit"]["J"], J["no-orbit"]["no-orbit"]["J"]
         row.update(
             {
@@ -186,10 +164,7 @@ def run(client: Client, settings: StudySettings) -> list[Path]:
                 "cost_of_ignoring_orbit_rel": (J["no-orbit"]["orbit"]["J"] - own_o) / own_o,
                 "cost_of_assuming_orbit_in_no_orbit_world": J["orbit"]["no-orbit"]["J"] - own_n,
                 # A design flown in its own world gives its own optimizer's J back.
-                "own_J_mismatch_rel": max(
-                    abs(own_o - results[_key(case, t_m, "orbit")]["J"]) / abs(own_o),
-                    abs(own_n - results[_key(case, t_m, "no-orbit")]["J"]) / abs(own_n),
-                ),
+                "own_J_mismatch_rel": max(abs(own_o - go["Jf"]) / abs(own_o), abs(own_n - gn["Jf"]) / abs(own_n)),
                 "num_steps_orbit": J["orbit"]["orbit"]["num_steps"],
                 "num_steps_no_orbit": J["no-orbit"]["no-orbit"]["num_steps"],
                 "flights": J,
@@ -197,7 +172,7 @@ def run(client: Client, settings: StudySettings) -> list[Path]:
         )
         comparisons.append(row)
     first = {}
-    for case in g["cases"]:
+    for case in plan.cases:
         rows = [r for r in comparisons if r["case"] == case and r["differs"]]
         first[case] = min((r["t_m"] for r in rows), default=None)
 
@@ -205,17 +180,21 @@ def run(client: Client, settings: StudySettings) -> list[Path]:
     workers = len(client.scheduler_info().get("workers", {}))
     data = {
         "study": NAME,
-        **g,
+        "mode": plan.name,
+        "slew_times": slew_times,
+        "gtol": plan.gtol,
+        "max_iter": plan.max_iter,
         "threshold": THRESHOLD,
-        "cases": {c: {"constraints": "CU", "mass_weight": CASES[c], "start": "uniform"} for c in g["cases"]},
+        "cases": {c: {"constraints": "CU", "mass_weight": CASES[c], "start": "uniform"} for c in plan.cases},
         "optimizer": "gauss-newton",
         "scenario_source": settings.scenario_source,
         "physics": [physics[t] for t in slew_times],
         "runs": {
-            s.key: {k: v for k, v in results[s.key].items() if k not in ("spec", "history_J")}
-            | {"t_m": s.scenario["slew_time"], "mu": s.scenario["mu"], "mass_weight": s.scenario["mass_weight"]}
-            for s in specs
-            if s.key in results
+            r.key: {**results[r.key].final, "elapsed": results[r.key].record["elapsed"]}
+            | {name: r.scenario[name] for name in ("mu", "mass_weight")}
+            | {"t_m": r.scenario["slew_time"]}
+            for r in runs
+            if r.key in results
         },
         "comparisons": comparisons,
         "first_t_m_differing": first,
@@ -227,7 +206,7 @@ def run(client: Client, settings: StudySettings) -> list[Path]:
     written = []
     if comparisons:
         written.append(_figure(settings, comparisons, physics))
-    data["run_keys"] = [s.key for s in specs]
+    data["run_keys"] = [r.key for r in runs]
     markdown = _markdown(data)
     return write_outputs(settings, NAME, data, markdown) + written
 
@@ -266,18 +245,6 @@ def _figure(settings, comparisons, physics):
 
 def _fmt(x, digits=4):
     return "-" if x is None else f"{x:.{digits}g}"
-
-
-def rewrite_outputs(folder: Path) -> list[Path]:
-    """Redraw the figure and rewrite `orbit.md` from `orbit.json` in `folder` (after a
-    change of the text or the figure only; nothing is recomputed)."""
-    folder = Path(folder)
-    data = json.loads((folder / f"{NAME}.json").read_text())
-    path = folder / f"{NAME}.md"
-    write_text_atomic(path, _markdown(data))
-    settings = StudySettings(quick=data["mode"] == "quick", folder=folder, scenario=cj.Scenario(), progress=False)
-    physics = {p["t_m"]: p for p in data["physics"]}
-    return [path, _figure(settings, data["comparisons"], physics)]
 
 
 def _markdown(data) -> str:
@@ -395,7 +362,7 @@ def _markdown(data) -> str:
             lines.append(f"| {k} | - | - | - | - | FAILED | - | - |")
             continue
         lines.append(
-            f"| {k} | {r['J0']:.6g} | {r['J']:.6g} | {r['beam_mass']:.4g} | {r['iterations']} | {r['reason']} | "
+            f"| {k} | {r['J0']:.6g} | {r['Jf']:.6g} | {r['beam_mass']:.4g} | {r['iterations']} | {r['reason']} | "
             f"{r['pg_norm']:.2g} | {r['elapsed']:.0f} |"
         )
     lines += [

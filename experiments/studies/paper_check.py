@@ -13,6 +13,7 @@ outweigh the small finals.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -20,13 +21,26 @@ import numpy as np
 import csid_jax as cj
 
 from ..cases import MASS_WEIGHT, PAPER
-from ._common import StudySettings, save_figure, write_outputs
-from ._tasks import evaluate_many, scenario_mapping
+from ..tasks import evaluate, mapping
+from ._common import StudySettings, compute, save_figure, write_outputs
 
 READINGS = ("feedback", "total")
 
 
-def published_points(smoke: bool = False) -> list[dict]:
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """What the study flies: its `name`, the first `points` of the published points (None:
+    all) and `overrides`, Scenario fields set on the paper's spacecraft."""
+
+    name: str
+    points: int | None = None
+    overrides: dict = dataclasses.field(default_factory=dict)
+
+
+PLANS = {"full": Plan("full"), "quick": Plan("quick")}  # every published point: it is quick
+
+
+def published_points() -> list[dict]:
     """The paper's (design, mass weight, published J) points, each with a label and
     whether its integral terms are on (case 9's index is the mass alone)."""
     table2, results, cases = PAPER["table2_initial"], PAPER["results"], PAPER["table3_cases"]
@@ -48,7 +62,7 @@ def published_points(smoke: bool = False) -> list[dict]:
             {"label": f"case {cid} final", "gamma": results[cid]["xi"] + results[cid]["G"], "a": MASS_WEIGHT[index],
              "J": results[cid]["Jf"], "integrals": index != "mass_only", "unconverged": cid in ("3", "4", "5", "6")}
         )
-    return points[:4] if smoke else points
+    return points
 
 
 def _model_J(point: dict, value: dict, weights) -> float:
@@ -97,12 +111,16 @@ def ordering_conflicts(points: list[dict], values: dict[str, list[dict]], margin
     return conflicts
 
 
-def run(client, settings: StudySettings) -> list[Path]:
-    points = published_points(settings.smoke)
-    base = cj.Scenario(t_final=30.0, slew_time=20.0) if settings.smoke else cj.Scenario()
+def run(client, settings: StudySettings, plan: Plan) -> list[Path]:
+    points = published_points()[: plan.points]
+    base = cj.scenario_from_mapping(mapping(None, **plan.overrides), "paper-check plan")
     # Every point in both readings as one batch of tasks; J's integrals Q, R, S per point.
-    items = [(scenario_mapping(base, control_cost=reading), p["gamma"]) for reading in READINGS for p in points]
-    flown = evaluate_many(client, items)
+    specs = [
+        {"kind": "published", "scenario": mapping(base, control_cost=reading), "gamma": p["gamma"]}
+        for reading in READINGS
+        for p in points
+    ]
+    flown = compute(client, settings, evaluate, specs)
     values = {reading: flown[i * len(points) : (i + 1) * len(points)] for i, reading in enumerate(READINGS)}
     for reading in READINGS:
         for p, v in zip(points, values[reading]):
@@ -120,7 +138,8 @@ def run(client, settings: StudySettings) -> list[Path]:
         "values": values,
         "fits": fits,
         "nominal_weights": {"w_q": float(base.w_q), "w_r": float(base.w_r), "w_s": float(base.w_s)},
-        "smoke": settings.smoke,
+        "mode": plan.name,
+        "overrides": dict(plan.overrides),
     }
     figure = _figure(points, values, fits, settings)
     return [*write_outputs(settings, "paper_check", data, _markdown(points, values, fits, base, conflicts)), figure]

@@ -15,7 +15,7 @@ case 7), to show the contrast; and CU at a = 0 (case 1) ends the CU chain.
 
 from __future__ import annotations
 
-import json
+import dataclasses
 import math
 import time
 from pathlib import Path
@@ -26,8 +26,8 @@ from distributed import Client
 import csid_jax as cj
 
 from ..cases import DEFAULT_OPTIMIZER
-from ._common import StudySettings, save_figure, write_outputs
-from ._tasks import Optimization, run_optimizations, scenario_mapping
+from ..tasks import Run, mapping
+from ._common import StudySettings, optimize, save_figure, write_outputs
 
 NAME = "pareto"
 SETS = ("CU", "UU")
@@ -37,76 +37,63 @@ MIN_FIT_POINTS = 3
 FULL_MAX_ITER = 250  # the full version's iteration limit per optimization
 
 
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """What the study runs: its `name`, the mass weights a (per kg, largest first), the
+    optimizer's gtol and iteration limit, and `overrides`: Scenario fields set on the base
+    spacecraft."""
+
+    name: str
+    weights: tuple[float, ...]
+    gtol: float = 1e-3
+    max_iter: int = FULL_MAX_ITER
+    overrides: dict = dataclasses.field(default_factory=dict)
+
+
+PLANS = {
+    "full": Plan("full", tuple(float(f"{v:.6g}") for v in np.logspace(2, -2, 9))),  # 100, 31.6, ..., 0.01
+    "quick": Plan("quick", (100.0, 1.0, 0.01), max_iter=60),
+}
+
+
 def converged(p: dict | None) -> bool:
     """Whether the run of point `p` stopped on the gradient tolerance (an optimum);
     the front's findings rest on these points only."""
     return p is not None and p["reason"] == cj.StopReason.GRADIENT_TOLERANCE
 
 
-def grid(settings: StudySettings) -> dict:
-    """The mass weights (largest first) and optimizer settings of each version."""
-    if settings.smoke:
-        # A 4 s slew with its weights calibrated on the uniform start (J0 = 111.73, as
-        # `csid_jax.calibrate_weights` gives them), so the mass term weighs as in the study.
-        smoke = {"slew_time": 4.0, "t_final": 12.0, "w_q": 0.0330794, "w_r": 0.000853963, "w_s": 18.7015}
-        return {"mode": "smoke", "weights": [100.0, 0.01], "gtol": 1e-3, "max_iter": 2, "overrides": smoke}
-    if settings.quick:
-        return {"mode": "quick", "weights": [100.0, 1.0, 0.01], "gtol": 1e-3, "max_iter": 60, "overrides": {}}
-    weights = [float(f"{v:.6g}") for v in np.logspace(2, -2, 9)]  # 100, 31.6, ..., 0.01
-    return {"mode": "full", "weights": weights, "gtol": 1e-3, "max_iter": FULL_MAX_ITER, "overrides": {}}
-
-
 def key(constraints: str, a: float) -> str:
     return f"{constraints}-a{a:g}"
 
 
-def specs_of(settings: StudySettings, g: dict) -> list[Optimization]:
-    """Both chains (largest a first, each after the previous a) and the two a = 0 runs."""
+def runs_of(settings: StudySettings, plan: Plan) -> list[Run]:
+    """Both chains (largest a first, each after the previous a), CU at a = 0 at the end
+    of its chain, and UU at a = 0 from the uniform start."""
     gamma0 = tuple(float(v) for v in np.asarray(cj.initial_design("uniform")))
+
+    def one(constraints, a, previous, **more):
+        return Run(
+            key(constraints, a),
+            mapping(settings.scenario, mass_weight=a, **plan.overrides),
+            constraints,
+            gamma0 if previous is None else None,
+            after=previous,
+            optimizer=DEFAULT_OPTIMIZER[constraints],
+            gtol=plan.gtol,
+            max_iter=plan.max_iter,
+            **more,
+        )
+
     out = []
     for constraints in SETS:
         previous = None
-        for a in g["weights"]:
-            out.append(
-                Optimization(
-                    key=key(constraints, a),
-                    scenario=scenario_mapping(settings.scenario, mass_weight=a, **g["overrides"]),
-                    constraints=constraints,
-                    gamma0=gamma0 if previous is None else None,
-                    after=previous,
-                    optimizer=DEFAULT_OPTIMIZER[constraints],
-                    gtol=g["gtol"],
-                    max_iter=g["max_iter"],
-                )
-            )
+        for a in plan.weights:
+            out.append(one(constraints, a, previous))
             previous = out[-1].key
         if constraints == "CU":
-            # Case 1 (a = 0, bounded by the box), warm-started from the chain's end.
-            out.append(
-                Optimization(
-                    key=key("CU", 0.0),
-                    scenario=scenario_mapping(settings.scenario, mass_weight=0.0, **g["overrides"]),
-                    constraints="CU",
-                    after=previous,
-                    optimizer=DEFAULT_OPTIMIZER["CU"],
-                    gtol=g["gtol"],
-                    max_iter=g["max_iter"],
-                )
-            )
+            out.append(one("CU", 0.0, previous))  # case 1 (a = 0, bounded by the box)
     # UU without a mass term: the sweep's case 7 (uniform start, the mass-ray stop).
-    out.append(
-        Optimization(
-            key=key("UU", 0.0),
-            scenario=scenario_mapping(settings.scenario, mass_weight=0.0, **g["overrides"]),
-            constraints="UU",
-            gamma0=gamma0,
-            optimizer=DEFAULT_OPTIMIZER["UU"],
-            gtol=g["gtol"],
-            max_iter=g["max_iter"],
-            mass_ray_stop=True,
-        )
-    )
-    return out
+    return [*out, one("UU", 0.0, None, mass_ray_stop=True)]
 
 
 def power_law(weights, masses) -> dict | None:
@@ -130,60 +117,55 @@ def power_law(weights, masses) -> dict | None:
     }
 
 
-def run(client: Client, settings: StudySettings) -> list[Path]:
+def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
     start = time.perf_counter()
-    g = grid(settings)
-    specs = specs_of(settings, g)
-    results, failed = run_optimizations(
-        client, specs, settings.folder / "runs", progress=settings.progress, label=f"{NAME} optimizations"
-    )
-    for k, error in failed.items():
-        settings.failures.append(f"{NAME}: optimization {k}: {error}")
-    n = settings.scenario.n_sections
+    results = optimize(client, settings, runs_of(settings, plan), f"{NAME}: optimization")
 
     def point(constraints, a):
         r = results.get(key(constraints, a))
         if r is None:
             return None
-        xi = np.asarray(r["gamma"][:n])
+        f, xi = r.final, np.asarray(r.final["xi"])
         return {
             "a": a,
-            "beam_mass": r["beam_mass"],
-            "integral": r["integral"],
-            "J": r["J"],
-            "xi": [float(v) for v in xi],
-            "gains": [float(v) for v in r["gamma"][n:]],
+            "beam_mass": f["beam_mass"],
+            "integral": f["Jf"] - a * f["beam_mass"],  # J less a M_B
+            "J": f["Jf"],
+            "xi": f["xi"],
+            "gains": f["gains"],
             "at_floor": int(np.sum(xi <= FLOOR * (1 + 1e-9))) if constraints == "UU" else int(np.sum(xi <= 0.5 + 1e-9)),
             "at_ceiling": 0 if constraints == "UU" else int(np.sum(xi >= 1.5 - 1e-9)),
-            "iterations": r["iterations"],
-            "reason": r["reason"],
-            "pg_norm": r["pg_norm"],
-            "elapsed": r["elapsed"],
-            "J0": r["J0"],
+            "iterations": f["iterations"],
+            "reason": f["reason"],
+            "pg_norm": f["pg_norm"],
+            "elapsed": r.record["elapsed"],
+            "J0": f["J0"],
         }
 
-    fronts = {c: [p for a in g["weights"] if (p := point(c, a)) is not None] for c in SETS}
-    zero = {c: point(c, 0.0) for c in SETS}
-    analysis = _analysis(fronts, n)
-
-    wall = time.perf_counter() - start
-    workers = len(client.scheduler_info().get("workers", {}))
     data = {
         "study": NAME,
-        **{k: v for k, v in g.items()},
+        "mode": plan.name,
+        "weights": list(plan.weights),
+        "gtol": plan.gtol,
+        "max_iter": plan.max_iter,
+        "overrides": dict(plan.overrides),
         "optimizers": {c: DEFAULT_OPTIMIZER[c] for c in SETS},
         "chain": "largest a first; each a warm-started from the previous (larger) a's optimum",
         "scenario_source": settings.scenario_source,
-        "fronts": fronts,
-        "a_zero": zero,
-        **analysis,
+        "fronts": {c: [p for a in plan.weights if (p := point(c, a)) is not None] for c in SETS},
+        "a_zero": {c: point(c, 0.0) for c in SETS},
         "failures": list(settings.failures),
-        "wall_s": wall,
-        "workers": workers,
+        "wall_s": time.perf_counter() - start,
+        "workers": len(client.scheduler_info().get("workers", {})),
     }
-    written = []
-    if fronts["CU"] or fronts["UU"]:
-        written += _figures(settings, data)
+    return outputs(settings, data)
+
+
+def outputs(settings: StudySettings, data: dict) -> list[Path]:
+    """From the study's `data` (its fronts and runs): the analysis of the fronts (into
+    `data`), the figures, `pareto.json` and `pareto.md`; **returns** the paths written."""
+    data.update(_analysis(data["fronts"], settings.scenario.n_sections))
+    written = _figures(settings, data) if data["fronts"]["CU"] or data["fronts"]["UU"] else []
     return write_outputs(settings, NAME, data, _markdown(data, settings)) + written
 
 
@@ -211,19 +193,6 @@ def _analysis(fronts: dict, n: int) -> dict:
         "uu_power_law": power_law([p["a"] for p in interior], [p["beam_mass"] for p in interior]),
         "uu_power_law_small_a": power_law([p["a"] for p in small], [p["beam_mass"] for p in small]),
     }
-
-
-def rewrite_outputs(folder: Path, scenario: cj.Scenario | None = None) -> list[Path]:
-    """Redraw the figures and rewrite `pareto.md` from `pareto.json` in `folder` (after a
-    change of the text, figures or fits only; no optimization is rerun). `scenario`: the
-    base spacecraft of that run (default the nominal one)."""
-    folder = Path(folder)
-    data = json.loads((folder / f"{NAME}.json").read_text())
-    scenario = cj.Scenario() if scenario is None else scenario
-    data.update(_analysis(data["fronts"], scenario.n_sections))
-    settings = StudySettings(quick=data["mode"] == "quick", folder=folder, scenario=scenario, progress=False)
-    written = _figures(settings, data)
-    return write_outputs(settings, NAME, data, _markdown(data, settings)) + written
 
 
 def _plot_front(ax, c, marker, pts, x, y, label):
@@ -424,7 +393,7 @@ def _markdown(data, settings) -> str:
         "### Pareto: the mass-performance front",
         "",
         f"Version: {data['mode']}. Base spacecraft: {data['scenario_source']} (its weights w_Q, w_R, w_S; "
-        f"t_m = {float(settings.scenario.slew_time) if data['mode'] != 'smoke' else data['overrides']['slew_time']:g} s). "
+        f"t_m = {data['overrides'].get('slew_time', float(settings.scenario.slew_time)):g} s). "
         "Mass weights a = " + ", ".join(f"{a:.3g}" for a in data["weights"]) + " per kg. "
         "CU (0.5 <= xi <= 1.5) with projected Gauss-Newton, UU (xi >= 0.05 only) with projected BFGS, "
         f"gtol {data['gtol']:g}, at most {data['max_iter']} iterations. Each set is one chain **from the largest a "

@@ -17,7 +17,7 @@ complementarity (their gradient pushes outward, by a margin) is checked and repo
 H = d^2 J / dz^2 and d(grad J)/ds from one forward-over-forward derivative of J through
 the solve (`jax.jacfwd(jax.jacfwd(J))` with `diffrax.ForwardMode()`; reverse mode through
 diffrax's `RecursiveCheckpointAdjoint` cannot be differentiated forward again): the
-14 x (|F| + n_p) block [H_zF, d grad_z/ds]. Physical: dxi/dp = (dz/ds) / p,
+n x (|F| + n_p) block [H_zF, d grad_z/ds] (n the design's length). Physical: dxi/dp = (dz/ds) / p,
 dG/dp = G (d log G/ds) / p; normalized (dimensionless): (p / gamma) dgamma/dp, which is
 dz/ds / xi for an area and d log G/ds for a gain.
 
@@ -39,19 +39,18 @@ a failure.
 
 from __future__ import annotations
 
-import json
-import os
+import dataclasses
 import time
 from pathlib import Path
 
 import numpy as np
 
 import csid_jax as cj
-from csid_jax._scenario_file import scenario_from_mapping
 
-from ..results import write_text_atomic
-from ._common import StudySettings, save_figure, write_outputs
-from ._tasks import Optimization, run_optimizations, scenario_mapping
+from .. import cluster
+from ..results import Values
+from ..tasks import Run, mapping
+from ._common import StudySettings, optimize, save_figure, write_outputs
 
 NAME = "sensitivity"
 PARAMETERS = ("mu", "slew_time", "hub_inertia", "youngs_modulus", "density")
@@ -68,78 +67,48 @@ SMALL_STEP = 0.001  # the second check, where the 1 % one disagrees
 AGREEMENT = 0.05  # relative agreement required of IFT and re-optimization
 BOUND_TOL = 1e-6  # an area closer than this to a bound is on it
 MARGIN = 1e-3  # strict complementarity: the active areas' outward gradient must exceed this
-GAIN_NAMES = ("G1", "G2", "G3", "G4")
-FORMAT = "csid_jax.study-sensitivity-hessian/1"
 
 
-def _plan(settings: StudySettings) -> dict:
-    """What the study runs: cases, parameters, optimizer settings, the base scenario."""
-    base = settings.scenario
-    if settings.smoke:
-        # The tests' version: a 40 s horizon, a cheaper solver, loose tolerances; case 1 and
-        # one parameter. Its numbers mean nothing; it runs every code path.
-        small = {
-            "t_final": 40.0,
-            "slew_time": 30.0,
-            "solver": "tsit5",
-            "rtol": 1e-6,
-            "atol": 1e-6,
-            "n_modes": 1,
-            "elements_per_section": 1,
-            "geometric_stiffening": False,
-        }
-        base = scenario_from_mapping(
-            {**scenario_mapping(base), **small, "eta0": [0.0], "eta_rate0": [0.0]}, "smoke"
-        )
-        return {
-            "cases": ("1",),
-            "parameters": ("slew_time",),
-            "gtol": 1e-4,
-            "reopt_gtol": 1e-4,
-            "max_iter": 10,
-            "reopt_max_iter": 3,
-            "base": base,
-        }
-    if settings.quick:
-        return {
-            "cases": ("1",),
-            "parameters": ("mu", "slew_time", "hub_inertia"),
-            "gtol": 1e-6,
-            "reopt_gtol": 2e-6,
-            "max_iter": 40,
-            "reopt_max_iter": 12,
-            "base": base,
-        }
-    return {
-        "cases": tuple(CASES),
-        "parameters": PARAMETERS,
-        "gtol": 1e-6,
-        "reopt_gtol": 2e-6,
-        "max_iter": 40,
-        "reopt_max_iter": 12,
-        "base": base,
-    }
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """What the study runs: its `name`, the cases (of `CASES`), the parameters (of
+    `PARAMETERS`), gtol and iteration limit of the optima and of the re-optimizations,
+    and `overrides`: Scenario fields set on the base spacecraft."""
+
+    name: str
+    cases: tuple[str, ...] = tuple(CASES)
+    parameters: tuple[str, ...] = PARAMETERS
+    gtol: float = 1e-6
+    reopt_gtol: float = 2e-6
+    max_iter: int = 40
+    reopt_max_iter: int = 12
+    overrides: dict = dataclasses.field(default_factory=dict)
 
 
-def _labels(n: int) -> list[str]:
-    return [f"xi{i + 1}" for i in range(n)] + list(GAIN_NAMES)
+PLANS = {"full": Plan("full"), "quick": Plan("quick", ("1",), ("mu", "slew_time", "hub_inertia"))}
+
+
+def _labels(layout: cj.DesignLayout) -> list[str]:
+    return [f"xi{i + 1}" for i in range(layout.n_sections)] + list(layout.gain_names)
 
 
 # --- the derivative task -------------------------------------------------------------
 
 
-def hessian_task(scenario: dict, z: list, free: list, parameters: list) -> dict:
-    """The Dask task: at scaled design `z` in `scenario` (a mapping), J's gradient `g` (n,),
-    `h_zf` = d^2 J / dz dz_F (n, |F|) and `m_zs` = d(grad_z J)/ds (n, n_p), s_k = p_k / p_k0 - 1,
-    by forward-over-forward differentiation through the solve; compile and run seconds."""
+def hessian_task(spec: dict) -> dict:
+    """The task: at scaled design `spec["z"]` in the scenario of the mapping
+    `spec["scenario"]`, J's gradient `g` (n,), `h_zf` = d^2 J / dz dz_F (n, |F|) over the
+    free variables `spec["free"]` and `m_zs` = d(grad_z J)/ds (n, n_p) over
+    `spec["parameters"]`, s_k = p_k / p_k0 - 1, by forward-over-forward differentiation
+    through the solve; compile and run seconds."""
     import diffrax
     import equinox as eqx
     import jax
     import jax.numpy as jnp
 
-    sc = scenario_from_mapping(scenario, "sensitivity hessian")
-    n = sc.n_sections
-    z0 = jnp.asarray(z, dtype=jnp.float64)
+    sc = cj.scenario_from_mapping(spec["scenario"], "sensitivity hessian")
+    free, parameters = spec["free"], spec["parameters"]
+    z0 = jnp.asarray(spec["z"], dtype=jnp.float64)
     free_idx = jnp.asarray(free, dtype=jnp.int32)
     nf = len(free)
 
@@ -148,7 +117,7 @@ def hessian_task(scenario: dict, z: list, free: list, parameters: list) -> dict:
         perturbed = eqx.tree_at(
             lambda q: tuple(getattr(q, name) for name in parameters), sc, values
         )
-        return cj.performance_index(cj.from_scaled(zz, n), perturbed, adjoint=diffrax.ForwardMode())
+        return cj.performance_index(sc.design.from_scaled(zz), perturbed, adjoint=diffrax.ForwardMode())
 
     def gradient(w):
         zz, s = z0.at[free_idx].set(w[:nf]), w[nf:]
@@ -264,117 +233,68 @@ def _reopt_key(case: str, parameter: str, sign: str, step: float = STEP) -> str:
     return f"case{case}-{parameter}-{sign}" + ("" if step == STEP else f"-{step:g}")
 
 
-def _cached_hessian(path: Path, spec: dict) -> dict | None:
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
-    return (
-        data
-        if isinstance(data, dict) and data.get("format") == FORMAT and data.get("spec") == spec
-        else None
-    )
-
-
-def run(client, settings: StudySettings) -> list[Path]:
-    plan = _plan(settings)
-    base = plan["base"]
-    n = base.n_sections
-    runs = settings.folder / "runs"
+def run(client, settings: StudySettings, plan: Plan) -> list[Path]:
+    base = cj.scenario_from_mapping({**mapping(settings.scenario), **plan.overrides}, "sensitivity plan")
+    layout = base.design
+    n = layout.n_sections
     lower, upper = (float(b) for b in cj.ConstraintSet("CU", area_sum=float(n)).bounds())
     gamma0 = tuple(float(v) for v in cj.initial_design("uniform"))
-    if n != 10:
-        raise ValueError("the sensitivity study needs n_sections = 10")
     started = time.perf_counter()
 
-    parameters = [p for p in plan["parameters"] if float(getattr(base, p)) != 0.0]
-    skipped = [p for p in plan["parameters"] if p not in parameters]
-    case_maps = {c: scenario_mapping(base, mass_weight=CASES[c]) for c in plan["cases"]}
-    base_specs = [
-        Optimization(
-            key=_case_key(c),
-            scenario=case_maps[c],
-            constraints="CU",
-            gamma0=gamma0,
-            optimizer="gauss-newton",
-            gtol=plan["gtol"],
-            max_iter=plan["max_iter"],
-        )
-        for c in plan["cases"]
+    parameters = [p for p in plan.parameters if float(getattr(base, p)) != 0.0]
+    skipped = [p for p in plan.parameters if p not in parameters]
+    case_maps = {c: mapping(base, mass_weight=CASES[c]) for c in plan.cases}
+    optima_runs = [
+        Run(_case_key(c), case_maps[c], "CU", gamma0, gtol=plan.gtol, max_iter=plan.max_iter) for c in plan.cases
     ]
     # 1. The optima.
-    optima, failed = run_optimizations(
-        client, base_specs, runs, progress=settings.progress, label="sensitivity optima"
-    )
-    for key, why in failed.items():
-        settings.failures.append(f"sensitivity: optimization {key}: {why}")
+    optima = optimize(client, settings, optima_runs, f"{NAME}: optimization")
+    found = [c for c in plan.cases if _case_key(c) in optima]
 
-    # 2. The derivatives at each optimum (tasks), beside 3. the re-optimizations at p (1 +- h).
-    hessian_futures, hessian_specs = {}, {}
-    for c in plan["cases"]:
-        opt = optima.get(_case_key(c))
-        if opt is None:
-            continue
-        z = cj.to_scaled(np.asarray(opt["gamma"]), n)
+    # 2. The derivatives at each optimum (tasks), then 3. the re-optimizations at p (1 +- h).
+    hessian_specs = {}
+    for c in found:
+        z = layout.to_scaled(np.asarray(optima[_case_key(c)].gamma))
         # The free set by the bounds; the derivative task returns the gradient, with which
         # the analysis checks it (strict complementarity).
-        bounds_free = [
-            i for i in range(len(z)) if i >= n or lower + BOUND_TOL < z[i] < upper - BOUND_TOL
-        ]
-        spec = {
+        bounds_free = [i for i in range(len(z)) if i >= n or lower + BOUND_TOL < z[i] < upper - BOUND_TOL]
+        hessian_specs[c] = {
+            "kind": "hessian",
             "scenario": case_maps[c],
             "z": [float(v) for v in z],
             "free": bounds_free,
             "parameters": parameters,
         }
-        hessian_specs[c] = spec
-        cached = _cached_hessian(runs / f"hessian-case{c}.json", spec)
-        if cached is not None:
-            hessian_futures[c] = cached
-        else:
-            hessian_futures[c] = client.submit(
-                hessian_task, **spec, key=f"study-hessian-case{c}-{os.getpid()}", pure=False
-            )
-    pairs = [(c, p) for c in plan["cases"] for p in parameters]
-    reopts = _reoptimize(client, settings, plan, base_specs, case_maps, pairs, STEP, runs)
+    values = Values.load(settings.folder / "runs" / "values.json")
+    derived = cluster.compute(client, hessian_task, list(hessian_specs.values()), values)
+    values.save()
     hessians = {}
-    for c, future in hessian_futures.items():
-        if isinstance(future, dict):
-            hessians[c] = future["result"]
-            continue
-        try:
-            result = future.result()
-        except Exception as error:  # noqa: BLE001 - reported, the other case goes on
-            settings.failures.append(
-                f"sensitivity: derivatives of case {c}: {type(error).__name__}: {error}"
-            )
-            continue
-        hessians[c] = result
-        write_text_atomic(
-            runs / f"hessian-case{c}.json",
-            json.dumps({"format": FORMAT, "spec": hessian_specs[c], "result": result}, indent=1),
-        )
+    for c, value in zip(hessian_specs, derived):
+        if isinstance(value, Exception):  # reported, the other case goes on
+            settings.failures.append(f"{NAME}: derivatives of case {c}: {type(value).__name__}: {value}")
+        else:
+            hessians[c] = value
+    pairs = [(c, p) for c in found for p in parameters]
+    reopts = _reoptimize(client, settings, plan, optima_runs, case_maps, pairs, STEP)
 
     # 4. The analysis; where the 1 % difference disagrees, 5. a 0.1 % one tells curvature
     # of gamma*(p) (the difference's O(h^2) error) from a wrong derivative.
     cases_out, ifts = {}, {}
-    for c in plan["cases"]:
-        if c not in hessians:
-            continue
+    for c in hessians:
         cases_out[c], ifts[c] = _analyse(
             c,
             optima[_case_key(c)],
             hessians[c],
             hessian_specs[c],
             parameters,
-            n,
+            layout,
             lower,
             upper,
             settings,
         )
         for p in parameters:
             cases_out[c]["parameters"][p]["check"] = _check(
-                cases_out[c], ifts[c], hessian_specs[c], p, reopts, c, STEP, n, lower, upper
+                cases_out[c], ifts[c], hessian_specs[c], p, reopts, c, STEP, layout, lower, upper
             )
     retry = [
         (c, p)
@@ -383,10 +303,10 @@ def run(client, settings: StudySettings) -> list[Path]:
         if (chk := cases_out[c]["parameters"][p]["check"]) is not None and chk["n_disagree"] > 0
     ]
     if retry:
-        small = _reoptimize(client, settings, plan, base_specs, case_maps, retry, SMALL_STEP, runs)
+        small = _reoptimize(client, settings, plan, optima_runs, case_maps, retry, SMALL_STEP)
         for c, p in retry:
             cases_out[c]["parameters"][p]["check_small"] = _check(
-                cases_out[c], ifts[c], hessian_specs[c], p, small, c, SMALL_STEP, n, lower, upper
+                cases_out[c], ifts[c], hessian_specs[c], p, small, c, SMALL_STEP, layout, lower, upper
             )
     for c, case in cases_out.items():
         for p, entry in case["parameters"].items():
@@ -404,16 +324,16 @@ def run(client, settings: StudySettings) -> list[Path]:
     data = {
         "study": NAME,
         "scenario_source": settings.scenario_source,
-        "quick": settings.quick,
-        "smoke": settings.smoke,
+        "mode": plan.name,
+        "overrides": dict(plan.overrides),
         "parameters": parameters,
         "skipped_parameters": skipped,
         "step": STEP,
         "small_step": SMALL_STEP,
         "agreement": AGREEMENT,
         "bound_tol": BOUND_TOL,
-        "gtol": plan["gtol"],
-        "reopt_gtol": plan["reopt_gtol"],
+        "gtol": plan.gtol,
+        "reopt_gtol": plan.reopt_gtol,
         "cases": cases_out,
         "failures": list(settings.failures),
         "elapsed_s": elapsed,
@@ -424,39 +344,31 @@ def run(client, settings: StudySettings) -> list[Path]:
     return written
 
 
-def _reoptimize(client, settings, plan, base_specs, case_maps, pairs, step, runs) -> dict:
+def _reoptimize(client, settings, plan, optima_runs, case_maps, pairs, step) -> dict:
     """Re-optimize each (case, parameter) of `pairs` at p (1 +- step), warm-started from the
-    case's optimum. **Returns:** the results by key."""
-    specs = [
-        Optimization(
-            key=_reopt_key(c, p, sign, step),
-            scenario={**case_maps[c], p: float(case_maps[c][p]) * (1.0 + factor * step)},
-            constraints="CU",
+    case's optimum (whose saved run is reused). **Returns:** the results by key."""
+    runs = [
+        Run(
+            _reopt_key(c, p, sign, step),
+            {**case_maps[c], p: float(case_maps[c][p]) * (1.0 + factor * step)},
+            "CU",
             after=_case_key(c),
-            optimizer="gauss-newton",
-            gtol=plan["reopt_gtol"],
-            max_iter=plan["reopt_max_iter"],
+            gtol=plan.reopt_gtol,
+            max_iter=plan.reopt_max_iter,
         )
         for c, p in pairs
         for sign, factor in (("plus", 1.0), ("minus", -1.0))
     ]
-    base_keys = {s.key for s in base_specs}
-    label = f"sensitivity re-optimizations at {100 * step:g} %"
-    results, failed = run_optimizations(
-        client, base_specs + specs, runs, progress=settings.progress, label=label
-    )
-    for key, why in failed.items():
-        if key not in base_keys:
-            settings.failures.append(f"sensitivity: re-optimization {key}: {why}")
-    return results
+    wanted = {r.after for r in runs}
+    return optimize(client, settings, [r for r in optima_runs if r.key in wanted] + runs, f"{NAME}: re-optimization")
 
 
-def _analyse(case, opt, hess, spec, parameters, n, lower, upper, settings) -> tuple[dict, dict]:
+def _analyse(case, opt, hess, spec, parameters, layout, lower, upper, settings) -> tuple[dict, dict]:
     """The free set, the IFT derivatives and their predicted active set at one optimum.
     **Returns:** `(case summary, the IFT arrays)`."""
-    labels = _labels(n)
+    n, labels = layout.n_sections, _labels(layout)
     z = np.asarray(spec["z"])
-    gamma = np.asarray(opt["gamma"])
+    gamma = np.asarray(opt.gamma)
     g = np.asarray(hess["g"])
     sets = free_set(z, g, n, lower, upper)
     if sets["free"] != spec["free"]:
@@ -495,11 +407,11 @@ def _analyse(case, opt, hess, spec, parameters, n, lower, upper, settings) -> tu
         )
         per_param[p] = entry
     summary = {
-        "J": opt["J"],
+        "J": opt.final["Jf"],
         "gamma": gamma.tolist(),
-        "iterations": opt["iterations"],
-        "pg_norm": opt["pg_norm"],
-        "reason": opt["reason"],
+        "iterations": opt.final["iterations"],
+        "pg_norm": opt.final["pg_norm"],
+        "reason": opt.final["reason"],
         "free": [labels[i] for i in free],
         "active": [labels[i] for i in active],
         "complementarity_margin": sets["margin"],
@@ -515,7 +427,7 @@ def _analyse(case, opt, hess, spec, parameters, n, lower, upper, settings) -> tu
     return summary, {**ift, "active": active, "free": free}
 
 
-def _check(summary, ift, spec, p, reopts, case, step, n, lower, upper) -> dict | None:
+def _check(summary, ift, spec, p, reopts, case, step, layout, lower, upper) -> dict | None:
     """The IFT derivative against the central difference of the optima at p (1 +- step),
     per free variable; the one-sided differences (their spread is the curvature of
     gamma*(p), the central difference's error is about its square); the active sets."""
@@ -525,31 +437,25 @@ def _check(summary, ift, spec, p, reopts, case, step, n, lower, upper) -> dict |
     )
     if plus is None or minus is None:
         return None
-    labels = _labels(n)
+    n, labels = layout.n_sections, _labels(layout)
     free, active = ift["free"], ift["active"]
     p0 = float(spec["scenario"][p])
     gamma = np.asarray(summary["gamma"])
     entry = summary["parameters"][p]
-    gp, gm = np.asarray(plus["gamma"]), np.asarray(minus["gamma"])
+    gp, gm = np.asarray(plus.gamma), np.asarray(minus.gamma)
     fd = ((gp - gm) / (2 * step * p0))[free]
     forward, backward = ((gp - gamma) / (step * p0))[free], ((gamma - gm) / (step * p0))[free]
     # Resolution: each re-optimized optimum is off by about |H_FF^-1| pg in z.
-    dz_res = ift["h_ff_inv_abs_rows"] * (plus["pg_norm"] + minus["pg_norm"])
+    dz_res = ift["h_ff_inv_abs_rows"] * (plus.final["pg_norm"] + minus.final["pg_norm"])
     floor = np.where(np.asarray(free) < n, dz_res, gamma[free] * dz_res) / (2 * step * p0)
     rows = compare(entry["dgamma_dp"], fd, floor)
     for row, i, fw, bw in zip(rows, free, forward, backward):
         row.update(variable=labels[i], forward=float(fw), backward=float(bw))
     sets = {}
     for sign, result in (("plus", plus), ("minus", minus)):
-        zz = cj.to_scaled(np.asarray(result["gamma"]), n)
-        act = [i for i in range(n) if zz[i] <= lower + BOUND_TOL or zz[i] >= upper - BOUND_TOL]
-        sets[sign] = {
-            "active": act,
-            "same": act == active,
-            "pg_norm": result["pg_norm"],
-            "reason": result["reason"],
-            "iterations": result["iterations"],
-        }
+        xi = result.final["xi"]
+        act = [i for i in range(n) if xi[i] <= lower + BOUND_TOL or xi[i] >= upper - BOUND_TOL]
+        sets[sign] = {"active": act, "same": act == active, **{k: result.final[k] for k in ("pg_norm", "reason", "iterations")}}
     compared = [r for r in rows if r["verdict"] in ("agree", "DISAGREE")]
     scale = np.maximum(np.abs(entry["dgamma_dp"]), np.abs(fd))
     resolved = scale >= floor
@@ -618,11 +524,9 @@ def _summary(check: dict | None, agreement: float) -> str:
 
 def _markdown(data: dict) -> str:
     lines = ["### Sensitivity of the optimal design", ""]
-    if data["smoke"]:
-        lines += [
-            "(smoke run: a reduced model over a 40 s horizon, loose tolerances; the numbers mean nothing)",
-            "",
-        ]
+    if data["overrides"]:
+        changed = ", ".join(f"{k} = {v}" for k, v in data["overrides"].items())
+        lines += [f"(plan {data['mode']}: the base spacecraft with {changed})", ""]
     step, small = 100 * data["step"], 100 * data["small_step"]
     lines += [
         f"d gamma*/dp at the CU optima by the implicit function theorem on the stationarity of the free "

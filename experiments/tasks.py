@@ -1,0 +1,344 @@
+"""One task layer: every optimization of the sweep and of the studies is a [`Run`][].
+
+A `Run` is plain values (the scenario as a mapping of its fields), so any Dask worker can
+run it: [`run`][] optimizes it, reporting each iteration through `checkpoint`, and
+returns a [`RunResult`][]: the run, the resumable `csid_jax.OptimizationRecord`, its
+[`summary`][] once finished, or a failure. A [`Store`][] keeps one file per run,
+`<prefix><key>.json` (the sweep's `case_<id>.json`, a study's `runs/<key>.json`),
+written atomically after every iteration, read back validated. A run that starts from
+another's final design names it in `after`; [`dependency_order`][] puts the one it needs
+first (the sweep's cases 9 and 11 after case 5). [`evaluate`][] is the one simulation
+task beside the optimizations: J's terms of a design, and its trajectory if asked.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import re
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+import csid_jax as cj
+
+from .results import ResultsError, read_json, write_text_atomic
+
+FORMAT = "csid_jax.run/1"
+OLD_FORMATS = ("csid_jax.case/1", "csid_jax.study-run/1")
+WARM_STARTS = ("design", "areas")
+_KEY = re.compile(r"[A-Za-z0-9_.-]+")
+
+
+def mapping(scenario: cj.Scenario | None = None, **overrides) -> dict:
+    """Every field of `scenario` (default the nominal one) with `overrides` on top, as
+    plain values: a [`Run`][]'s `scenario`. **Raises** `ValueError` for an unknown field."""
+    fields = cj.scenario_to_mapping(cj.Scenario() if scenario is None else scenario)
+    unknown = set(overrides) - set(fields)
+    if unknown:
+        raise ValueError(f"Unknown Scenario fields {sorted(unknown)}.")
+    # numpy floats to Python floats: the spec must be plain JSON.
+    return fields | {k: float(v) if isinstance(v, float | np.floating) else v for k, v in overrides.items()}
+
+
+@dataclasses.dataclass(frozen=True)
+class Run:
+    """One optimization.
+
+    - `key`: its name, a file name (letters, digits, `-`, `_`, `.`): a sweep case's id.
+    - `scenario`: every Scenario field as plain values ([`mapping`][]).
+    - `constraints`: "CU", "UC", "CC" or "UU".
+    - `gamma0`: the start design, physical units `(n_sections + 4,)`.
+    - `after`: the key of the run whose final design this one starts from; `warm`
+      "design" takes all of it (then no `gamma0`), "areas" only its areas, with
+      `gamma0`'s gains (the sweep's cases 9 and 11, from case 5's areas).
+    - `area_sum`: sum(xi) the mass equality fixes (UC, CC); None: the start's.
+    - `optimizer` (a `csid_jax.OPTIMIZERS` name), `gtol`, `max_iter`: as `csid_jax.minimize`.
+    - `mass_ray_stop`: stop with `csid_jax.MassRayStop` (UU without a mass term).
+    - `labels`: what the run stands for (a sweep case's `case`, `initial`, `index`, ...),
+      plain values written with it; they do not change what it computes.
+    """
+
+    key: str
+    scenario: dict
+    constraints: str
+    gamma0: tuple | None = None
+    after: str | None = None
+    warm: str = "design"
+    area_sum: float | None = None
+    optimizer: str = "gauss-newton"
+    gtol: float = 1e-3
+    max_iter: int = 200
+    mass_ray_stop: bool = False
+    labels: dict = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self):
+        if not isinstance(self.key, str) or not _KEY.fullmatch(self.key):
+            raise ValueError(f"Run key {self.key!r}: use letters, digits, '-', '_' and '.' only (it names a file).")
+        if self.constraints not in ("CU", "UC", "CC", "UU"):
+            raise ValueError(f"Run {self.key!r}: constraints must be CU, UC, CC or UU, got {self.constraints!r}.")
+        if self.warm not in WARM_STARTS:
+            raise ValueError(f"Run {self.key!r}: warm must be one of {WARM_STARTS}, got {self.warm!r}.")
+        if (self.gamma0 is None) != (self.after is not None and self.warm == "design"):
+            raise ValueError(f"Run {self.key!r}: give gamma0, or after with warm 'design', or both with warm 'areas'.")
+        if self.optimizer not in cj.OPTIMIZERS:
+            raise ValueError(f"Run {self.key!r}: unknown optimizer {self.optimizer!r}; one of {sorted(cj.OPTIMIZERS)}.")
+        clash = set(self.labels) & ({f.name for f in dataclasses.fields(self)} | {"format", "record", "final", "failure"})
+        if clash:
+            raise ValueError(f"Run {self.key!r}: labels {sorted(clash)} would hide the run's own fields.")
+        if self.gamma0 is not None:
+            object.__setattr__(self, "gamma0", tuple(float(v) for v in self.gamma0))
+
+    def to_json(self) -> dict:
+        """The run as plain JSON, its labels beside its fields."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "labels"}
+        out["gamma0"] = None if self.gamma0 is None else list(self.gamma0)
+        return {**self.labels, **out}
+
+    @classmethod
+    def from_json(cls, data: dict, source: str = "run data") -> Run:
+        """The run of `to_json`'s dict (other keys of `data` are its labels); **raises**
+        `ResultsError` naming `source`."""
+        names = {f.name for f in dataclasses.fields(cls)} - {"labels"}
+        fields = {k: v for k, v in data.items() if k in names}
+        labels = {k: v for k, v in data.items() if k not in names and k not in ("format", "record", "final", "failure")}
+        missing = sorted({"key", "scenario", "constraints"} - set(fields))
+        if missing or not isinstance(fields.get("scenario"), dict):
+            raise ResultsError(f"{source} is not a complete csid_jax run file: it lacks {missing or ['a scenario table']}.")
+        try:
+            return cls(**fields, labels=labels)
+        except (TypeError, ValueError) as error:
+            raise ResultsError(f"{source}: {error}") from None
+
+    def differences(self, other: Run) -> list[str]:
+        """`name: saved != wanted` for every field that differs, but `max_iter` (which may
+        grow) and the labels; `scenario.<field>: ...` per Scenario field."""
+        mine, theirs = _normal(self.to_json()), _normal(other.to_json())
+        out = [
+            f"{f.name}: {mine[f.name]!r} (saved) != {theirs[f.name]!r} (this command)"
+            for f in dataclasses.fields(self)
+            if f.name not in ("max_iter", "scenario", "labels") and mine[f.name] != theirs[f.name]
+        ]
+        keys = sorted(set(self.scenario) | set(other.scenario))
+        return out + [
+            f"scenario.{k}: {mine['scenario'].get(k)!r} (saved) != {theirs['scenario'].get(k)!r} (this command)"
+            for k in keys
+            if mine["scenario"].get(k) != theirs["scenario"].get(k)
+        ]
+
+    def start(self, layout: cj.DesignLayout, after: RunResult | None = None) -> np.ndarray:
+        """The start design gamma, physical units: `gamma0`, or from `after`'s final
+        design (the result of the run named by `after`)."""
+        if self.after is None:
+            return np.asarray(self.gamma0, dtype=np.float64)
+        if after is None or after.final is None:
+            raise ValueError(f"Run {self.key} starts from {self.after}, which has not finished.")
+        gains = after.final["gains"] if self.warm == "design" else layout.gains(np.asarray(self.gamma0))
+        return np.asarray(layout.join(np.asarray(after.final["xi"]), np.asarray(gains)))
+
+
+def _normal(value):
+    # JSON turns tuples into lists and may reorder nothing else; compare through it.
+    return json.loads(json.dumps(value, sort_keys=True))
+
+
+@dataclasses.dataclass
+class RunResult:
+    """A run and what became of it: the optimizer's resumable `record` (None before its
+    first evaluation), the `final` [`summary`][] (None until it has finished) and a
+    `failure` (`{"error", "traceback"}`) if it failed."""
+
+    run: Run
+    record: dict | None = None
+    final: dict | None = None
+    failure: dict | None = None
+
+    @property
+    def key(self) -> str:
+        return self.run.key
+
+    @property
+    def finished(self) -> bool:
+        return self.failure is None and self.final is not None and self.record is not None
+
+    @property
+    def gamma(self) -> list[float]:
+        """The final design, physical units: areas, then gains."""
+        return [*self.final["xi"], *self.final["gains"]]
+
+    def answers(self, run: Run) -> bool:
+        """Whether this saved result already answers `run`: finished, and not stopped on
+        an iteration limit that `run.max_iter` now raises."""
+        if not self.finished:
+            return False
+        more = self.record["reason"] == cj.StopReason.ITERATION_LIMIT and self.record["iteration"] < run.max_iter
+        return not more
+
+    def to_json(self) -> dict:
+        out = {"format": FORMAT, **self.run.to_json()}
+        for name in ("record", "final", "failure"):
+            if getattr(self, name) is not None:
+                out[name] = getattr(self, name)
+        return out
+
+    @classmethod
+    def from_json(cls, data, source: str = "run data") -> RunResult:
+        """Validate and read a run file's JSON; **raises** `ResultsError` naming `source`."""
+        if not isinstance(data, dict) or not isinstance(data.get("key"), str):
+            if isinstance(data, dict) and data.get("format") in OLD_FORMATS:
+                raise ResultsError(
+                    f"{source} was written by an earlier version (format {data['format']!r}); this version reads "
+                    f"{FORMAT!r} and can neither continue nor report it: rerun it with --force, or use another --out."
+                )
+            raise ResultsError(f"{source} is not a csid_jax run file (no key).")
+        if data.get("format") != FORMAT:
+            raise ResultsError(f"{source} has format {data.get('format')!r}; this version reads {FORMAT!r}.")
+        run = Run.from_json(data, source)
+        record, final, failure = data.get("record"), data.get("final"), data.get("failure")
+        keys = {"iteration", "state", "history", "reason", "n_values", "n_gradients"}
+        if record is not None and (not isinstance(record, dict) or not keys <= set(record) or not record["history"]):
+            raise ResultsError(f"{source}: its optimizer record is incomplete.")
+        if final is not None and not (isinstance(final, dict) and {"xi", "gains", "J0", "Jf"} <= set(final)):
+            raise ResultsError(f"{source}: its final design is incomplete.")
+        if failure is not None and not (isinstance(failure, dict) and {"error", "traceback"} <= set(failure)):
+            raise ResultsError(f"{source}: its failure is not an error and a traceback.")
+        return cls(run, record, final, failure)
+
+
+class Store:
+    """The run files of a folder: `<folder>/<prefix><key>.json`, one per run."""
+
+    def __init__(self, folder: Path, prefix: str = ""):
+        self.folder, self.prefix = Path(folder), prefix
+
+    def path(self, key: str) -> Path:
+        return self.folder / f"{self.prefix}{key}.json"
+
+    def keys(self) -> list[str]:
+        """The keys of the run files present, in file-name order."""
+        return [p.name[len(self.prefix) : -len(".json")] for p in sorted(self.folder.glob(f"{self.prefix}*.json"))]
+
+    def read(self, key: str) -> RunResult | None:
+        """The saved result of `key`, None if there is none; **raises** `ResultsError`
+        naming the file if it is unreadable, not JSON, not a run file or not `key`'s."""
+        path = self.path(key)
+        if not path.exists():
+            return None
+        result = RunResult.from_json(read_json(path, "run file"), str(path))
+        if result.key != key:
+            raise ResultsError(f"{path} holds {result.key!r}, not the run its name says.")
+        return result
+
+    def write(self, result: RunResult) -> Path:
+        path = self.path(result.key)
+        write_text_atomic(path, json.dumps(result.to_json()))
+        return path
+
+
+def summary(record: cj.OptimizationRecord, scenario: cj.Scenario) -> dict:
+    """A finished record in a few numbers: the final design in physical units (areas
+    `xi`, gains `gains` G1..G4 in N m/rad, N m s/rad, N/m, N s/m), `beam_mass` and
+    `beam_mass_initial` (at the start) kg, `J0` (at the projected start), `Jf`, the last
+    projected-gradient norm `pg_norm`, `iterations`, the stop `reason`, and `slew`
+    (where the rigid reference ends, `csid_jax.SlewCheck.to_dict()`, when recorded)."""
+    first, last = record["history"][0], record["history"][-1]
+    out = {
+        "xi": [float(v) for v in record.xi],
+        "gains": [float(v) for v in record.gains],
+        "beam_mass": record["beam_mass"],
+        "beam_mass_initial": float(cj.beam_mass(scenario.design.areas(np.asarray(first["z"])), scenario)),
+        "J0": first["f"],
+        "Jf": record.J,
+        "pg_norm": last["pg_norm"],
+        "iterations": record.iterations,
+        "reason": str(record.reason),
+    }
+    if record.get("slew") is not None:
+        out["slew"] = dict(record["slew"])
+    return out
+
+
+def run(
+    spec: Run,
+    saved: dict | None = None,
+    after: RunResult | None = None,
+    checkpoint: Callable[[RunResult], None] | None = None,
+) -> RunResult:
+    """Optimize `spec`, continuing the `saved` record if given.
+
+    `after`: the result of the run `spec.after` names (its start). `checkpoint(result)`
+    is called after every iteration with the run so far (the sweep writes it, so a kill
+    loses at most one iteration). **Returns:** the finished `RunResult`.
+    """
+    scenario = cj.scenario_from_mapping(spec.scenario, f"run {spec.key}")
+    layout = scenario.design
+    gamma0 = spec.start(layout, after)
+    area_sum = float(np.sum(layout.areas(gamma0))) if spec.area_sum is None else spec.area_sum
+    problem = cj.Problem(scenario, cj.ConstraintSet(spec.constraints, area_sum=area_sum))
+    record = cj.minimize(
+        problem,
+        cj.OPTIMIZERS[spec.optimizer](),
+        layout.to_scaled(gamma0),
+        max_iter=spec.max_iter,
+        gtol=spec.gtol,
+        state=saved,
+        callback=None if checkpoint is None else (lambda r: checkpoint(RunResult(spec, r))),
+        stop=cj.MassRayStop(problem) if spec.mass_ray_stop else None,
+    )
+    return RunResult(spec, record, summary(record, scenario))
+
+
+def dependency_order(keys: list[str], after: Callable[[str], str | None]) -> list[str]:
+    """`keys` with the key each one starts from (`after(key)`, or None) before it, added
+    when missing; **raises** `ValueError` for runs that start from each other in a cycle."""
+    ordered: list[str] = []
+
+    def visit(key: str, path: tuple[str, ...] = ()):
+        if key in ordered:
+            return
+        if key in path:
+            raise ValueError(f"Runs start from each other in a cycle: {' -> '.join((*path, key))}.")
+        first = after(key)
+        if first is not None:
+            visit(first, (*path, key))
+        ordered.append(key)
+
+    for key in keys:
+        visit(key)
+    return ordered
+
+
+def evaluate(spec: dict) -> dict:
+    """The task of one simulation: design `spec["gamma"]` (physical units) in the scenario
+    of the mapping `spec["scenario"]`. **Returns:** J's terms: `J` (None if the solve
+    failed), `mass` = a M_B, `q`, `r`, `s`, the unweighted integrals `Q`, `R`, `S` (before
+    their weights 1/2 w), `integral` (J less the mass term), `beam_mass` kg, `num_steps`,
+    `succeeded`; with `spec["points"]` also the trajectory at that many times evenly over
+    [0, t_f]: `t` s, `tip_deflection` m, `theta` and `theta_ref` rad. Other keys of `spec`
+    (a `kind`, say) only name it."""
+    import jax.numpy as jnp
+
+    breakdown, simulate = _jitted()
+    scenario = cj.scenario_from_mapping(spec["scenario"], "evaluation")
+    gamma = jnp.asarray(spec["gamma"], dtype=jnp.float64)
+    terms = breakdown(gamma, scenario, throw=False)
+    out = {name: float(getattr(terms, name)) for name in ("mass", "q", "r", "s", "beam_mass")}
+    out.update(Q=float(terms.q_integral), R=float(terms.r_integral), S=float(terms.s_integral))
+    total = float(terms.total)
+    out["J"] = total if np.isfinite(total) else None
+    out["integral"] = out["q"] + out["r"] + out["s"]
+    out["num_steps"], out["succeeded"] = int(terms.num_steps), bool(terms.succeeded)
+    if spec.get("points"):
+        tr = simulate(gamma, scenario, jnp.linspace(0.0, 1.0, spec["points"]) * scenario.t_final, throw=False)
+        out.update({name: np.asarray(getattr(tr, name)).tolist() for name in ("t", "tip_deflection", "theta", "theta_ref")})
+    return out
+
+
+@functools.cache
+def _jitted():
+    """The jitted J terms and simulate, made on first use (importing this module starts no JAX)."""
+    import equinox as eqx
+
+    return eqx.filter_jit(cj.cost_breakdown), eqx.filter_jit(cj.simulate)
