@@ -356,9 +356,7 @@ def test_scenario_file_angles_beyond_a_turn_are_refused_and_degrees_accepted(tmp
 
 
 def test_scenario_mapping_takes_numpy_ints():
-    from csid_jax._scenario_file import scenario_from_mapping
-
-    assert scenario_from_mapping({"n_modes": np.int64(2), "max_steps": np.int32(5000)}).max_steps == 5000
+    assert cj.scenario_from_mapping({"n_modes": np.int64(2), "max_steps": np.int32(5000)}).max_steps == 5000
 
 
 @pytest.mark.parametrize(
