@@ -50,7 +50,7 @@ class Run:
     - `key`: its name, a file name (letters, digits, `-`, `_`, `.`): a sweep case's id.
     - `scenario`: every Scenario field as plain values ([`mapping`][]).
     - `constraints`: "CU", "UC", "CC" or "UU".
-    - `gamma0`: the start design, physical units `(n_sections + 4,)`.
+    - `gamma0`: the start design, physical units (areas, then gains: `scenario.design`).
     - `after`: the key of the run whose final design this one starts from; `warm`
       "design" takes all of it (then no `gamma0`), "areas" only its areas, with
       `gamma0`'s gains (the sweep's cases 9 and 11, from case 5's areas).

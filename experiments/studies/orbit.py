@@ -243,10 +243,6 @@ def _figure(settings, comparisons, physics):
     return save_figure(fig, settings, f"{NAME}_design_difference.png")
 
 
-def _fmt(x, digits=4):
-    return "-" if x is None else f"{x:.{digits}g}"
-
-
 def _markdown(data) -> str:
     mode = data["mode"]
     lines = [
