@@ -16,7 +16,6 @@ import jax
 import jax.numpy as jnp
 
 import csid_jax as cj
-from csid_jax._simulate import _SOLVERS
 
 from ._timing import (
     add_runtime_argument,
@@ -36,7 +35,7 @@ def integrator_floor(scenario: cj.Scenario, num_steps: int, size: int):
     def trivial(y0, k, t1):
         sol = diffrax.diffeqsolve(
             diffrax.ODETerm(lambda t, y, k: -k * y),
-            _SOLVERS[scenario.solver](),
+            cj.SOLVERS[scenario.solver](),
             0.0,
             t1,
             t1 / num_steps,

@@ -1,6 +1,6 @@
 """MkDocs hooks: the Scenario API page's table of fields, defaults and units, generated
-from `csid_jax._scenario` (`_FLOATS`, `_STATICS` and the Scenario docstring) at every
-build, so it cannot drift from the code."""
+from `csid_jax.scenario_fields()` and the Scenario docstring at every build, so it cannot
+drift from the code."""
 
 from __future__ import annotations
 
@@ -58,14 +58,15 @@ def _default(name: str, value, rule) -> str:
 
 def scenario_table() -> str:
     """The Markdown table of every Scenario field: default, allowed values, description."""
-    from csid_jax import _scenario
+    import csid_jax as cj
 
-    described = _descriptions(inspect.getdoc(_scenario.Scenario))
+    fields = cj.scenario_fields()
+    described = _descriptions(inspect.getdoc(cj.Scenario))
     rows = [
         "| field | default | allowed | symbol, unit (from the docstring below) |",
         "|---|---|---|---|",
     ]
-    for name, (default, rule) in _scenario._FLOATS.items():
+    for name, default, rule, _ in (f for f in fields if not f.static):
         if name not in described:
             raise ValueError(
                 f"docs hook: Scenario.{name} has no description in the Scenario docstring."
@@ -75,7 +76,7 @@ def scenario_table() -> str:
         rows.append(
             f"| `{name}` | {_default(name, default, rule)}{note} | {allowed} | {described[name]} |"
         )
-    for name, (default, allowed) in _scenario._STATICS.items():
+    for name, default, allowed, _ in (f for f in fields if f.static):
         if isinstance(allowed, int):
             allowed_text = f"int >= {allowed}"
         else:
