@@ -33,7 +33,9 @@ ALL_IDS = [*CASE_IDS, *HEADLINE_IDS, *WELL_POSED_UU_IDS]
 # and, on cases 7-8 (no finite minimizer), far from where BFGS is when the mass-ray test
 # stops them. (Gauss-Newton finds a lower stationary point of 7-mass: see the README.)
 DEFAULT_OPTIMIZER = {"CU": "gauss-newton", "CC": "gauss-newton", "UC": "gauss-newton", "UU": "bfgs"}
-LAYOUT = cj.Scenario().design
+# Not Scenario().design: importing this module (as Dask's spawned workers do) must start no
+# JAX, or the workers' XLA flags (csid_jax.configure_cpu) would come too late.
+LAYOUT = cj.DesignLayout(len(PAPER["table2_initial"]["uniform"]["xi"]))
 """The paper's design vector (Table 2): its section areas, then the gains G1..G4."""
 PREFIX = "case_"
 

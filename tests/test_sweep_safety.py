@@ -149,6 +149,15 @@ def get_reference(options, case_id):
     return case_run(case_id, options).scenario["reference"]
 
 
+def test_importing_the_commands_starts_no_jax_so_each_workers_xla_flags_apply():
+    # Dask's spawned workers import the command's module before WorkerSetup runs
+    # configure_cpu, which warns (here: fails) once JAX's CPU client has started.
+    for module in ("experiments.sweep", "experiments.studies.cli"):
+        code = f"import {module}, csid_jax as cj; cj.configure_cpu()"
+        run = subprocess.run([sys.executable, "-W", "error", "-c", code], capture_output=True, text=True, timeout=120)
+        assert run.returncode == 0, run.stderr
+
+
 # --- the results folder ------------------------------------------------------------
 
 
