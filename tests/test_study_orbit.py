@@ -83,6 +83,17 @@ def test_cross_flights_are_consistent(study):
                 assert flight["succeeded"]
 
 
+def test_a_rerun_reuses_every_run_and_simulation(study):
+    settings, _, data = study
+    saved = [*(settings.folder / "runs").glob("*.json"), settings.folder / "values.json"]
+    before = {p: p.stat().st_mtime_ns for p in saved}
+    assert len(before) == 4 * len(PLAN.slew_times) + 1
+    run_study(orbit, settings.folder, PLAN)
+    assert {p: p.stat().st_mtime_ns for p in saved} == before  # nothing computed, nothing written
+    again = json.loads((settings.folder / "orbit.json").read_text())
+    assert again["comparisons"] == data["comparisons"] and again["runs"] == data["runs"]
+
+
 def test_compare_measures_areas_absolute_and_gains_relative():
     xi = np.ones(cj.Scenario().n_sections)
     gains = np.array([1.5, 15.0, 0.035, 0.35])

@@ -4,7 +4,7 @@ A study's plan (each study's `Plan`: its grid, budgets and cases) is given to it
 each study defines `PLANS["full"]` and `PLANS["quick"]` (`--quick`), and the tests build
 smaller ones. Its optimizations are [`experiments.tasks.Run`][]s, run by
 [`optimize`][] with their files in `<folder>/runs/`, and its simulations go through
-[`compute`][] with their values in `<folder>/runs/values.json`: a rerun with the same
+[`compute`][] with their values in `<folder>/values.json`: a rerun with the same
 settings reuses both, so an interrupted study continues where it stopped.
 """
 
@@ -56,14 +56,17 @@ def optimize(client, settings: StudySettings, runs: list[Run], what: str) -> dic
     return {key: result for key, result in results.items() if result.finished}
 
 
-def compute(client, settings: StudySettings, function, specs: list[dict]) -> list:
-    """`cluster.compute` of `specs`, the values kept in `<folder>/runs/values.json`;
-    **raises** the error of the first task that failed (after saving the others)."""
-    values = Values.load(settings.folder / "runs" / "values.json")
+def compute(client, settings: StudySettings, function, specs: list[dict], *, errors: bool = False) -> list:
+    """`cluster.compute` of `specs`, the values kept in `<folder>/values.json`; **raises**
+    the error of the first task that failed (after saving the others), unless `errors`:
+    then a failed task's value is its exception."""
+    values = Values.load(settings.folder / "values.json")
+    known = len(values.values)
     out = cluster.compute(client, function, specs, values)
-    values.save()
+    if len(values.values) > known:
+        values.save()
     for value in out:
-        if isinstance(value, Exception):
+        if isinstance(value, Exception) and not errors:
             raise value
     return out
 

@@ -7,9 +7,9 @@ NAME is orbit, pareto, sensitivity or paper-check (see experiments/studies/__ini
 the README's "Beyond the paper"). Writes DIR/NAME/: NAME.json, figures NAME_*.png and
 NAME.md (a markdown section with the findings in numbers). Optimizations run as Dask tasks,
 on an embedded cluster of --jobs worker processes or on an existing --scheduler; results of
-optimizations (checkpointed after every iteration) and simulations are kept in
-DIR/NAME/runs/ and reused by a rerun with the same settings, so an interrupted study
-continues. --quick runs a reduced version (each study's PLANS["quick"]).
+optimizations are kept in DIR/NAME/runs/ (checkpointed after every iteration), simulations
+in DIR/NAME/values.json, and reused by a rerun with the same settings, so an interrupted
+study continues. --quick runs a reduced version (each study's PLANS["quick"]).
 """
 
 from __future__ import annotations

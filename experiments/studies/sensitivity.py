@@ -47,10 +47,8 @@ import numpy as np
 
 import csid_jax as cj
 
-from .. import cluster
-from ..results import Values
 from ..tasks import Run, mapping
-from ._common import StudySettings, optimize, save_figure, write_outputs
+from ._common import StudySettings, compute, optimize, save_figure, write_outputs
 
 NAME = "sensitivity"
 PARAMETERS = ("mu", "slew_time", "hub_inertia", "youngs_modulus", "density")
@@ -265,9 +263,7 @@ def run(client, settings: StudySettings, plan: Plan) -> list[Path]:
             "free": bounds_free,
             "parameters": parameters,
         }
-    values = Values.load(settings.folder / "runs" / "values.json")
-    derived = cluster.compute(client, hessian_task, list(hessian_specs.values()), values)
-    values.save()
+    derived = compute(client, settings, hessian_task, list(hessian_specs.values()), errors=True)
     hessians = {}
     for c, value in zip(hessian_specs, derived):
         if isinstance(value, Exception):  # reported, the other case goes on
