@@ -421,7 +421,9 @@ def _sweep(args, out: Path, options, runs: list, saved: dict) -> int:
             finished = {c: r for c, r in every.items() if r.finished}
             specs = needed(finished)
             evaluations = Values.load(out / FILE)
-            compute(client, evaluate, specs, evaluations)
+            for spec, value in zip(specs, compute(client, evaluate, specs, evaluations)):
+                if isinstance(value, Exception):
+                    print(f"note: the {spec['kind']} evaluation of case {spec['case']} failed ({value}); left out")
     except KeyboardInterrupt:
         print(f"interrupted: every task cancelled; `--resume --out {out}` continues from the last saved iterations")
         return 130
@@ -444,7 +446,6 @@ def _sweep(args, out: Path, options, runs: list, saved: dict) -> int:
 def _write_outputs(args, out: Path, options, finished: dict, evaluations, failed: dict, wall: float) -> list[str]:
     """evaluations.json, the figures and report.md, each attempted even when another
     could not be written (a full disk); **returns** what could not be written."""
-    from .evaluations import FILE
     from .figures import draw
     from .findings import all_findings
     from .report import write_report
@@ -475,6 +476,5 @@ def _write_outputs(args, out: Path, options, finished: dict, evaluations, failed
             failed=failed,
         ),
     )
-    evaluations.path = out / FILE
     attempt(evaluations.path, evaluations.save)
     return unwritten

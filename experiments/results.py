@@ -104,8 +104,8 @@ class Values:
         self.values[spec_key(spec)] = value
 
     def only(self, specs: list[dict]) -> Values:
-        """The values of `specs` alone (not saved anywhere)."""
-        return Values(None, {spec_key(s): v for s in specs if (v := self.get(s)) is not None})
+        """The values of `specs` alone, to be kept in the same file."""
+        return Values(self.path, {spec_key(s): v for s in specs if (v := self.get(s)) is not None})
 
     def find(self, **match) -> list[tuple[dict, dict]]:
         """(spec, value) pairs whose spec has all of `match`'s items."""
