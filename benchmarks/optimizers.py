@@ -43,11 +43,12 @@ from ._timing import (
 _SCIPY = {"slsqp": "SLSQP", "trust-constr": "trust-constr"}
 
 
-def case_problem(case_id: str, max_steps: int):
+def case_problem(case_id: str, max_steps: int, scenario: dict | None = None):
     """`(problem, z0)`: the `csid_jax.Problem` of study case `case_id` (its scenario with
-    the solver's step limit `max_steps`) and its scaled start z0 = [xi, log G]."""
+    the solver's step limit `max_steps` and the Scenario fields `scenario` on top, e.g. a
+    shorter manoeuvre) and its scaled start z0 = [xi, log G]."""
     case = get_case(case_id)
-    scenario = case.scenario(max_steps=max_steps)
+    scenario = case.scenario(max_steps=max_steps, **(scenario or {}))
     gamma0 = np.asarray(case.initial_design({}))
     constraint = case.constraint(gamma0)
     return cj.Problem(scenario, constraint), scenario.design.to_scaled(gamma0)
@@ -68,14 +69,18 @@ def run_csid(name: str, case_id: str, max_iter: int, gtol: float, max_steps: int
         "gradients": record["n_gradients"],
         "values": record["n_values"],
         "wall_s": wall,
+        "J0": record["history"][0]["f"],
         "Jf": last["f"],
         "pg_norm": last["pg_norm"],
         "stop": record["reason"],
     }
 
 
-def run_scipy(method: str, case_id: str, max_iter: int, max_steps: int) -> dict:
-    problem, z0 = case_problem(case_id, max_steps)
+def run_scipy(method: str, case_id: str, max_iter: int, max_steps: int, scenario: dict | None = None) -> dict:
+    """`scipy.optimize.minimize` (`method`: "SLSQP" or "trust-constr") on study case
+    `case_id` (Scenario fields `scenario` on top, as `case_problem`): iterations,
+    evaluations, wall time (s), the start's J0 and the final Jf and projected-gradient norm."""
+    problem, z0 = case_problem(case_id, max_steps, scenario)
     n = problem.n_sections
     z0 = problem.project(z0)
     lower, upper = (float(b) for b in problem.constraint.bounds())
@@ -88,7 +93,7 @@ def run_scipy(method: str, case_id: str, max_iter: int, max_steps: int) -> dict:
         row = np.concatenate([np.ones(n), np.zeros(z0.size - n)])
         target = float(problem.constraint.area_sum)
         constraints = [scipy.optimize.LinearConstraint(row[None, :], target, target)]
-    problem.value_and_grad(z0)  # compile first
+    j0, _ = problem.value_and_grad(z0)  # compile first
     problem.n_values = problem.n_gradients = problem.n_failures = 0
     cache: dict = {}
 
@@ -126,6 +131,7 @@ def run_scipy(method: str, case_id: str, max_iter: int, max_steps: int) -> dict:
         "gradients": problem.n_gradients - 1,
         "values": problem.n_values,
         "wall_s": wall,
+        "J0": j0,
         "Jf": f,
         "pg_norm": problem.projected_gradient_norm(z, g),
         "stop": str(result.message),

@@ -1,9 +1,23 @@
+"""Shared test setup: float64, two session scenarios, and the order in which the
+pytest-xdist workers take the test files."""
+
 import jax
 import pytest
 
 import csid_jax as cj
 
 jax.config.update("jax_enable_x64", True)
+
+
+def pytest_collection_modifyitems(config, items):
+    """With pytest-xdist (`-n auto --dist loadfile`, pyproject's addopts) each worker
+    takes whole files, in collection order, as it becomes free: hand out the files that
+    hold `slow` tests first, so that the fast files fill in beside them instead of one
+    long file running alone at the end. A serial run (`-n 0`) keeps pytest's order."""
+    if getattr(config.option, "dist", "no") == "no":
+        return
+    slow_files = {item.path for item in items if item.get_closest_marker("slow")}
+    items.sort(key=lambda item: item.path not in slow_files)  # stable: each file's order kept
 
 
 @pytest.fixture(scope="session")

@@ -13,11 +13,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def environment(tmp_path_factory):
-    # One compilation cache for the three processes: the examples reuse the quick start's
-    # compiled solves. Results do not depend on it.
-    cache = tmp_path_factory.mktemp("xla-cache")
-    return {**os.environ, "MPLBACKEND": "Agg", "JAX_COMPILATION_CACHE_DIR": str(cache)}
+def environment():
+    # No shared compilation cache: JAX does not store programs with host callbacks, and
+    # every solve has them (the eqx.error_if checks), so each process compiles its own.
+    return {**os.environ, "MPLBACKEND": "Agg"}
 
 
 def _run(arguments, cwd, environment):
