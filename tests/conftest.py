@@ -1,6 +1,8 @@
 """Shared test setup: float64, two session scenarios, and the order in which the
 pytest-xdist workers take the test files."""
 
+import os
+
 import jax
 import pytest
 
@@ -14,7 +16,7 @@ def pytest_collection_modifyitems(config, items):
     takes whole files, in collection order, as it becomes free: hand out the files that
     hold `slow` tests first, so that the fast files fill in beside them instead of one
     long file running alone at the end. A serial run (`-n 0`) keeps pytest's order."""
-    if getattr(config.option, "dist", "no") == "no":
+    if "PYTEST_XDIST_WORKER" not in os.environ:  # set in each xdist worker, which collects
         return
     slow_files = {item.path for item in items if item.get_closest_marker("slow")}
     items.sort(key=lambda item: item.path not in slow_files)  # stable: each file's order kept
