@@ -2,8 +2,11 @@
 a short manoeuvre (the driver's checks do not need the full 180 s)."""
 
 import numpy as np
+import pytest
 
 from benchmarks.optimizers import run_scipy
+
+pytestmark = pytest.mark.slow  # the benchmarks' drivers
 
 SHORT = {"t_final": 40.0, "slew_time": 30.0, "rtol": 1e-7, "atol": 1e-7}
 # The short manoeuvre takes some 500 solver steps; a limit of 2000 ends SLSQP's far trial

@@ -15,6 +15,8 @@ from benchmarks.casadi_peer import random_design  # noqa: E402
 from benchmarks.peers.casadi_beam import BeamFEA  # noqa: E402
 from benchmarks.peers.casadi_model import CasadiPeer  # noqa: E402
 
+pytestmark = pytest.mark.slow  # the CasADi peer's solves
+
 # A shorter manoeuvre than the study's (same tolerances, weights, orbit and beam) keeps
 # CasADi's adjoint solve to a few seconds.
 SCENARIO = cj.Scenario(slew_time=16.0, t_final=24.0)

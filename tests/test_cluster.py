@@ -15,6 +15,8 @@ from distributed import Client
 from experiments import sweep
 from experiments.cases import store
 
+pytestmark = pytest.mark.slow  # Dask clusters and the sweep on them
+
 ARGV = ["--cases", "1", "--no-figures", "--no-progress", "--t-final", "20", "--slew-time", str(20 / 3), "--rtol", "1e-7"]
 
 

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow  # the docs build and the docs' commands
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

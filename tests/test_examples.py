@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow  # the README's and the examples' scripts in subprocesses
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

@@ -14,6 +14,8 @@ import pytest
 
 import csid_jax as cj
 
+pytestmark = pytest.mark.slow  # the wheel's build and install
+
 ROOT = Path(__file__).resolve().parents[1]
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
 COMMANDS = [

@@ -4,6 +4,8 @@ import pytest
 
 from experiments.studies import STUDIES, cli
 
+pytestmark = pytest.mark.slow  # the studies' command in subprocesses
+
 
 def test_help_lists_every_study_with_the_defaults(capsys):
     with pytest.raises(SystemExit) as exit:

@@ -13,6 +13,8 @@ from experiments.tasks import Store
 
 from .helpers import run_study
 
+pytestmark = pytest.mark.slow  # the study on a Dask client
+
 # Two short slews, both cases, two iterations: every code path, numbers that mean nothing.
 PLAN = orbit.Plan("test", slew_times=(4.0, 8.0), cases=("1", "10"), max_iter=2)
 

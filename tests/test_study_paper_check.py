@@ -1,10 +1,13 @@
 """paper-check: the published points, the weight fit and the ordering test."""
 
 import numpy as np
+import pytest
 
 from experiments.studies import paper_check
 
 from .helpers import run_study
+
+pytestmark = pytest.mark.slow  # the study on a Dask client
 
 # The first four published points on a short horizon: every code path, quickly.
 PLAN = paper_check.Plan("test", points=4, overrides={"t_final": 30.0, "slew_time": 20.0})

@@ -15,6 +15,8 @@ from experiments.tasks import Store
 
 from .helpers import run_study
 
+pytestmark = pytest.mark.slow  # the study on a Dask client
+
 # A 4 s slew with its weights calibrated on the uniform start (J0 = 111.73, as
 # `csid_jax.calibrate_weights` gives them), so the mass term weighs as in the study; two
 # mass weights, two iterations.

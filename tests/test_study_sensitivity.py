@@ -14,6 +14,8 @@ from .helpers import run_study
 from .problems import ACTIVE, C0, C1, FREE, SENSITIVITY_LAYOUT, Z_STAR, A
 from .problems import sensitivity_quadratic as quadratic_problem
 
+pytestmark = pytest.mark.slow  # the study on a Dask client
+
 
 def closed_form_dz_ds():
     """The free part solves A_FF (z_F - c_F) + A_FA (z_A - c_A) = 0 with z_A fixed."""

@@ -9,6 +9,8 @@ from experiments import compare, sweep
 from experiments.cases import LAYOUT, RunOptions, case_run, get_case, store
 from experiments.tasks import RunResult, run
 
+pytestmark = pytest.mark.slow  # the sweep's command end to end (subprocesses, a Dask cluster)
+
 SHORT = ["--t-final", "20", "--slew-time", str(20.0 / 3), "--rtol", "1e-7"]
 
 

@@ -100,6 +100,7 @@ def test_the_paper_spacecraft_keeps_its_step_limit_and_flags_win_only_when_given
     assert "reference" not in options.overrides  # the paper's own: nothing changes
 
 
+@pytest.mark.slow
 def test_a_scenario_file_keeps_its_max_steps_rtol_and_t_final_unless_a_flag_is_given(tmp_path):
     craft = tmp_path / "craft.toml"
     craft.write_text("hub_mass = 150.0\nmax_steps = 5000\nrtol = 1e-7\natol = 1e-7\nt_final = 40.0\nslew_time = 20.0\n")
@@ -149,6 +150,7 @@ def get_reference(options, case_id):
     return case_run(case_id, options).scenario["reference"]
 
 
+@pytest.mark.slow
 def test_importing_the_commands_starts_no_jax_so_each_workers_xla_flags_apply():
     # Dask's spawned workers import the command's module before WorkerSetup runs
     # configure_cpu, which warns (here: fails) once JAX's CPU client has started.
@@ -444,6 +446,7 @@ def test_benchmark_json_is_written_atomically(tmp_path, monkeypatch):
 # --- a full disk mid-run (one short sweep) -----------------------------------------
 
 
+@pytest.mark.slow
 def test_a_disk_that_fills_mid_run_ends_it_in_one_line_keeping_what_was_written(tmp_path, capsys, monkeypatch):
     real_write, written = tasks.Store.write, []
 
