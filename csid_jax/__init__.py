@@ -30,6 +30,8 @@ Where to start:
   weights); use Scenario(reference="design") so every design performs the slew, and
   slew_check(gamma, scenario) to see whether a design does.
 - simulate: the trajectory of a design.
+- Uncertainty, RobustObjective: robust design over sampled spacecraft (the mean of J,
+  mean + k std, CVaR, a chance constraint), the samples under jax.vmap.
 - SpatialScenario: the paper's general 3-D system (quaternion attitude, bending in and out
   of the orbit plane, 3-axis slews); performance_index, its gradient and the optimizers
   take it like a Scenario.
@@ -88,6 +90,14 @@ from ._problem import from_scaled as from_scaled
 from ._problem import to_scaled as to_scaled
 from ._record import OptimizationRecord as OptimizationRecord
 from ._registry import OPTIMIZERS as OPTIMIZERS
+from ._robust import ChanceConstraint as ChanceConstraint
+from ._robust import CVaR as CVaR
+from ._robust import Mean as Mean
+from ._robust import MeanStd as MeanStd
+from ._robust import RobustObjective as RobustObjective
+from ._robust import robust_index as robust_index
+from ._robust import sampled_costs as sampled_costs
+from ._robust import sampled_peaks as sampled_peaks
 from ._runtime import XLA_CPU_FLAGS as XLA_CPU_FLAGS
 from ._runtime import configure_cpu as configure_cpu
 from ._scenario import EARTH_RADIUS as EARTH_RADIUS
@@ -119,5 +129,11 @@ from ._spatial_trajectory import SpatialTrajectory as SpatialTrajectory
 from ._spg import SpectralProjectedGradient as SpectralProjectedGradient
 from ._starting_point import starting_point as starting_point
 from ._stop import MassRayStop as MassRayStop
+from ._uncertainty import ScenarioSamples as ScenarioSamples
+from ._uncertainty import Uncertain as Uncertain
+from ._uncertainty import Uncertainty as Uncertainty
+from ._uncertainty import load_uncertainty as load_uncertainty
+from ._uncertainty import paper_uncertainty as paper_uncertainty
+from ._uncertainty import uncertainty_from_mapping as uncertainty_from_mapping
 
 __version__ = "0.2.0"

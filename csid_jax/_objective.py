@@ -101,16 +101,22 @@ def _scaled_sensitivities(z, scenario):
     return out.value, out.gradient, out.gauss_newton, out.num_steps
 
 
-def _scaled_exact_hessian(z, scenario):
-    """`(J, dJ/dz, d^2J/dz^2, num_steps)`: the Hessian's columns as jvps of the gradient
-    (forward over the discrete adjoint's reverse pass), J and its gradient their primal."""
-    value_and_grad = jax.value_and_grad(_scaled_objective, has_aux=True)
+def exact_hessian(value_and_aux, z):
+    """`(f, df/dz, d^2f/dz^2, aux)` of `value_and_aux(z) -> (f, aux)`: the Hessian's
+    columns as jvps of the gradient (forward over the discrete adjoint's reverse pass),
+    f, its gradient and aux their primal."""
+    value_and_grad = jax.value_and_grad(value_and_aux, has_aux=True)
 
     def column(direction):
-        return jax.jvp(lambda x: value_and_grad(x, scenario), (z,), (direction,))
+        return jax.jvp(value_and_grad, (z,), (direction,))
 
-    ((f, steps), g), (_, columns) = jax.vmap(column)(jnp.eye(z.shape[0], dtype=z.dtype))
-    return f[0], g[0], columns.T, steps[0]
+    ((f, aux), g), (_, columns) = jax.vmap(column)(jnp.eye(z.shape[0], dtype=z.dtype))
+    return f[0], g[0], columns.T, jax.tree_util.tree_map(lambda x: x[0], aux)
+
+
+def _scaled_exact_hessian(z, scenario):
+    """`(J, dJ/dz, d^2J/dz^2, num_steps)` ([`exact_hessian`][] of the simulated J)."""
+    return exact_hessian(lambda x: _scaled_objective(x, scenario), z)
 
 
 _value = eqx.filter_jit(_scaled_objective)

@@ -16,7 +16,7 @@ from ._starting_point import starting_point
 
 # Angles a file may give in degrees instead, converted to the field in radians.
 _DEGREES = {"slew_angle_deg": "slew_angle", "theta0_deg": "theta0", "roll0_deg": "roll0", "pitch0_deg": "pitch0"}
-_EXTRAS = ("model", "altitude", "calibrate_weights", *_DEGREES)
+_EXTRAS = ("model", "altitude", "calibrate_weights", "uncertain", *_DEGREES)
 # The models a file may name (`model = "spatial"`): class, float fields, static fields.
 _MODELS = {
     "planar": (Scenario, _FLOATS, _STATICS),
@@ -56,6 +56,9 @@ def load_scenario(path) -> Scenario:
     does, so that each integral term of J is 111.73/3 at the uniform areas with
     [`starting_gains`][csid_jax.starting_gains], from one simulation of the scenario).
 
+    An `[uncertain]` table declares uncertain fields for robust design; `load_scenario`
+    skips it and [`load_uncertainty`][csid_jax.load_uncertainty] reads it.
+
     A file describes your own spacecraft, so it follows the own-spacecraft recipe unless
     it says otherwise ([`scenario_file_defaults`][csid_jax.scenario_file_defaults]):
     `reference` defaults to `"design"` (not `"nominal"` as in `Scenario()`: the reference
@@ -68,19 +71,26 @@ def load_scenario(path) -> Scenario:
     key, a value of the wrong type or out of range.
     """
     path = Path(path)
+    mapping = read_toml(path, "Scenario file")
+    return scenario_from_mapping(scenario_file_defaults(mapping), source=f"Scenario file {path}")
+
+
+def read_toml(path: Path, what: str) -> dict:
+    """The table of the TOML file `path`; **raises** `FileNotFoundError` or `ValueError`
+    naming `what` ("Scenario file") and the file."""
     try:
         raw = path.read_bytes()
     except FileNotFoundError:
-        raise FileNotFoundError(f"Scenario file {path} does not exist.") from None
+        raise FileNotFoundError(f"{what} {path} does not exist.") from None
     except OSError as error:
-        raise ValueError(f"Scenario file {path}: cannot read it ({error.strerror or error}).") from None
+        raise ValueError(f"{what} {path}: cannot read it ({error.strerror or error}).") from None
     try:
         mapping = tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError as error:
-        raise ValueError(f"Scenario file {path} is not UTF-8 text ({error.reason} at byte {error.start}).") from None
+        raise ValueError(f"{what} {path} is not UTF-8 text ({error.reason} at byte {error.start}).") from None
     except tomllib.TOMLDecodeError as error:
-        raise ValueError(f"Scenario file {path} is not valid TOML: {error}.") from None
-    return scenario_from_mapping(scenario_file_defaults(mapping), source=f"Scenario file {path}")
+        raise ValueError(f"{what} {path} is not valid TOML: {error}.") from None
+    return mapping
 
 
 def scenario_file_defaults(mapping: Mapping) -> dict:

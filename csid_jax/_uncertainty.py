@@ -1,0 +1,383 @@
+"""Uncertain scenario parameters: a distribution for any scalar Scenario float, their
+correlations, and the fixed samples a robust objective averages over."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import warnings
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Literal
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+from scipy import stats
+from scipy.stats import qmc
+
+from ._scenario import _FLOATS, EARTH_RADIUS, Scenario
+from ._scenario_file import read_toml
+from ._spatial_scenario import _SPATIAL_FLOATS, SpatialScenario
+
+DISTRIBUTIONS = ("normal", "uniform", "lognormal")
+SAMPLING = ("sobol", "lhs", "random")
+# The rules of the scalar floats a distribution may vary, and the least value each allows.
+_LOWER = {"positive": 0.0, "non-negative": 0.0, "finite": -math.inf, "poisson": -1.0}
+
+
+def float_rules(scenario: Scenario) -> dict[str, str]:
+    """Every scalar float of `scenario`'s class: name -> its rule ("positive", ...)."""
+    floats = {**_FLOATS, **(_SPATIAL_FLOATS if isinstance(scenario, SpatialScenario) else {})}
+    return {name: rule for name, (_, rule) in floats.items() if rule in _LOWER}
+
+
+@dataclasses.dataclass(frozen=True)
+class Uncertain:
+    """The distribution of one uncertain Scenario float, in the field's own SI units.
+
+    - `distribution`: `"normal"` (mean `center`, standard deviation `spread`),
+      `"uniform"` (on `center +- spread`) or `"lognormal"` (median `center`; `spread` is
+      the standard deviation of ln(value), dimensionless, about the relative spread).
+    - `spread`: >= 0; with `relative`, a fraction of `center` (normal, uniform).
+      0 is the nominal value itself.
+    - `center`: the mean, midpoint or median; `None`: the scenario's own value.
+    - `relative`: `spread` as a fraction of `center` (required for a lognormal, whose
+      spread is relative by nature).
+    - `truncate`: a normal cut at `center +- truncate * spread` (in standard deviations);
+      a normal over a field that must stay positive needs it, or a lognormal.
+    """
+
+    distribution: Literal["normal", "uniform", "lognormal"]
+    spread: float
+    center: float | None = None
+    relative: bool = False
+    truncate: float | None = None
+
+    def to_mapping(self) -> dict:
+        """Plain values (a scenario file's `[uncertain.<field>]` table)."""
+        out = {
+            "distribution": self.distribution,
+            "spread": float(self.spread),
+            "relative": self.relative,
+        }
+        if self.center is not None:
+            out["center"] = float(self.center)
+        if self.truncate is not None:
+            out["truncate"] = float(self.truncate)
+        return out
+
+
+def _number(where: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
+        raise ValueError(f"{where} must be a number, got {value!r}.")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{where} must be finite, got {value!r}.")
+    return value
+
+
+class Uncertainty:
+    """Uncertain fields of a scenario, with optional correlations.
+
+    **Arguments:**
+
+    - `fields`: field name -> [`csid_jax.Uncertain`][], in a fixed order.
+    - `correlation`: `(n, n)` correlation matrix over `fields` in that order (symmetric,
+      unit diagonal, positive definite), imposed by a Gaussian copula: the marginals stay
+      as declared. Default: independent.
+
+    `resolve(scenario)` checks the fields against a scenario; `sample` draws fixed samples.
+    """
+
+    def __init__(self, fields: Mapping[str, Uncertain], correlation=None):
+        if not isinstance(fields, Mapping) or not fields:
+            raise ValueError(
+                "Uncertainty: fields must be a non-empty mapping of Scenario field names to cj.Uncertain."
+            )
+        for name, u in fields.items():
+            if not isinstance(u, Uncertain):
+                raise TypeError(
+                    f"Uncertainty: {name} must be a cj.Uncertain, got {type(u).__name__}."
+                )
+            if u.distribution not in DISTRIBUTIONS:
+                raise ValueError(
+                    f"Uncertainty: {name}.distribution must be one of {DISTRIBUTIONS}, got {u.distribution!r}."
+                )
+            spread = _number(f"Uncertainty: {name}.spread", u.spread)
+            if spread < 0:
+                raise ValueError(
+                    f"Uncertainty: {name}.spread (a standard deviation or half-width) must be >= 0, got {spread}."
+                )
+            if u.center is not None:
+                _number(f"Uncertainty: {name}.center", u.center)
+            if u.distribution == "lognormal" and not u.relative:
+                raise ValueError(
+                    f"Uncertainty: {name} is lognormal, whose spread is the standard deviation of ln(value), "
+                    "a relative spread: give relative=True."
+                )
+            if u.truncate is not None:
+                if u.distribution != "normal":
+                    raise ValueError(
+                        f"Uncertainty: {name}.truncate applies to a normal distribution only."
+                    )
+                if not _number(f"Uncertainty: {name}.truncate", u.truncate) > 0:
+                    raise ValueError(
+                        f"Uncertainty: {name}.truncate (standard deviations) must be > 0, got {u.truncate}."
+                    )
+        self.fields = dict(fields)
+        n = len(self.fields)
+        if correlation is None:
+            self.correlation = np.eye(n)
+        else:
+            c = np.asarray(correlation, dtype=np.float64)
+            if c.shape != (n, n) or not np.all(np.isfinite(c)):
+                raise ValueError(
+                    f"Uncertainty: correlation must be a finite ({n}, {n}) matrix over {list(self.fields)}."
+                )
+            if not np.allclose(c, c.T) or not np.allclose(np.diag(c), 1.0) or np.any(np.abs(c) > 1):
+                raise ValueError(
+                    "Uncertainty: correlation must be symmetric with a unit diagonal and entries in [-1, 1]."
+                )
+            if np.min(np.linalg.eigvalsh(c)) <= 1e-12:
+                raise ValueError("Uncertainty: correlation must be positive definite.")
+            self.correlation = c
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(self.fields)
+
+    def to_mapping(self) -> dict:
+        """Plain values: `{field: table, ..., "correlation": rows}` (a scenario file's
+        `[uncertain]` table); `uncertainty_from_mapping` reads it back."""
+        out = {name: u.to_mapping() for name, u in self.fields.items()}
+        if not np.array_equal(self.correlation, np.eye(len(self.fields))):
+            out["correlation"] = self.correlation.tolist()
+        return out
+
+    def resolve(self, scenario: Scenario) -> dict[str, tuple[str, float, float, float | None]]:
+        """Each field's `(distribution, center, spread, truncate)` in SI units for
+        `scenario`. **Raises** `ValueError` naming the field: not a scalar float of the
+        scenario, or a distribution that can give values the field does not allow (a
+        negative density from an untruncated normal)."""
+        rules = float_rules(scenario)
+        out = {}
+        for name, u in self.fields.items():
+            if name not in rules:
+                raise ValueError(
+                    f"Uncertainty: {name!r} is not a scalar float of {type(scenario).__name__} "
+                    f"(one of {', '.join(rules)})."
+                )
+            center = float(getattr(scenario, name)) if u.center is None else float(u.center)
+            spread = float(u.spread) * (
+                abs(center) if u.relative and u.distribution != "lognormal" else 1.0
+            )
+            lower = _LOWER[rules[name]]
+            if name == "orbit_radius" and float(scenario.mu) > 0:
+                lower = EARTH_RADIUS  # an orbit inside the Earth is meaningless
+            if u.distribution == "normal":
+                low = (
+                    center - spread * (math.inf if u.truncate is None else u.truncate)
+                    if spread > 0
+                    else center
+                )
+            elif u.distribution == "uniform":
+                low = center - spread
+            else:
+                if not center > 0:
+                    raise ValueError(f"Uncertainty: {name} is lognormal, so its median (center) must be > 0, got {center}.")
+                low = math.ulp(0.0)  # a lognormal lies in (0, inf)
+            allowed = (
+                lower == -math.inf
+                or low > lower
+                or (rules[name] == "non-negative" and low >= lower)
+            )
+            if not allowed:
+                fix = (
+                    " without truncation: give truncate, or a lognormal"
+                    if u.distribution == "normal" and u.truncate is None
+                    else ""
+                )
+                raise ValueError(
+                    f"Uncertainty: {name} ~ {u.distribution}(center {center:g}, spread {spread:g}) can give "
+                    f"{name} = {low:g}, below the least it allows ({lower:g}, {rules[name]}){fix}."
+                )
+            out[name] = (u.distribution, center, spread, u.truncate)
+        return out
+
+    def sample(
+        self, scenario: Scenario, n: int, *, method: str = "sobol", seed: int = 0
+    ) -> ScenarioSamples:
+        """`n` fixed samples of the uncertain fields of `scenario` (common random numbers:
+        the same `seed` gives the same samples).
+
+        `method`: `"sobol"` (scrambled Sobol points, `scipy.stats.qmc.Sobol`; best with
+        `n` a power of 2), `"lhs"` (Latin hypercube) or `"random"` (independent draws).
+        Uniform points are mapped to the marginals through a Gaussian copula with
+        `correlation`."""
+        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+            raise ValueError(f"Uncertainty.sample: n must be an int >= 1, got {n!r}.")
+        if method not in SAMPLING:
+            raise ValueError(
+                f"Uncertainty.sample: method must be one of {SAMPLING}, got {method!r}."
+            )
+        resolved = self.resolve(scenario)
+        d = len(resolved)
+        if method == "sobol":
+            with warnings.catch_warnings():  # balance is best at 2^m points; others are still valid
+                warnings.filterwarnings("ignore", message=".*balance properties.*")
+                u = qmc.Sobol(d, scramble=True, seed=seed).random(int(n))
+        elif method == "lhs":
+            u = qmc.LatinHypercube(d, seed=seed).random(int(n))
+        else:
+            u = np.random.default_rng(seed).random((int(n), d))
+        u = np.clip(u, 1e-12, 1 - 1e-12)
+        if not np.array_equal(self.correlation, np.eye(d)):
+            normal = stats.norm.ppf(u) @ np.linalg.cholesky(self.correlation).T
+            u = np.clip(stats.norm.cdf(normal), 1e-12, 1 - 1e-12)
+        columns = [_quantile(*resolved[name], u[:, j]) for j, name in enumerate(resolved)]
+        values = np.stack(columns, axis=1)
+        _check_samples(scenario, self.names, values)
+        return ScenarioSamples(
+            names=self.names, values=jnp.asarray(values), method=method, seed=int(seed)
+        )
+
+
+def _quantile(
+    distribution: str, center: float, spread: float, truncate: float | None, u: np.ndarray
+) -> np.ndarray:
+    if spread == 0:
+        return np.full_like(u, center)
+    if distribution == "uniform":
+        return center + spread * (2 * u - 1)
+    if distribution == "lognormal":
+        return center * np.exp(spread * stats.norm.ppf(u))
+    if truncate is None:
+        return center + spread * stats.norm.ppf(u)
+    return stats.truncnorm.ppf(u, -truncate, truncate, loc=center, scale=spread)
+
+
+def _check_samples(scenario: Scenario, names: tuple[str, ...], values: np.ndarray) -> None:
+    """The checks between fields that one distribution cannot see (t_final >= slew_time)."""
+    column = dict(zip(names, values.T))
+    t_final = column.get("t_final", np.full(len(values), float(scenario.t_final)))
+    slew_time = column.get("slew_time", np.full(len(values), float(scenario.slew_time)))
+    bad = np.flatnonzero(t_final < slew_time)
+    if bad.size:
+        raise ValueError(
+            f"Uncertainty: {bad.size} sample(s) have t_final < slew_time (sample {bad[0]}: "
+            f"{t_final[bad[0]]:g} < {slew_time[bad[0]]:g} s): narrow slew_time's spread or lengthen t_final."
+        )
+
+
+class ScenarioSamples(eqx.Module):
+    """Fixed samples of uncertain Scenario fields: `values` `(n, len(names))`, SI units,
+    column j the field `names[j]`. [`csid_jax.Uncertainty.sample`][] makes them."""
+
+    values: Float[Array, "n fields"]
+    names: tuple[str, ...] = eqx.field(static=True)
+    method: str = eqx.field(static=True, default="given")
+    seed: int = eqx.field(static=True, default=0)
+
+    @property
+    def n(self) -> int:
+        return self.values.shape[0]
+
+    def scenario(self, scenario: Scenario, row) -> Scenario:
+        """`scenario` with the fields of sample `row` `(len(names),)` (traced or concrete)."""
+        return eqx.tree_at(
+            lambda s: tuple(getattr(s, name) for name in self.names),
+            scenario,
+            tuple(jnp.asarray(row[j], dtype=jnp.float64) for j in range(len(self.names))),
+        )
+
+    def identity(self) -> dict:
+        """What the samples are, as plain JSON (a run record's entry)."""
+        return {"names": list(self.names), "n": self.n, "method": self.method, "seed": self.seed}
+
+
+def uncertainty_from_mapping(mapping: Mapping, source: str = "uncertainty mapping") -> Uncertainty:
+    """The [`csid_jax.Uncertainty`][] of a mapping: field name -> table of
+    [`csid_jax.Uncertain`][]'s keys, and an optional `correlation` (rows in the fields'
+    order). A scenario file's `[uncertain]` table is one. **Raises** `ValueError` naming
+    `source` and the key at fault."""
+    if not isinstance(mapping, Mapping):
+        raise ValueError(
+            f"{source} must be a table of uncertain fields, got {type(mapping).__name__}."
+        )
+    keys = {f.name for f in dataclasses.fields(Uncertain)}
+    fields = {}
+    for name, table in mapping.items():
+        if name == "correlation":
+            continue
+        if not isinstance(table, Mapping):
+            raise ValueError(
+                f"{source}: {name} must be a table (distribution, spread, ...), got {table!r}."
+            )
+        unknown = sorted(set(table) - keys)
+        if unknown or "distribution" not in table or "spread" not in table:
+            raise ValueError(
+                f"{source}: {name} needs distribution and spread (and may give center, relative, truncate); "
+                f"unknown: {unknown}."
+                if unknown
+                else f"{source}: {name} needs distribution and spread."
+            )
+        relative = table.get("relative", False)
+        if not isinstance(relative, bool):
+            raise ValueError(f"{source}: {name}.relative must be true or false, got {relative!r}.")
+        fields[name] = Uncertain(**table)
+    try:
+        return Uncertainty(fields, mapping.get("correlation"))
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{source}: {error}") from None
+
+
+def load_uncertainty(path) -> Uncertainty:
+    """The [`csid_jax.Uncertainty`][] of a scenario file's `[uncertain]` table, e.g.
+
+    ```toml
+    [uncertain.youngs_modulus]
+    distribution = "lognormal"   # normal, uniform or lognormal
+    spread = 0.05                # std of ln E: 5 %
+    relative = true
+    [uncertain.orbit_radius]
+    distribution = "uniform"
+    spread = 50e3                # m, half-width
+    [uncertain]
+    correlation = [[1.0, 0.0], [0.0, 1.0]]   # optional, in the fields' order
+    ```
+
+    **Raises:** `ValueError` naming the file and the field at fault, or if the file has
+    no `[uncertain]` table."""
+    path = Path(path)
+    table = read_toml(path, "Scenario file")
+    if "uncertain" not in table:
+        raise ValueError(f"Scenario file {path} has no [uncertain] table of uncertain fields.")
+    return uncertainty_from_mapping(table["uncertain"], f"Scenario file {path}: [uncertain]")
+
+
+def paper_uncertainty() -> Uncertainty:
+    """The default uncertainty of the paper's spacecraft (docs/robust design):
+
+    - `youngs_modulus`: lognormal, 5 % (the spread of handbook moduli of structural
+      aluminium alloys, 68-73 GPa, and of a truss's effective stiffness);
+    - `density`: lognormal, 3 % (aluminium alloys, 2.66-2.85 g/cm^3);
+    - `hub_inertia`: lognormal, 10 % (a mass-properties estimate before measurement;
+      design-stage mass growth allowances are 10-20 %);
+    - `orbit_radius`: uniform, +-50 km (the orbit the mission may be assigned and the
+      launcher's injection dispersion, altitude 350-450 km);
+    - `slew_time`: normal, 2 %, truncated at 3 standard deviations (the execution of
+      the commanded manoeuvre time).
+
+    Engineering judgement, not measured data: state your own for your spacecraft.
+    """
+    return Uncertainty(
+        {
+            "youngs_modulus": Uncertain("lognormal", 0.05, relative=True),
+            "density": Uncertain("lognormal", 0.03, relative=True),
+            "hub_inertia": Uncertain("lognormal", 0.10, relative=True),
+            "orbit_radius": Uncertain("uniform", 50e3),
+            "slew_time": Uncertain("normal", 0.02, relative=True, truncate=3.0),
+        }
+    )
