@@ -57,6 +57,11 @@ class Run:
     - `area_sum`: sum(xi) the mass equality fixes (UC, CC); None: the start's.
     - `optimizer` (a `csid_jax.OPTIMIZERS` name), `gtol`, `max_iter`: as `csid_jax.minimize`.
     - `mass_ray_stop`: stop with `csid_jax.MassRayStop` (UU without a mass term).
+    - `robust`: None (the nominal J), or a robust objective as plain values
+      ([`robust_objective`][]): `uncertainty` (a `csid_jax.Uncertainty.to_mapping()`),
+      `n_samples`, `method`, `seed`, `statistic` (`{"kind": "mean"}`, `{"kind":
+      "mean_std", "k": 2.0}` or `{"kind": "cvar", "alpha": 0.9}`) and optionally `chance`
+      (a `csid_jax.ChanceConstraint`'s fields).
     - `labels`: what the run stands for (a sweep case's `case`, `initial`, `index`, ...),
       plain values written with it; they do not change what it computes.
     """
@@ -72,6 +77,7 @@ class Run:
     gtol: float = 1e-3
     max_iter: int = 200
     mass_ray_stop: bool = False
+    robust: dict | None = None
     labels: dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
@@ -90,6 +96,14 @@ class Run:
             raise ValueError(f"Run {self.key!r}: labels {sorted(clash)} would hide the run's own fields.")
         if self.gamma0 is not None:
             object.__setattr__(self, "gamma0", tuple(float(v) for v in self.gamma0))
+        if self.robust is not None:
+            missing = sorted({"uncertainty", "n_samples", "statistic"} - set(self.robust))
+            unknown = sorted(set(self.robust) - set(_ROBUST_KEYS))
+            if missing or unknown or self.robust["statistic"].get("kind") not in _STATISTICS:
+                raise ValueError(
+                    f"Run {self.key!r}: robust needs uncertainty, n_samples and a statistic of kind "
+                    f"{sorted(_STATISTICS)} (may give {', '.join(_ROBUST_KEYS[3:])}); missing {missing}, unknown {unknown}."
+                )
 
     def to_json(self) -> dict:
         """The run as plain JSON, its labels beside its fields."""
@@ -137,6 +151,23 @@ class Run:
             raise ValueError(f"Run {self.key} starts from {self.after}, which has not finished.")
         gains = after.final["gains"] if self.warm == "design" else layout.gains(np.asarray(self.gamma0))
         return np.asarray(layout.join(np.asarray(after.final["xi"]), np.asarray(gains)))
+
+
+_ROBUST_KEYS = ("uncertainty", "n_samples", "statistic", "method", "seed", "chance")
+_STATISTICS = {"mean": "Mean", "mean_std": "MeanStd", "cvar": "CVaR"}
+
+
+def robust_objective(scenario: cj.Scenario, robust: dict) -> cj.RobustObjective:
+    """The `csid_jax.RobustObjective` of a run's `robust` values on `scenario`: its
+    samples drawn again from the same seed (the same on every worker)."""
+    uncertainty = cj.uncertainty_from_mapping(robust["uncertainty"], "run robust.uncertainty")
+    samples = uncertainty.sample(
+        scenario, int(robust["n_samples"]), method=robust.get("method", "sobol"), seed=int(robust.get("seed", 0))
+    )
+    params = {k: v for k, v in robust["statistic"].items() if k != "kind"}
+    statistic = getattr(cj, _STATISTICS[robust["statistic"]["kind"]])(**params)
+    chance = robust.get("chance")
+    return cj.RobustObjective(scenario, samples, statistic, chance=None if chance is None else cj.ChanceConstraint(**chance))
 
 
 def _normal(value):
@@ -276,7 +307,8 @@ def run(
     layout = scenario.design
     gamma0 = spec.start(layout, after)
     area_sum = float(np.sum(layout.areas(gamma0))) if spec.area_sum is None else spec.area_sum
-    problem = cj.Problem(scenario, cj.ConstraintSet(spec.constraints, area_sum=area_sum))
+    objective = scenario if spec.robust is None else robust_objective(scenario, spec.robust)
+    problem = cj.Problem(objective, cj.ConstraintSet(spec.constraints, area_sum=area_sum))
     record = cj.minimize(
         problem,
         cj.OPTIMIZERS[spec.optimizer](),

@@ -10,6 +10,9 @@
   fitted to its published J values.
 - `slew3d`: case 1 in the 3-D model for an in-plane, an out-of-plane and a 3-axis
   eigenaxis slew, and what the planar optimum costs on each.
+- `robust`: cases 1 and 10 optimized for the nominal spacecraft, the mean of J over
+  sampled spacecraft (material, hub, orbit, slew time) and mean + 2 std, flown on 1,000
+  fresh samples: the price of robustness against the tail it avoids.
 
 Each writes `<out>/<name>/`: `<name>.json`, its figures (`*.png`) and `<name>.md`, a
 markdown section for the README. The optimizations run as Dask tasks (the sweep's own,
@@ -17,4 +20,4 @@ markdown section for the README. The optimizations run as Dask tasks (the sweep'
 each study's `PLANS` holds its full and its `--quick` version.
 """
 
-STUDIES = ("orbit", "pareto", "sensitivity", "paper-check", "slew3d")
+STUDIES = ("orbit", "pareto", "sensitivity", "paper-check", "slew3d", "robust")

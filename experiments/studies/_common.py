@@ -25,12 +25,14 @@ from ..tasks import Run, RunResult, Store
 class StudySettings:
     """`folder`: where the study writes; `scenario`: the base spacecraft (`--scenario`,
     default the paper's); `scenario_source`: where it came from, for the report;
+    `scenario_path`: its `--scenario` file, None for the paper's;
     `progress`: show bars; `failures`: what failed (the study lists it in its outputs;
     the command exits 1)."""
 
     folder: Path
     scenario: cj.Scenario
     scenario_source: str = "the paper's spacecraft (nominal Scenario)"
+    scenario_path: Path | None = None
     progress: bool = True
     failures: list[str] = dataclasses.field(default_factory=list)
 

@@ -3,7 +3,7 @@
     python -m experiments.studies NAME [--quick] [--out DIR] [--scheduler ADDRESS | --jobs N]
         [--scenario FILE] [--no-progress]
 
-NAME is orbit, pareto, sensitivity, paper-check or slew3d (see experiments/studies/__init__.py or
+NAME is orbit, pareto, sensitivity, paper-check, slew3d or robust (see experiments/studies/__init__.py or
 the README's "Beyond the paper"). Writes DIR/NAME/: NAME.json, figures NAME_*.png and
 NAME.md (a markdown section with the findings in numbers). Optimizations run as Dask tasks,
 on an embedded cluster of --jobs worker processes or on an existing --scheduler; results of
@@ -79,7 +79,13 @@ def main(argv=None) -> int:
     except ResultsError as error:
         print(f"experiments.studies: {error}", file=sys.stderr)
         return 2
-    settings = StudySettings(folder=folder, scenario=scenario, scenario_source=source, progress=not args.no_progress)
+    settings = StudySettings(
+        folder=folder,
+        scenario=scenario,
+        scenario_source=source,
+        scenario_path=None if args.scenario is None else Path(args.scenario),
+        progress=not args.no_progress,
+    )
     study = importlib.import_module(f".{args.name.replace('-', '_')}", __package__)
     with connect(args.scheduler, args.jobs, folder) as client:
         written = study.run(client, settings, study.PLANS["quick" if args.quick else "full"])

@@ -1,0 +1,348 @@
+"""Study `robust`: cases 1 (CU) and 10 (CU with the mass term) optimized for the nominal
+spacecraft, for the mean of J over sampled spacecraft and for mean + 2 standard
+deviations, then all three designs flown on fresh samples (Dask tasks): the distribution
+of J, its 95th percentile and how often the peak tip deflection exceeds a bound.
+
+The uncertainty is `csid_jax.paper_uncertainty()` (E 5 %, density 3 %, hub inertia 10 %,
+orbit +-50 km, slew time 2 %), or the `[uncertain]` table of a `--scenario` file. The
+optimization samples are fixed scrambled Sobol points (common random numbers); the
+evaluation draws independent Monte Carlo samples of another seed. The sample size is
+checked: the robust optima of case 1 with N and with 2N samples, flown on the fresh
+samples, must give the same statistic within `Plan.agreement`.
+
+    python -m experiments.studies robust [--quick] [--scenario FILE]
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+from distributed import Client
+
+import csid_jax as cj
+from csid_jax._scenario_file import read_toml
+
+from ..cases import LAYOUT, RunOptions, case_run
+from ..cli import PAPER_MAX_STEPS
+from ._common import StudySettings, compute, optimize, save_figure, write_outputs
+
+NAME = "robust"
+OBJECTIVES = {
+    "nominal": None,
+    "mean": {"kind": "mean"},
+    "mean-2std": {"kind": "mean_std", "k": 2.0},  # mean + 2 std
+}
+TITLES = {"nominal": "nominal", "mean": "mean", "mean-2std": "mean + 2 std"}
+# The peak tip deflection's bound: this factor times the nominal optimum's own peak on
+# the nominal spacecraft (a 20 % margin over what the nominal design was sized to).
+BOUND_MARGIN = 1.2
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """`cases` (paper case ids), `n_samples` N of the optimizations (2N for the check on
+    `check_case`), `n_fresh` evaluation samples in tasks of `batch`, the optimizer's
+    `gtol` and `max_iter`, `points` per trajectory for the peaks, and the `agreement`
+    (relative) that the N and 2N optima's statistics must meet on the fresh samples."""
+
+    name: str
+    cases: tuple[str, ...] = ("1", "10")
+    n_samples: int = 16
+    check_case: str = "1"
+    n_fresh: int = 1000
+    batch: int = 125
+    gtol: float = 1e-3
+    max_iter: int = 100
+    points: int = 181
+    seed: int = 0
+    fresh_seed: int = 20261220
+    agreement: float = 0.01
+
+
+PLANS = {
+    "full": Plan("full"),
+    "quick": Plan("quick", cases=("1",), n_samples=4, n_fresh=16, batch=8, max_iter=3, points=61),
+}
+
+
+def _uncertainty(settings: StudySettings) -> cj.Uncertainty:
+    if settings.scenario_path is not None and "uncertain" in read_toml(settings.scenario_path, "Scenario file"):
+        return cj.load_uncertainty(settings.scenario_path)
+    return cj.paper_uncertainty()
+
+
+def fresh_flights(spec: dict) -> dict:
+    """The task of one batch of the evaluation: design `spec["gamma"]` on samples
+    `start:stop` of `n` Monte Carlo draws (seed `seed`) of `spec["uncertainty"]` about
+    `spec["scenario"]`. **Returns:** `J` and the peak tip deflection `peak` (m) per
+    sample (None where a solve failed)."""
+    import equinox as eqx
+    import jax.numpy as jnp
+
+    scenario = cj.scenario_from_mapping(spec["scenario"], "robust evaluation")
+    uncertainty = cj.uncertainty_from_mapping(spec["uncertainty"], "robust evaluation")
+    samples = uncertainty.sample(scenario, spec["n"], method="random", seed=spec["seed"])
+    batch = cj.ScenarioSamples(samples.values[spec["start"] : spec["stop"]], samples.names, "random", spec["seed"])
+    gamma = jnp.asarray(spec["gamma"], dtype=jnp.float64)
+    values, _ = eqx.filter_jit(cj.sampled_costs)(gamma, scenario, batch)
+    peaks = eqx.filter_jit(cj.sampled_peaks)(gamma, scenario, batch, "tip_deflection", spec["points"])
+
+    def plain(x):
+        return [float(v) if math.isfinite(v) else None for v in np.asarray(x)]
+
+    return {"J": plain(values), "peak": plain(peaks)}
+
+
+def nominal_flight(spec: dict) -> dict:
+    """The task of one nominal flight: J and the peak tip deflection (m)."""
+    import jax.numpy as jnp
+
+    scenario = cj.scenario_from_mapping(spec["scenario"], "robust nominal flight")
+    gamma = jnp.asarray(spec["gamma"], dtype=jnp.float64)
+    tr = cj.simulate(gamma, scenario, jnp.linspace(0.0, 1.0, spec["points"]) * scenario.t_final)
+    return {"J": float(cj.performance_index(gamma, scenario)), "peak": float(np.max(np.abs(tr.tip_deflection)))}
+
+
+def _robust(uncertainty: cj.Uncertainty, statistic: dict | None, n: int, seed: int) -> dict | None:
+    if statistic is None:
+        return None
+    return {"uncertainty": uncertainty.to_mapping(), "n_samples": n, "method": "sobol", "seed": seed, "statistic": statistic}
+
+
+def _stats(values: list, peaks: list, bound: float) -> dict:
+    J = np.array([np.nan if v is None else v for v in values])
+    peak = np.array([np.nan if v is None else v for v in peaks])
+    ok = np.isfinite(J)
+    j = J[ok]
+    rate = float(np.mean(peak[ok] > bound))
+    tail = np.sort(j)[::-1][: max(1, int(round(0.05 * j.size)))]
+    return {
+        "n": int(J.size),
+        "failed": int(np.sum(~ok)),
+        "J_mean": float(np.mean(j)),
+        "J_std": float(np.std(j, ddof=1)),
+        "J_mean_plus_2std": float(np.mean(j) + 2 * np.std(j, ddof=1)),
+        "J_p95": float(np.percentile(j, 95)),
+        "J_cvar95": float(np.mean(tail)),
+        "J_max": float(np.max(j)),
+        "peak_mean": float(np.mean(peak[ok])),
+        "exceedance_rate": rate,
+        "exceedance_se": float(math.sqrt(max(rate * (1 - rate), 1e-300) / j.size)),
+    }
+
+
+def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
+    start = time.perf_counter()
+    uncertainty = _uncertainty(settings)
+    # The sweep's step limit on the paper's spacecraft: every sample's solve keeps its
+    # accepted steps for the adjoint, a buffer of max_steps per sample under vmap.
+    overrides = {} if settings.scenario_path is not None else {"max_steps": PAPER_MAX_STEPS}
+    options = RunOptions(
+        max_iter=plan.max_iter, gtol=plan.gtol, scenario=cj.scenario_to_mapping(settings.scenario), overrides=overrides
+    )
+    runs, what = [], {}
+    for case in plan.cases:
+        template = case_run(case, options)
+        sizes = [plan.n_samples] + ([2 * plan.n_samples] if case == plan.check_case else [])
+        for name, statistic in OBJECTIVES.items():
+            for n in sizes if statistic is not None else [0]:
+                key = f"case{case}-{name}" + (f"-N{n}" if statistic is not None else "")
+                robust = _robust(uncertainty, statistic, n, plan.seed)
+                labels = {**template.labels, "objective": name, "n_samples": n}
+                runs.append(dataclasses.replace(template, key=key, robust=robust, labels=labels))
+                what[key] = (case, name, n)
+    results = optimize(client, settings, runs, f"{NAME}: optimization")
+    designs = {key: r for key, r in results.items()}
+
+    # Every design on the nominal spacecraft (J, peak), then on the fresh samples.
+    scenarios = {r.key: r.scenario for r in runs}
+    nominal_specs = [
+        {"kind": "robust-nominal", "scenario": scenarios[k], "gamma": d.gamma, "points": plan.points}
+        for k, d in designs.items()
+    ]
+    nominal = dict(zip(designs, compute(client, settings, nominal_flight, nominal_specs)))
+    fresh_specs = {
+        k: [
+            {
+                "kind": "robust-fresh",
+                "scenario": scenarios[k],
+                "gamma": d.gamma,
+                "uncertainty": uncertainty.to_mapping(),
+                "n": plan.n_fresh,
+                "seed": plan.fresh_seed,
+                "start": i,
+                "stop": min(i + plan.batch, plan.n_fresh),
+                "points": plan.points,
+            }
+            for i in range(0, plan.n_fresh, plan.batch)
+        ]
+        for k, d in designs.items()
+    }
+    flat = [s for specs in fresh_specs.values() for s in specs]
+    flown = iter(compute(client, settings, fresh_flights, flat))
+    fresh = {}
+    for k, specs in fresh_specs.items():
+        parts = [next(flown) for _ in specs]
+        fresh[k] = {"J": [v for p in parts for v in p["J"]], "peak": [v for p in parts for v in p["peak"]]}
+
+    cases = {}
+    for case in plan.cases:
+        nominal_key = f"case{case}-nominal"
+        if nominal_key not in designs:
+            settings.failures.append(f"{NAME}: case {case}'s nominal optimum is missing")
+            continue
+        bound = BOUND_MARGIN * nominal[nominal_key]["peak"]
+        entries = {}
+        for key, (c, name, n) in what.items():
+            if c != case or key not in designs:
+                continue
+            final = designs[key].final
+            entries[key] = {
+                "objective": TITLES[name],
+                "n_samples": n,
+                "xi": final["xi"],
+                "gains": final["gains"],
+                "beam_mass": final["beam_mass"],
+                "Jf_objective": final["Jf"],
+                "iterations": final["iterations"],
+                "reason": final["reason"],
+                "J_nominal": nominal[key]["J"],
+                "peak_nominal": nominal[key]["peak"],
+                "fresh": _stats(fresh[key]["J"], fresh[key]["peak"], bound),
+            }
+            failed = entries[key]["fresh"]["failed"]
+            if failed:
+                settings.failures.append(f"{NAME}: {key}: {failed} of {plan.n_fresh} fresh samples failed")
+        base_entry = entries[nominal_key]
+        for entry in entries.values():
+            entry["price_nominal_J"] = entry["J_nominal"] - base_entry["J_nominal"]
+            entry["gain_p95"] = base_entry["fresh"]["J_p95"] - entry["fresh"]["J_p95"]
+            entry["gain_mean"] = base_entry["fresh"]["J_mean"] - entry["fresh"]["J_mean"]
+        cases[case] = {"bound_m": bound, "designs": entries}
+    check = _sample_size_check(plan, cases)
+    data = {
+        "study": NAME,
+        "mode": plan.name,
+        "scenario_source": settings.scenario_source,
+        "uncertainty": uncertainty.to_mapping(),
+        "plan": dataclasses.asdict(plan),
+        "bound_margin": BOUND_MARGIN,
+        "cases": cases,
+        "sample_size_check": check,
+        "fresh_J": {k: v["J"] for k, v in fresh.items()},
+        "wall_s": time.perf_counter() - start,
+        "failures": list(settings.failures),
+    }
+    figures = _figures(settings, data)
+    return write_outputs(settings, NAME, data, _markdown(data, figures)) + figures
+
+
+def _sample_size_check(plan: Plan, cases: dict) -> dict:
+    """The N and 2N optima of `plan.check_case` on the fresh samples: their statistic's
+    relative difference against `plan.agreement`, and their largest area difference."""
+    entries = cases.get(plan.check_case, {}).get("designs", {})
+    out = {}
+    for name, statistic in OBJECTIVES.items():
+        if statistic is None:
+            continue
+        a = entries.get(f"case{plan.check_case}-{name}-N{plan.n_samples}")
+        b = entries.get(f"case{plan.check_case}-{name}-N{2 * plan.n_samples}")
+        if a is None or b is None:
+            continue
+        stat = "J_mean" if name == "mean" else "J_mean_plus_2std"
+        rel = abs(a["fresh"][stat] - b["fresh"][stat]) / abs(b["fresh"][stat])
+        out[name] = {
+            "statistic": stat,
+            "N": a["fresh"][stat],
+            "2N": b["fresh"][stat],
+            "rel_diff": rel,
+            "max_dxi": float(np.max(np.abs(np.subtract(a["xi"], b["xi"])))),
+            "agree": bool(rel <= plan.agreement),
+        }
+    return out
+
+
+def _figures(settings: StudySettings, data: dict) -> list[Path]:
+    import matplotlib.pyplot as plt
+
+    paths = []
+    for case, entry in data["cases"].items():
+        main = {k: e for k, e in entry["designs"].items() if e["n_samples"] in (0, data["plan"]["n_samples"])}
+        fig, ax = plt.subplots(figsize=(6, 3.6))
+        values = [np.array([v for v in data["fresh_J"][k] if v is not None]) for k in main]
+        bins = np.histogram_bin_edges(np.concatenate(values), bins=40)
+        for (k, e), v in zip(main.items(), values):
+            ax.hist(v, bins=bins, histtype="step", lw=1.5, label=f"{e['objective']} (p95 {e['fresh']['J_p95']:.3g})")
+        ax.set_xlabel("J on a sampled spacecraft")
+        ax.set_ylabel("samples")
+        ax.set_title(f"case {case}: {data['plan']['n_fresh']} fresh samples")
+        ax.legend()
+        ax.grid(alpha=0.3)
+        paths.append(save_figure(fig, settings, f"{NAME}_hist_case{case}.png"))
+        fig, ax = plt.subplots(figsize=(6, 3.4))
+        x = np.arange(1, LAYOUT.n_sections + 1)
+        for e in main.values():
+            ax.step(x, e["xi"], where="mid", label=e["objective"])
+        ax.set_xlabel("section (1 = root)")
+        ax.set_ylabel("area ratio xi")
+        ax.set_title(f"case {case}: the designs")
+        ax.legend()
+        ax.grid(alpha=0.3)
+        paths.append(save_figure(fig, settings, f"{NAME}_areas_case{case}.png"))
+    return paths
+
+
+def _markdown(data: dict, figures: list[Path]) -> str:
+    plan = data["plan"]
+    names = ", ".join(
+        f"{k} ({u['distribution']}, {u['spread']:g}{' relative' if u['relative'] else ''})"
+        for k, u in data["uncertainty"].items()
+        if k != "correlation"
+    )
+    lines = [
+        f"### Robust design: the spacecraft as it may be built ({data['mode']} run)",
+        "",
+        f"Uncertain: {names}. Each optimization averages over N = {plan['n_samples']} fixed Sobol samples "
+        f"(gauss-newton, gtol {plan['gtol']:g}, at most {plan['max_iter']} iterations); every design is then "
+        f"flown on {plan['n_fresh']} fresh Monte Carlo samples (seed {plan['fresh_seed']}). The peak-deflection "
+        f"bound is {data['bound_margin']:g} x the nominal optimum's own peak on the nominal spacecraft.",
+        "",
+    ]
+    for case, entry in data["cases"].items():
+        lines += [
+            f"**Case {case}** (bound {100 * entry['bound_m']:.3g} cm):",
+            "",
+            "| design | N | J nominal | J mean | J std | J p95 | exceedance | beam mass (kg) | price (nominal J) | gain (p95) | iterations |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for e in entry["designs"].values():
+            f = e["fresh"]
+            lines.append(
+                f"| {e['objective']} | {e['n_samples'] or '-'} | {e['J_nominal']:.4f} | {f['J_mean']:.4f} | "
+                f"{f['J_std']:.4f} | {f['J_p95']:.4f} | {100 * f['exceedance_rate']:.1f} % +- "
+                f"{100 * f['exceedance_se']:.1f} | {e['beam_mass']:.3f} | {e['price_nominal_J']:+.4f} | "
+                f"{e['gain_p95']:+.4f} | {e['iterations']} |"
+            )
+        lines.append("")
+        lines += ["| design | xi (root .. tip) | G1, G2, G3, G4 |", "|---|---|---|"]
+        for e in entry["designs"].values():
+            xi = ", ".join(f"{v:.3f}" for v in e["xi"])
+            gains = ", ".join(f"{v:.4g}" for v in e["gains"])
+            lines.append(f"| {e['objective']} (N {e['n_samples'] or '-'}) | {xi} | {gains} |")
+        lines.append("")
+    for name, c in data["sample_size_check"].items():
+        verdict = "agree" if c["agree"] else "DO NOT agree"
+        lines.append(
+            f"Sample size ({name}): the optima with N and 2N samples give {c['statistic']} = {c['N']:.5f} and "
+            f"{c['2N']:.5f} on the fresh samples (relative {c['rel_diff']:.1e}, tolerance {plan['agreement']:g}: "
+            f"they {verdict}); areas within {c['max_dxi']:.3f}."
+        )
+    lines += [""] + [f"![{p.stem}]({p.name})" for p in figures]
+    if data["failures"]:
+        lines += ["", "Failures: " + "; ".join(data["failures"])]
+    return "\n".join(lines) + "\n"
+
