@@ -97,6 +97,7 @@ nav:
   - Getting started: getting-started.md
   - Your own spacecraft: own-spacecraft.md
   - The model: model.md
+  - Robust design: robust.md
   - API reference:
       - Scenario and design: api/scenario.md
       - Beam FEA: api/fea.md
@@ -118,6 +119,7 @@ nav:
       - Orbit: studies/orbit/orbit.md
       - Pareto front: studies/pareto/pareto.md
       - 3-D slews: studies/slew3d/slew3d.md
+      - Robust design: studies/robust/robust.md
       - The reference slew: studies/reference.md
       - "The reference slew: the report": studies/reference/report.md
   - Performance:

@@ -1,14 +1,25 @@
-"""Cost of one J evaluation against the integrator floor, compile times, and scaling.
+"""Cost of one J evaluation against the integrator floor, compile times, scaling, and the
+throughput of sampled J's (robust design) by `jax.vmap` against a Python loop.
 
-    python -m benchmarks.simulation [--quick] [--json PATH] [--plot PATH]
+    python -m benchmarks.simulation [--quick] [--sections nominal scaling batch]
+        [--batch-sizes 1 8 32 128] [--batch-workers 2] [--repeats R] [--json PATH] [--plot PATH]
 
 The floor is the same diffrax solver taking the same number of steps (constant step
-size) on the trivial vector field dy/dt = -y of the same state size.
+size) on the trivial vector field dy/dt = -y of the same state size. The batch section
+evaluates J (and the gradient of its mean) on N samples of `csid_jax.paper_uncertainty()`
+(Sobol, seed 0) of the nominal scenario at the uniform design, on this process's core
+and split over a local Dask cluster's workers, one core each.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import importlib
+import os
+import tempfile
+import time
+from pathlib import Path
 
 import diffrax
 import equinox as eqx
@@ -23,6 +34,7 @@ from ._timing import (
     best_time,
     check_json_argument,
     compile_time,
+    count,
     write_json,
 )
 
@@ -146,11 +158,289 @@ def measure_spatial(gamma, planar_J_s: float, repeats: int) -> dict:
     return out
 
 
+SECTIONS = ("nominal", "scaling", "batch")
+"""`--sections`: what `main` measures (all by default; `--quick`: nominal)."""
+BATCH_SIZES = (1, 8, 32, 128)
+"""The batch section's numbers of samples (`--batch-sizes`)."""
+BATCH_TARGET_SIZE = 32
+"""The batch size the targets are read at."""
+SPEEDUP_TARGET = 4.0
+"""Target: the vmapped batch's J per second >= this many times the loop's, per core."""
+GRAD_TARGET = 3.0
+"""Target: the gradient of the mean over the batch <= this many of the batch's J."""
+
+loop_J = jax.jit(cj.performance_index)
+"""The loop's J: one sample's scenario at a time. Its uncertain fields are traced leaves,
+so every sample hits the one compiled program (`batch_setup.loop_compiles`)."""
+loop_grad = jax.jit(jax.grad(cj.performance_index))
+"""The loop's gradient (the discrete adjoint), one sample at a time."""
+batch_J = jax.jit(cj.sampled_costs)
+"""`(J, num_steps)` of every sample, `jax.vmap` over them (`csid_jax.sampled_costs`)."""
+
+
+def _mean_J(gamma, scenario, samples):
+    return jnp.mean(cj.sampled_costs(gamma, scenario, samples)[0])
+
+
+batch_grad = jax.jit(jax.grad(_mean_J))
+"""The gradient of the samples' mean J: one vmapped forward solve and its reverse pass."""
+
+
+def _kept(fn, store: list):
+    """`fn`, keeping its latest output in `store[0]` (to check it after timing)."""
+
+    def call(*args):
+        store[:] = [fn(*args)]
+        return store[0]
+
+    return call
+
+
+def _relative(a, b) -> float:
+    a, b = jnp.asarray(a), jnp.asarray(b)
+    return float(jnp.max(jnp.abs(a - b)) / jnp.max(jnp.abs(b)))
+
+
+def measure_batch(gamma, scenario: cj.Scenario, n: int, repeats: int) -> dict:
+    """J per second and gradients per second over `n` samples on this process's core:
+    the Python loop over `loop_J` / `loop_grad` against `batch_J` / `batch_grad`, each
+    warmed up (compiled) first, then the best of `repeats` (gradients: of
+    `max(1, repeats // 2)`) wall times, blocked until ready. The loop's per-sample
+    scenarios are built before timing (the loop is timed at its fastest)."""
+    samples = cj.paper_uncertainty().sample(scenario, n, method="sobol", seed=0)
+    scenarios = [samples.scenario(scenario, samples.values[i]) for i in range(n)]
+    grad_repeats = max(1, repeats // 2)
+    out = {"n": n}
+
+    jax.block_until_ready(loop_J(gamma, scenarios[0]))  # compiles on the first batch size only
+    loop_values: list = []
+    loop = _kept(lambda: [loop_J(gamma, s) for s in scenarios], loop_values)
+    out["loop_s"] = best_time(loop, repeats=repeats)
+    out["loop_J_per_s"] = n / out["loop_s"]
+
+    vmap_values: list = []
+    vmap = _kept(batch_J, vmap_values)
+    out["compile_vmap_J_s"] = compile_time(vmap, gamma, scenario, samples)
+    out["vmap_s"] = best_time(vmap, gamma, scenario, samples, repeats=repeats)
+    out["vmap_J_per_s"] = n / out["vmap_s"]
+    out["speedup_over_loop"] = out["vmap_J_per_s"] / out["loop_J_per_s"]
+    J, steps = vmap_values[0]
+    out["J"] = [float(v) for v in J]
+    out["vmap_vs_loop_J_rel"] = _relative(J, jnp.stack(loop_values[0]))
+    out["steps"] = [int(v) for v in steps]
+    out["steps_mean"] = float(jnp.mean(steps))
+    out["steps_max"] = int(jnp.max(steps))
+    out["steps_max_over_mean"] = out["steps_max"] / out["steps_mean"]
+
+    jax.block_until_ready(loop_grad(gamma, scenarios[0]))
+    loop_grads: list = []
+    grad_loop = _kept(lambda: [loop_grad(gamma, s) for s in scenarios], loop_grads)
+    out["loop_grad_s"] = best_time(grad_loop, repeats=grad_repeats)
+    out["loop_grad_per_s"] = n / out["loop_grad_s"]
+
+    vmap_grads: list = []
+    grad_vmap = _kept(batch_grad, vmap_grads)
+    out["compile_vmap_grad_s"] = compile_time(grad_vmap, gamma, scenario, samples)
+    out["vmap_grad_s"] = best_time(grad_vmap, gamma, scenario, samples, repeats=grad_repeats)
+    out["vmap_grad_per_s"] = n / out["vmap_grad_s"]
+    out["grad_speedup_over_loop"] = out["vmap_grad_per_s"] / out["loop_grad_per_s"]
+    out["grad_mean_over_batch_J"] = out["vmap_grad_s"] / out["vmap_s"]
+    out["vmap_vs_loop_grad_rel"] = _relative(vmap_grads[0], jnp.mean(jnp.stack(loop_grads[0]), axis=0))
+    return out
+
+
+_WORKER_SCENARIO: list = []
+
+
+def cluster_part(gamma, values, names) -> dict:
+    """A Dask task: J and steps of the samples `values` (rows over the fields `names`) on
+    the nominal scenario by `batch_J` (compiled once per shape in each worker), and the
+    worker's own seconds for it."""
+    if not _WORKER_SCENARIO:
+        _WORKER_SCENARIO.append(cj.Scenario())
+    samples = cj.ScenarioSamples(values=jnp.asarray(values), names=tuple(names))
+    start = time.perf_counter()
+    J, steps = jax.block_until_ready(batch_J(jnp.asarray(gamma), _WORKER_SCENARIO[0], samples))
+    return {"J": [float(v) for v in J], "steps": [int(v) for v in steps], "s": time.perf_counter() - start}
+
+
+def measure_cluster(gamma, scenario: cj.Scenario, sizes, workers: int, repeats: int, cores: list[int]) -> dict:
+    """J per second of each batch size split into `workers` parts (`numpy.array_split`;
+    fewer where the batch is smaller), each part vmapped on its own worker of a
+    `distributed.LocalCluster(n_workers=workers, threads_per_worker=1)`, made and pinned
+    (one worker per core of `cores`) by `experiments.cluster.connect`. Each size is run
+    once to compile on every worker, then the best of `repeats` round trips from submit
+    to gathered results (Dask's own cost included) is timed.
+
+    `cores`: the cores this process could use before `configure_cpu` pinned it; the
+    cluster's processes are started from a thread allowed those (then this thread is
+    pinned again), since a child inherits the affinity of the thread that starts it."""
+    import numpy as np
+    from distributed import wait
+
+    from experiments.cluster import connect
+
+    part = importlib.import_module("benchmarks.simulation").cluster_part  # by reference, also under -m
+    pinned = os.sched_getaffinity(0) if hasattr(os, "sched_setaffinity") else None
+    out = {"workers": workers, "sizes": {}}
+    with tempfile.TemporaryDirectory() as folder, contextlib.ExitStack() as stack:
+        if pinned is not None:
+            os.sched_setaffinity(0, cores)
+        try:
+            client = stack.enter_context(connect(None, workers, Path(folder)))
+        finally:
+            if pinned is not None:
+                os.sched_setaffinity(0, pinned)
+        info = client.scheduler_info()["workers"]
+        addresses = sorted(info, key=lambda a: str(info[a].get("name")))  # workers 0, 1, ...: cores 0, 1, ...
+        cores_of = client.run(lambda: sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None)
+        out["worker_cores"] = [cores_of[a] for a in addresses]
+        gamma_np = np.asarray(gamma)
+
+        def round_trip(parts, names):
+            futures = [
+                client.submit(part, gamma_np, p, names, workers=[a], pure=False) for p, a in zip(parts, addresses)
+            ]
+            wait(futures)
+            return client.gather(futures)
+
+        for n in sizes:
+            samples = cj.paper_uncertainty().sample(scenario, n, method="sobol", seed=0)
+            parts = [p for p in np.array_split(np.asarray(samples.values), workers) if len(p)]
+            start = time.perf_counter()
+            first = round_trip(parts, samples.names)  # compiles each part's shape on its worker
+            compile_s = time.perf_counter() - start
+            best, worker_s = float("inf"), None
+            for _ in range(repeats):
+                start = time.perf_counter()
+                results = round_trip(parts, samples.names)
+                elapsed = time.perf_counter() - start
+                if elapsed < best:
+                    best, worker_s = elapsed, [r["s"] for r in results]
+            J = [v for r in first for v in r["J"]]
+            out["sizes"][str(n)] = {
+                "parts": [len(p) for p in parts],
+                "compile_s": compile_s,
+                "s": best,
+                "J_per_s": n / best,
+                "worker_s": worker_s,
+                "J": J,
+                "steps": [v for r in first for v in r["steps"]],
+            }
+    return out
+
+
+def batch_targets(batch: dict) -> dict:
+    """The issue's two targets at `BATCH_TARGET_SIZE` samples: measured value, target, met
+    (None where that size was not measured)."""
+    row = batch.get(str(BATCH_TARGET_SIZE))
+    speedup = None if row is None else row["speedup_over_loop"]
+    grad = None if row is None else row["grad_mean_over_batch_J"]
+    return {
+        "size": BATCH_TARGET_SIZE,
+        "speedup_over_loop": {"value": speedup, "target": f">= {SPEEDUP_TARGET:g}", "met": None if row is None else speedup >= SPEEDUP_TARGET},
+        "grad_mean_over_batch_J": {"value": grad, "target": f"<= {GRAD_TARGET:g}", "met": None if row is None else grad <= GRAD_TARGET},
+    }
+
+
+def print_batch(batch: dict, setup: dict, targets: dict) -> None:
+    cluster = setup.get("cluster")
+    print(
+        f"batch: J over N samples of paper_uncertainty() (sobol, seed 0), uniform design, one core "
+        f"{setup['cores']}; loop: {setup['loop_compiles']} compile(s) of jax.jit(performance_index)"
+        + (f"; {cluster['workers']}-worker Dask cluster, worker cores {cluster['worker_cores']}" if cluster else "")
+    )
+    for key, r in batch.items():
+        line = (
+            f"  N={key}: loop {r['loop_J_per_s']:.2f} J/s, vmap {r['vmap_J_per_s']:.2f} J/s = "
+            f"{r['speedup_over_loop']:.2f}x loop; gradients: loop {r['loop_grad_per_s']:.2f}/s, "
+            f"vmap {r['vmap_grad_per_s']:.2f}/s, grad of the mean {r['grad_mean_over_batch_J']:.2f} batch J; "
+            f"steps {min(r['steps'])}-{r['steps_max']}, max/mean {r['steps_max_over_mean']:.3f} "
+            f"(vmap's lockstep work over a loop's)"
+        )
+        if "cluster_vmap_J_per_s" in r:
+            line += (
+                f"; cluster {r['cluster_vmap_J_per_s']:.2f} J/s = {r['cluster_over_vmap']:.2f}x one core's vmap, "
+                f"{r['cluster_speedup_over_loop_per_core']:.2f}x the loop per core"
+            )
+        print(line)
+    for name, unit in (("speedup_over_loop", "x the loop"), ("grad_mean_over_batch_J", "batch J")):
+        t = targets[name]
+        if t["met"] is None:
+            print(f"  target {name} {t['target']} at N={targets['size']}: not measured (N={targets['size']} not in --batch-sizes)")
+        else:
+            print(f"  target {name} {t['target']} at N={targets['size']}: {t['value']:.2f} {unit}, {'met' if t['met'] else 'missed'}")
+
+
+def run_batch(gamma, scenario: cj.Scenario, sizes, workers: int, repeats: int, cores: list[int]) -> tuple[dict, dict, dict]:
+    """`(batch, batch_setup, batch_targets)` of the JSON: `batch[str(N)]` per size."""
+    sizes = list(dict.fromkeys(sizes))  # each size once, in the order given
+    batch = {str(n): measure_batch(gamma, scenario, n, repeats) for n in sizes}
+    setup = {
+        "sizes": list(sizes),
+        "uncertainty": cj.paper_uncertainty().to_mapping(),
+        "method": "sobol",
+        "seed": 0,
+        "repeats": repeats,
+        "grad_repeats": max(1, repeats // 2),
+        "cores": sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
+        "loop_compiles": loop_J._cache_size(),
+        "loop_grad_compiles": loop_grad._cache_size(),
+    }
+    if workers > 0:
+        cluster = measure_cluster(gamma, scenario, sizes, workers, repeats, cores)
+        setup["cluster"] = {"workers": workers, "worker_cores": cluster["worker_cores"]}
+        for key, c in cluster["sizes"].items():
+            r = batch[key]
+            r["cluster_parts"] = c["parts"]
+            r["cluster_s"] = c["s"]
+            r["cluster_vmap_J_per_s"] = c["J_per_s"]
+            r["cluster_worker_s"] = c["worker_s"]
+            r["cluster_compile_s"] = c["compile_s"]
+            r["cluster_over_vmap"] = c["J_per_s"] / r["vmap_J_per_s"]
+            r["cluster_speedup_over_loop_per_core"] = c["J_per_s"] / workers / r["loop_J_per_s"]
+            r["cluster_vs_vmap_J_rel"] = _relative(jnp.asarray(c["J"]), jnp.asarray(r["J"]))
+    targets = batch_targets(batch)
+    return batch, setup, targets
+
+
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m benchmarks.simulation", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--quick", action="store_true", help="nominal figures only, 3 repeats (default: every figure, 5)")
+    parser.add_argument("--quick", action="store_true", help="the nominal section only (unless --sections), 3 repeats (default: every section, 5)")
+    parser.add_argument(
+        "--sections",
+        nargs="+",
+        choices=SECTIONS,
+        default=None,
+        help="the sections to measure: nominal (J, gradient, Hessian, the longer horizon, the 3-D model), "
+        "scaling (modes, mesh, t_f, vmap over designs), batch (sampled J: vmap against a loop, and on a Dask "
+        "cluster) (default: every section; nominal only with --quick)",
+    )
+    parser.add_argument(
+        "--batch-sizes",
+        nargs="+",
+        type=count(1),
+        default=list(BATCH_SIZES),
+        metavar="N",
+        help="the batch section's numbers of samples (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--batch-workers",
+        type=count(0),
+        default=2,
+        metavar="W",
+        help="Dask LocalCluster workers (one thread, one core each) the batch section splits each batch "
+        "over; 0: no cluster (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--repeats",
+        type=count(1),
+        default=None,
+        help="timed repetitions of each nominal and batch figure, the best kept; the batch's gradients take "
+        "half as many, the scaling rows 2 (default: 3 with --quick, else 5)",
+    )
     parser.add_argument("--json", type=str, default=None, help="write every figure to this file (default: print only)")
     parser.add_argument("--plot", type=str, default=None, help="log-log scaling plot (PNG; default: none)")
     add_runtime_argument(parser)
@@ -161,11 +451,29 @@ def main(argv=None):
     parser = make_parser()
     args = parser.parse_args(argv)
     check_json_argument(parser, args.json)
+    sections = args.sections if args.sections is not None else (["nominal"] if args.quick else list(SECTIONS))
+    cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None  # before pinning
     runtime = apply_runtime(args)
-    repeats = 3 if args.quick else 5
+    repeats = args.repeats if args.repeats is not None else (3 if args.quick else 5)
     gamma = cj.initial_design("uniform")
     nominal = cj.Scenario()
-    result = {"device": str(jax.devices()[0]), "runtime": runtime, "nominal": measure(nominal, gamma, repeats)}
+    result = {"device": str(jax.devices()[0]), "runtime": runtime, "sections": sections, "repeats": repeats}
+    if "nominal" in sections:
+        _nominal_section(result, gamma, nominal, repeats)
+    if "scaling" in sections:
+        _scaling_section(result, gamma, nominal, args.plot)
+    if "batch" in sections:
+        result["batch"], result["batch_setup"], result["batch_targets"] = run_batch(
+            gamma, nominal, args.batch_sizes, args.batch_workers, repeats, cores
+        )
+        print_batch(result["batch"], result["batch_setup"], result["batch_targets"])
+    if args.json:
+        write_json(args.json, result, indent=2)
+    return result
+
+
+def _nominal_section(result: dict, gamma, nominal: cj.Scenario, repeats: int) -> None:
+    result["nominal"] = measure(nominal, gamma, repeats)
     n = result["nominal"]
     longer = cj.Scenario(t_final=4 * float(nominal.t_final))
     result["longer"] = {
@@ -212,38 +520,36 @@ def main(argv=None):
         f"3-axis slew: J {sp['three_axis_J_s'] * 1e3:.1f} ms ({sp['three_axis_num_steps']} steps)"
     )
 
-    if not args.quick:
-        sweeps = {
-            "n_modes": [dict(n_modes=k) for k in (3, 5, 10)],
-            "elements_per_section": [dict(elements_per_section=k) for k in (2, 4, 8)],
-            "t_final": [dict(t_final=t) for t in (180.0, 360.0, 720.0)],
-        }
-        result["scaling"] = {}
-        for name, variants in sweeps.items():
-            rows = []
-            for kw in variants:
-                sc = cj.Scenario(**kw)
-                m = measure(sc, gamma, repeats=2, with_grad=False)
-                rows.append({"value": list(kw.values())[0], **m})
-                print(f"{name}={rows[-1]['value']}: J {m['J_s'] * 1e3:.1f} ms, {m['num_steps']} steps, J/floor {m['J_over_floor']:.2f}")
-            result["scaling"][name] = rows
-        batch_rows = []
-        batched = eqx.filter_jit(jax.vmap(cj.performance_index, in_axes=(0, None)))
-        key = jax.random.PRNGKey(0)
-        for batch in (1, 4, 16):
-            layout = nominal.design
-            xi = jax.random.uniform(key, (batch, layout.n_sections), minval=0.5, maxval=1.5)
-            gammas = jnp.concatenate([xi, jnp.tile(layout.gains(gamma), (batch, 1))], axis=1)
-            jax.block_until_ready(batched(gammas, nominal))
-            t = best_time(batched, gammas, nominal, repeats=2)
-            batch_rows.append({"value": batch, "total_s": t, "per_design_s": t / batch})
-            print(f"vmap batch={batch}: {t * 1e3:.0f} ms total, {t / batch * 1e3:.1f} ms per design")
-        result["scaling"]["vmap_batch"] = batch_rows
-        if args.plot:
-            _plot(result["scaling"], args.plot)
-    if args.json:
-        write_json(args.json, result, indent=2)
-    return result
+
+def _scaling_section(result: dict, gamma, nominal: cj.Scenario, plot: str | None) -> None:
+    sweeps = {
+        "n_modes": [dict(n_modes=k) for k in (3, 5, 10)],
+        "elements_per_section": [dict(elements_per_section=k) for k in (2, 4, 8)],
+        "t_final": [dict(t_final=t) for t in (180.0, 360.0, 720.0)],
+    }
+    result["scaling"] = {}
+    for name, variants in sweeps.items():
+        rows = []
+        for kw in variants:
+            sc = cj.Scenario(**kw)
+            m = measure(sc, gamma, repeats=2, with_grad=False)
+            rows.append({"value": list(kw.values())[0], **m})
+            print(f"{name}={rows[-1]['value']}: J {m['J_s'] * 1e3:.1f} ms, {m['num_steps']} steps, J/floor {m['J_over_floor']:.2f}")
+        result["scaling"][name] = rows
+    batch_rows = []
+    batched = eqx.filter_jit(jax.vmap(cj.performance_index, in_axes=(0, None)))
+    key = jax.random.PRNGKey(0)
+    for batch in (1, 4, 16):
+        layout = nominal.design
+        xi = jax.random.uniform(key, (batch, layout.n_sections), minval=0.5, maxval=1.5)
+        gammas = jnp.concatenate([xi, jnp.tile(layout.gains(gamma), (batch, 1))], axis=1)
+        jax.block_until_ready(batched(gammas, nominal))
+        t = best_time(batched, gammas, nominal, repeats=2)
+        batch_rows.append({"value": batch, "total_s": t, "per_design_s": t / batch})
+        print(f"vmap batch={batch}: {t * 1e3:.0f} ms total, {t / batch * 1e3:.1f} ms per design")
+    result["scaling"]["vmap_batch"] = batch_rows
+    if plot:
+        _plot(result["scaling"], plot)
 
 
 def _plot(scaling: dict, path: str):

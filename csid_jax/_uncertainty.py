@@ -333,7 +333,7 @@ def uncertainty_from_mapping(mapping: Mapping, source: str = "uncertainty mappin
         raise ValueError(f"{source}: {error}") from None
 
 
-def load_uncertainty(path) -> Uncertainty:
+def load_uncertainty(path, default: Uncertainty | None = None) -> Uncertainty:
     """The [`csid_jax.Uncertainty`][] of a scenario file's `[uncertain]` table, e.g.
 
     ```toml
@@ -348,10 +348,14 @@ def load_uncertainty(path) -> Uncertainty:
     correlation = [[1.0, 0.0], [0.0, 1.0]]   # optional, in the fields' order
     ```
 
+    `default`: what a file without the table gives (None: it is an error).
+
     **Raises:** `ValueError` naming the file and the field at fault, or if the file has
-    no `[uncertain]` table."""
+    no `[uncertain]` table and no `default` is given."""
     path = Path(path)
     table = read_toml(path, "Scenario file")
+    if "uncertain" not in table and default is not None:
+        return default
     if "uncertain" not in table:
         raise ValueError(f"Scenario file {path} has no [uncertain] table of uncertain fields.")
     return uncertainty_from_mapping(table["uncertain"], f"Scenario file {path}: [uncertain]")

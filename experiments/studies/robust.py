@@ -24,7 +24,6 @@ import numpy as np
 from distributed import Client
 
 import csid_jax as cj
-from csid_jax._scenario_file import read_toml
 
 from ..cases import LAYOUT, RunOptions, case_run
 from ..cli import PAPER_MAX_STEPS
@@ -70,9 +69,9 @@ PLANS = {
 
 
 def _uncertainty(settings: StudySettings) -> cj.Uncertainty:
-    if settings.scenario_path is not None and "uncertain" in read_toml(settings.scenario_path, "Scenario file"):
-        return cj.load_uncertainty(settings.scenario_path)
-    return cj.paper_uncertainty()
+    if settings.scenario_path is None:
+        return cj.paper_uncertainty()
+    return cj.load_uncertainty(settings.scenario_path, default=cj.paper_uncertainty())
 
 
 def fresh_flights(spec: dict) -> dict:
@@ -104,7 +103,8 @@ def nominal_flight(spec: dict) -> dict:
     scenario = cj.scenario_from_mapping(spec["scenario"], "robust nominal flight")
     gamma = jnp.asarray(spec["gamma"], dtype=jnp.float64)
     tr = cj.simulate(gamma, scenario, jnp.linspace(0.0, 1.0, spec["points"]) * scenario.t_final)
-    return {"J": float(cj.performance_index(gamma, scenario)), "peak": float(np.max(np.abs(tr.tip_deflection)))}
+    tip = np.reshape(np.asarray(tr.tip_deflection), (spec["points"], -1))  # (v, w) in 3-D: its length
+    return {"J": float(cj.performance_index(gamma, scenario)), "peak": float(np.max(np.linalg.norm(tip, axis=1)))}
 
 
 def _robust(uncertainty: cj.Uncertainty, statistic: dict | None, n: int, seed: int) -> dict | None:
