@@ -134,7 +134,7 @@ class ChanceConstraint(eqx.Module):
 
     def frequency(self, peaks) -> Float[Array, ""]:
         """The sampled frequency of peak > bound (not differentiable)."""
-        return jnp.mean(peaks > self.bound)
+        return jnp.mean((peaks > self.bound).astype(peaks.dtype))
 
     def error_bound(self, peaks) -> Float[Array, ""]:
         """|P~ - frequency| <= this: mean(exp(-|peak - bound| / width))."""
@@ -192,6 +192,8 @@ def robust_index(
     `(n_design,)`: `jax.grad` of it is the mean of the samples' adjoint gradients,
     weighted by the statistic. NaN if any sample's solve failed."""
     statistic = Mean() if statistic is None else statistic
+    if samples.n < statistic.min_samples:
+        raise ValueError(f"robust_index: {type(statistic).__name__} needs at least {statistic.min_samples} samples, got {samples.n}.")
     values, _ = sampled_costs(gamma, scenario, samples)
     total = statistic(values)
     if chance is not None:

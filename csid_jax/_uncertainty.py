@@ -27,9 +27,11 @@ SAMPLING = ("sobol", "lhs", "random")
 _LOWER = {"positive": 0.0, "non-negative": 0.0, "finite": -math.inf, "poisson": -1.0}
 
 
-def float_rules(scenario: Scenario) -> dict[str, str]:
-    """Every scalar float of `scenario`'s class: name -> its rule ("positive", ...)."""
-    floats = {**_FLOATS, **(_SPATIAL_FLOATS if isinstance(scenario, SpatialScenario) else {})}
+def float_rules(scenario: Scenario | type[Scenario]) -> dict[str, str]:
+    """Every scalar float of `scenario`'s class (or of the class itself): name -> its rule
+    ("positive", ...)."""
+    cls = scenario if isinstance(scenario, type) else type(scenario)
+    floats = {**_FLOATS, **(_SPATIAL_FLOATS if issubclass(cls, SpatialScenario) else {})}
     return {name: rule for name, (_, rule) in floats.items() if rule in _LOWER}
 
 
@@ -358,7 +360,17 @@ def load_uncertainty(path, default: Uncertainty | None = None) -> Uncertainty:
         return default
     if "uncertain" not in table:
         raise ValueError(f"Scenario file {path} has no [uncertain] table of uncertain fields.")
-    return uncertainty_from_mapping(table["uncertain"], f"Scenario file {path}: [uncertain]")
+    source = f"Scenario file {path}: [uncertain]"
+    uncertainty = uncertainty_from_mapping(table["uncertain"], source)
+    cls = SpatialScenario if table.get("model") == "spatial" else Scenario
+    rules = float_rules(cls)
+    unknown = [name for name in uncertainty.names if name not in rules]
+    if unknown:
+        raise ValueError(
+            f"{source}: {', '.join(map(repr, unknown))} is not a scalar float of {cls.__name__} "
+            f"(one of {', '.join(rules)})."
+        )
+    return uncertainty
 
 
 def paper_uncertainty() -> Uncertainty:
