@@ -104,6 +104,7 @@ nav:
       - Dynamics: api/dynamics.md
       - Simulation: api/simulation.md
       - The 3-D model: api/spatial.md
+      - Robust design: api/robust.md
       - Performance index: api/performance.md
       - Optimization: api/optimization.md
       - Runtime: api/runtime.md

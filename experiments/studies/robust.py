@@ -222,7 +222,14 @@ def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
             entry["price_nominal_J"] = entry["J_nominal"] - base_entry["J_nominal"]
             entry["gain_p95"] = base_entry["fresh"]["J_p95"] - entry["fresh"]["J_p95"]
             entry["gain_mean"] = base_entry["fresh"]["J_mean"] - entry["fresh"]["J_mean"]
-        cases[case] = {"bound_m": bound, "designs": entries}
+        fields = uncertainty.sample(
+            cj.scenario_from_mapping(scenarios[nominal_key]), plan.n_fresh, method="random", seed=plan.fresh_seed
+        )
+        cases[case] = {
+            "bound_m": bound,
+            "designs": entries,
+            "variance_shares": _variance_shares(np.asarray(fields.values), fresh[nominal_key]["J"], fields.names),
+        }
     check = _sample_size_check(plan, cases)
     data = {
         "study": NAME,
@@ -239,6 +246,21 @@ def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
     }
     figures = _figures(settings, data)
     return write_outputs(settings, NAME, data, _markdown(data, figures)) + figures
+
+
+def _variance_shares(values: np.ndarray, J: list, names: tuple[str, ...]) -> dict:
+    """Where J's spread comes from: the linear fit of J on the sampled fields (standardized
+    regression coefficients; the fields are independent), each field's share of J's
+    variance, beta_j^2 var(x_j) / var(J), and the fit's R^2."""
+    y = np.array([np.nan if v is None else v for v in J])
+    ok = np.isfinite(y)
+    x = (values[ok] - values[ok].mean(axis=0)) / values[ok].std(axis=0)
+    design = np.column_stack([np.ones(ok.sum()), x])
+    beta, *_ = np.linalg.lstsq(design, y[ok], rcond=None)
+    residual = y[ok] - design @ beta
+    var = np.var(y[ok])
+    shares = {name: float(b**2 / var) for name, b in zip(names, beta[1:])}
+    return {"shares": shares, "r2": float(1 - np.var(residual) / var)}
 
 
 def _sample_size_check(plan: Plan, cases: dict) -> dict:
@@ -328,6 +350,28 @@ def _markdown(data: dict, figures: list[Path]) -> str:
                 f"{e['gain_p95']:+.4f} | {e['iterations']} |"
             )
         lines.append("")
+        designs = entry["designs"]
+        base = designs[f"case{case}-nominal"]
+        for key, stat in ((f"case{case}-mean-N{plan['n_samples']}", "J_mean"), (f"case{case}-mean-2std-N{plan['n_samples']}", "J_mean_plus_2std")):
+            if key not in designs:
+                continue
+            e = designs[key]
+            own = base["fresh"][stat] - e["fresh"][stat]
+            lines.append(
+                f"- The {e['objective']} optimum pays {e['price_nominal_J']:+.4f} in nominal J "
+                f"({100 * e['price_nominal_J'] / base['J_nominal']:+.3f} %) and lowers its own statistic "
+                f"({stat} on the fresh samples) by {own:+.4f} ({100 * own / base['fresh'][stat]:+.3f} %); "
+                f"its 95th percentile changes by {-e['gain_p95']:+.4f}, its exceedance rate from "
+                f"{100 * base['fresh']['exceedance_rate']:.1f} % to {100 * e['fresh']['exceedance_rate']:.1f} %."
+            )
+        lines.append("")
+        spread = entry["variance_shares"]
+        ranked = sorted(spread["shares"].items(), key=lambda kv: -kv[1])
+        lines += [
+            "Where the nominal optimum's spread of J comes from (a linear fit of J on the sampled fields, "
+            f"R^2 = {spread['r2']:.3f}): " + ", ".join(f"{k} {100 * v:.1f} %" for k, v in ranked) + ".",
+            "",
+        ]
         lines += ["| design | xi (root .. tip) | G1, G2, G3, G4 |", "|---|---|---|"]
         for e in entry["designs"].values():
             xi = ", ".join(f"{v:.3f}" for v in e["xi"])
