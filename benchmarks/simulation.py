@@ -201,6 +201,20 @@ def _relative(a, b) -> float:
     return float(jnp.max(jnp.abs(a - b)) / jnp.max(jnp.abs(b)))
 
 
+def _loop_and_batch(per_sample, batched, gamma, scenario, scenarios, samples, repeats):
+    """`(loop s, loop outputs, batch compile s, batch s, batch output)`: the best of
+    `repeats` wall times of `per_sample` over `scenarios` (compiled once before) and of
+    `batched` on `samples` (its compile timed first)."""
+    jax.block_until_ready(per_sample(gamma, scenarios[0]))  # compiles on the first batch size only
+    loop_out: list = []
+    loop_s = best_time(_kept(lambda: [per_sample(gamma, s) for s in scenarios], loop_out), repeats=repeats)
+    batch_out: list = []
+    batch = _kept(batched, batch_out)
+    compile_s = compile_time(batch, gamma, scenario, samples)
+    batch_s = best_time(batch, gamma, scenario, samples, repeats=repeats)
+    return loop_s, loop_out[0], compile_s, batch_s, batch_out[0]
+
+
 def measure_batch(gamma, scenario: cj.Scenario, n: int, repeats: int) -> dict:
     """J per second and gradients per second over `n` samples on this process's core:
     the Python loop over `loop_J` / `loop_grad` against `batch_J` / `batch_grad`, each
@@ -212,40 +226,29 @@ def measure_batch(gamma, scenario: cj.Scenario, n: int, repeats: int) -> dict:
     grad_repeats = max(1, repeats // 2)
     out = {"n": n}
 
-    jax.block_until_ready(loop_J(gamma, scenarios[0]))  # compiles on the first batch size only
-    loop_values: list = []
-    loop = _kept(lambda: [loop_J(gamma, s) for s in scenarios], loop_values)
-    out["loop_s"] = best_time(loop, repeats=repeats)
-    out["loop_J_per_s"] = n / out["loop_s"]
-
-    vmap_values: list = []
-    vmap = _kept(batch_J, vmap_values)
-    out["compile_vmap_J_s"] = compile_time(vmap, gamma, scenario, samples)
-    out["vmap_s"] = best_time(vmap, gamma, scenario, samples, repeats=repeats)
-    out["vmap_J_per_s"] = n / out["vmap_s"]
+    loop_s, loop_values, compile_s, vmap_s, (J, steps) = _loop_and_batch(
+        loop_J, batch_J, gamma, scenario, scenarios, samples, repeats
+    )
+    out.update(loop_s=loop_s, compile_vmap_J_s=compile_s, vmap_s=vmap_s)
+    out["loop_J_per_s"] = n / loop_s
+    out["vmap_J_per_s"] = n / vmap_s
     out["speedup_over_loop"] = out["vmap_J_per_s"] / out["loop_J_per_s"]
-    J, steps = vmap_values[0]
     out["J"] = [float(v) for v in J]
-    out["vmap_vs_loop_J_rel"] = _relative(J, jnp.stack(loop_values[0]))
+    out["vmap_vs_loop_J_rel"] = _relative(J, jnp.stack(loop_values))
     out["steps"] = [int(v) for v in steps]
     out["steps_mean"] = float(jnp.mean(steps))
     out["steps_max"] = int(jnp.max(steps))
     out["steps_max_over_mean"] = out["steps_max"] / out["steps_mean"]
 
-    jax.block_until_ready(loop_grad(gamma, scenarios[0]))
-    loop_grads: list = []
-    grad_loop = _kept(lambda: [loop_grad(gamma, s) for s in scenarios], loop_grads)
-    out["loop_grad_s"] = best_time(grad_loop, repeats=grad_repeats)
-    out["loop_grad_per_s"] = n / out["loop_grad_s"]
-
-    vmap_grads: list = []
-    grad_vmap = _kept(batch_grad, vmap_grads)
-    out["compile_vmap_grad_s"] = compile_time(grad_vmap, gamma, scenario, samples)
-    out["vmap_grad_s"] = best_time(grad_vmap, gamma, scenario, samples, repeats=grad_repeats)
-    out["vmap_grad_per_s"] = n / out["vmap_grad_s"]
+    loop_s, loop_grads, compile_s, vmap_s, grad = _loop_and_batch(
+        loop_grad, batch_grad, gamma, scenario, scenarios, samples, grad_repeats
+    )
+    out.update(loop_grad_s=loop_s, compile_vmap_grad_s=compile_s, vmap_grad_s=vmap_s)
+    out["loop_grad_per_s"] = n / loop_s
+    out["vmap_grad_per_s"] = n / vmap_s
     out["grad_speedup_over_loop"] = out["vmap_grad_per_s"] / out["loop_grad_per_s"]
     out["grad_mean_over_batch_J"] = out["vmap_grad_s"] / out["vmap_s"]
-    out["vmap_vs_loop_grad_rel"] = _relative(vmap_grads[0], jnp.mean(jnp.stack(loop_grads[0]), axis=0))
+    out["vmap_vs_loop_grad_rel"] = _relative(grad, jnp.mean(jnp.stack(loop_grads), axis=0))
     return out
 
 

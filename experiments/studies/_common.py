@@ -92,3 +92,21 @@ def save_figure(fig, settings: StudySettings, filename: str) -> Path:
     fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
     return path
+
+
+def areas_figure(settings: StudySettings, designs: dict, filename: str, title: str | None = None) -> Path:
+    """The area ratios of `designs` (label -> xi, root first) as steps per section, saved
+    as `filename` in the study folder."""
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    for label, xi in designs.items():
+        ax.step(np.arange(1, len(xi) + 1), xi, where="mid", label=label)
+    ax.set_xlabel("section (1 = root)")
+    ax.set_ylabel("area ratio xi")
+    if title:
+        ax.set_title(title)
+    ax.legend()
+    ax.grid(alpha=0.3)
+    return save_figure(fig, settings, filename)

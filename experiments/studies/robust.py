@@ -25,9 +25,9 @@ from distributed import Client
 
 import csid_jax as cj
 
-from ..cases import LAYOUT, RunOptions, case_run
+from ..cases import RunOptions, case_run
 from ..cli import PAPER_MAX_STEPS
-from ._common import StudySettings, compute, optimize, save_figure, write_outputs
+from ._common import StudySettings, areas_figure, compute, optimize, save_figure, write_outputs
 
 NAME = "robust"
 OBJECTIVES = {
@@ -305,16 +305,8 @@ def _figures(settings: StudySettings, data: dict) -> list[Path]:
         ax.legend()
         ax.grid(alpha=0.3)
         paths.append(save_figure(fig, settings, f"{NAME}_hist_case{case}.png"))
-        fig, ax = plt.subplots(figsize=(6, 3.4))
-        x = np.arange(1, LAYOUT.n_sections + 1)
-        for e in main.values():
-            ax.step(x, e["xi"], where="mid", label=e["objective"])
-        ax.set_xlabel("section (1 = root)")
-        ax.set_ylabel("area ratio xi")
-        ax.set_title(f"case {case}: the designs")
-        ax.legend()
-        ax.grid(alpha=0.3)
-        paths.append(save_figure(fig, settings, f"{NAME}_areas_case{case}.png"))
+        designs = {e["objective"]: e["xi"] for e in main.values()}
+        paths.append(areas_figure(settings, designs, f"{NAME}_areas_case{case}.png", f"case {case}: the designs"))
     return paths
 
 

@@ -26,9 +26,8 @@ from distributed import Client
 
 import csid_jax as cj
 
-from ..cases import LAYOUT
 from ..tasks import Run, mapping
-from ._common import StudySettings, compute, optimize, save_figure, write_outputs
+from ._common import StudySettings, areas_figure, compute, optimize, save_figure, write_outputs
 
 NAME = "slew3d"
 MANOEUVRES = {
@@ -163,15 +162,7 @@ def _figures(settings: StudySettings, data: dict) -> list[Path]:
     import matplotlib.pyplot as plt
 
     paths = []
-    fig, ax = plt.subplots(figsize=(6, 3.6))
-    x = np.arange(1, LAYOUT.n_sections + 1)
-    for d, design in data["designs"].items():
-        ax.step(x, design["xi"], where="mid", label=d)
-    ax.set_xlabel("section (1 = root)")
-    ax.set_ylabel("area ratio xi")
-    ax.legend()
-    ax.grid(alpha=0.3)
-    paths.append(save_figure(fig, settings, f"{NAME}_areas.png"))
+    paths.append(areas_figure(settings, {d: design["xi"] for d, design in data["designs"].items()}, f"{NAME}_areas.png"))
     for m, tr in data["trajectories"].items():
         fig, ax = plt.subplots(figsize=(6, 3.4))
         ax.plot(tr["t"], np.asarray(tr["v"]) * 100, label="v(L), in the orbit plane")
