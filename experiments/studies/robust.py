@@ -141,8 +141,14 @@ def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
     # The sweep's step limit on the paper's spacecraft: every sample's solve keeps its
     # accepted steps for the adjoint, a buffer of max_steps per sample under vmap.
     overrides = {} if settings.scenario_path is not None else {"max_steps": PAPER_MAX_STEPS}
+    # Your own spacecraft starts from its starting gains, as the sweep's --scenario does.
+    gains = None if settings.scenario_path is None else tuple(float(g) for g in cj.starting_gains(settings.scenario))
     options = RunOptions(
-        max_iter=plan.max_iter, gtol=plan.gtol, scenario=cj.scenario_to_mapping(settings.scenario), overrides=overrides
+        max_iter=plan.max_iter,
+        gtol=plan.gtol,
+        scenario=cj.scenario_to_mapping(settings.scenario),
+        overrides=overrides,
+        start_gains=gains,
     )
     runs, what = [], {}
     for case in plan.cases:
