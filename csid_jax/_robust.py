@@ -19,7 +19,7 @@ from ._scenario import Scenario
 from ._sensitivity import sensitivities
 from ._simulate import simulate
 from ._stiffness import solve_failure
-from ._uncertainty import ScenarioSamples
+from ._uncertainty import ScenarioSamples, float_rules
 
 
 class Mean(eqx.Module):
@@ -36,7 +36,9 @@ class Mean(eqx.Module):
 
 def _std(values):
     """Sample standard deviation (n - 1), with a zero gradient at zero variance (sqrt's is inf there)."""
-    var = jnp.sum((values - jnp.mean(values)) ** 2) / (values.shape[0] - 1)
+    # About the first value: equal values give exactly zero (the mean's rounding would not).
+    d = values - values[0]
+    var = jnp.sum((d - jnp.mean(d)) ** 2) / (values.shape[0] - 1)
     positive = var > 0
     return jnp.where(positive, jnp.sqrt(jnp.where(positive, var, 1.0)), 0.0)
 
@@ -310,10 +312,16 @@ class RobustObjective(AbstractObjective):
             raise TypeError(
                 f"RobustObjective: chance must be a cj.ChanceConstraint, got {type(chance).__name__}."
             )
-        unknown = [n for n in samples.names if not hasattr(scenario, n)]
+        rules = float_rules(scenario)
+        unknown = [n for n in samples.names if n not in rules]
         if unknown:
             raise ValueError(
-                f"RobustObjective: the samples vary {unknown}, which {type(scenario).__name__} does not have."
+                f"RobustObjective: the samples vary {unknown}, which are not scalar floats of {type(scenario).__name__}."
+            )
+        if samples.values.ndim != 2 or samples.values.shape[1] != len(samples.names):
+            raise ValueError(
+                f"RobustObjective: samples.values must have shape (n, {len(samples.names)}) for {samples.names}, "
+                f"got {samples.values.shape}."
             )
         self.scenario, self.samples, self.statistic, self.chance = (
             scenario,

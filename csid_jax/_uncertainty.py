@@ -39,7 +39,8 @@ def float_rules(scenario: Scenario | type[Scenario]) -> dict[str, str]:
 class Uncertain:
     """The distribution of one uncertain Scenario float, in the field's own SI units.
 
-    - `distribution`: `"normal"` (mean `center`, standard deviation `spread`),
+    - `distribution`: `"normal"` (mean `center`, standard deviation `spread` before any
+      truncation),
       `"uniform"` (on `center +- spread`) or `"lognormal"` (median `center`; `spread` is
       the standard deviation of ln(value), dimensionless, about the relative spread).
     - `spread`: >= 0; with `relative`, a fraction of `center` (normal, uniform).
@@ -114,6 +115,8 @@ class Uncertainty:
                 )
             if u.center is not None:
                 _number(f"Uncertainty: {name}.center", u.center)
+            if not isinstance(u.relative, bool):
+                raise ValueError(f"Uncertainty: {name}.relative must be True or False, got {u.relative!r}.")
             if u.distribution == "lognormal" and not u.relative:
                 raise ValueError(
                     f"Uncertainty: {name} is lognormal, whose spread is the standard deviation of ln(value), "
@@ -172,12 +175,14 @@ class Uncertainty:
                     f"(one of {', '.join(rules)})."
                 )
             center = float(getattr(scenario, name)) if u.center is None else float(u.center)
+            if u.relative and u.distribution != "lognormal" and center == 0 and u.spread > 0:
+                raise ValueError(f"Uncertainty: {name} has a relative spread about a center of 0: give it in SI units.")
             spread = float(u.spread) * (
                 abs(center) if u.relative and u.distribution != "lognormal" else 1.0
             )
             lower = _LOWER[rules[name]]
-            if name == "orbit_radius" and float(scenario.mu) > 0:
-                lower = EARTH_RADIUS  # an orbit inside the Earth is meaningless
+            if name == "orbit_radius" and float(scenario.mu) == _FLOATS["mu"][0]:
+                lower = EARTH_RADIUS  # the Earth's mu, as Scenario checks: an orbit inside it is meaningless
             if u.distribution == "normal":
                 low = (
                     center - spread * (math.inf if u.truncate is None else u.truncate)
@@ -220,6 +225,8 @@ class Uncertainty:
         `correlation`."""
         if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
             raise ValueError(f"Uncertainty.sample: n must be an int >= 1, got {n!r}.")
+        if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+            raise ValueError(f"Uncertainty.sample: seed must be an int >= 0, got {seed!r}.")
         if method not in SAMPLING:
             raise ValueError(
                 f"Uncertainty.sample: method must be one of {SAMPLING}, got {method!r}."
@@ -261,16 +268,16 @@ def _quantile(
 
 
 def _check_samples(scenario: Scenario, names: tuple[str, ...], values: np.ndarray) -> None:
-    """The checks between fields that one distribution cannot see (t_final >= slew_time)."""
-    column = dict(zip(names, values.T))
-    t_final = column.get("t_final", np.full(len(values), float(scenario.t_final)))
-    slew_time = column.get("slew_time", np.full(len(values), float(scenario.slew_time)))
-    bad = np.flatnonzero(t_final < slew_time)
-    if bad.size:
-        raise ValueError(
-            f"Uncertainty: {bad.size} sample(s) have t_final < slew_time (sample {bad[0]}: "
-            f"{t_final[bad[0]]:g} < {slew_time[bad[0]]:g} s): narrow slew_time's spread or lengthen t_final."
-        )
+    """Every sample's scenario checked as `Scenario` checks its fields, alone and together
+    (an upper bound such as the Poisson ratio's, t_final >= slew_time): **raises**
+    `ValueError` naming the first sample that fails and why."""
+    samples = ScenarioSamples(values=jnp.asarray(values), names=names)
+    for i, row in enumerate(values):
+        try:
+            samples.scenario(scenario, row).checked()
+        except ValueError as error:
+            where = ", ".join(f"{n} = {v:.6g}" for n, v in zip(names, row))
+            raise ValueError(f"Uncertainty: sample {i} ({where}) is not a valid scenario: {error}") from None
 
 
 class ScenarioSamples(eqx.Module):
@@ -383,8 +390,8 @@ def paper_uncertainty() -> Uncertainty:
       design-stage mass growth allowances are 10-20 %);
     - `orbit_radius`: uniform, +-50 km (the orbit the mission may be assigned and the
       launcher's injection dispersion, altitude 350-450 km);
-    - `slew_time`: normal, 2 %, truncated at 3 standard deviations (the execution of
-      the commanded manoeuvre time).
+    - `slew_time`: normal, 2 %, truncated at 3 standard deviations (the manoeuvre time
+      as flown: the whole command, reference and feed-forward, runs faster or slower).
 
     Engineering judgement, not measured data: state your own for your spacecraft.
     """

@@ -97,13 +97,7 @@ class Run:
         if self.gamma0 is not None:
             object.__setattr__(self, "gamma0", tuple(float(v) for v in self.gamma0))
         if self.robust is not None:
-            missing = sorted({"uncertainty", "n_samples", "statistic"} - set(self.robust))
-            unknown = sorted(set(self.robust) - set(_ROBUST_KEYS))
-            if missing or unknown or self.robust["statistic"].get("kind") not in _STATISTICS:
-                raise ValueError(
-                    f"Run {self.key!r}: robust needs uncertainty, n_samples and a statistic of kind "
-                    f"{sorted(_STATISTICS)} (may give {', '.join(_ROBUST_KEYS[3:])}); missing {missing}, unknown {unknown}."
-                )
+            _check_robust(self.key, self.robust)
 
     def to_json(self) -> dict:
         """The run as plain JSON, its labels beside its fields."""
@@ -157,17 +151,47 @@ _ROBUST_KEYS = ("uncertainty", "n_samples", "statistic", "method", "seed", "chan
 _STATISTICS = {"mean": "Mean", "mean_std": "MeanStd", "cvar": "CVaR"}
 
 
+def _check_robust(key: str, robust) -> None:
+    """A run's `robust` values, checked where the run is made (not first on a worker)."""
+    if not isinstance(robust, dict):
+        raise ValueError(f"Run {key!r}: robust must be a table, got {robust!r}.")
+    missing = sorted({"uncertainty", "n_samples", "statistic"} - set(robust))
+    unknown = sorted(set(robust) - set(_ROBUST_KEYS))
+    statistic = robust.get("statistic")
+    if missing or unknown or not isinstance(statistic, dict) or statistic.get("kind") not in _STATISTICS:
+        raise ValueError(
+            f"Run {key!r}: robust needs uncertainty, n_samples and a statistic table of kind "
+            f"{sorted(_STATISTICS)} (may give {', '.join(_ROBUST_KEYS[3:])}); missing {missing}, unknown {unknown}."
+        )
+    n = robust["n_samples"]
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"Run {key!r}: robust.n_samples must be an int >= 1, got {n!r}.")
+    try:
+        made = _statistic(statistic)
+        if robust.get("chance") is not None:
+            cj.ChanceConstraint(**robust["chance"])
+        cj.uncertainty_from_mapping(robust["uncertainty"], "robust.uncertainty")
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"Run {key!r}: robust: {error}") from None
+    if n < made.min_samples:
+        raise ValueError(f"Run {key!r}: robust: {type(made).__name__} needs at least {made.min_samples} samples, got {n}.")
+
+
+def _statistic(table: dict):
+    return getattr(cj, _STATISTICS[table["kind"]])(**{k: v for k, v in table.items() if k != "kind"})
+
+
 def robust_objective(scenario: cj.Scenario, robust: dict) -> cj.RobustObjective:
     """The `csid_jax.RobustObjective` of a run's `robust` values on `scenario`: its
     samples drawn again from the same seed (the same on every worker)."""
     uncertainty = cj.uncertainty_from_mapping(robust["uncertainty"], "run robust.uncertainty")
     samples = uncertainty.sample(
-        scenario, int(robust["n_samples"]), method=robust.get("method", "sobol"), seed=int(robust.get("seed", 0))
+        scenario, robust["n_samples"], method=robust.get("method", "sobol"), seed=robust.get("seed", 0)
     )
-    params = {k: v for k, v in robust["statistic"].items() if k != "kind"}
-    statistic = getattr(cj, _STATISTICS[robust["statistic"]["kind"]])(**params)
     chance = robust.get("chance")
-    return cj.RobustObjective(scenario, samples, statistic, chance=None if chance is None else cj.ChanceConstraint(**chance))
+    return cj.RobustObjective(
+        scenario, samples, _statistic(robust["statistic"]), chance=None if chance is None else cj.ChanceConstraint(**chance)
+    )
 
 
 def _normal(value):

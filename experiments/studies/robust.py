@@ -8,7 +8,7 @@ orbit +-50 km, slew time 2 %), or the `[uncertain]` table of a `--scenario` file
 optimization samples are fixed scrambled Sobol points (common random numbers); the
 evaluation draws independent Monte Carlo samples of another seed. The sample size is
 checked: the robust optima of case 1 with N and with 2N samples, flown on the fresh
-samples, must give the same statistic within `Plan.agreement`.
+samples, must give the same statistic within `Plan.agreement` of the robust gain.
 
     python -m experiments.studies robust [--quick] [--scenario FILE]
 """
@@ -45,8 +45,9 @@ BOUND_MARGIN = 1.2
 class Plan:
     """`cases` (paper case ids), `n_samples` N of the optimizations (2N for the check on
     `check_case`), `n_fresh` evaluation samples in tasks of `batch`, the optimizer's
-    `gtol` and `max_iter`, `points` per trajectory for the peaks, and the `agreement`
-    (relative) that the N and 2N optima's statistics must meet on the fresh samples."""
+    `gtol` and `max_iter`, `points` per trajectory for the peaks, and the `agreement`:
+    the N and 2N optima's statistics on the fresh samples must differ by less than this
+    fraction of what the 2N design gains over the nominal one on that statistic."""
 
     name: str
     cases: tuple[str, ...] = ("1", "10")
@@ -59,7 +60,7 @@ class Plan:
     points: int = 181
     seed: int = 0
     fresh_seed: int = 20261220
-    agreement: float = 0.01
+    agreement: float = 0.25
 
 
 PLANS = {
@@ -116,10 +117,9 @@ def _robust(uncertainty: cj.Uncertainty, statistic: dict | None, n: int, seed: i
 def _stats(values: list, peaks: list, bound: float) -> dict:
     J = np.array([np.nan if v is None else v for v in values])
     peak = np.array([np.nan if v is None else v for v in peaks])
-    ok = np.isfinite(J)
+    ok = np.isfinite(J) & np.isfinite(peak)  # a failed flight counts in `failed`, not as within the bound
     j = J[ok]
     rate = float(np.mean(peak[ok] > bound))
-    tail = np.sort(j)[::-1][: max(1, int(round(0.05 * j.size)))]
     return {
         "n": int(J.size),
         "failed": int(np.sum(~ok)),
@@ -127,12 +127,20 @@ def _stats(values: list, peaks: list, bound: float) -> dict:
         "J_std": float(np.std(j, ddof=1)),
         "J_mean_plus_2std": float(np.mean(j) + 2 * np.std(j, ddof=1)),
         "J_p95": float(np.percentile(j, 95)),
-        "J_cvar95": float(np.mean(tail)),
+        "J_cvar95": float(cj.CVaR(0.95)(j)),
         "J_max": float(np.max(j)),
         "peak_mean": float(np.mean(peak[ok])),
         "exceedance_rate": rate,
-        "exceedance_se": float(math.sqrt(max(rate * (1 - rate), 1e-300) / j.size)),
+        "exceedance_ci95": _wilson(int(np.sum(peak[ok] > bound)), int(j.size)),
     }
+
+
+def _wilson(k: int, n: int, z: float = 1.959964) -> list[float]:
+    """The Wilson score 95 % interval of a rate of k in n (sound at a few events, and at 0)."""
+    p = k / n
+    centre = (p + z**2 / (2 * n)) / (1 + z**2 / n)
+    half = z * math.sqrt(p * (1 - p) / n + z**2 / (4 * n**2)) / (1 + z**2 / n)
+    return [max(0.0, centre - half), min(1.0, centre + half)]
 
 
 def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
@@ -228,13 +236,17 @@ def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
             entry["price_nominal_J"] = entry["J_nominal"] - base_entry["J_nominal"]
             entry["gain_p95"] = base_entry["fresh"]["J_p95"] - entry["fresh"]["J_p95"]
             entry["gain_mean"] = base_entry["fresh"]["J_mean"] - entry["fresh"]["J_mean"]
+        independent = np.array_equal(uncertainty.correlation, np.eye(len(uncertainty.names)))
         fields = uncertainty.sample(
             cj.scenario_from_mapping(scenarios[nominal_key]), plan.n_fresh, method="random", seed=plan.fresh_seed
         )
         cases[case] = {
             "bound_m": bound,
             "designs": entries,
-            "variance_shares": _variance_shares(np.asarray(fields.values), fresh[nominal_key]["J"], fields.names),
+            # The shares of a linear fit add up for independent fields only.
+            "variance_shares": _variance_shares(np.asarray(fields.values), fresh[nominal_key]["J"], fields.names)
+            if independent
+            else None,
         }
     check = _sample_size_check(plan, cases)
     data = {
@@ -260,6 +272,9 @@ def _variance_shares(values: np.ndarray, J: list, names: tuple[str, ...]) -> dic
     variance, beta_j^2 var(x_j) / var(J), and the fit's R^2."""
     y = np.array([np.nan if v is None else v for v in J])
     ok = np.isfinite(y)
+    spread = values[ok].std(axis=0) > 0  # a field of zero spread explains nothing
+    names = tuple(n for n, keep in zip(names, spread) if keep)
+    values = values[:, spread]
     x = (values[ok] - values[ok].mean(axis=0)) / values[ok].std(axis=0)
     design = np.column_stack([np.ones(ok.sum()), x])
     beta, *_ = np.linalg.lstsq(design, y[ok], rcond=None)
@@ -271,7 +286,8 @@ def _variance_shares(values: np.ndarray, J: list, names: tuple[str, ...]) -> dic
 
 def _sample_size_check(plan: Plan, cases: dict) -> dict:
     """The N and 2N optima of `plan.check_case` on the fresh samples: their statistic's
-    relative difference against `plan.agreement`, and their largest area difference."""
+    difference against `plan.agreement` times the 2N optimum's gain over the nominal
+    optimum, and their largest area difference."""
     entries = cases.get(plan.check_case, {}).get("designs", {})
     out = {}
     for name, statistic in OBJECTIVES.items():
@@ -282,14 +298,18 @@ def _sample_size_check(plan: Plan, cases: dict) -> dict:
         if a is None or b is None:
             continue
         stat = "J_mean" if name == "mean" else "J_mean_plus_2std"
-        rel = abs(a["fresh"][stat] - b["fresh"][stat]) / abs(b["fresh"][stat])
+        nominal = entries[f"case{plan.check_case}-nominal"]["fresh"][stat]
+        diff = abs(a["fresh"][stat] - b["fresh"][stat])
+        gain = nominal - b["fresh"][stat]
         out[name] = {
             "statistic": stat,
             "N": a["fresh"][stat],
             "2N": b["fresh"][stat],
-            "rel_diff": rel,
+            "nominal": nominal,
+            "rel_diff": diff / abs(b["fresh"][stat]),
+            "diff_over_gain": diff / abs(gain) if gain != 0 else math.inf,
             "max_dxi": float(np.max(np.abs(np.subtract(a["xi"], b["xi"])))),
-            "agree": bool(rel <= plan.agreement),
+            "agree": bool(diff < plan.agreement * abs(gain)),
         }
     return out
 
@@ -336,15 +356,16 @@ def _markdown(data: dict, figures: list[Path]) -> str:
         lines += [
             f"**Case {case}** (bound {100 * entry['bound_m']:.3g} cm):",
             "",
-            "| design | N | J nominal | J mean | J std | J p95 | exceedance | beam mass (kg) | price (nominal J) | gain (p95) | iterations |",
+            "| design | N | J nominal | J mean | J std | J p95 | exceedance (95 % CI) | beam mass (kg) | price (nominal J) | gain (p95) | iterations |",
             "|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         for e in entry["designs"].values():
             f = e["fresh"]
             lines.append(
                 f"| {e['objective']} | {e['n_samples'] or '-'} | {e['J_nominal']:.4f} | {f['J_mean']:.4f} | "
-                f"{f['J_std']:.4f} | {f['J_p95']:.4f} | {100 * f['exceedance_rate']:.1f} % +- "
-                f"{100 * f['exceedance_se']:.1f} | {e['beam_mass']:.3f} | {e['price_nominal_J']:+.4f} | "
+                f"{f['J_std']:.4f} | {f['J_p95']:.4f} | {100 * f['exceedance_rate']:.1f} % "
+                f"({100 * f['exceedance_ci95'][0]:.1f}-{100 * f['exceedance_ci95'][1]:.1f}) | {e['beam_mass']:.3f} | "
+                f"{e['price_nominal_J']:+.4f} | "
                 f"{e['gain_p95']:+.4f} | {e['iterations']} |"
             )
         lines.append("")
@@ -364,12 +385,13 @@ def _markdown(data: dict, figures: list[Path]) -> str:
             )
         lines.append("")
         spread = entry["variance_shares"]
-        ranked = sorted(spread["shares"].items(), key=lambda kv: -kv[1])
-        lines += [
-            "Where the nominal optimum's spread of J comes from (a linear fit of J on the sampled fields, "
-            f"R^2 = {spread['r2']:.3f}): " + ", ".join(f"{k} {100 * v:.1f} %" for k, v in ranked) + ".",
-            "",
-        ]
+        if spread is not None:
+            ranked = sorted(spread["shares"].items(), key=lambda kv: -kv[1])
+            lines += [
+                "Where the nominal optimum's spread of J comes from (a linear fit of J on the independent sampled "
+                f"fields, R^2 = {spread['r2']:.3f}): " + ", ".join(f"{k} {100 * v:.1f} %" for k, v in ranked) + ".",
+                "",
+            ]
         lines += ["| design | xi (root .. tip) | G1, G2, G3, G4 |", "|---|---|---|"]
         for e in entry["designs"].values():
             xi = ", ".join(f"{v:.3f}" for v in e["xi"])
@@ -380,8 +402,9 @@ def _markdown(data: dict, figures: list[Path]) -> str:
         verdict = "agree" if c["agree"] else "DO NOT agree"
         lines.append(
             f"Sample size ({name}): the optima with N and 2N samples give {c['statistic']} = {c['N']:.5f} and "
-            f"{c['2N']:.5f} on the fresh samples (relative {c['rel_diff']:.1e}, tolerance {plan['agreement']:g}: "
-            f"they {verdict}); areas within {c['max_dxi']:.3f}."
+            f"{c['2N']:.5f} on the fresh samples (the nominal optimum {c['nominal']:.5f}): they differ by "
+            f"{c['diff_over_gain']:.2f} of the 2N optimum's gain over the nominal one (relative {c['rel_diff']:.1e}; "
+            f"tolerance {plan['agreement']:g} of the gain: they {verdict}); areas within {c['max_dxi']:.3f}."
         )
     lines += [""] + [f"![{p.stem}]({p.name})" for p in figures]
     if data["failures"]:
