@@ -231,8 +231,15 @@ def test_bad_uncertainties_are_refused_naming_the_field():
         cj.Uncertainty({"hub_inertia": cj.Uncertain("gaussian", 1.0)})
     with pytest.raises(ValueError, match=r"hub_inertia\.truncate applies to a normal"):
         cj.Uncertainty({"hub_inertia": cj.Uncertain("uniform", 1.0, truncate=2.0)})
-    with pytest.raises(ValueError, match="t_final < slew_time"):
+    with pytest.raises(ValueError, match=r"sample \d+ \(slew_time = .*t_final = .* must be at least slew_time"):
         cj.Uncertainty({"slew_time": cj.Uncertain("uniform", 15.0)}).sample(TIGHT, 8)
+    # A bound Scenario checks beyond the lower one: the Poisson ratio's 0.5, per sample.
+    with pytest.raises(ValueError, match=r"sample \d+ \(poisson_ratio = .*poisson_ratio must be in \(-1, 0.5\]"):
+        cj.Uncertainty({"poisson_ratio": cj.Uncertain("uniform", 0.3)}).sample(cj.SpatialScenario(), 8)
+    with pytest.raises(ValueError, match="density.relative must be True or False"):
+        cj.Uncertainty({"density": cj.Uncertain("uniform", 0.1, relative="no")})
+    with pytest.raises(ValueError, match="theta_rate0 has a relative spread about a center of 0"):
+        cj.Uncertainty({"theta_rate0": cj.Uncertain("uniform", 0.1, relative=True)}).sample(TIGHT, 4)
     with pytest.raises(ValueError, match="non-empty"):
         cj.Uncertainty({})
 
@@ -466,3 +473,31 @@ def test_the_robust_mean_on_the_3d_model():
     loop = [float(J(GAMMA, s.scenario(spatial, row))) for row in s.values]
     assert float(f) == pytest.approx(np.mean(loop), rel=1e-12)
     assert np.all(np.isfinite(np.asarray(g))) and np.any(np.asarray(g) != 0)
+
+
+def test_mean_std_of_equal_values_has_zero_variance_and_curvature():
+    """Equal J's: std exactly 0 (not the mean's rounding, ~1e-17), so the Gauss-Newton
+    metric's curvature term psd(d^2 stat / dJ^2) is zero, not ~1e13; the gradient is the mean's."""
+    values = jnp.full(16, 0.1)
+    statistic = cj.MeanStd(2.0)
+    assert float(statistic(values)) == pytest.approx(0.1, rel=1e-15)
+    np.testing.assert_array_equal(np.asarray(jax.grad(statistic)(values)), np.full(16, 1 / 16))
+    assert float(jnp.max(jnp.abs(jax.hessian(statistic)(values)))) == 0.0
+
+
+def test_a_run_refuses_a_bad_robust_table_where_it_is_made():
+    from experiments.tasks import Run
+
+    table = {"uncertainty": cj.paper_uncertainty().to_mapping(), "n_samples": 4, "statistic": {"kind": "mean"}}
+    base = dict(key="r", scenario={}, constraints="CU", gamma0=tuple(range(14)))
+    Run(**base, robust=table)  # a good one is taken
+    with pytest.raises(ValueError, match="statistic table"):
+        Run(**base, robust={**table, "statistic": "mean"})
+    with pytest.raises(ValueError, match="unexpected keyword argument 'alpha'"):
+        Run(**base, robust={**table, "statistic": {"kind": "mean_std", "alpha": 0.9}})
+    with pytest.raises(ValueError, match="MeanStd needs at least 2 samples"):
+        Run(**base, robust={**table, "n_samples": 1, "statistic": {"kind": "mean_std", "k": 2.0}})
+    with pytest.raises(ValueError, match="n_samples must be an int"):
+        Run(**base, robust={**table, "n_samples": 4.7})
+    with pytest.raises(ValueError, match="ChanceConstraint.quantity"):
+        Run(**base, robust={**table, "chance": {"quantity": "tip", "bound": 0.1, "probability": 0.05}})
