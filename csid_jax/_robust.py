@@ -194,25 +194,29 @@ def robust_index(
     `(n_design,)`: `jax.grad` of it is the mean of the samples' adjoint gradients,
     weighted by the statistic. NaN if any sample's solve failed."""
     statistic = Mean() if statistic is None else statistic
-    if samples.n < statistic.min_samples:
-        raise ValueError(f"robust_index: {type(statistic).__name__} needs at least {statistic.min_samples} samples, got {samples.n}.")
-    values, _ = sampled_costs(gamma, scenario, samples)
-    total = statistic(values)
-    if chance is not None:
-        total = total + chance.penalty(
-            sampled_peaks(gamma, scenario, samples, chance.quantity, chance.points)
+    _check_sample_count(statistic, samples.n, "robust_index")
+    return _robust_value(gamma, scenario, samples, statistic, chance)[0]
+
+
+def _check_sample_count(statistic, n: int, who: str) -> None:
+    if n < statistic.min_samples:
+        raise ValueError(
+            f"{who}: {type(statistic).__name__} needs at least {statistic.min_samples} samples "
+            f"(a standard deviation of one sample is undefined), got {n}."
         )
-    return total
 
 
-def _scaled_robust(z, scenario, samples, statistic, chance, step_budget=None):
-    gamma = scenario.design.from_scaled(z)
+def _robust_value(gamma, scenario, samples, statistic, chance, step_budget=None):
+    """`(statistic of J + chance penalty, steps (n,), J (n,))` of design `gamma`."""
     values, steps = sampled_costs(gamma, scenario, samples, step_budget=step_budget)
     total = statistic(values)
     if chance is not None:
-        total = total + chance.penalty(
-            sampled_peaks(gamma, scenario, samples, chance.quantity, chance.points)
-        )
+        total = total + chance.penalty(sampled_peaks(gamma, scenario, samples, chance.quantity, chance.points))
+    return total, steps, values
+
+
+def _scaled_robust(z, scenario, samples, statistic, chance, step_budget=None):
+    total, steps, values = _robust_value(scenario.design.from_scaled(z), scenario, samples, statistic, chance, step_budget)
     return total, (jnp.max(steps), values)
 
 
@@ -303,11 +307,7 @@ class RobustObjective(AbstractObjective):
             raise TypeError(
                 f"RobustObjective: statistic must be cj.Mean(), cj.MeanStd(k) or cj.CVaR(alpha), got {statistic!r}."
             )
-        if samples.n < statistic.min_samples:
-            raise ValueError(
-                f"RobustObjective: {type(statistic).__name__} needs at least {statistic.min_samples} samples "
-                f"(a standard deviation of one sample is undefined), got {samples.n}."
-            )
+        _check_sample_count(statistic, samples.n, "RobustObjective")
         if chance is not None and not isinstance(chance, ChanceConstraint):
             raise TypeError(
                 f"RobustObjective: chance must be a cj.ChanceConstraint, got {type(chance).__name__}."
