@@ -1,5 +1,6 @@
 import equinox as eqx
 import jax
+import jax.numpy as jnp
 
 import csid_jax as cj
 
@@ -31,3 +32,25 @@ def run_study(study, folder, plan):
         with Client(cluster) as client:
             written = study.run(client, settings, plan)
     return settings, written
+
+
+def free_tumble(t_final: float, **fields) -> cj.SpatialScenario:
+    """The 3-D free tumble: mu = 0 (the orbit radius is then only where the hub sits), no
+    slew, a 3-axis tumble with both bending planes vibrating, over `t_final` s; `fields`
+    the rest (tolerances, other families)."""
+    return cj.SpatialScenario(
+        mu=0.0,
+        orbit_radius=1.0,
+        slew_angle=0.0,
+        roll_rate0=0.02,
+        pitch_rate0=-0.015,
+        theta_rate0=0.03,
+        roll0=0.2,
+        pitch0=-0.1,
+        eta0=jnp.array([0.02, -0.003, 0.001]),
+        eta0_out=jnp.array([-0.015, 0.002, 0.0]),
+        eta_rate0_out=jnp.array([0.01, 0.0, 0.0]),
+        t_final=t_final,
+        slew_time=t_final,
+        **fields,
+    )

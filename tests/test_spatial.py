@@ -19,6 +19,8 @@ from csid_jax._rotation import quat_from_euler321, rotation_matrix, rotation_vec
 from csid_jax._simulate import solve
 from csid_jax._spatial_loop import _quat_of_near_identity, circular_orbit, orbital_frame
 
+from .helpers import free_tumble
+
 # One static configuration for every 3-D scenario here, so the jitted J, gradient and
 # trajectory compile once for the whole module (the 3-D model's gravity is always exact).
 EXACT = dict(gravity="exact")
@@ -86,24 +88,8 @@ def test_planar_motion_keeps_the_out_of_plane_states_at_zero():
 
 
 def _free_tumble():
-    """mu = 0 (the orbit radius is then only where the hub sits), no control, no slew, a
-    3-axis tumble with both bending planes vibrating."""
-    scenario = cj.SpatialScenario(
-        mu=0.0,
-        orbit_radius=1.0,
-        slew_angle=0.0,
-        roll_rate0=0.02,
-        pitch_rate0=-0.015,
-        theta_rate0=0.03,
-        roll0=0.2,
-        pitch0=-0.1,
-        eta0=jnp.array([0.02, -0.003, 0.001]),
-        eta0_out=jnp.array([-0.015, 0.002, 0.0]),
-        eta_rate0_out=jnp.array([0.01, 0.0, 0.0]),
-        t_final=60.0,
-        slew_time=60.0,
-        **TIGHT,
-    )
+    """`helpers.free_tumble` over 60 s with no control (zero gains)."""
+    scenario = free_tumble(60.0, **TIGHT)
     gamma = cj.initial_design("tailored").at[10:].set(0.0)
     return scenario, gamma, cj.closed_loop(gamma, scenario)
 

@@ -28,6 +28,8 @@ from csid_jax._rotation import rotation_matrix
 from csid_jax._simulate import solve
 from csid_jax._spatial_loop import spatial_spacecraft
 
+from .helpers import free_tumble
+
 EXACT = dict(gravity="exact")
 TIGHT = dict(rtol=1e-11, atol=1e-11, **EXACT)
 HUGE = 1e12  # a hub this heavy holds the beam's root still: corrections ~ m_beam / HUGE
@@ -115,26 +117,9 @@ def _bending_only(s):
 
 
 def _tumble(t_final=5.0):
-    """The free tumble of tests/test_spatial.py (mu = 0, no control, both bending planes
-    vibrating), with one axial and one torsion mode, over `t_final` s."""
-    return cj.SpatialScenario(
-        mu=0.0,
-        orbit_radius=1.0,
-        slew_angle=0.0,
-        roll_rate0=0.02,
-        pitch_rate0=-0.015,
-        theta_rate0=0.03,
-        roll0=0.2,
-        pitch0=-0.1,
-        eta0=jnp.array([0.02, -0.003, 0.001]),
-        eta0_out=jnp.array([-0.015, 0.002, 0.0]),
-        eta_rate0_out=jnp.array([0.01, 0.0, 0.0]),
-        t_final=t_final,
-        slew_time=t_final,
-        n_modes_axial=1,
-        n_modes_torsion=1,
-        **TIGHT,
-    )
+    """`helpers.free_tumble` (mu = 0, both bending planes vibrating) with one axial and
+    one torsion mode, over `t_final` s."""
+    return free_tumble(t_final, n_modes_axial=1, n_modes_torsion=1, **TIGHT)
 
 
 @pytest.mark.slow
