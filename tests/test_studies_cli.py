@@ -36,3 +36,12 @@ def test_a_bad_scenario_file_is_refused_before_any_cluster(tmp_path, capsys):
     assert cli.main(["orbit", "--scenario", str(bad), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert "bad.toml" in err and "hub_mass" in err
+
+
+def test_a_bad_uncertain_table_is_refused_before_any_cluster(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('hub_mass = 150.0\n[uncertain.density]\ndistribution = "normal"\nspread = 0.03\nrelative = true\n')
+    assert cli.main(["robust", "--quick", "--scenario", str(bad), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "bad.toml" in err and "[uncertain]" in err and "density" in err and "without truncation" in err
+    assert not (tmp_path / "out").exists()

@@ -60,8 +60,14 @@ def main(argv=None) -> int:
             parser.error("--scenario: paper-check evaluates the paper's own spacecraft and tables")
         try:
             scenario = cj.load_scenario(args.scenario)
+            uncertainty = cj.load_uncertainty(args.scenario, default=cj.paper_uncertainty())
         except (OSError, ValueError) as error:
             print(f"experiments.studies: {error}", file=sys.stderr)
+            return 2
+        try:  # a bad [uncertain] table is a bad file: said now, in one line, before any cluster starts
+            uncertainty.resolve(scenario)
+        except ValueError as error:
+            print(f"experiments.studies: Scenario file {args.scenario}: [uncertain]: {error}", file=sys.stderr)
             return 2
         if scenario.n_sections != LAYOUT.n_sections:
             print(
