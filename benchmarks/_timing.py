@@ -24,6 +24,62 @@ def best_time(fn, *args, repeats: int = 5) -> float:
     return best
 
 
+def best_times(calls: dict, repeats: int = 5) -> dict:
+    """Minimum wall time of each of `calls` (`name -> (fn, args)` or `(fn, args,
+    repeats)`), seconds, over rounds that call each in turn (call each once before).
+
+    The rounds interleave the calls, so a phase where the machine runs slower (another
+    tenant on a virtual machine) slows every figure of a ratio alike, where timing one
+    function's repeats after another's can put the whole phase into one of them. A call
+    with its own `repeats` (fewer, for the slow ones) sits out the later rounds."""
+    best = {name: float("inf") for name in calls}
+    rounds = max(call[2] if len(call) > 2 else repeats for call in calls.values())
+    for round_ in range(rounds):
+        for name, (fn, args, *own) in calls.items():
+            if round_ >= (own[0] if own else repeats):
+                continue
+            start = time.perf_counter()
+            jax.block_until_ready(fn(*args))
+            best[name] = min(best[name], time.perf_counter() - start)
+    return best
+
+
+def benchmark_parser(module: str, description: str):
+    """The `argparse` parser of `python -m benchmarks.<module>`, its help the module's
+    docstring `description` as written."""
+    import argparse
+
+    return argparse.ArgumentParser(
+        prog=f"python -m benchmarks.{module}", description=description, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+
+
+def comma_list(parser, option: str, value: str, known) -> list[str]:
+    """The comma-separated `value` of `option` as a list, failing at once (naming the
+    unknown entries and the choices) on any entry not in `known`."""
+    entries = value.split(",")
+    unknown = [entry for entry in entries if entry not in known]
+    if unknown:
+        parser.error(f"{option}: unknown {unknown}; choose from {', '.join(sorted(known))}")
+    return entries
+
+
+def add_output_arguments(parser, what: str = "every figure") -> None:
+    """A benchmark's common options: `--json PATH` (write `what` there) and
+    `--xla-defaults` (`add_runtime_argument`). Read them with `parse_arguments`."""
+    parser.add_argument(
+        "--json", default=None, help=f"write {what} to this file, checked before measuring (default: print only)"
+    )
+    add_runtime_argument(parser)
+
+
+def parse_arguments(parser, argv):
+    """`parser.parse_args(argv)`, failing at once if `--json PATH` could not be written."""
+    args = parser.parse_args(argv)
+    check_json_argument(parser, args.json)
+    return args
+
+
 def add_runtime_argument(parser) -> None:
     """`--xla-defaults`: measure with XLA's own CPU settings instead of `configure_cpu`."""
     parser.add_argument(

@@ -36,13 +36,15 @@ import numpy as np
 import csid_jax as cj
 
 from ._timing import (
-    add_runtime_argument,
+    add_output_arguments,
     apply_runtime,
+    benchmark_parser,
     best_time,
     check_cases_argument,
-    check_json_argument,
+    comma_list,
     compile_time,
     count,
+    parse_arguments,
     real,
     write_json,
 )
@@ -259,10 +261,7 @@ def _print_nominal(n: dict) -> None:
 
 
 def make_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="python -m benchmarks.casadi_peer", description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    parser = benchmark_parser("casadi_peer", __doc__)
     parser.add_argument(
         "--quick", action="store_true", help="nominal figures only, a few minutes (default: the optimizations too)"
     )
@@ -281,20 +280,14 @@ def make_parser() -> argparse.ArgumentParser:
         "--methods", default=",".join(METHODS), help="optimizations per case (default: %(default)s)"
     )
     parser.add_argument("--repeats", type=count(1), default=3, help="timing repeats (default: %(default)s)")
-    parser.add_argument(
-        "--json", default=None, help="write the results to this file, checked before running (default: print only)"
-    )
-    add_runtime_argument(parser)
+    add_output_arguments(parser, "the results")
     return parser
 
 
 def main(argv=None):
     parser = make_parser()
-    args = parser.parse_args(argv)
-    check_json_argument(parser, args.json)
-    unknown = set(args.methods.split(",")) - set(METHODS)
-    if unknown:
-        parser.error(f"--methods: unknown {sorted(unknown)}; choose from {', '.join(METHODS)}")
+    args = parse_arguments(parser, argv)
+    methods = comma_list(parser, "--methods", args.methods, METHODS)
     check_cases_argument(parser, args.cases)
     results = {"runtime": apply_runtime(args), "settings": vars(args)}
     results["nominal"] = nominal(args.repeats)
@@ -311,7 +304,7 @@ def main(argv=None):
                 gtol=args.gtol,
                 max_steps=args.max_steps,
                 casadi_max_wall=args.casadi_max_wall,
-                methods=tuple(args.methods.split(",")),
+                methods=tuple(methods),
             )
             results["cases"][case_id] = runs
             for name, r in runs.items():

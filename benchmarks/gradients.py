@@ -28,11 +28,12 @@ import numpy as np
 import csid_jax as cj
 
 from ._timing import (
-    add_runtime_argument,
+    add_output_arguments,
     apply_runtime,
-    best_time,
-    check_json_argument,
+    benchmark_parser,
+    best_times,
     compile_time,
+    parse_arguments,
     write_json,
 )
 from .peers import parameters
@@ -97,7 +98,6 @@ def _error(g, ref):
 def benchmark_design(gamma, scenario, steps, repeats, reference_tol=1e-12) -> dict:
     out = {"gamma": [float(v) for v in gamma]}
     out["compile_J_s"] = compile_time(_J, gamma, scenario)
-    out["J_s"] = best_time(_J, gamma, scenario, repeats=repeats)
     out["J"] = float(_J(gamma, scenario))
     out["compile_reverse_s"] = compile_time(grad, gamma, scenario)
     out["compile_forward_s"] = compile_time(_jacfwd, gamma, scenario)
@@ -109,10 +109,14 @@ def benchmark_design(gamma, scenario, steps, repeats, reference_tol=1e-12) -> di
     out["reference_tol"] = reference_tol
     out["reference_gradient"] = [float(v) for v in ref]
     out["autodiff_at_tight_tolerance_vs_reference"] = _error(grad(gamma, tight), ref)
+    # J and the autodiff gradients in the same interleaved rounds, for their ratios.
+    timed = {"J": _J, "reverse": grad, "reverse_checkpoint": grad_checkpoint, "forward": _jacfwd}
+    times = best_times({name: (fn, (gamma, scenario)) for name, fn in timed.items()}, repeats)
+    out["J_s"] = times["J"]
     methods = {
-        "reverse": (reverse, best_time(grad, gamma, scenario, repeats=repeats)),
-        "reverse_checkpoint": (checkpoint, best_time(grad_checkpoint, gamma, scenario, repeats=repeats)),
-        "forward": (forward, best_time(_jacfwd, gamma, scenario, repeats=repeats)),
+        "reverse": (reverse, times["reverse"]),
+        "reverse_checkpoint": (checkpoint, times["reverse_checkpoint"]),
+        "forward": (forward, times["forward"]),
     }
     for rel in steps:
         methods[f"forward_fd_{rel:g}"] = _timed(forward_difference, gamma, scenario, rel)
@@ -151,23 +155,19 @@ def peer_speed(gamma, reverse_s, j_s, full: bool) -> dict:
 
 
 def make_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="python -m benchmarks.gradients", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = benchmark_parser("gradients", __doc__)
     parser.add_argument(
         "--quick",
         action="store_true",
         help="nominal design only, one FD step, reference at rtol 1e-9 (default: the full comparison)",
     )
-    parser.add_argument("--json", default=None, help="write every figure to this file (default: print only)")
-    add_runtime_argument(parser)
+    add_output_arguments(parser)
     return parser
 
 
 def main(argv=None):
     parser = make_parser()
-    args = parser.parse_args(argv)
-    check_json_argument(parser, args.json)
+    args = parse_arguments(parser, argv)
     runtime = apply_runtime(args)
     scenario = cj.Scenario()
     designs = {"uniform": cj.initial_design("uniform")}

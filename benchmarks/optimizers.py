@@ -31,11 +31,13 @@ import csid_jax as cj
 from experiments.cases import get_case
 
 from ._timing import (
-    add_runtime_argument,
+    add_output_arguments,
     apply_runtime,
+    benchmark_parser,
     check_cases_argument,
-    check_json_argument,
+    comma_list,
     count,
+    parse_arguments,
     real,
     write_json,
 )
@@ -139,9 +141,7 @@ def run_scipy(method: str, case_id: str, max_iter: int, max_steps: int, scenario
 
 
 def make_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="python -m benchmarks.optimizers", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = benchmark_parser("optimizers", __doc__)
     parser.add_argument("--cases", default="1,3,5,7-mass", help="comma-separated case ids (default: %(default)s)")
     parser.add_argument(
         "--methods",
@@ -151,21 +151,16 @@ def make_parser() -> argparse.ArgumentParser:
     parser.add_argument("--max-iter", type=count(1), default=500, help="iteration limit (default: %(default)s)")
     parser.add_argument("--gtol", type=real(0.0), default=1e-3, help="csid_jax's tolerance (default: %(default)s)")
     parser.add_argument("--max-steps", type=count(1), default=20_000, help="solver step limit (default: %(default)s)")
-    parser.add_argument("--json", default=None, help="write the results to this file (default: print only)")
-    add_runtime_argument(parser)
+    add_output_arguments(parser, "the results")
     return parser
 
 
 def main(argv=None):
     parser = make_parser()
-    args = parser.parse_args(argv)
-    check_json_argument(parser, args.json)
-    runtime = apply_runtime(args)
-    methods = args.methods.split(",")
-    unknown = [m for m in methods if m not in cj.OPTIMIZERS and m not in _SCIPY]
-    if unknown:
-        parser.error(f"--methods: unknown {unknown}; choose from {sorted(cj.OPTIMIZERS) + sorted(_SCIPY)}")
+    args = parse_arguments(parser, argv)
+    methods = comma_list(parser, "--methods", args.methods, [*cj.OPTIMIZERS, *_SCIPY])
     check_cases_argument(parser, args.cases)
+    runtime = apply_runtime(args)
     results: dict = {"runtime": runtime}
     print("| case | method | iterations | J + gradient | J only | wall (s) | Jf | pg norm | stop |")
     print("|---|---|---|---|---|---|---|---|---|")

@@ -29,12 +29,14 @@ import jax.numpy as jnp
 import csid_jax as cj
 
 from ._timing import (
-    add_runtime_argument,
+    add_output_arguments,
     apply_runtime,
+    benchmark_parser,
     best_time,
-    check_json_argument,
+    best_times,
     compile_time,
     count,
+    parse_arguments,
     write_json,
 )
 
@@ -96,45 +98,51 @@ def temp_memory_mb(jitted, *args) -> float:
 
 
 def measure(scenario: cj.Scenario, gamma, repeats: int, with_grad: bool = True) -> dict:
+    """J, the floor and (`with_grad`) every derivative's time at `gamma`: each compiled
+    first, then timed in interleaved rounds (`best_times`), so their ratios come from the
+    same rounds."""
     J = eqx.filter_jit(cj.performance_index)
     steps = eqx.filter_jit(lambda g, s: cj.cost_breakdown(g, s).num_steps)
     out = {"compile_J_s": compile_time(J, gamma, scenario)}
-    out["J_s"] = best_time(J, gamma, scenario, repeats=repeats)
     out["num_steps"] = int(steps(gamma, scenario))
     size = cj.StateLayout(scenario.n_modes).size
     floor, floor_gradient, floor_discrete_gradient, args = integrator_floor(scenario, out["num_steps"], size)
     jax.block_until_ready(floor(*args))
-    out["floor_s"] = best_time(floor, *args, repeats=repeats)
+    calls = {"J_s": (J, (gamma, scenario)), "floor_s": (floor, args)}
+    if with_grad:
+        direction = jnp.linspace(-1.0, 1.0, gamma.shape[0])
+        hvp = eqx.filter_jit(lambda g, v, s: jax.jvp(lambda x: jax.grad(cj.performance_index)(x, s), (g,), (v,))[1])
+        hessian = eqx.filter_jit(jax.hessian(cj.performance_index))
+        sens = eqx.filter_jit(cj.sensitivities)
+        out["compile_grad_s"] = compile_time(grad, gamma, scenario)
+        out["compile_hvp_s"] = compile_time(hvp, gamma, direction, scenario)
+        out["compile_hessian_s"] = compile_time(hessian, gamma, scenario)
+        out["compile_sensitivities_s"] = compile_time(sens, gamma, scenario)
+        for warm in (floor_gradient, floor_discrete_gradient):
+            jax.block_until_ready(warm(*args))
+        jax.block_until_ready(grad_checkpoint(gamma, scenario))
+        calls.update(
+            grad_s=(grad, (gamma, scenario)),
+            floor_grad_s=(floor_gradient, args),
+            floor_discrete_grad_s=(floor_discrete_gradient, args),
+            grad_checkpoint_s=(grad_checkpoint, (gamma, scenario)),
+            hvp_s=(hvp, (gamma, direction, scenario)),
+            hessian_s=(hessian, (gamma, scenario), max(1, repeats // 2)),
+            sensitivities_s=(sens, (gamma, scenario)),
+        )
+    out.update(best_times(calls, repeats))
     out["J_over_floor"] = out["J_s"] / out["floor_s"]
     if with_grad:
-        out["compile_grad_s"] = compile_time(grad, gamma, scenario)
-        out["grad_s"] = best_time(grad, gamma, scenario, repeats=repeats)
         out["grad_over_J"] = out["grad_s"] / out["J_s"]
-        jax.block_until_ready(floor_gradient(*args))
-        out["floor_grad_s"] = best_time(floor_gradient, *args, repeats=repeats)
         out["floor_grad_over_floor"] = out["floor_grad_s"] / out["floor_s"]
-        jax.block_until_ready(floor_discrete_gradient(*args))
-        out["floor_discrete_grad_s"] = best_time(floor_discrete_gradient, *args, repeats=repeats)
         out["floor_discrete_grad_over_floor"] = out["floor_discrete_grad_s"] / out["floor_s"]
         out["backward_s"] = out["grad_s"] - out["J_s"]
         out["backward_over_floor"] = out["backward_s"] / out["floor_s"]
-        jax.block_until_ready(grad_checkpoint(gamma, scenario))
-        out["grad_checkpoint_s"] = best_time(grad_checkpoint, gamma, scenario, repeats=repeats)
         out["grad_checkpoint_over_J"] = out["grad_checkpoint_s"] / out["J_s"]
         out["grad_memory_MB"] = temp_memory_mb(grad, gamma, scenario)
         out["grad_checkpoint_memory_MB"] = temp_memory_mb(grad_checkpoint, gamma, scenario)
-        direction = jnp.linspace(-1.0, 1.0, gamma.shape[0])
-        hvp = eqx.filter_jit(lambda g, v, s: jax.jvp(lambda x: jax.grad(cj.performance_index)(x, s), (g,), (v,))[1])
-        out["compile_hvp_s"] = compile_time(hvp, gamma, direction, scenario)
-        out["hvp_s"] = best_time(hvp, gamma, direction, scenario, repeats=repeats)
         out["hvp_over_J"] = out["hvp_s"] / out["J_s"]
-        hessian = eqx.filter_jit(jax.hessian(cj.performance_index))
-        out["compile_hessian_s"] = compile_time(hessian, gamma, scenario)
-        out["hessian_s"] = best_time(hessian, gamma, scenario, repeats=max(1, repeats // 2))
         out["hessian_over_grad"] = out["hessian_s"] / out["grad_s"]
-        sens = eqx.filter_jit(cj.sensitivities)
-        out["compile_sensitivities_s"] = compile_time(sens, gamma, scenario)
-        out["sensitivities_s"] = best_time(sens, gamma, scenario, repeats=repeats)
         out["sensitivities_over_J"] = out["sensitivities_s"] / out["J_s"]
     return out
 
@@ -145,16 +153,19 @@ def measure_spatial(gamma, planar_J_s: float, repeats: int) -> dict:
     J = eqx.filter_jit(cj.performance_index)
     steps = eqx.filter_jit(lambda g, s: cj.cost_breakdown(g, s).num_steps)
     in_plane = cj.SpatialScenario()
-    out = {"compile_J_s": compile_time(J, gamma, in_plane)}
-    out["J_s"] = best_time(J, gamma, in_plane, repeats=repeats)
-    out["num_steps"] = int(steps(gamma, in_plane))
-    out["J_over_planar_J"] = out["J_s"] / planar_J_s
-    out["compile_grad_s"] = compile_time(grad, gamma, in_plane)
-    out["grad_s"] = best_time(grad, gamma, in_plane, repeats=repeats)
-    out["grad_over_J"] = out["grad_s"] / out["J_s"]
     three_axis = cj.SpatialScenario(slew_axis=jnp.array([0.3, -0.5, 1.0]), roll0=0.05, pitch0=-0.03)
-    out["three_axis_J_s"] = best_time(J, gamma, three_axis, repeats=repeats)
+    out = {"compile_J_s": compile_time(J, gamma, in_plane)}
+    out["num_steps"] = int(steps(gamma, in_plane))
+    out["compile_grad_s"] = compile_time(grad, gamma, in_plane)
     out["three_axis_num_steps"] = int(steps(gamma, three_axis))
+    calls = {
+        "J_s": (J, (gamma, in_plane)),
+        "grad_s": (grad, (gamma, in_plane)),
+        "three_axis_J_s": (J, (gamma, three_axis)),
+    }
+    out.update(best_times(calls, repeats))
+    out["J_over_planar_J"] = out["J_s"] / planar_J_s
+    out["grad_over_J"] = out["grad_s"] / out["J_s"]
     return out
 
 
@@ -408,9 +419,7 @@ def run_batch(gamma, scenario: cj.Scenario, sizes, workers: int, repeats: int, c
 
 
 def make_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="python -m benchmarks.simulation", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = benchmark_parser("simulation", __doc__)
     parser.add_argument("--quick", action="store_true", help="the nominal section only (unless --sections), 3 repeats (default: every section, 5)")
     parser.add_argument(
         "--sections",
@@ -444,16 +453,14 @@ def make_parser() -> argparse.ArgumentParser:
         help="timed repetitions of each nominal and batch figure, the best kept; the batch's gradients take "
         "half as many, the scaling rows 2 (default: 3 with --quick, else 5)",
     )
-    parser.add_argument("--json", type=str, default=None, help="write every figure to this file (default: print only)")
     parser.add_argument("--plot", type=str, default=None, help="log-log scaling plot (PNG; default: none)")
-    add_runtime_argument(parser)
+    add_output_arguments(parser)
     return parser
 
 
 def main(argv=None):
     parser = make_parser()
-    args = parser.parse_args(argv)
-    check_json_argument(parser, args.json)
+    args = parse_arguments(parser, argv)
     sections = args.sections if args.sections is not None else (["nominal"] if args.quick else list(SECTIONS))
     cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None  # before pinning
     runtime = apply_runtime(args)
@@ -478,13 +485,16 @@ def main(argv=None):
 def _nominal_section(result: dict, gamma, nominal: cj.Scenario, repeats: int) -> None:
     result["nominal"] = measure(nominal, gamma, repeats)
     n = result["nominal"]
-    longer = cj.Scenario(t_final=4 * float(nominal.t_final))
+    # 12 t_f takes over 4 times the nominal steps (6878 against 1570 measured): the
+    # backward pass's memory there, as the issue asks (it is the max_steps buffer either way).
+    longer = cj.Scenario(t_final=12 * float(nominal.t_final))
     result["longer"] = {
         "t_final": float(longer.t_final),
         "num_steps": int(eqx.filter_jit(lambda g, s: cj.cost_breakdown(g, s).num_steps)(gamma, longer)),
         "grad_memory_MB": temp_memory_mb(grad, gamma, longer),
         "grad_checkpoint_memory_MB": temp_memory_mb(grad_checkpoint, gamma, longer),
     }
+    result["longer"]["steps_over_nominal"] = result["longer"]["num_steps"] / n["num_steps"]
     result["spatial"] = measure_spatial(gamma, n["J_s"], repeats)
     print(f"nominal: {n['num_steps']} steps ({nominal.solver}, rtol={float(nominal.rtol):g})")
     print(f"  J {n['J_s'] * 1e3:.1f} ms, floor {n['floor_s'] * 1e3:.1f} ms, J/floor {n['J_over_floor']:.2f}")
@@ -494,7 +504,8 @@ def _nominal_section(result: dict, gamma, nominal: cj.Scenario, repeats: int) ->
         f"({n['grad_checkpoint_memory_MB']:.1f} MB)"
     )
     print(
-        f"  backward-pass memory at t_final = {result['longer']['t_final']:g} s ({result['longer']['num_steps']} steps): "
+        f"  backward-pass memory at t_final = {result['longer']['t_final']:g} s ({result['longer']['num_steps']} steps, "
+        f"{result['longer']['steps_over_nominal']:.1f} x nominal): "
         f"{result['longer']['grad_memory_MB']:.1f} MB (diffrax's: {result['longer']['grad_checkpoint_memory_MB']:.1f} MB)"
     )
     print(

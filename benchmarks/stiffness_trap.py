@@ -37,7 +37,15 @@ import numpy as np
 import csid_jax as cj
 from experiments.studies.slew3d import MANOEUVRES
 
-from ._timing import add_runtime_argument, apply_runtime, best_time, check_json_argument, write_json
+from ._timing import (
+    add_output_arguments,
+    apply_runtime,
+    benchmark_parser,
+    best_time,
+    comma_list,
+    parse_arguments,
+    write_json,
+)
 
 VARIANTS = {
     "a": {"n_modes_axial": 0, "n_modes_torsion": 0},
@@ -166,26 +174,19 @@ def table(result) -> str:
 
 
 def make_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="python -m benchmarks.stiffness_trap", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("--json", default=None, help="write every figure to this file (default: print only)")
+    parser = benchmark_parser("stiffness_trap", __doc__)
     parser.add_argument("--manoeuvres", default=",".join(MANOEUVRES), help="comma-separated, of " + ", ".join(MANOEUVRES))
     parser.add_argument("--repeats", type=int, default=2, help="timed calls after the compiling one (best of; 0: the first call's time)")
     parser.add_argument("--no-implicit", dest="implicit", action="store_false", help="skip the Kvaerno5 solve of (b)")
     parser.add_argument("--no-tight", dest="tight", action="store_false", help="skip the rtol = 1e-10 solves")
-    add_runtime_argument(parser)
+    add_output_arguments(parser)
     return parser
 
 
 def main(argv=None):
     parser = make_parser()
-    args = parser.parse_args(argv)
-    check_json_argument(parser, args.json)
-    manoeuvres = args.manoeuvres.split(",")
-    unknown = [m for m in manoeuvres if m not in MANOEUVRES]
-    if unknown:
-        parser.error(f"--manoeuvres: unknown {unknown}; of {list(MANOEUVRES)}")
+    args = parse_arguments(parser, argv)
+    manoeuvres = comma_list(parser, "--manoeuvres", args.manoeuvres, MANOEUVRES)
     if args.repeats < 0:
         parser.error("--repeats must be >= 0")
     runtime = apply_runtime(args)

@@ -427,6 +427,22 @@ def test_benchmark_counts_are_refused_at_parse_time(module, argv):
     assert exit_.value.code == 2
 
 
+@pytest.mark.parametrize(
+    "module, argv, named",
+    [
+        ("benchmarks.optimizers", ["--methods", "bfgs,nope"], "--methods: unknown ['nope']"),
+        ("benchmarks.casadi_peer", ["--methods", "typo"], "--methods: unknown ['typo']"),
+        ("benchmarks.stiffness_trap", ["--manoeuvres", "in-plane,sideways"], "--manoeuvres: unknown ['sideways']"),
+    ],
+)
+def test_benchmark_lists_with_an_unknown_entry_are_refused_before_measuring(module, argv, named, capsys):
+    import importlib
+
+    with pytest.raises(SystemExit) as exit_:
+        importlib.import_module(module).main(argv)
+    assert exit_.value.code == 2 and named in capsys.readouterr().err
+
+
 def test_benchmark_json_is_written_atomically(tmp_path, monkeypatch):
     from benchmarks._timing import write_json
 
