@@ -31,7 +31,7 @@ class ProjectedNewton(ProjectedGaussNewton):
     for the simulated J) instead of the Gauss-Newton matrix, made positive definite by
     `positive_definite`. No secant correction: the Hessian is exact at every iterate.
 
-    Each iteration costs one exact Hessian (about 12 gradients at the paper's spacecraft,
+    Each iteration costs one exact Hessian (about 11 gradients at the paper's spacecraft,
     docs/performance.md) where Gauss-Newton's costs one forward-sensitivity solve (about
     one gradient). The state holds the metric as `"newton_matrix"`.
     """
