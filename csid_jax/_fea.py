@@ -83,12 +83,13 @@ def assemble(
     return stiffness[2:, 2:], mass[2:, 2:]
 
 
-def _check_areas(xi, scenario: Scenario):
-    """`xi` as float64 of shape `(n_sections,)`, every ratio finite and positive: concrete
-    values raise `ValueError` at once, traced ones (under `jit`) at run time."""
+def _check_areas(xi, beam) -> Float[Array, " sections"]:
+    """`xi` as float64 of shape `(beam.n_sections,)` (`beam`: a Scenario or a FrameBeam),
+    every ratio finite and positive: concrete values raise `ValueError` at once, traced ones
+    (under `jit`) at run time."""
     xi = jnp.asarray(xi, dtype=jnp.float64)
-    if xi.shape != (scenario.n_sections,):
-        raise ValueError(f"xi must have shape ({scenario.n_sections},), got {xi.shape}.")
+    if xi.shape != (beam.n_sections,):
+        raise ValueError(f"xi must have shape ({beam.n_sections},), got {xi.shape}.")
     if isinstance(xi, jax.core.Tracer):
         bad = ~jnp.all(jnp.isfinite(xi) & (xi > 0))
         return eqx.error_if(xi, bad, "xi: every area ratio must be finite and positive.")

@@ -12,7 +12,7 @@ import jax.scipy.linalg as jsl
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._fea import _element_matrices
+from ._fea import _check_areas, _element_matrices
 
 # Node DOFs (u, v, w, theta_x, theta_y, theta_z): u along the beam axis a1, v along a2,
 # w along a3; theta_z = dv/dx bends in the a1-a2 plane, theta_y = -dw/dx in the a1-a3 plane.
@@ -155,20 +155,6 @@ class FrameBeam(eqx.Module):
         `__init__`): concrete bad values raise `ValueError`, traced ones at run time."""
         values = {name: _check_positive(f"FrameBeam.{name}", getattr(self, name)) for name in _FIELDS}
         return eqx.tree_at(lambda b: [getattr(b, n) for n in _FIELDS], self, list(values.values()))
-
-
-def _check_areas(xi, beam: FrameBeam) -> Float[Array, " sections"]:
-    """`xi` as float64 of shape `(n_sections,)`, every ratio finite and positive."""
-    xi = jnp.asarray(xi, dtype=jnp.float64)
-    if xi.shape != (beam.n_sections,):
-        raise ValueError(f"xi must have shape ({beam.n_sections},), got {xi.shape}.")
-    if isinstance(xi, jax.core.Tracer):
-        bad = ~jnp.all(jnp.isfinite(xi) & (xi > 0))
-        return eqx.error_if(xi, bad, "xi: every area ratio must be finite and positive.")
-    concrete = np.asarray(xi)
-    if not np.all(np.isfinite(concrete) & (concrete > 0)):
-        raise ValueError(f"xi: every area ratio A_i / A0 must be finite and positive, got {concrete}.")
-    return xi
 
 
 def _unit_elements(h) -> Float[Array, "2 4 12 12"]:
