@@ -15,13 +15,9 @@ def compile_time(jitted, *args) -> float:
 
 
 def best_time(fn, *args, repeats: int = 5) -> float:
-    """Minimum wall time over `repeats` calls, seconds (call `fn` once before)."""
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        best = min(best, time.perf_counter() - start)
-    return best
+    """Minimum wall time over `repeats` calls, seconds (call `fn` once before): one
+    function's `best_times`."""
+    return best_times({"fn": (fn, args)}, repeats)["fn"]
 
 
 def best_times(calls: dict, repeats: int = 5) -> dict:
