@@ -10,7 +10,9 @@ under feedback control. The design gamma holds the area ratios xi of the beam's
 layout); csid_jax simulates the manoeuvre (Kane's equations of hub,
 beam and orbit, solved by diffrax) and makes the performance index J(gamma), which
 charges the beam's vibration, the control effort, the tracking error and optionally the
-beam's mass, a pure JAX function: jax.grad, jit, vmap and jvp apply to it.
+beam's mass, a pure JAX function: jax.grad, jit, vmap, jax.hessian and the jvp of its
+gradient apply to it; jax.jvp and jax.jacfwd of J itself need
+performance_index(..., adjoint=diffrax.ForwardMode()) (the default adjoint is reverse mode).
 
 Where to start:
 
@@ -55,6 +57,9 @@ from ._closed_loop import rigid_inertia as rigid_inertia
 from ._closed_loop import state_scales as state_scales
 from ._constraints import ConstraintSet as ConstraintSet
 from ._design import DesignLayout as DesignLayout
+from ._design_file import SavedDesign as SavedDesign
+from ._design_file import load_design as load_design
+from ._design_file import save_design as save_design
 from ._discrete_adjoint import DiscreteAdjoint as DiscreteAdjoint
 from ._discrete_adjoint import solve_final_state as solve_final_state
 from ._dynamics import FlexibleSpacecraft as FlexibleSpacecraft

@@ -226,7 +226,11 @@ class ClosedLoop(eqx.Module):
 def closed_loop(gamma: Float[Array, " n_design"], scenario: Scenario):
     """The vector field of design `gamma` `(n_design,)` (the areas and gains of
     `scenario.design`) in `scenario`'s model: a [`csid_jax.ClosedLoop`][] for a planar
-    Scenario, a [`csid_jax.SpatialClosedLoop`][] for a [`csid_jax.SpatialScenario`][]."""
+    Scenario, a [`csid_jax.SpatialClosedLoop`][] for a [`csid_jax.SpatialScenario`][].
+
+    **Raises:** `TypeError` for a gamma of no real dtype (bool, complex, strings),
+    `ValueError` for one of another shape or, where concrete, not finite."""
+    scenario.design.check(gamma)  # every model's door: before anything is traced
     return model_closed_loop(scenario, gamma)
 
 

@@ -222,4 +222,14 @@ def solve_final_state(
     jump_ts = jnp.zeros((0,)) if jump_ts is None else jnp.asarray(jump_ts)
     dynamic, static = eqx.partition(field, eqx.is_inexact_array)
     times = {"t1": jnp.asarray(t1), "jump_ts": jump_ts}
-    return _final_state((dynamic, y0, times, (controller, dt0)), static, t0, solver, max_steps)
+    try:
+        return _final_state((dynamic, y0, times, (controller, dt0)), static, t0, solver, max_steps)
+    except TypeError as error:
+        if "forward-mode" not in str(error):
+            raise
+        raise TypeError(
+            "jax.jvp / jax.jacfwd through the discrete adjoint (the default adjoint of J): it is reverse mode "
+            "only. For forward mode pass adjoint=diffrax.ForwardMode(), e.g. "
+            "jax.jvp(functools.partial(cj.performance_index, adjoint=diffrax.ForwardMode()), ...). "
+            "jax.hessian and jax.jvp of jax.grad work with the default."
+        ) from error

@@ -35,7 +35,8 @@ def minimize(
     (`reason` is set in the last call). `stop(record)`, if given, runs after every
     iteration too; a string it returns ends the run with that reason (see
     [`csid_jax.MassRayStop`][]). `verbose` prints a line per iteration and one per failed
-    trial.
+    trial, and a line before and after each first call that compiles (seconds for the
+    planar model, minutes for the 3-D one; the objective's `progress`).
 
     **Returns:** the final [`csid_jax.OptimizationRecord`][]: `record.gamma` (physical
     units), `record.J`, `record.reason`, the counts; `print(record)` summarises it.
@@ -50,6 +51,18 @@ def minimize(
     optimizer's, or was saved under another problem (`record["problem"]`).
     """
     z0, max_iter = check_run(problem, optimizer, z0, state, max_iter, gtol, callback, stop)
+    objective = problem.objective
+    quiet = getattr(objective, "progress", None)
+    if verbose and quiet is None:
+        objective.progress = print
+    try:
+        return _run(problem, optimizer, z0, max_iter, gtol, state, callback, stop, verbose)
+    finally:
+        if verbose and quiet is None:
+            objective.progress = None
+
+
+def _run(problem, optimizer, z0, max_iter, gtol, state, callback, stop, verbose) -> OptimizationRecord:
     layout = problem.design
     seen = len(problem.failures)  # failures of earlier runs on this problem are not ours
 

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import abc
 import math
+import time
+from collections.abc import Callable
 
 import equinox as eqx
 import jax
@@ -40,8 +42,11 @@ class AbstractObjective(abc.ABC):
 
     A failed evaluation may raise (any exception: its `Type: message` becomes the reason)
     or return a non-finite J: the [`csid_jax.Problem`][] turns either into a failed
-    trial.
+    trial. `progress`, where set (`minimize(..., verbose=True)` sets it to `print` for the
+    run), receives lines about long first calls (compilations).
     """
+
+    progress: Callable[[str], None] | None = None
 
     @property
     @abc.abstractmethod
@@ -125,6 +130,10 @@ _value_grad_hessian = eqx.filter_jit(_scaled_sensitivities)
 _value_and_grad = eqx.filter_jit(jax.value_and_grad(_scaled_objective, has_aux=True))
 _slew_check = eqx.filter_jit(slew_check)
 
+# (what, the scenario's static structure) of every compiled call made in this process: a
+# first call compiles, and `PerformanceObjective.progress` is told so.
+_COMPILED: set = set()
+
 # |log G| beyond this is a gain of 5e21 or 2e-22: surely not a scaled start of the simulation.
 LOG_GAIN_LIMIT = 50.0
 
@@ -177,9 +186,25 @@ class PerformanceObjective(AbstractObjective):
             gamma = self.design.from_scaled(np.asarray(z, dtype=np.float64))
             raise EvaluationFailed(solve_failure(gamma, self.scenario, int(steps), limit))
 
+    def _call(self, what: str, function, *args):
+        """`function(*args)`, telling `progress` when this is its first call for the
+        scenario's static structure in this process (it compiles: seconds for the planar
+        model, minutes for the 3-D one)."""
+        key = (what, jax.tree_util.tree_structure(self.scenario))
+        if key in _COMPILED:
+            return function(*args)
+        if self.progress is not None:
+            self.progress(f"compiling {what} for this scenario (its first call in this process; minutes for a 3-D one) ...")
+        start = time.perf_counter()
+        out = jax.block_until_ready(function(*args))
+        _COMPILED.add(key)
+        if self.progress is not None:
+            self.progress(f"  compiled and evaluated {what} in {time.perf_counter() - start:.1f} s")
+        return out
+
     def value(self, z):
         budget = self.step_budget()
-        f, steps = _value(jnp.asarray(z), self.scenario, jnp.asarray(budget, dtype=jnp.int32))
+        f, steps = self._call("J", _value, jnp.asarray(z), self.scenario, jnp.asarray(budget, dtype=jnp.int32))
         if not math.isfinite(float(f)) and int(steps) >= budget:
             if budget < self.scenario.max_steps:
                 raise EvaluationFailed(
@@ -190,21 +215,21 @@ class PerformanceObjective(AbstractObjective):
         return f
 
     def value_and_grad(self, z) -> tuple:
-        (f, steps), g = _value_and_grad(jnp.asarray(z), self.scenario)
+        (f, steps), g = self._call("the gradient of J", _value_and_grad, jnp.asarray(z), self.scenario)
         self._check_solved(z, f, steps, self.scenario.max_steps)
         self.reference_steps = int(steps)
         return f, g
 
     def value_grad_hessian(self, z) -> tuple:
         """`(J, dJ/dz, Gauss-Newton matrix in z)` from one forward-sensitivity solve."""
-        f, g, h, steps = _value_grad_hessian(jnp.asarray(z), self.scenario)
+        f, g, h, steps = self._call("the sensitivities of J", _value_grad_hessian, jnp.asarray(z), self.scenario)
         self._check_solved(z, f, steps, self.scenario.max_steps)
         self.reference_steps = int(steps)
         return f, g, h
 
     def value_grad_exact_hessian(self, z) -> tuple:
         """`(J, dJ/dz, d^2J/dz^2)`, the exact Hessian in z of the discrete solution."""
-        f, g, h, steps = _value_grad_exact_hessian(jnp.asarray(z), self.scenario)
+        f, g, h, steps = self._call("the Hessian of J", _value_grad_exact_hessian, jnp.asarray(z), self.scenario)
         self._check_solved(z, f, steps, self.scenario.max_steps)
         self.reference_steps = int(steps)
         return f, g, h

@@ -27,8 +27,11 @@ _LISTS = {"modes": "n_modes", "modes_out": "n_modes_out", "axis": "3"}
 _WEIGHTS = ("w_q", "w_r", "w_s")
 
 
-def load_scenario(path) -> Scenario:
-    """The [`Scenario`][csid_jax.Scenario] of the TOML file `path`.
+def load_scenario(path, verbose: bool = True) -> Scenario:
+    """The [`Scenario`][csid_jax.Scenario] of the TOML file `path`: reading the file, and,
+    unless it gives the weights of J, **calibrating them with one simulation** (about a
+    minute or two on a 2-core machine the first time, most of it compiling; a line is
+    printed meanwhile unless `verbose=False`).
 
     The file is a table of Scenario fields (SI units, radians); fields left out keep their
     nominal values. For example:
@@ -72,7 +75,7 @@ def load_scenario(path) -> Scenario:
     """
     path = Path(path)
     mapping = read_toml(path, "Scenario file")
-    return scenario_from_mapping(scenario_file_defaults(mapping), source=f"Scenario file {path}")
+    return scenario_from_mapping(scenario_file_defaults(mapping), source=f"Scenario file {path}", verbose=verbose)
 
 
 def read_toml(path: Path, what: str) -> dict:
@@ -108,14 +111,16 @@ def scenario_file_defaults(mapping: Mapping) -> dict:
     return {**defaults, **mapping}
 
 
-def scenario_from_mapping(mapping: Mapping, source: str = "scenario mapping") -> Scenario:
+def scenario_from_mapping(mapping: Mapping, source: str = "scenario mapping", verbose: bool = False) -> Scenario:
     """The [`Scenario`][csid_jax.Scenario] of `mapping`: Scenario field names to values
     (numbers for the floats, lists of `n_modes` numbers for `eta0` and `eta_rate0`, ints,
     bools and strings for the static fields), plus the optional `altitude` (m),
     `calibrate_weights` (bool), `slew_angle_deg` and `theta0_deg` (degrees, instead of
     the field in radians; `slew_angle` and `theta0` themselves must lie within +-2 pi).
 
-    `source` names the mapping in error messages (`load_scenario` passes the file).
+    `source` names the mapping in error messages (`load_scenario` passes the file);
+    `verbose` prints a line before calibrating the weights (one simulation: minutes the
+    first time, as it compiles).
     **Raises:** `ValueError` naming `source` and the key at fault.
     """
     if not isinstance(mapping, Mapping):
@@ -127,7 +132,7 @@ def scenario_from_mapping(mapping: Mapping, source: str = "scenario mapping") ->
     fields = {**floats, **statics}
     unknown = [k for k in mapping if k not in fields and k not in _EXTRAS]
     if unknown:
-        hints = [_hint(k, [*fields, *_EXTRAS]) for k in unknown]
+        hints = [_hint(k, [*fields, *_EXTRAS], model) for k in unknown]
         raise ValueError(
             f"{source}: unknown key(s) {', '.join(hints)}. Its keys are the Scenario fields "
             f"({', '.join(fields)}) and {', '.join(_EXTRAS)}."
@@ -161,7 +166,7 @@ def scenario_from_mapping(mapping: Mapping, source: str = "scenario mapping") ->
         scenario = cls(**values) if altitude is None else cls.at_altitude(altitude, **values)
     except (ValueError, TypeError) as error:
         raise ValueError(f"{source}: {error}") from None
-    return _calibrated(scenario, source) if calibrate else scenario
+    return _calibrated(scenario, source, verbose) if calibrate else scenario
 
 
 def scenario_to_mapping(scenario: Scenario) -> dict:
@@ -208,7 +213,12 @@ def _value(key, value, source, floats, statics):
     return value
 
 
-def _hint(key, known) -> str:
+def _hint(key, known, model) -> str:
+    # A field of another model is no typo: taking the closest name of this one would put
+    # the value on the wrong field (hub_inertia_1 -> hub_inertia, J3).
+    owners = [name for name, (_, floats, statics) in _MODELS.items() if name != model and key in {**floats, **statics}]
+    if owners:
+        return f"{key!r} (a field of model = {owners[0]!r}; add model = {owners[0]!r} to the file)"
     close = difflib.get_close_matches(str(key), known, n=1)
     return f"{key!r} (did you mean {close[0]!r}?)" if close else repr(key)
 
@@ -218,7 +228,13 @@ def _describe(value) -> str:
     return f"{names.get(type(value), type(value).__name__)} {value!r}"
 
 
-def _calibrated(scenario: Scenario, source: str) -> Scenario:
+def _calibrated(scenario: Scenario, source: str, verbose: bool) -> Scenario:
+    if verbose:
+        print(
+            f"{source}: calibrating the weights of J (calibrate_weights = true): one simulation, which compiles "
+            "first (a minute or two on 2 cores) ...",
+            flush=True,
+        )
     try:  # calibrate_weights refuses a scenario it cannot balance (no slew, at rest)
         calibrated, _ = starting_point(scenario)
     except ValueError as error:

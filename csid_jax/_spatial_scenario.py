@@ -120,11 +120,20 @@ class SpatialScenario(Scenario):
         for name, (_, rule) in _SPATIAL_FLOATS.items():
             if rule == "axis":
                 axis = _check_field(name, getattr(self, name), (3,), "finite")
+                # Only a zero vector has no direction: a tiny one (1e-300) is normalised
+                # safely by `slew_unit_axis`, which divides by the largest component first.
+                # XLA on a CPU flushes subnormal floats (below 2.2e-308) to zero, though.
                 if _is_concrete(axis):
-                    if not np.linalg.norm(np.asarray(axis)) > 0:
+                    largest = float(np.max(np.abs(np.asarray(axis))))
+                    if not largest > 0:
                         raise ValueError(f"SpatialScenario.slew_axis must be a nonzero vector, got {axis}.")
+                    if largest < np.finfo(np.float64).tiny:
+                        raise ValueError(
+                            f"SpatialScenario.slew_axis = {axis} is too small to normalise: its largest component is "
+                            "below the smallest normal float64 (2.2e-308), which XLA flushes to zero."
+                        )
                 else:
-                    axis = eqx.error_if(axis, ~(axis @ axis > 0), "SpatialScenario.slew_axis must be nonzero.")
+                    axis = eqx.error_if(axis, ~(jnp.max(jnp.abs(axis)) > 0), "SpatialScenario.slew_axis must be nonzero.")
                 values[name] = axis
             elif rule == "poisson":
                 nu = _check_field(name, getattr(self, name), (), "finite")
@@ -137,6 +146,7 @@ class SpatialScenario(Scenario):
             else:
                 shape = (self.n_modes_out,) if rule == "modes_out" else ()
                 values[name] = _check_field(name, getattr(self, name), shape, "finite" if rule == "modes_out" else rule)
+        values["hub_inertia_1"] = _check_triangle(values["hub_inertia_1"], values["hub_inertia_2"], values["hub_inertia"])
         return values
 
     @property
@@ -146,5 +156,28 @@ class SpatialScenario(Scenario):
 
     @property
     def slew_unit_axis(self) -> Float[Array, " 3"]:
-        """`slew_axis` normalised."""
-        return self.slew_axis / jnp.sqrt(self.slew_axis @ self.slew_axis)
+        """`slew_axis` normalised (scaled by its largest component first, so that a tiny
+        axis such as (0, 0, 1e-300) does not underflow to zero)."""
+        axis = self.slew_axis / jnp.max(jnp.abs(self.slew_axis))
+        return axis / jnp.sqrt(axis @ axis)
+
+
+def _check_triangle(j1, j2, j3):
+    """`j1` checked against the triangle inequality of principal inertias: each of J1, J2,
+    J3 (kg m^2) is at most the sum of the other two (J1 = int(y^2 + z^2) dm <= J2 + J3 =
+    int(x^2 + y^2 + x^2 + z^2) dm, and cyclically), equality being a flat body. A hub
+    that breaks it cannot exist (a typo such as 1300 for 130, say)."""
+    inertias = jnp.stack([j1, j2, j3])
+    # Relative slack of a few ulps, so that a flat body's J1 = J2 + J3 given in decimals passes.
+    excess = inertias - (jnp.sum(inertias) - inertias) * (1 + 1e-12)
+    if all(_is_concrete(j) for j in (j1, j2, j3)):
+        if np.any(np.asarray(excess) > 0):
+            values = ", ".join(f"{n} = {float(j):g}" for n, j in zip(("J1", "J2", "J3"), inertias))
+            raise ValueError(
+                f"SpatialScenario: the hub's principal inertias {values} kg m^2 (hub_inertia_1, hub_inertia_2, "
+                "hub_inertia) break the triangle inequality (each at most the sum of the other two): no body has "
+                "them. Check for a typo."
+            )
+        return j1
+    message = "SpatialScenario: hub_inertia_1, hub_inertia_2, hub_inertia break the triangle inequality."
+    return eqx.error_if(j1, jnp.any(excess > 0), message)

@@ -163,22 +163,25 @@ def _three_axis_slew(**values):
 
 # J of the 3-axis slew of tests/test_spatial.py (uniform design, J1 = J2 = 130 kg m^2 given
 # explicitly) by the bending-only code before the axial and torsion families existed
-# (csid_jax of git 9834f70), on the development machine; the new code gave it bit for bit
-# there, and so it did J1 = J2 = 65, the tailored design, the out-of-plane slew and J's
-# 14-component gradient.
+# (csid_jax of git 9834f70). Another CPU (another SIMD width, so other summation orders)
+# accepts slightly different adaptive steps: J then agrees only to the integrator's
+# tolerance, not to the bit (1.2e-12 relative was measured on another 2-core machine), so
+# the bound is the solve's: 10 rtol of J.
 BENDING_ONLY_J = float.fromhex("0x1.a239b58a22c6fp+6")
 HUB = dict(hub_inertia_1=130.0, hub_inertia_2=130.0)
 
 
 def test_without_the_stiff_families_J_is_the_bending_only_J():
     """n_modes_axial = n_modes_torsion = 0 (the defaults) is the bending-only model: J of
-    a 3-axis slew is identical whether they are given or left out, and equal to the
-    bending-only code's (to 1e-13 here; bit for bit on the machine that recorded it)."""
+    a 3-axis slew is identical whether they are given or left out (one program, one run:
+    to the bit), and equal to the bending-only code's within the integrator's tolerance."""
     gamma = cj.initial_design("uniform")
-    default = float(_J(gamma, _three_axis_slew(**HUB)))
+    scenario = _three_axis_slew(**HUB)
+    default = float(_J(gamma, scenario))
     explicit = float(_J(gamma, _three_axis_slew(n_modes_axial=0, n_modes_torsion=0, poisson_ratio=0.33, **HUB)))
     assert default == explicit
-    assert abs(default - BENDING_ONLY_J) <= 1e-13 * BENDING_ONLY_J, (default.hex(), BENDING_ONLY_J.hex())
+    tolerance = 10 * float(scenario.rtol)
+    assert abs(default - BENDING_ONLY_J) <= tolerance * BENDING_ONLY_J, (default, BENDING_ONLY_J)
     # And the layout is the bending-only one.
     assert cj.initial_state(_three_axis_slew()).shape == cj.initial_state(cj.SpatialScenario()).shape
 
