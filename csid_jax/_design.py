@@ -101,8 +101,8 @@ class DesignLayout:
 
     def to_scaled(self, gamma) -> np.ndarray:
         """gamma = [xi, G] -> z = [xi, log G], numpy float64."""
-        gamma = np.asarray(gamma, dtype=np.float64)
         self.check(gamma)
+        gamma = np.asarray(gamma, dtype=np.float64)
         if np.any(self.gains(gamma) <= 0):
             raise ValueError("Gains must be positive to be optimised in log variables.")
         return np.concatenate([self.areas(gamma), np.log(self.gains(gamma))])

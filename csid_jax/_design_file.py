@@ -40,12 +40,9 @@ def save_design(path, gamma, scenario: Scenario, record: OptimizationRecord | No
     """
     if not isinstance(scenario, Scenario):
         raise TypeError(f"save_design: scenario must be a csid_jax.Scenario, got {type(scenario).__name__}.")
-    values = np.asarray(gamma, dtype=float)
     layout = scenario.design
-    if values.shape != (layout.size,):
-        raise ValueError(f"save_design: gamma must have shape ({layout.size},) for this scenario, got {values.shape}.")
-    if not np.all(np.isfinite(values)):
-        raise ValueError(f"save_design: gamma must be finite, got {values}.")
+    layout.check(gamma, "save_design: gamma")
+    values = np.asarray(gamma, dtype=float)
     if record is not None and not isinstance(record, OptimizationRecord):
         raise TypeError(f"save_design: record must be a csid_jax.OptimizationRecord or None, got {type(record).__name__}.")
     content = {

@@ -16,7 +16,7 @@ from ._starting_point import starting_point
 
 # Angles a file may give in degrees instead, converted to the field in radians.
 _DEGREES = {"slew_angle_deg": "slew_angle", "theta0_deg": "theta0", "roll0_deg": "roll0", "pitch0_deg": "pitch0"}
-_EXTRAS = ("model", "altitude", "calibrate_weights", "uncertain", *_DEGREES)
+_EXTRAS = ("model", "altitude", "calibrate_weights", "uncertain", "angles_beyond_turn", *_DEGREES)
 # The models a file may name (`model = "spatial"`): class, float fields, static fields.
 _MODELS = {
     "planar": (Scenario, _FLOATS, _STATICS),
@@ -46,7 +46,8 @@ def load_scenario(path, verbose: bool = True) -> Scenario:
     ```
 
     Angles are in radians; `slew_angle` or `theta0` beyond +-2 pi is refused as a likely
-    unit mistake (-30 for -30 degrees). For degrees write `slew_angle_deg` or `theta0_deg`
+    unit mistake (-30 for -30 degrees), unless the file says `angles_beyond_turn = true`
+    (radians beyond a full turn are meant). For degrees write `slew_angle_deg` or `theta0_deg`
     instead (not both forms of one angle): they are converted to radians, any size.
 
     `model = "spatial"` makes it a [`SpatialScenario`][csid_jax.SpatialScenario] (the
@@ -116,7 +117,8 @@ def scenario_from_mapping(mapping: Mapping, source: str = "scenario mapping", ve
     (numbers for the floats, lists of `n_modes` numbers for `eta0` and `eta_rate0`, ints,
     bools and strings for the static fields), plus the optional `altitude` (m),
     `calibrate_weights` (bool), `slew_angle_deg` and `theta0_deg` (degrees, instead of
-    the field in radians; `slew_angle` and `theta0` themselves must lie within +-2 pi).
+    the field in radians; `slew_angle` and `theta0` themselves must lie within +-2 pi,
+    unless `angles_beyond_turn = true` says that radians beyond a full turn are meant).
 
     `source` names the mapping in error messages (`load_scenario` passes the file);
     `verbose` prints a line before calibrating the weights (one simulation: minutes the
@@ -126,7 +128,7 @@ def scenario_from_mapping(mapping: Mapping, source: str = "scenario mapping", ve
     if not isinstance(mapping, Mapping):
         raise ValueError(f"{source} must be a table of Scenario fields, got {type(mapping).__name__}.")
     model = mapping.get("model", "planar")
-    if model not in _MODELS:
+    if not isinstance(model, str) or model not in _MODELS:
         raise ValueError(f"{source}: model must be one of {', '.join(map(repr, _MODELS))}, got {_describe(model)}.")
     cls, floats, statics = _MODELS[model]
     fields = {**floats, **statics}
@@ -138,13 +140,16 @@ def scenario_from_mapping(mapping: Mapping, source: str = "scenario mapping", ve
             f"({', '.join(fields)}) and {', '.join(_EXTRAS)}."
         )
     values = {key: _value(key, value, source, floats, statics) for key, value in mapping.items() if key not in _EXTRAS}
+    beyond = mapping.get("angles_beyond_turn", False)
+    if not isinstance(beyond, bool):
+        raise ValueError(f"{source}: angles_beyond_turn must be true or false, got {_describe(beyond)}.")
     for field in _DEGREES.values():
         # Beyond a full turn is almost surely degrees written as radians (-30 for -30 degrees).
-        if field in values and abs(values[field]) > 2 * math.pi:
+        if field in values and abs(values[field]) > 2 * math.pi and not beyond:
             raise ValueError(
                 f"{source}: {field} = {values[field]:g} rad is beyond +-2 pi (it would be "
                 f"{math.degrees(values[field]):.4g} degrees): angles are in radians; for degrees write "
-                f"{field}_deg = {values[field]:g}."
+                f"{field}_deg = {values[field]:g} (or, if radians beyond a turn are meant, angles_beyond_turn = true)."
             )
     for key, field in _DEGREES.items():
         if key in mapping:
@@ -183,6 +188,8 @@ def scenario_to_mapping(scenario: Scenario) -> dict:
         out[name] = [float(v) for v in value] if rule in _LISTS else float(value)
     for name in statics:
         out[name] = getattr(scenario, name)
+    if any(abs(out[field]) > 2 * math.pi for field in _DEGREES.values() if field in out):
+        out["angles_beyond_turn"] = True  # they are meant: the mapping must give them back
     return out
 
 

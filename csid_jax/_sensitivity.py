@@ -93,6 +93,7 @@ def sensitivities(
     **Returns:** [`csid_jax.Sensitivities`][].
     """
     scenario = scenario.checked()
+    scenario.design.check(gamma)
     gamma = jnp.asarray(gamma, dtype=jnp.float64)
     directions = jnp.eye(gamma.shape[-1]) if directions is None else jnp.asarray(directions, jnp.float64)
     if directions.ndim != 2 or directions.shape[1] != gamma.shape[-1]:

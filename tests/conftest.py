@@ -1,14 +1,23 @@
-"""Shared test setup: float64, two session scenarios, and the order in which the
-pytest-xdist workers take the test files."""
+"""Shared test setup: float64, hypothesis' profiles, two session scenarios, and the order in
+which the pytest-xdist workers take the test files."""
 
 import os
 
 import jax
 import pytest
+from hypothesis import HealthCheck, settings
 
 import csid_jax as cj
 
 jax.config.update("jax_enable_x64", True)
+
+# Property tests (tests/test_properties.py): a bounded number of examples in the
+# development loop, more in CI (`CI=true`, as .ci/run's environment sets it). No deadline:
+# the first example of a test compiles.
+_PROPERTY = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow])
+settings.register_profile("dev", max_examples=15, **_PROPERTY)
+settings.register_profile("ci", max_examples=60, **_PROPERTY)
+settings.load_profile("ci" if os.environ.get("CI") == "true" else "dev")
 
 
 def pytest_collection_modifyitems(config, items):
