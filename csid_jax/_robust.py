@@ -19,7 +19,7 @@ from ._scenario import Scenario
 from ._sensitivity import sensitivities
 from ._simulate import simulate
 from ._stiffness import solve_failure
-from ._uncertainty import ScenarioSamples, float_rules
+from ._uncertainty import ScenarioSamples, check_samples, sample_text
 
 
 class Mean(eqx.Module):
@@ -150,11 +150,26 @@ class ChanceConstraint(eqx.Module):
         return {name: getattr(self, name) for name in names}
 
 
+# Each public function taking samples runs `check_samples` once, before it traces
+# anything (shapes always; values where concrete, naming the sample); the private ones
+# behind them do not repeat it.
+
+
 def sampled_costs(gamma, scenario: Scenario, samples: ScenarioSamples, *, step_budget=None):
     """`(J, num_steps)`, each `(n,)`: the performance index of design `gamma` on every
     sample of `samples` (`jax.vmap`: one compile, every sample the same code). A failed
-    solve is a NaN J, never an exception."""
+    solve is a NaN J, never an exception.
 
+    **Raises** `TypeError`/`ValueError` before any solve for samples that do not fit
+    `scenario` (their names, the shape of their values) and, for concrete samples and
+    scenario, naming the first sample that is not a valid scenario. Traced ones (under your
+    `jit`) meet only the solve's runtime checks, which cannot name the sample:
+    `samples.check(scenario)` first."""
+    check_samples(samples, scenario, "sampled_costs")
+    return _sampled_costs(gamma, scenario, samples, step_budget)
+
+
+def _sampled_costs(gamma, scenario, samples, step_budget=None):
     def one(row):
         terms = cost_breakdown(
             gamma, samples.scenario(scenario, row), throw=False, step_budget=step_budget
@@ -168,10 +183,15 @@ def sampled_peaks(
     gamma, scenario: Scenario, samples: ScenarioSamples, quantity: str, points: int = 361
 ):
     """The peak over time of |`quantity`| (`"tip_deflection"` m, `"torque"` N m) on every
-    sample, `(n,)`, from trajectories at `points` times (NaN where a solve failed)."""
+    sample, `(n,)`, from trajectories at `points` times (NaN where a solve failed).
+    **Raises** as [`csid_jax.sampled_costs`][], before any solve."""
     if quantity not in QUANTITIES:
         raise ValueError(f"quantity must be one of {QUANTITIES}, got {quantity!r}.")
+    check_samples(samples, scenario, "sampled_peaks")
+    return _sampled_peaks(gamma, scenario, samples, quantity, points)
 
+
+def _sampled_peaks(gamma, scenario, samples, quantity, points):
     def one(row):
         s = samples.scenario(scenario, row)
         tr = simulate(gamma, s, jnp.linspace(0.0, 1.0, points) * s.t_final, throw=False)
@@ -192,7 +212,10 @@ def robust_index(
     """The robust performance index: `statistic` (default [`csid_jax.Mean`][]) of J over
     `samples`, plus `chance`'s penalty if given. A pure JAX function of `gamma`
     `(n_design,)`: `jax.grad` of it is the mean of the samples' adjoint gradients,
-    weighted by the statistic. NaN if any sample's solve failed."""
+    weighted by the statistic. NaN if any sample's solve failed. **Raises** as
+    [`csid_jax.sampled_costs`][], before any solve, and for too few samples for the
+    statistic."""
+    check_samples(samples, scenario, "robust_index")
     statistic = Mean() if statistic is None else statistic
     _check_sample_count(statistic, samples.n, "robust_index")
     return _robust_value(gamma, scenario, samples, statistic, chance)[0]
@@ -208,10 +231,10 @@ def _check_sample_count(statistic, n: int, who: str) -> None:
 
 def _robust_value(gamma, scenario, samples, statistic, chance, step_budget=None):
     """`(statistic of J + chance penalty, steps (n,), J (n,))` of design `gamma`."""
-    values, steps = sampled_costs(gamma, scenario, samples, step_budget=step_budget)
+    values, steps = _sampled_costs(gamma, scenario, samples, step_budget)
     total = statistic(values)
     if chance is not None:
-        total = total + chance.penalty(sampled_peaks(gamma, scenario, samples, chance.quantity, chance.points))
+        total = total + chance.penalty(_sampled_peaks(gamma, scenario, samples, chance.quantity, chance.points))
     return total, steps, values
 
 
@@ -249,7 +272,7 @@ def _scaled_robust_gauss_newton(z, scenario, samples, statistic, chance):
     if chance is not None:
 
         def estimate(zz):
-            peaks = sampled_peaks(
+            peaks = _sampled_peaks(
                 layout.from_scaled(zz), scenario, samples, chance.quantity, chance.points
             )
             return chance.estimate(peaks)
@@ -298,10 +321,7 @@ class RobustObjective(AbstractObjective):
         trial_step_factor=2.0,
     ):
         self.nominal = PerformanceObjective(scenario, trial_step_factor=trial_step_factor)
-        if not isinstance(samples, ScenarioSamples):
-            raise TypeError(
-                f"RobustObjective: samples must be cj.ScenarioSamples (Uncertainty.sample), got {type(samples).__name__}."
-            )
+        check_samples(samples, scenario, "RobustObjective")
         statistic = Mean() if statistic is None else statistic
         if not isinstance(statistic, tuple(STATISTICS.values())):
             raise TypeError(
@@ -311,17 +331,6 @@ class RobustObjective(AbstractObjective):
         if chance is not None and not isinstance(chance, ChanceConstraint):
             raise TypeError(
                 f"RobustObjective: chance must be a cj.ChanceConstraint, got {type(chance).__name__}."
-            )
-        rules = float_rules(scenario)
-        unknown = [n for n in samples.names if n not in rules]
-        if unknown:
-            raise ValueError(
-                f"RobustObjective: the samples vary {unknown}, which are not scalar floats of {type(scenario).__name__}."
-            )
-        if samples.values.ndim != 2 or samples.values.shape[1] != len(samples.names):
-            raise ValueError(
-                f"RobustObjective: samples.values must have shape (n, {len(samples.names)}) for {samples.names}, "
-                f"got {samples.values.shape}."
             )
         self.scenario, self.samples, self.statistic, self.chance = (
             scenario,
@@ -352,11 +361,10 @@ class RobustObjective(AbstractObjective):
             raise EvaluationFailed("the chance constraint's peaks: a trajectory solve failed")
         i = int(bad[0])
         row = np.asarray(self.samples.values[i])
-        where = ", ".join(f"{n} = {v:.6g}" for n, v in zip(self.samples.names, row))
         gamma = self.design.from_scaled(np.asarray(z, dtype=np.float64))
         why = solve_failure(gamma, self.samples.scenario(self.scenario, row), int(steps), limit)
         raise EvaluationFailed(
-            f"{bad.size} of {self.samples.n} samples failed; sample {i} ({where}): {why}"
+            f"{bad.size} of {self.samples.n} samples failed; samples[{i}] ({sample_text(self.samples.names, row)}): {why}"
         )
 
     def value(self, z):

@@ -11,13 +11,14 @@ from pathlib import Path
 from typing import Literal
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 from scipy import stats
 from scipy.stats import qmc
 
-from ._scenario import _FLOATS, EARTH_RADIUS, Scenario
+from ._scenario import _FLOATS, EARTH_RADIUS, Scenario, _is_concrete
 from ._scenario_file import read_toml
 from ._spatial_scenario import _SPATIAL_FLOATS, SpatialScenario
 
@@ -25,6 +26,32 @@ DISTRIBUTIONS = ("normal", "uniform", "lognormal")
 SAMPLING = ("sobol", "lhs", "random")
 # The rules of the scalar floats a distribution may vary, and the least value each allows.
 _LOWER = {"positive": 0.0, "non-negative": 0.0, "finite": -math.inf, "poisson": -1.0}
+# The SI unit of each scalar float, for messages and summaries (absent: dimensionless).
+_UNITS = {
+    "mu": "m^3/s^2", "orbit_radius": "m", "hub_mass": "kg", "hub_inertia": "kg m^2", "hub_radius": "m",
+    "beam_length": "m", "area_ref": "m^2", "density": "kg/m^3", "youngs_modulus": "Pa", "inertia_ref": "m^4",
+    "theta0": "rad", "theta_rate0": "rad/s", "slew_angle": "rad", "slew_time": "s", "t_final": "s",
+    "mass_weight": "1/kg", "hub_inertia_1": "kg m^2", "hub_inertia_2": "kg m^2", "roll0": "rad",
+    "pitch0": "rad", "roll_rate0": "rad/s", "pitch_rate0": "rad/s",
+}
+# The widest lognormal spread (std of ln(value)) taken: at 2 the 1st and 99th percentiles
+# of the factor exp(spread Z) are 1/105 and 105 times the median (see `Uncertain`).
+_MAX_LOG_SPREAD = 2.0
+_Z99 = float(stats.norm.ppf(0.99))  # 2.326
+
+
+def _quantity(name: str, value: float) -> str:
+    """`value` with `name`'s SI unit."""
+    return f"{value:.6g} {_UNITS.get(name, '')}".rstrip()
+
+
+def _exp_text(x: float) -> str:
+    return f"{math.exp(x):.2g}" if abs(x) < 700 else f"e^{x:.4g}"  # exp overflows at 710
+
+
+def _percent_hint(spread: float, limit: float) -> str:
+    """The fraction meant, if `spread` reads as a percentage (50 for 0.5) within `limit`."""
+    return f" If {spread:g} % was meant, give spread={spread / 100:g}." if spread <= 100 * limit else ""
 
 
 def float_rules(scenario: Scenario | type[Scenario]) -> dict[str, str]:
@@ -50,6 +77,21 @@ class Uncertain:
       spread is relative by nature).
     - `truncate`: a normal cut at `center +- truncate * spread` (in standard deviations);
       a normal over a field that must stay positive needs it, or a lognormal.
+
+    Spreads that make the samples meaningless are refused (by [`csid_jax.Uncertainty`][]),
+    most often a percentage given as a fraction (50 for 50 %):
+
+    - a lognormal `spread` above 2: its factor exp(spread Z) then puts the
+      1st and 99th percentiles more than e^(2 * 2.326 * 2) ~ 1.1e4 apart (four decades)
+      and the mean exp(spread^2 / 2) > 7.4 times the median: no tolerance on a quantity
+      whose value is known, and a sample mean of J that a few extreme samples decide.
+      Measured material and mass-property spreads are 0.01-0.3.
+    - a `relative` normal or uniform `spread` above 1 (100 %): the value's sign is then
+      unknown, and a fraction of the center no longer describes it; give such a spread in
+      SI units (`relative=False`). A field that must stay positive is refused sooner, where
+      its samples would reach 0 ([`csid_jax.Uncertainty.resolve`][]).
+
+    `str()` is one line: the distribution, center and spread.
     """
 
     distribution: Literal["normal", "uniform", "lognormal"]
@@ -57,6 +99,23 @@ class Uncertain:
     center: float | None = None
     relative: bool = False
     truncate: float | None = None
+
+    def describe(self, unit: str = "") -> str:
+        """One line: the distribution, its center and spread (absolute ones in `unit`, the
+        field's SI unit) and the truncation."""
+        def amount(value):
+            return f"{value:.6g} {unit}".rstrip()
+
+        center = "the scenario's value" if self.center is None else amount(self.center)
+        if self.distribution == "lognormal":
+            return f"lognormal, median {center}, std of ln {self.spread:g} (about {100 * self.spread:.3g} %)"
+        spread = f"{100 * self.spread:.6g} % of the center" if self.relative else amount(self.spread)
+        if self.distribution == "uniform":
+            return f"uniform, midpoint {center}, half-width {spread}"
+        cut = "" if self.truncate is None else f", truncated at +-{self.truncate:g} std"
+        return f"{self.distribution}, mean {center}, std {spread}{cut}"
+
+    __str__ = describe
 
     def to_mapping(self) -> dict:
         """Plain values (a scenario file's `[uncertain.<field>]` table)."""
@@ -92,6 +151,9 @@ class Uncertainty:
       as declared. Default: independent.
 
     `resolve(scenario)` checks the fields against a scenario; `sample` draws fixed samples.
+    Its `repr` and `str` are a summary: each field's distribution, center and spread in
+    SI units, truncation and correlations. **Raises** `ValueError` naming the field for a
+    spread that makes the samples meaningless (see [`csid_jax.Uncertain`][]).
     """
 
     def __init__(self, fields: Mapping[str, Uncertain], correlation=None):
@@ -121,6 +183,20 @@ class Uncertainty:
                 raise ValueError(
                     f"Uncertainty: {name} is lognormal, whose spread is the standard deviation of ln(value), "
                     "a relative spread: give relative=True."
+                )
+            if u.distribution == "lognormal" and spread > _MAX_LOG_SPREAD:
+                low, high = _exp_text(-_Z99 * spread), _exp_text(_Z99 * spread)
+                raise ValueError(
+                    f"Uncertainty: {name} ~ lognormal with spread {spread:g} (the std of ln {name}) multiplies "
+                    f"its median by {low} at the 1st percentile and by {high} at the 99th: a spread above "
+                    f"{_MAX_LOG_SPREAD:g} puts them more than four decades apart: no tolerance."
+                    f"{_percent_hint(spread, _MAX_LOG_SPREAD)}"
+                )
+            if u.relative and u.distribution != "lognormal" and spread > 1:
+                raise ValueError(
+                    f"Uncertainty: {name} has a relative spread of {spread:g}, {100 * spread:g} % of its center: "
+                    "beyond 100 % its sign is unknown; give such a spread in SI units (relative=False)."
+                    f"{_percent_hint(spread, 1.0)}"
                 )
             if u.truncate is not None:
                 if u.distribution != "normal":
@@ -152,6 +228,24 @@ class Uncertainty:
     @property
     def names(self) -> tuple[str, ...]:
         return tuple(self.fields)
+
+    def summary(self) -> str:
+        """A few lines: each field's distribution, center and spread, and the correlations."""
+        n, c = len(self.fields), self.correlation
+        dependence = "independent" if np.array_equal(c, np.eye(n)) else "correlated (Gaussian copula)"
+        pairs = [
+            f"{a}-{b} {c[i, j]:g}"
+            for i, a in enumerate(self.names)
+            for j, b in enumerate(self.names)
+            if i < j and c[i, j] != 0
+        ]
+        return "\n".join(
+            [f"Uncertainty: {n} field{'s' * (n != 1)}, {dependence}"]
+            + [f"  {name}: {u.describe(_UNITS.get(name, ''))}" for name, u in self.fields.items()]
+            + ([f"  correlation: {', '.join(pairs)}"] if pairs else [])
+        )
+
+    __repr__ = __str__ = summary
 
     def to_mapping(self) -> dict:
         """Plain values: `{field: table, ..., "correlation": rows}` (a scenario file's
@@ -246,11 +340,11 @@ class Uncertainty:
             normal = stats.norm.ppf(u) @ np.linalg.cholesky(self.correlation).T
             u = np.clip(stats.norm.cdf(normal), 1e-12, 1 - 1e-12)
         columns = [_quantile(*resolved[name], u[:, j]) for j, name in enumerate(resolved)]
-        values = np.stack(columns, axis=1)
-        _check_samples(scenario, self.names, values)
-        return ScenarioSamples(
-            names=self.names, values=jnp.asarray(values), method=method, seed=int(seed)
+        samples = ScenarioSamples(
+            names=self.names, values=jnp.asarray(np.stack(columns, axis=1)), method=method, seed=int(seed)
         )
+        check_samples(samples, scenario, "Uncertainty.sample")
+        return samples
 
 
 def _quantile(
@@ -267,17 +361,58 @@ def _quantile(
     return stats.truncnorm.ppf(u, -truncate, truncate, loc=center, scale=spread)
 
 
-def _check_samples(scenario: Scenario, names: tuple[str, ...], values: np.ndarray) -> None:
-    """Every sample's scenario checked as `Scenario` checks its fields, alone and together
-    (an upper bound such as the Poisson ratio's, t_final >= slew_time): **raises**
-    `ValueError` naming the first sample that fails and why."""
-    samples = ScenarioSamples(values=jnp.asarray(values), names=names)
-    for i, row in enumerate(values):
+def sample_text(names: tuple[str, ...], row) -> str:
+    """`name = value unit, ...` of one sample (messages)."""
+    return ", ".join(f"{n} = {_quantity(n, float(v))}" for n, v in zip(names, row))
+
+
+def check_samples(samples, scenario: Scenario, who: str) -> None:
+    """The check of every public function taking samples, run before it traces anything:
+    `scenario` a Scenario, `samples` [`csid_jax.ScenarioSamples`][] whose `names` (a tuple)
+    are distinct scalar floats of `scenario` and whose `values` have shape
+    `(n, len(names))`, n >= 1; and, where `values` and `scenario` are concrete, each
+    sample's scenario checked as `Scenario` checks its fields, alone and together (an upper
+    bound such as the Poisson ratio's, t_final >= slew_time).
+
+    Traced values (under the caller's `jit`) get the type and shape checks only: their
+    values meet `Scenario`'s runtime checks inside the batched solve, which cannot say which
+    sample failed; `samples.check(scenario)` before the `jit` can.
+
+    **Raises** `TypeError` or `ValueError` starting with `who`, naming the argument and the
+    shapes, or the first failing sample (`samples[i]`) with its values in SI units."""
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"{who}: scenario must be a cj.Scenario, got {type(scenario).__name__}.")
+    if not isinstance(samples, ScenarioSamples):
+        raise TypeError(
+            f"{who}: samples must be cj.ScenarioSamples (Uncertainty.sample), got {type(samples).__name__}."
+        )
+    names = samples.names
+    if not isinstance(names, tuple):  # a static field: a list would not hash under jit
+        raise TypeError(f"{who}: samples.names must be a tuple of field names, got {names!r}.")
+    rules = float_rules(scenario)
+    unknown = [n for n in names if n not in rules]
+    if unknown:
+        raise ValueError(
+            f"{who}: the samples vary {unknown}, which are not scalar floats of {type(scenario).__name__} "
+            f"(one of {', '.join(rules)})."
+        )
+    if len(set(names)) != len(names):
+        raise ValueError(f"{who}: samples.names repeats a field: {names}.")
+    shape = np.shape(samples.values)
+    if len(shape) != 2 or shape[1] != len(names) or shape[0] < 1:
+        raise ValueError(
+            f"{who}: samples.values must have shape (n, {len(names)}), n >= 1, a column for each of "
+            f"samples.names {names}; got {shape}."
+        )
+    if not all(_is_concrete(x) for x in jax.tree_util.tree_leaves((scenario, samples.values))):
+        return
+    for i, row in enumerate(np.asarray(samples.values, dtype=np.float64)):
         try:
             samples.scenario(scenario, row).checked()
         except ValueError as error:
-            where = ", ".join(f"{n} = {v:.6g}" for n, v in zip(names, row))
-            raise ValueError(f"Uncertainty: sample {i} ({where}) is not a valid scenario: {error}") from None
+            raise ValueError(
+                f"{who}: samples[{i}] ({sample_text(names, row)}) is not a valid scenario: {error}"
+            ) from None
 
 
 class ScenarioSamples(eqx.Module):
@@ -300,6 +435,14 @@ class ScenarioSamples(eqx.Module):
             scenario,
             tuple(jnp.asarray(row[j], dtype=jnp.float64) for j in range(len(self.names))),
         )
+
+    def check(self, scenario: Scenario) -> None:
+        """Check concrete samples against `scenario` now, naming the first invalid one, as
+        every function taking samples does: for samples you will pass traced into your
+        own `jit`, where only the solve's runtime checks, which cannot name the sample,
+        would see them. **Raises** `TypeError`/`ValueError` (`samples[i]`, its fields and
+        values in SI units, and why)."""
+        check_samples(self, scenario, "ScenarioSamples.check")
 
     def identity(self) -> dict:
         """What the samples are, as plain JSON (a run record's entry)."""

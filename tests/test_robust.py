@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 
 import equinox as eqx
 import jax
@@ -231,10 +232,12 @@ def test_bad_uncertainties_are_refused_naming_the_field():
         cj.Uncertainty({"hub_inertia": cj.Uncertain("gaussian", 1.0)})
     with pytest.raises(ValueError, match=r"hub_inertia\.truncate applies to a normal"):
         cj.Uncertainty({"hub_inertia": cj.Uncertain("uniform", 1.0, truncate=2.0)})
-    with pytest.raises(ValueError, match=r"sample \d+ \(slew_time = .*t_final = .* must be at least slew_time"):
+    with pytest.raises(
+        ValueError, match=r"Uncertainty\.sample: samples\[\d+\] \(slew_time = [\d.]+ s\) .*t_final = .* must be at least slew_time"
+    ):
         cj.Uncertainty({"slew_time": cj.Uncertain("uniform", 15.0)}).sample(TIGHT, 8)
     # A bound Scenario checks beyond the lower one: the Poisson ratio's 0.5, per sample.
-    with pytest.raises(ValueError, match=r"sample \d+ \(poisson_ratio = .*poisson_ratio must be in \(-1, 0.5\]"):
+    with pytest.raises(ValueError, match=r"samples\[\d+\] \(poisson_ratio = [\d.]+\) .*poisson_ratio must be in \(-1, 0.5\]"):
         cj.Uncertainty({"poisson_ratio": cj.Uncertain("uniform", 0.3)}).sample(cj.SpatialScenario(), 8)
     with pytest.raises(ValueError, match="density.relative must be True or False"):
         cj.Uncertainty({"density": cj.Uncertain("uniform", 0.1, relative="no")})
@@ -242,6 +245,117 @@ def test_bad_uncertainties_are_refused_naming_the_field():
         cj.Uncertainty({"theta_rate0": cj.Uncertain("uniform", 0.1, relative=True)}).sample(TIGHT, 4)
     with pytest.raises(ValueError, match="non-empty"):
         cj.Uncertainty({})
+
+
+def test_absurd_spreads_are_refused_with_the_fraction_meant():
+    """A percentage given as a fraction (50 for 50 %): a lognormal spread above 2 (the std
+    of ln(value)) or a relative normal/uniform spread above 1 is refused at once, with
+    the 1st and 99th percentiles of the lognormal's factor and the fraction meant."""
+    low, high = stats.lognorm(s=50.0).ppf([0.01, 0.99])  # the factor exp(50 Z)
+    with pytest.raises(
+        ValueError,
+        match=rf"density ~ lognormal with spread 50 .* by {re.escape(f'{low:.2g}')} at the 1st percentile and by "
+        rf"{re.escape(f'{high:.2g}')} at the 99th.*If 50 % was meant, give spread=0\.5\.",
+    ):
+        cj.Uncertainty({"density": cj.Uncertain("lognormal", 50.0, relative=True)})
+    cj.Uncertainty({"density": cj.Uncertain("lognormal", 2.0, relative=True)})  # the widest taken
+    with pytest.raises(ValueError, match="density ~ lognormal with spread 2.01"):
+        cj.Uncertainty({"density": cj.Uncertain("lognormal", 2.01, relative=True)})
+    # No fraction to suggest where 1 % of the spread is still too wide; an exp that would overflow.
+    with pytest.raises(ValueError, match=r"by e\^-1163 at the 1st percentile .*no tolerance\.$"):
+        cj.Uncertainty({"density": cj.Uncertain("lognormal", 500.0, relative=True)})
+    # theta0 may cross zero, so the support check would take 1000 % of it: refused as relative.
+    with pytest.raises(ValueError, match=r"theta0 has a relative spread of 10, 1000 % .*give spread=0\.1\."):
+        cj.Uncertainty({"theta0": cj.Uncertain("uniform", 10.0, relative=True)})
+    with pytest.raises(ValueError, match=r"slew_time has a relative spread of 2"):
+        cj.Uncertainty({"slew_time": cj.Uncertain("normal", 2.0, relative=True, truncate=3.0)})
+    cj.Uncertainty({"theta0": cj.Uncertain("uniform", 1.0, relative=True)}).sample(TIGHT, 4)  # 100 %
+    cj.Uncertainty({"theta0": cj.Uncertain("uniform", 10 * math.pi / 4)}).sample(TIGHT, 4)  # in SI units
+    # A relative half-width of 100 % takes a positive field to 0: refused by the support check.
+    with pytest.raises(ValueError, match=r"density ~ uniform\(center 2800, spread 2800\) can give density = 0"):
+        cj.Uncertainty({"density": cj.Uncertain("uniform", 1.0, relative=True)}).sample(TIGHT, 4)
+
+
+# Every public function taking samples, on input it must refuse before any solve.
+ENTRIES = {
+    "robust_index": lambda s: cj.robust_index(GAMMA, TIGHT, s),
+    "sampled_costs": lambda s: cj.sampled_costs(GAMMA, TIGHT, s),
+    "sampled_peaks": lambda s: cj.sampled_peaks(GAMMA, TIGHT, s, "torque", PEAK_POINTS),
+    "RobustObjective": lambda s: cj.RobustObjective(TIGHT, s),
+    "ScenarioSamples.check": lambda s: s.check(TIGHT),
+}
+
+
+@pytest.mark.parametrize("who", ENTRIES)
+def test_every_entry_refuses_samples_that_do_not_fit_their_names(who):
+    """Three columns for one name: the extra ones are refused, not dropped (the first
+    column's J), naming the argument and the shapes."""
+    call = ENTRIES[who]
+    for values in (jnp.ones((2, 3)), jnp.ones(2), jnp.ones((0, 1))):
+        shape = re.escape(str(values.shape))
+        with pytest.raises(ValueError, match=rf"^{re.escape(who)}: samples\.values must have shape \(n, 1\).*got {shape}"):
+            call(cj.ScenarioSamples(values=values, names=("density",)))
+    with pytest.raises(ValueError, match=rf"^{re.escape(who)}: samples\.names repeats a field"):
+        call(cj.ScenarioSamples(values=jnp.ones((2, 2)), names=("density", "density")))
+    if who != "ScenarioSamples.check":  # a method of the samples themselves
+        with pytest.raises(TypeError, match=rf"^{re.escape(who)}: samples must be cj\.ScenarioSamples"):
+            call(jnp.ones((2, 1)))
+
+
+def test_the_shape_is_checked_under_jit_too():
+    """Traced samples (the caller's jit) keep their shapes: the same refusal, at trace time."""
+    extra = cj.ScenarioSamples(values=jnp.ones((2, 3)), names=("density",))
+    for jitted in (robust_index, sampled_costs):
+        with pytest.raises(ValueError, match=r"samples\.values must have shape \(n, 1\).*got \(2, 3\)"):
+            jitted(GAMMA, TIGHT, extra)
+
+
+@pytest.mark.parametrize("who", ENTRIES)
+def test_every_entry_names_the_invalid_sample(who):
+    """An invalid sample is refused eagerly, naming its index, its fields and values in
+    SI units and Scenario's reason, instead of a runtime check inside the batched solve
+    that cannot say which sample failed."""
+    values = np.tile([2800.0, 70e9], (5, 1))
+    values[3, 0] = -5.0
+    with pytest.raises(
+        ValueError,
+        match=rf"^{re.escape(who)}: samples\[3\] \(density = -5 kg/m\^3, youngs_modulus = 7e\+10 Pa\) is not a "
+        r"valid scenario: Scenario\.density must be positive, got -5\.0\.$",
+    ):
+        ENTRIES[who](cj.ScenarioSamples(values=jnp.asarray(values), names=("density", "youngs_modulus")))
+    # Fields checked together: a sample whose slew ends after t_final (40 s).
+    late = cj.ScenarioSamples(values=jnp.asarray([[30.0], [45.0]]), names=("slew_time",))
+    with pytest.raises(ValueError, match=r"samples\[1\] \(slew_time = 45 s\) .*t_final = 40 s must be at least slew_time"):
+        ENTRIES[who](late)
+
+
+def test_an_uncertainty_prints_each_field():
+    text = repr(cj.paper_uncertainty())
+    assert str(cj.paper_uncertainty()) == text and "object at 0x" not in text
+    assert text.splitlines() == [
+        "Uncertainty: 5 fields, independent",
+        "  youngs_modulus: lognormal, median the scenario's value, std of ln 0.05 (about 5 %)",
+        "  density: lognormal, median the scenario's value, std of ln 0.03 (about 3 %)",
+        "  hub_inertia: lognormal, median the scenario's value, std of ln 0.1 (about 10 %)",
+        "  orbit_radius: uniform, midpoint the scenario's value, half-width 50000 m",
+        "  slew_time: normal, mean the scenario's value, std 2 % of the center, truncated at +-3 std",
+    ]
+    correlated = cj.Uncertainty(
+        {
+            "density": cj.Uncertain("normal", 100.0, center=2700.0, truncate=3.0),
+            "theta_rate0": cj.Uncertain("normal", 1e-3),
+        },
+        correlation=[[1.0, 0.8], [0.8, 1.0]],
+    )
+    assert repr(correlated).splitlines() == [
+        "Uncertainty: 2 fields, correlated (Gaussian copula)",
+        "  density: normal, mean 2700 kg/m^3, std 100 kg/m^3, truncated at +-3 std",
+        "  theta_rate0: normal, mean the scenario's value, std 0.001 rad/s",
+        "  correlation: density-theta_rate0 0.8",
+    ]
+    # One Uncertain knows no field, so no unit; its repr stays the dataclass's.
+    assert str(cj.Uncertain("uniform", 0.1, center=130.0, relative=True)) == "uniform, midpoint 130, half-width 10 % of the center"
+    assert repr(cj.Uncertain("uniform", 0.1)).startswith("Uncertain(distribution='uniform', spread=0.1")
 
 
 def test_bad_correlations_are_refused():
