@@ -130,9 +130,27 @@ _value_grad_hessian = eqx.filter_jit(_scaled_sensitivities)
 _value_and_grad = eqx.filter_jit(jax.value_and_grad(_scaled_objective, has_aux=True))
 _slew_check = eqx.filter_jit(slew_check)
 
-# (what, the scenario's static structure) of every compiled call made in this process: a
-# first call compiles, and `PerformanceObjective.progress` is told so.
+# (what, the static structure and shapes of its inputs) of every compiled call made in
+# this process: a first call compiles, and an objective's `progress` is told so.
 _COMPILED: set = set()
+
+
+def first_call(progress: Callable[[str], None] | None, what: str, inputs, function, *args):
+    """`function(*args)`, telling `progress` (if any) when this is the first call of
+    `what` for the static structure and shapes of the pytree `inputs` in this process: it
+    compiles (seconds for the planar model, minutes for the 3-D one)."""
+    leaves, structure = jax.tree_util.tree_flatten(inputs)
+    key = (what, structure, tuple(np.shape(leaf) for leaf in leaves))
+    if key in _COMPILED:
+        return function(*args)
+    if progress is not None:
+        progress(f"compiling {what} for this scenario (its first call in this process; minutes for a 3-D one) ...")
+    start = time.perf_counter()
+    out = jax.block_until_ready(function(*args))
+    _COMPILED.add(key)
+    if progress is not None:
+        progress(f"  compiled and evaluated {what} in {time.perf_counter() - start:.1f} s")
+    return out
 
 # |log G| beyond this is a gain of 5e21 or 2e-22: surely not a scaled start of the simulation.
 LOG_GAIN_LIMIT = 50.0
@@ -187,20 +205,7 @@ class PerformanceObjective(AbstractObjective):
             raise EvaluationFailed(solve_failure(gamma, self.scenario, int(steps), limit))
 
     def _call(self, what: str, function, *args):
-        """`function(*args)`, telling `progress` when this is its first call for the
-        scenario's static structure in this process (it compiles: seconds for the planar
-        model, minutes for the 3-D one)."""
-        key = (what, jax.tree_util.tree_structure(self.scenario))
-        if key in _COMPILED:
-            return function(*args)
-        if self.progress is not None:
-            self.progress(f"compiling {what} for this scenario (its first call in this process; minutes for a 3-D one) ...")
-        start = time.perf_counter()
-        out = jax.block_until_ready(function(*args))
-        _COMPILED.add(key)
-        if self.progress is not None:
-            self.progress(f"  compiled and evaluated {what} in {time.perf_counter() - start:.1f} s")
-        return out
+        return first_call(self.progress, what, self.scenario, function, *args)
 
     def value(self, z):
         budget = self.step_budget()

@@ -13,7 +13,13 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ._arguments import real
-from ._objective import AbstractObjective, EvaluationFailed, PerformanceObjective, exact_hessian
+from ._objective import (
+    AbstractObjective,
+    EvaluationFailed,
+    PerformanceObjective,
+    exact_hessian,
+    first_call,
+)
 from ._performance import cost_breakdown
 from ._scenario import Scenario
 from ._sensitivity import sensitivities
@@ -351,6 +357,9 @@ class RobustObjective(AbstractObjective):
     def _args(self):
         return self.scenario, self.samples, self.statistic, self.chance
 
+    def _call(self, what: str, function, *args):
+        return first_call(self.progress, what, self._args(), function, *args)
+
     def _check(self, z, f, values, steps, limit):
         values = np.asarray(values)
         self.last_values = values
@@ -369,9 +378,7 @@ class RobustObjective(AbstractObjective):
 
     def value(self, z):
         budget = self.nominal.step_budget()
-        f, (steps, values) = _value(
-            jnp.asarray(z), *self._args(), jnp.asarray(budget, dtype=jnp.int32)
-        )
+        f, (steps, values) = self._call("the robust J", _value, jnp.asarray(z), *self._args(), jnp.asarray(budget, dtype=jnp.int32))
         if (
             not math.isfinite(float(f))
             and int(steps) >= budget
@@ -385,19 +392,21 @@ class RobustObjective(AbstractObjective):
         return f
 
     def value_and_grad(self, z):
-        (f, (steps, values)), g = _value_and_grad(jnp.asarray(z), *self._args())
+        (f, (steps, values)), g = self._call("the robust gradient", _value_and_grad, jnp.asarray(z), *self._args())
         self._check(z, f, values, steps, self.scenario.max_steps)
         self.nominal.reference_steps = int(steps)
         return f, g
 
     def value_grad_hessian(self, z):
-        f, g, h, steps, values = _value_grad_hessian(jnp.asarray(z), *self._args())
+        f, g, h, steps, values = self._call("the robust sensitivities", _value_grad_hessian, jnp.asarray(z), *self._args())
         self._check(z, f, values, steps, self.scenario.max_steps)
         self.nominal.reference_steps = int(steps)
         return f, g, h
 
     def value_grad_exact_hessian(self, z):
-        f, g, h, (steps, values) = _value_grad_exact_hessian(jnp.asarray(z), *self._args())
+        f, g, h, (steps, values) = self._call(
+            "the robust Hessian", _value_grad_exact_hessian, jnp.asarray(z), *self._args()
+        )
         self._check(z, f, values, steps, self.scenario.max_steps)
         self.nominal.reference_steps = int(steps)
         return f, g, h
