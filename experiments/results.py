@@ -7,8 +7,8 @@ is not JSON. [`Values`][] is a table of task values by spec in one such file (th
 `experiments.tasks.Store`'s.
 
 The folder: [`check_writable`][] (a real 1 MiB probe, and at least [`MIN_FREE_BYTES`][]
-free) before any computing, and [`lock_folder`][] so that two sweeps never write into one
-folder at once.
+free) before any computing, and [`lock_folder`][] so that two sweeps (or studies) never
+write into one folder at once.
 """
 
 from __future__ import annotations
@@ -140,18 +140,18 @@ def check_writable(out: Path, min_free: int = MIN_FREE_BYTES) -> None:
 
 
 @contextlib.contextmanager
-def lock_folder(out: Path, note=print):
-    """Hold `out/.sweep.lock` (the owner's pid, host and start time) while a sweep
-    writes into `out`; removed on leaving.
+def lock_folder(out: Path, note=print, what: str = "sweep"):
+    """Hold `out/.sweep.lock` (the owner's pid, host, start time and `what` it is: "sweep",
+    "study") while it writes into `out`; removed on leaving.
 
     The lock is an `fcntl.flock` on the file, which the system drops when its process
     dies. A lock file left by a process that is gone (killed, say) is taken over, with a
     `note`. **Raises** `ResultsError` naming the folder, the pid and the host when a live
-    sweep holds it, or when the file names another host (whose processes cannot be seen
-    from here).
+    holder (a sweep or a study) has it, or when the file names another host (whose
+    processes cannot be seen from here).
     """
     path = Path(out) / LOCK_FILE
-    me = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.strftime("%Y-%m-%d %H:%M:%S")}
+    me = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.strftime("%Y-%m-%d %H:%M:%S"), "what": what}
     fd = _acquire(path, out)
     try:
         previous = _holder(os.read(fd, 4096))
@@ -160,7 +160,7 @@ def lock_folder(out: Path, note=print):
                 raise ResultsError(_held(out, path, previous, other_host=previous.get("host") != me["host"]))
             note(
                 f"note: {path}: took over the lock of pid {previous.get('pid')} on {previous.get('host')} "
-                f"(started {previous.get('started', '?')}), which no longer runs a sweep there"
+                f"(started {previous.get('started', '?')}), which no longer runs a {_what(previous)} there"
             )
         os.ftruncate(fd, 0)
         os.pwrite(fd, json.dumps(me).encode(), 0)
@@ -227,14 +227,20 @@ def _alive(pid) -> bool:
     return True
 
 
+def _what(holder: dict) -> str:
+    """What holds the lock: "sweep" for a file written before the field existed."""
+    return str(holder.get("what", "sweep"))
+
+
 def _held(out, path: Path, holder: dict, other_host: bool) -> str:
     who = f"pid {holder.get('pid', '?')} on host {holder.get('host', '?')} (since {holder.get('started', '?')})"
+    what = _what(holder)
     if other_host:
         return (
-            f"--out {out} may be in use by another sweep: {path} names {who}, which cannot be checked from here. "
-            f"Use another --out, or delete {path} if no sweep runs there."
+            f"--out {out} may be in use by another {what}: {path} names {who}, which cannot be checked from here. "
+            f"Use another --out, or delete {path} if no {what} runs there."
         )
-    return f"--out {out} is in use by another sweep: {who} holds {path}. Wait for it to finish, or use another --out."
+    return f"--out {out} is in use by another {what}: {who} holds {path}. Wait for it to finish, or use another --out."
 
 
 def check_json_target(path: str | None) -> None:

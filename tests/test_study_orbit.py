@@ -73,6 +73,15 @@ def test_weights_recalibrated_on_the_uniform_start(study):
     assert ratios[1] == pytest.approx(ratios[0] * (data["slew_times"][1] / data["slew_times"][0]) ** 2)
 
 
+def test_slew_physics_of_a_design_reference_scenario(monkeypatch):
+    """reference = "design" (a scenario file's default) takes T* of the uniform beam's own
+    rigid spacecraft; the calibration, not under test here, is skipped."""
+    monkeypatch.setattr(cj, "calibrate_weights", lambda scenario, gamma: scenario)
+    scenario = cj.Scenario(reference="design")
+    p = orbit.slew_physics({"scenario": cj.scenario_to_mapping(scenario)})
+    assert p["T_star"] == pytest.approx(4 * float(scenario.slew_angle) * p["I_star"] / 60.0**2, rel=1e-12)
+
+
 def test_cross_flights_are_consistent(study):
     _, _, data = study
     for r in data["comparisons"]:

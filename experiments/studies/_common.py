@@ -73,6 +73,28 @@ def compute(client, settings: StudySettings, function, specs: list[dict], *, err
     return out
 
 
+def kept(folder: Path) -> str:
+    """What a stopped study leaves in `folder`, in words: its finished runs, the runs saved
+    at their last iteration (a rerun continues them) and the simulations in values.json."""
+    store = Store(folder / "runs")
+    finished = partial = 0
+    for key in store.keys():
+        try:
+            result = store.read(key)
+        except ResultsError:
+            continue  # unreadable: the rerun runs it again
+        if result is not None and result.record is not None:
+            finished, partial = (finished + 1, partial) if result.finished else (finished, partial + 1)
+    try:
+        values = len(Values.load(folder / "values.json").values)
+    except ResultsError:
+        values = 0
+    return (
+        f"{folder} keeps {finished} finished run(s) and {partial} saved at their last iteration (runs/), "
+        f"and {values} simulation value(s) (values.json)"
+    )
+
+
 def write_outputs(settings: StudySettings, name: str, data: dict, markdown: str) -> list[Path]:
     """Write `<name>.json` and `<name>.md` into the study folder; **returns** their paths."""
     settings.folder.mkdir(parents=True, exist_ok=True)

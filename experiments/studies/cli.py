@@ -9,7 +9,13 @@ NAME.md (a markdown section with the findings in numbers). Optimizations run as 
 on an embedded cluster of --jobs worker processes or on an existing --scheduler; results of
 optimizations are kept in DIR/NAME/runs/ (checkpointed after every iteration), simulations
 in DIR/NAME/values.json, and reused by a rerun with the same settings, so an interrupted
-study continues. --quick runs a reduced version (each study's PLANS["quick"]).
+study continues: after Ctrl-C (exit 130) the same command again (there is no --resume).
+--quick runs a reduced version (each study's PLANS["quick"]).
+
+Refused in one line, exit 2, before computing, as the sweep refuses them: a --scenario
+file that cannot be read (or, for robust, whose samples include an invalid spacecraft),
+a DIR/NAME that another study or sweep holds (its lock file .sweep.lock), an --out that
+cannot be written, a --scheduler that is not a Dask scheduler.
 """
 
 from __future__ import annotations
@@ -17,6 +23,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import shlex
 import sys
 from pathlib import Path
 
@@ -25,7 +32,7 @@ import matplotlib
 matplotlib.use("Agg")  # figures to files; no display needed
 
 from . import STUDIES
-from ._common import StudySettings
+from ._common import StudySettings, kept
 
 
 class _Formatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
@@ -45,58 +52,83 @@ def make_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    """The command line; **returns** the exit status (0: done; 1: some run failed; 2:
+    refused before computing, or a file could not be written; 130: Ctrl-C)."""
     parser = make_parser()
     args = parser.parse_args(argv)
     if args.jobs < 1:
         parser.error("--jobs must be at least 1")
-    import csid_jax as cj
-
-    from ..cases import LAYOUT
-    from ..cluster import connect
-    from ..results import ResultsError, check_writable
-
-    if args.scenario is not None:
-        if args.name == "paper-check":
-            parser.error("--scenario: paper-check evaluates the paper's own spacecraft and tables")
-        try:
-            scenario = cj.load_scenario(args.scenario)
-            uncertainty = cj.load_uncertainty(args.scenario, default=cj.paper_uncertainty())
-        except (OSError, ValueError) as error:
-            print(f"experiments.studies: {error}", file=sys.stderr)
-            return 2
-        try:  # a bad [uncertain] table is a bad file: said now, in one line, before any cluster starts
-            uncertainty.resolve(scenario)
-        except ValueError as error:
-            print(f"experiments.studies: Scenario file {args.scenario}: [uncertain]: {error}", file=sys.stderr)
-            return 2
-        if scenario.n_sections != LAYOUT.n_sections:
-            print(
-                f"experiments.studies: {args.scenario}: the studies start from the paper's designs, "
-                f"n_sections = {LAYOUT.n_sections}.",
-                file=sys.stderr,
-            )
-            return 2
-        source = f"`{args.scenario}`"
-    else:
-        scenario, source = cj.Scenario(), "the paper's spacecraft (nominal Scenario)"
+    if args.scenario is not None and args.name == "paper-check":
+        parser.error("--scenario: paper-check evaluates the paper's own spacecraft and tables")
     folder = Path(args.out) / args.name
     try:
-        check_writable(folder)
-    except ResultsError as error:
-        print(f"experiments.studies: {error}", file=sys.stderr)
-        return 2
-    settings = StudySettings(
-        folder=folder,
-        scenario=scenario,
-        scenario_source=source,
-        scenario_path=None if args.scenario is None else Path(args.scenario),
-        progress=not args.no_progress,
-    )
+        return _run(args, folder)
+    except KeyboardInterrupt:  # said in two lines, not Dask's traceback
+        command = shlex.join(["python", "-m", "experiments.studies", *(sys.argv[1:] if argv is None else argv)])
+        print(
+            f"experiments.studies: interrupted: every task cancelled; {kept(folder)}.\n"
+            f"experiments.studies: `{command}` continues: it reuses them and computes the rest.",
+            file=sys.stderr,
+        )
+        return 130
+
+
+def _run(args, folder: Path) -> int:
+    from ..cluster import connect
+    from ..results import ResultsError, check_writable, lock_folder
+
     study = importlib.import_module(f".{args.name.replace('-', '_')}", __package__)
-    with connect(args.scheduler, args.jobs, folder) as client:
-        written = study.run(client, settings, study.PLANS["quick" if args.quick else "full"])
+    plan = study.PLANS["quick" if args.quick else "full"]
+    try:
+        settings = _settings(args, folder)
+        # A study's own check of its inputs (robust: every sample it will fly), before any
+        # cluster starts or folder is made: in the tasks it would fail minutes later.
+        if hasattr(study, "check"):
+            study.check(settings, plan)
+    except (OSError, ValueError) as error:
+        return _refuse(error)
+    try:
+        check_writable(folder)
+        with lock_folder(folder, what="study"), connect(args.scheduler, args.jobs, folder) as client:
+            written = study.run(client, settings, plan)
+    except ResultsError as error:  # a folder in use, a --scheduler that is none, a full disk
+        return _refuse(error)
     for path in written:
         print(f"wrote {path}")
     for failure in settings.failures:
         print(f"experiments.studies: FAILED: {failure}", file=sys.stderr)
     return 1 if settings.failures else 0
+
+
+def _refuse(error: Exception) -> int:
+    print(f"experiments.studies: {error}", file=sys.stderr)
+    return 2
+
+
+def _settings(args, folder: Path) -> StudySettings:
+    """The study's settings: the `--scenario` file's spacecraft (or the paper's);
+    **raises** `ValueError` (or `OSError`) naming the file and the field at fault."""
+    import csid_jax as cj
+
+    from ..cases import LAYOUT
+
+    progress = not args.no_progress
+    if args.scenario is None:
+        return StudySettings(folder=folder, scenario=cj.Scenario(), progress=progress)
+    scenario = cj.load_scenario(args.scenario)
+    uncertainty = cj.load_uncertainty(args.scenario, default=cj.paper_uncertainty())
+    try:  # a bad [uncertain] table is a bad file
+        uncertainty.resolve(scenario)
+    except ValueError as error:
+        raise ValueError(f"Scenario file {args.scenario}: [uncertain]: {error}") from None
+    if scenario.n_sections != LAYOUT.n_sections:
+        raise ValueError(
+            f"{args.scenario}: the studies start from the paper's designs, n_sections = {LAYOUT.n_sections}."
+        )
+    return StudySettings(
+        folder=folder,
+        scenario=scenario,
+        scenario_source=f"`{args.scenario}`",
+        scenario_path=Path(args.scenario),
+        progress=progress,
+    )

@@ -61,9 +61,11 @@ def slew_physics(spec: dict) -> dict:
     scenario = cj.scenario_from_mapping(spec["scenario"], "orbit study")
     n = scenario.n_sections
     calibrated = cj.calibrate_weights(scenario, np.asarray(cj.initial_design("uniform")))
-    inertia = float(cj.rigid_inertia(cj.beam_model(np.ones(n), scenario), scenario))
+    uniform = cj.beam_model(np.ones(n), scenario)
+    inertia = float(cj.rigid_inertia(uniform, scenario))
     rate2 = float(scenario.mu) / float(scenario.orbit_radius) ** 3
-    t_star = float(cj.reference_torque_amplitude(scenario))
+    # The uniform beam: what reference = "design" (a scenario file's default) needs.
+    t_star = float(cj.reference_torque_amplitude(scenario, uniform))
     t_gg = 1.5 * rate2 * (inertia - float(scenario.hub_inertia))
     t_final = float(scenario.t_final)
     return {

@@ -69,10 +69,55 @@ PLANS = {
 }
 
 
+# How the samples are drawn: fixed Sobol points for the optimizations, independent Monte
+# Carlo draws for the fresh evaluation.
+OPTIMIZATION_SAMPLING, FRESH_SAMPLING = "sobol", "random"
+
+
 def _uncertainty(settings: StudySettings) -> cj.Uncertainty:
     if settings.scenario_path is None:
         return cj.paper_uncertainty()
     return cj.load_uncertainty(settings.scenario_path, default=cj.paper_uncertainty())
+
+
+def _options(settings: StudySettings, plan: Plan, start_gains=None) -> RunOptions:
+    """The cases' settings: the sweep's step limit on the paper's spacecraft (every
+    sample's solve keeps its accepted steps for the adjoint, a buffer of max_steps per
+    sample under vmap), a `--scenario` file's own otherwise."""
+    overrides = {} if settings.scenario_path is not None else {"max_steps": PAPER_MAX_STEPS}
+    return RunOptions(
+        max_iter=plan.max_iter,
+        gtol=plan.gtol,
+        scenario=cj.scenario_to_mapping(settings.scenario),
+        overrides=overrides,
+        start_gains=start_gains,
+    )
+
+
+def _sizes(plan: Plan, case: str) -> list[int]:
+    """The sample sizes N of a case's robust runs (and 2N for the check case)."""
+    return [plan.n_samples] + ([2 * plan.n_samples] if case == plan.check_case else [])
+
+
+def check(settings: StudySettings, plan: Plan) -> None:
+    """Draw every sample of a `--scenario` file's uncertainty that the study will fly (the
+    optimizations' and the fresh ones, on each case's scenario), as the tasks will: a
+    sample that is no valid scenario (a Poisson ratio above 0.5, t_final < slew_time) is
+    refused now, naming the file, the field and its value. **Raises** `ValueError`."""
+    if settings.scenario_path is None:
+        return  # the paper's: its samples are flown in the documented runs
+    paper = cj.paper_uncertainty()
+    uncertainty = cj.load_uncertainty(settings.scenario_path, default=paper)
+    table = "[uncertain]" if uncertainty is not paper else "the paper's uncertainty (it has no [uncertain] table)"
+    options = _options(settings, plan)
+    try:
+        for case in plan.cases:
+            scenario = cj.scenario_from_mapping(case_run(case, options).scenario, f"robust case {case}")
+            for n in _sizes(plan, case):
+                uncertainty.sample(scenario, n, method=OPTIMIZATION_SAMPLING, seed=plan.seed)
+            uncertainty.sample(scenario, plan.n_fresh, method=FRESH_SAMPLING, seed=plan.fresh_seed)
+    except ValueError as error:
+        raise ValueError(f"Scenario file {settings.scenario_path}: {table}: {error}") from None
 
 
 def fresh_flights(spec: dict) -> dict:
@@ -85,8 +130,8 @@ def fresh_flights(spec: dict) -> dict:
 
     scenario = cj.scenario_from_mapping(spec["scenario"], "robust evaluation")
     uncertainty = cj.uncertainty_from_mapping(spec["uncertainty"], "robust evaluation")
-    samples = uncertainty.sample(scenario, spec["n"], method="random", seed=spec["seed"])
-    batch = cj.ScenarioSamples(samples.values[spec["start"] : spec["stop"]], samples.names, "random", spec["seed"])
+    samples = uncertainty.sample(scenario, spec["n"], method=FRESH_SAMPLING, seed=spec["seed"])
+    batch = cj.ScenarioSamples(samples.values[spec["start"] : spec["stop"]], samples.names, FRESH_SAMPLING, spec["seed"])
     gamma = jnp.asarray(spec["gamma"], dtype=jnp.float64)
     values, _ = eqx.filter_jit(cj.sampled_costs)(gamma, scenario, batch)
     peaks = eqx.filter_jit(cj.sampled_peaks)(gamma, scenario, batch, "tip_deflection", spec["points"])
@@ -111,7 +156,13 @@ def nominal_flight(spec: dict) -> dict:
 def _robust(uncertainty: cj.Uncertainty, statistic: dict | None, n: int, seed: int) -> dict | None:
     if statistic is None:
         return None
-    return {"uncertainty": uncertainty.to_mapping(), "n_samples": n, "method": "sobol", "seed": seed, "statistic": statistic}
+    return {
+        "uncertainty": uncertainty.to_mapping(),
+        "n_samples": n,
+        "method": OPTIMIZATION_SAMPLING,
+        "seed": seed,
+        "statistic": statistic,
+    }
 
 
 def _stats(values: list, peaks: list, bound: float) -> dict:
@@ -146,24 +197,14 @@ def _wilson(k: int, n: int, z: float = 1.959964) -> list[float]:
 def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
     start = time.perf_counter()
     uncertainty = _uncertainty(settings)
-    # The sweep's step limit on the paper's spacecraft: every sample's solve keeps its
-    # accepted steps for the adjoint, a buffer of max_steps per sample under vmap.
-    overrides = {} if settings.scenario_path is not None else {"max_steps": PAPER_MAX_STEPS}
     # Your own spacecraft starts from its starting gains, as the sweep's --scenario does.
     gains = None if settings.scenario_path is None else tuple(float(g) for g in cj.starting_gains(settings.scenario))
-    options = RunOptions(
-        max_iter=plan.max_iter,
-        gtol=plan.gtol,
-        scenario=cj.scenario_to_mapping(settings.scenario),
-        overrides=overrides,
-        start_gains=gains,
-    )
+    options = _options(settings, plan, gains)
     runs, what = [], {}
     for case in plan.cases:
         template = case_run(case, options)
-        sizes = [plan.n_samples] + ([2 * plan.n_samples] if case == plan.check_case else [])
         for name, statistic in OBJECTIVES.items():
-            for n in sizes if statistic is not None else [0]:
+            for n in _sizes(plan, case) if statistic is not None else [0]:
                 key = f"case{case}-{name}" + (f"-N{n}" if statistic is not None else "")
                 robust = _robust(uncertainty, statistic, n, plan.seed)
                 labels = {**template.labels, "objective": name, "n_samples": n}
@@ -238,7 +279,7 @@ def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
             entry["gain_mean"] = base_entry["fresh"]["J_mean"] - entry["fresh"]["J_mean"]
         independent = np.array_equal(uncertainty.correlation, np.eye(len(uncertainty.names)))
         fields = uncertainty.sample(
-            cj.scenario_from_mapping(scenarios[nominal_key]), plan.n_fresh, method="random", seed=plan.fresh_seed
+            cj.scenario_from_mapping(scenarios[nominal_key]), plan.n_fresh, method=FRESH_SAMPLING, seed=plan.fresh_seed
         )
         cases[case] = {
             "bound_m": bound,
