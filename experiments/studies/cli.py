@@ -87,6 +87,16 @@ def _run(args, folder: Path) -> int:
             study.check(settings, plan)
     except (OSError, ValueError) as error:
         return _refuse(error)
+    import csid_jax as cj
+
+    spatial = isinstance(settings.scenario, cj.SpatialScenario)
+    print(
+        f"experiments.studies: {args.name} ({'quick' if args.quick else 'full'} plan, "
+        f"{'3-D' if spatial else 'planar'} spacecraft) into {folder}. The first tasks compile J and its "
+        f"derivatives in each worker ({'minutes: a 3-D program is large' if spatial else 'a minute or so'}) "
+        "before the progress bars move.",
+        flush=True,
+    )
     try:
         check_writable(folder)
         with lock_folder(folder, what="study"), connect(args.scheduler, args.jobs, folder) as client:
