@@ -96,6 +96,7 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Your own spacecraft: own-spacecraft.md
+  - Your own spacecraft in 3-D: own-spacecraft-3d.md
   - The model: model.md
   - Robust design: robust.md
   - API reference:

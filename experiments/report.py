@@ -16,7 +16,7 @@ import csid_jax as cj
 from .cases import LAYOUT, PAPER, WELL_POSED_UU_IDS, gains_text
 from .findings import Finding, own_reference, paper_spacecraft
 from .results import write_text_atomic
-from .tasks import RunResult, mapping
+from .tasks import RunResult
 
 AREAS = [f"xi{i + 1}" for i in range(LAYOUT.n_sections)]
 
@@ -202,19 +202,80 @@ def _failures(failed: dict) -> list[str]:
     return lines
 
 
+# Every field's unit, both models ("" for a dimensionless or static one); the angles
+# (rad) are also given in degrees.
+_UNITS = {
+    "mu": "m^3/s^2", "orbit_radius": "m", "hub_mass": "kg", "hub_inertia": "kg m^2", "hub_radius": "m",
+    "beam_length": "m", "area_ref": "m^2", "density": "kg/m^3", "youngs_modulus": "Pa", "inertia_ref": "m^4",
+    "theta0": "rad", "theta_rate0": "rad/s", "eta0": "m kg^(1/2)", "eta_rate0": "m kg^(1/2)/s",
+    "slew_angle": "rad", "slew_time": "s", "t_final": "s", "mass_weight": "1/kg",
+    "hub_inertia_1": "kg m^2", "hub_inertia_2": "kg m^2", "roll0": "rad", "pitch0": "rad",
+    "roll_rate0": "rad/s", "pitch_rate0": "rad/s", "slew_axis": "hub axes (a1, a2, a3), normalised",
+    "eta0_out": "m kg^(1/2)", "eta_rate0_out": "m kg^(1/2)/s",
+}
+_ANGLES = ("theta0", "slew_angle", "roll0", "pitch0")
+_MODELS = {"planar": "csid_jax.Scenario, the planar model", "spatial": "csid_jax.SpatialScenario, the 3-D model"}
+
+
+def _model_defaults(fields: dict) -> dict:
+    """The defaults of the model class of `fields` (a `csid_jax.scenario_to_mapping`)."""
+    return cj.scenario_to_mapping(cj.SpatialScenario() if fields.get("model") == "spatial" else cj.Scenario())
+
+
 def _base_scenario(results: dict, source: str | None) -> str:
     """The base scenario of the case files in words ("" when every one is nominal): the
-    fields in which it differs from the nominal scenario."""
+    fields in which it differs from the defaults of its model."""
     scenarios = {json.dumps(r.run.labels.get("base_scenario"), sort_keys=True) for r in results.values()}
     if scenarios <= {"null"}:
         return ""
     if len(scenarios) > 1:
         return "The case files were run on different base scenarios: see each case file's `scenario`."
     fields = json.loads(scenarios.pop())
-    nominal = mapping()
-    changed = [f"{k} = {_value(fields[k])}" for k in nominal if k in fields and fields[k] != nominal[k]]
+    defaults = _model_defaults(fields)
+    changed = [f"{k} = {_value(fields[k])}" for k in defaults if k != "model" and k in fields and fields[k] != defaults[k]]
     where = f" (`{source}`)" if source else ""
-    return f"Base scenario{where}: the nominal one with " + (", ".join(changed) if changed else "no field changed") + "."
+    model = "the nominal one" if "model" not in fields else f'model = "{fields["model"]}" ({_MODELS[fields["model"]]}), its defaults'
+    return f"Base scenario{where}: {model} with " + (", ".join(changed) if changed else "no field changed") + "."
+
+
+def _scenario_lines(results: dict) -> list[str]:
+    """Every field of the scenario the cases ran, with its unit, its model's default and,
+    where the cases differ (their own mass weight, say), each case's value."""
+    if not results:
+        return []
+    runs = {cid: r.run.scenario for cid, r in results.items()}
+    first = next(iter(runs.values()))
+    model = first.get("model", "planar")
+    defaults = _model_defaults(first)
+    lines = [
+        "## Scenario",
+        "",
+        f"The model: `model = \"{model}\"` ({_MODELS.get(model, model)}). Every field the cases ran with, SI units; "
+        "**bold** where it differs from the model's default; a field that differs between cases (each case's mass "
+        "weight, mu = 0 of the no-orbit reruns, zero weights of the mass-only index) is given per case.",
+        "",
+        "| field | value | unit | default |",
+        "|---|---|---|---|",
+    ]
+    for name in (k for k in first if k != "model"):
+        by_value: dict[str, list[str]] = {}
+        for cid, fields in runs.items():
+            by_value.setdefault(_field_value(name, fields.get(name)), []).append(cid)
+        default = _field_value(name, defaults.get(name))
+        if len(by_value) == 1:
+            value = next(iter(by_value))
+            shown = value if value == default else f"**{value}**"
+        else:
+            shown = "; ".join(f"{v} (case{'s' if len(c) > 1 else ''} {', '.join(c)})" for v, c in by_value.items())
+        lines.append(f"| `{name}` | {shown} | {_UNITS.get(name, '')} | {default} |")
+    return lines + [""]
+
+
+def _field_value(name: str, v) -> str:
+    """One field's value for the scenario table: an angle also in degrees."""
+    if name in _ANGLES and isinstance(v, int | float):
+        return f"{v:.10g} ({np.degrees(v):.6g} deg)"
+    return "-" if v is None else _value(v)
 
 
 def _value(v) -> str:
@@ -321,6 +382,7 @@ def write_report(
         *slew,
         *_tables(results, paper),
         *_finding_lines(findings, paper),
+        *_scenario_lines({**results, **failed}),
     ]
     if figures:
         lines += ["## Figures", "", *(f"![{cap}]({name})\n\n*{cap}*\n" for name, cap in figures)]

@@ -372,7 +372,9 @@ def evaluate(spec: dict) -> dict:
     failed), `mass` = a M_B, `q`, `r`, `s`, the unweighted integrals `Q`, `R`, `S` (before
     their weights 1/2 w), `integral` (J less the mass term), `beam_mass` kg, `num_steps`,
     `succeeded`; with `spec["points"]` also the trajectory at that many times evenly over
-    [0, t_f]: `t` s, `tip_deflection` m, `theta` and `theta_ref` rad. Other keys of `spec`
+    [0, t_f]: `t` s, `tip_deflection` m, `theta` and `theta_ref` rad (for the 3-D model
+    also `attitude`, `attitude_ref` (roll, pitch, yaw, rad) and `attitude_error` (phi,
+    rad)). Other keys of `spec`
     (a `kind`, say) only name it."""
     import jax.numpy as jnp
 
@@ -388,7 +390,10 @@ def evaluate(spec: dict) -> dict:
     out["num_steps"], out["succeeded"] = int(terms.num_steps), bool(terms.succeeded)
     if spec.get("points"):
         tr = simulate(gamma, scenario, jnp.linspace(0.0, 1.0, spec["points"]) * scenario.t_final, throw=False)
-        out.update({name: np.asarray(getattr(tr, name)).tolist() for name in ("t", "tip_deflection", "theta", "theta_ref")})
+        names = ("t", "tip_deflection", "theta", "theta_ref")
+        if isinstance(tr, cj.SpatialTrajectory):  # figures.py draws roll, pitch, yaw and phi
+            names += ("attitude", "attitude_ref", "attitude_error")
+        out.update({name: np.asarray(getattr(tr, name)).tolist() for name in names})
     return out
 
 
