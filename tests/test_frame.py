@@ -129,7 +129,9 @@ def test_bending_z_is_the_planar_model(beam):
     xi = jnp.asarray(np.random.default_rng(7).uniform(0.5, 1.5, beam.n_sections))
     omega_2d, shapes_2d = jax.jit(beam_modes)(xi, cj.Scenario(n_modes=N_MODES))
     modes = all_modes(xi, beam)
-    np.testing.assert_allclose(modes.omega_bending_z, omega_2d, rtol=1e-12)
+    # Two assemblies of the same matrices: omega_1 carries ~3e-12 relative round-off (the
+    # stiffness's condition; 3.9e-13 measured between them), so 1e-11, not 1e-12.
+    np.testing.assert_allclose(modes.omega_bending_z, omega_2d, rtol=1e-11)
     planar = modes.shapes_bending_z[1:, [1, 5], :].reshape(-1, N_MODES)  # (v, theta_z)
     np.testing.assert_allclose(planar, shapes_2d, rtol=0, atol=1e-10)
 

@@ -313,7 +313,10 @@ def test_step_budget_ends_a_solve_early_and_changes_nothing_when_not_reached():
     # round-off of another compiled program, which can move the adaptive steps a little.
     steps = objective.reference_steps
     assert abs(steps - int(full.num_steps)) <= 0.02 * int(full.num_steps) and objective.step_budget() == 2 * steps
-    assert problem.value(z) == pytest.approx(f, rel=1e-12)  # another compiled program: round-off
+    # Another compiled program: its round-off can move the adaptive steps, and J with them
+    # by a fraction of its error at rtol 1e-8 (5e-11 against rtol 1e-12; 1-ulp gains moved
+    # 4 of 527 steps and J by 5e-12), so 1e-10, not 1e-12.
+    assert problem.value(z) == pytest.approx(f, rel=1e-10)
     stiff = z.copy()
     stiff[scenario.design.names.index("G4")] += np.log(1e3)  # a stiff tip damper, ~10x the explicit steps
     assert problem.value(stiff) == np.inf

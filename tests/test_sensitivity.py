@@ -30,10 +30,15 @@ def test_value_and_gradient_match_reverse_mode(short, design):
     out = _sensitivities(gamma, scenario)
     value, grad = eqx.filter_jit(jax.value_and_grad(cj.performance_index))(gamma, scenario)
     # The same controller on the same state: the same steps, except that a step right at
-    # the acceptance threshold may round the other way in the other compiled program.
-    np.testing.assert_allclose(out.value, value, rtol=1e-11)
+    # the acceptance threshold may round the other way in the other compiled program (or
+    # on another CPU), and the steps after it differ. Round-off has moved these counts by
+    # 1 (SSE4.2 code) and a 1-ulp design change moves a solve's by up to 5 of ~500: 1 % of
+    # the steps. J then moves by a fraction of its error at rtol 1e-10 (up to 1.6e-11
+    # against rtol 1e-13): 1e-10, not 1e-11.
+    np.testing.assert_allclose(out.value, value, rtol=1e-10)
     np.testing.assert_allclose(out.gradient, grad, rtol=1e-8, atol=1e-10 * float(jnp.max(jnp.abs(grad))))
-    assert abs(int(out.num_steps) - int(cj.cost_breakdown(gamma, scenario).num_steps)) <= 2
+    steps = int(cj.cost_breakdown(gamma, scenario).num_steps)
+    assert abs(int(out.num_steps) - steps) <= 0.01 * steps
 
 
 def test_directions_give_directional_derivatives(short):

@@ -90,8 +90,10 @@ def test_minimize_records_and_prints_the_slew(capsys):
 def test_starting_point_is_the_paper_start_on_the_paper_spacecraft():
     scenario, gamma0 = cj.starting_point(cj.Scenario())
     np.testing.assert_allclose(gamma0, UNIFORM, rtol=1e-14)
+    # The frozen weights come from a solve at rtol 1e-8 run elsewhere (other steps): they
+    # agree to the solve's tolerance, not to its last bits (w_s by 5.2e-10 measured).
     np.testing.assert_allclose(
-        [scenario.w_q, scenario.w_r, scenario.w_s], [CALIBRATED_W_Q, CALIBRATED_W_R, CALIBRATED_W_S], rtol=1e-9
+        [scenario.w_q, scenario.w_r, scenario.w_s], [CALIBRATED_W_Q, CALIBRATED_W_R, CALIBRATED_W_S], rtol=1e-8
     )
 
 
