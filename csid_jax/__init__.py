@@ -49,12 +49,8 @@ _jax.config.update("jax_enable_x64", True)
 from ._bfgs import ProjectedBFGS as ProjectedBFGS
 from ._closed_loop import ClosedLoop as ClosedLoop
 from ._closed_loop import StateLayout as StateLayout
-from ._closed_loop import closed_loop as closed_loop
-from ._closed_loop import initial_state as initial_state
-from ._closed_loop import reference_torque as reference_torque
 from ._closed_loop import reference_torque_amplitude as reference_torque_amplitude
 from ._closed_loop import rigid_inertia as rigid_inertia
-from ._closed_loop import state_scales as state_scales
 from ._constraints import ConstraintSet as ConstraintSet
 from ._design import DesignLayout as DesignLayout
 from ._design_file import SavedDesign as SavedDesign
@@ -63,7 +59,6 @@ from ._design_file import save_design as save_design
 from ._discrete_adjoint import DiscreteAdjoint as DiscreteAdjoint
 from ._discrete_adjoint import solve_final_state as solve_final_state
 from ._dynamics import FlexibleSpacecraft as FlexibleSpacecraft
-from ._dynamics import relative_gravity as relative_gravity
 from ._fea import BeamModel as BeamModel
 from ._fea import assemble as assemble
 from ._fea import beam_mass as beam_mass
@@ -79,6 +74,15 @@ from ._integrals import IntegralLayout as IntegralLayout
 from ._integrals import ModalIntegrals as ModalIntegrals
 from ._integrals import modal_integrals as modal_integrals
 from ._minimize import minimize as minimize
+from ._model import AbstractClosedLoop as AbstractClosedLoop
+from ._model import AbstractStateLayout as AbstractStateLayout
+from ._model import Model as Model
+from ._model import closed_loop as closed_loop
+from ._model import initial_state as initial_state
+from ._model import model_of as model_of
+from ._model import register_model as register_model
+from ._model import slew_check as slew_check
+from ._model import state_scales as state_scales
 from ._newton import ProjectedNewton as ProjectedNewton
 from ._objective import AbstractObjective as AbstractObjective
 from ._objective import PerformanceObjective as PerformanceObjective
@@ -90,6 +94,7 @@ from ._performance import CostBreakdown as CostBreakdown
 from ._performance import calibrate_weights as calibrate_weights
 from ._performance import cost_breakdown as cost_breakdown
 from ._performance import performance_index as performance_index
+from ._planar_trajectory import Trajectory as Trajectory
 from ._problem import Problem as Problem
 from ._problem import from_scaled as from_scaled
 from ._problem import to_scaled as to_scaled
@@ -116,12 +121,12 @@ from ._scenario_file import scenario_from_mapping as scenario_from_mapping
 from ._scenario_file import scenario_to_mapping as scenario_to_mapping
 from ._sensitivity import Sensitivities as Sensitivities
 from ._sensitivity import sensitivities as sensitivities
-from ._simulate import Trajectory as Trajectory
+from ._shared import reference_torque as reference_torque
+from ._shared import relative_gravity as relative_gravity
 from ._simulate import checkpoint_adjoint as checkpoint_adjoint
 from ._simulate import simulate as simulate
 from ._slew import SLEW_MISS_TOLERANCE as SLEW_MISS_TOLERANCE
 from ._slew import SlewCheck as SlewCheck
-from ._slew import slew_check as slew_check
 from ._spatial_dynamics import PointKinematics as PointKinematics
 from ._spatial_dynamics import SpatialBeam as SpatialBeam
 from ._spatial_dynamics import SpatialSpacecraft as SpatialSpacecraft
@@ -142,3 +147,6 @@ from ._uncertainty import paper_uncertainty as paper_uncertainty
 from ._uncertainty import uncertainty_from_mapping as uncertainty_from_mapping
 
 __version__ = "0.2.0"
+
+# Each model registers itself with the protocol (csid_jax._model) when imported.
+from . import _planar_model, _spatial_model  # noqa: E402, F401, I001

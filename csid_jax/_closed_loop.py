@@ -3,7 +3,6 @@ ODE vector field of a design, `closed_loop`."""
 
 from __future__ import annotations
 
-import functools
 from typing import Literal
 
 import equinox as eqx
@@ -13,10 +12,12 @@ from jaxtyping import Array, Float
 from ._dynamics import FlexibleSpacecraft
 from ._fea import BeamModel, beam_model
 from ._integrals import modal_integrals
+from ._model import AbstractClosedLoop, AbstractStateLayout
 from ._scenario import Scenario
+from ._shared import nominal_rigid_inertia, reference_torque
 
 
-class StateLayout(eqx.Module):
+class StateLayout(AbstractStateLayout):
     """Where each quantity lives in the flat ODE state (length `2 (3 + nu) + 9`).
 
     `[R, Phi, Theta, eta(nu), dR, dPhi, dTheta, deta(nu)]` of the flexible spacecraft,
@@ -62,18 +63,6 @@ class StateLayout(eqx.Module):
         return jnp.concatenate(parts)
 
 
-# The model protocol: the pipeline (J, its gradient, the optimizers, the sweep) asks for a
-# scenario's vector field, initial state and state scales through these three functions,
-# never for its model; a model registers its own for its scenario type
-# (`csid_jax._spatial_loop` for SpatialScenario).
-@functools.singledispatch
-def initial_state(scenario: Scenario) -> Float[Array, " state"]:
-    """The ODE state at t = 0 of `scenario`'s model: for the planar model see
-    [`csid_jax.StateLayout`][]: circular orbit, or at rest in inertial space when
-    `mu = 0`."""
-    return planar_initial_state(scenario)
-
-
 def planar_initial_state(scenario: Scenario) -> Float[Array, " state"]:
     """`initial_state` of the planar model."""
     s = scenario
@@ -83,13 +72,6 @@ def planar_initial_state(scenario: Scenario) -> Float[Array, " state"]:
     return StateLayout(s.n_modes).join(
         jnp.concatenate([rigid_q, s.eta0]), jnp.concatenate([rigid_u, s.eta_rate0]), rigid_q, rigid_u, jnp.zeros(3)
     )
-
-
-@functools.singledispatch
-def state_scales(scenario: Scenario) -> Float[Array, " state"]:
-    """The characteristic size of each state component of the scenario's model; for the
-    planar model see `planar_state_scales`."""
-    return planar_state_scales(scenario)
 
 
 def planar_state_scales(scenario: Scenario) -> Float[Array, " state"]:
@@ -149,29 +131,7 @@ def reference_torque_amplitude(scenario: Scenario, beam: BeamModel | None = None
     return 4 * scenario.slew_angle * inertia / scenario.slew_time**2
 
 
-def nominal_rigid_inertia(scenario: Scenario) -> Float[Array, ""]:
-    """I*, kg m^2: in-plane inertia of the rigid spacecraft with the uniform beam (xi = 1)
-    about its mass centre. The uniform beam of mass M = rho A0 L has moments
-    M (r_h + L/2) and M (r_h^2 + r_h L + L^2/3) about A* (no eigensolve)."""
-    s = scenario
-    beam = s.mass_per_length_ref * s.beam_length
-    first = beam * (s.hub_radius + 0.5 * s.beam_length)
-    second = beam * (s.hub_radius**2 + s.hub_radius * s.beam_length + s.beam_length**2 / 3)
-    return s.hub_inertia + second - first**2 / (s.hub_mass + beam)
-
-
-def reference_torque(t, amplitude, slew_time):
-    """Bang-bang T_rb(t): +T* on [0, t_m/2), -T* on [t_m/2, t_m), 0 after; N m."""
-    return jnp.where(t < 0.5 * slew_time, amplitude, jnp.where(t < slew_time, -amplitude, 0.0))
-
-
-def torque_switch_times(slew_time) -> Float[Array, " 2"]:
-    """Where `reference_torque` jumps, t_m/2 and t_m (s): the solves' step-size
-    controllers are told of them."""
-    return jnp.stack([0.5 * slew_time, slew_time])
-
-
-class ClosedLoop(eqx.Module):
+class ClosedLoop(AbstractClosedLoop):
     """Vector field `(t, y, args) -> dy/dt` of the flexible spacecraft, its rigid reference
     and the integrand of J, under the reference torque and output feedback:
 
@@ -213,6 +173,14 @@ class ClosedLoop(eqx.Module):
             jnp.stack([q[2] - q_ref[2], u[2] - u_ref[2]]),
         )
 
+    def structural_mass(self) -> Float[Array, ""]:
+        """The beam's mass M_B, kg."""
+        return self.flexible.beam.mass
+
+    def fastest_mode(self) -> Float[Array, ""]:
+        """The beam's highest kept natural frequency, rad/s."""
+        return jnp.max(self.flexible.beam.omega)
+
     def __call__(self, t, y, args):
         del args
         q, u, q_ref, u_ref, _ = self.layout.split(y)
@@ -221,23 +189,6 @@ class ClosedLoop(eqx.Module):
         accel_ref = self.flexible.rigid_accelerations(q_ref, u_ref, t_rb)
         rates = jnp.stack([r @ r for r in self.residuals(t, y, controls)])
         return jnp.concatenate([u, accel, u_ref, accel_ref, rates])
-
-
-def closed_loop(gamma: Float[Array, " n_design"], scenario: Scenario):
-    """The vector field of design `gamma` `(n_design,)` (the areas and gains of
-    `scenario.design`) in `scenario`'s model: a [`csid_jax.ClosedLoop`][] for a planar
-    Scenario, a [`csid_jax.SpatialClosedLoop`][] for a [`csid_jax.SpatialScenario`][].
-
-    **Raises:** `TypeError` for a gamma of no real dtype (bool, complex, strings),
-    `ValueError` for one of another shape or, where concrete, not finite."""
-    scenario.design.check(gamma)  # every model's door: before anything is traced
-    return model_closed_loop(scenario, gamma)
-
-
-@functools.singledispatch
-def model_closed_loop(scenario: Scenario, gamma: Float[Array, " n_design"]):
-    """`closed_loop` dispatched on the scenario's type (a model registers its own)."""
-    return planar_closed_loop(gamma, scenario)
 
 
 def planar_closed_loop(gamma: Float[Array, " n_design"], scenario: Scenario) -> ClosedLoop:

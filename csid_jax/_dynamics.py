@@ -27,24 +27,7 @@ from jaxtyping import Array, Float
 
 from ._fea import BeamModel
 from ._integrals import ModalIntegrals
-
-
-def relative_gravity(
-    mu: Float[Array, ""], r: Float[Array, " 2"], rho: Float[Array, "points 2"]
-) -> Float[Array, "points 2"]:
-    """g(r + rho) - g(r) for inverse-square gravity g(p) = -mu p / |p|^3, m/s^2.
-
-    Written so that no term of size |g| is subtracted from another: accurate to machine
-    precision *relative to the difference* even for |rho| / |r| ~ 1e-6.
-    """
-    d = r + rho
-    r2 = jnp.dot(r, r)
-    d2 = jnp.sum(d * d, axis=-1)
-    r1, d1 = jnp.sqrt(r2), jnp.sqrt(d2)
-    r_minus_d = -(2 * rho @ r + jnp.sum(rho * rho, axis=-1)) / (r1 + d1)
-    cube_diff = r_minus_d * (r2 + r1 * d1 + d2)  # r^3 - d^3
-    inv_cube_diff = cube_diff / (r2 * r1 * d2 * d1)  # 1/d^3 - 1/r^3
-    return -mu * (rho / (d2 * d1)[:, None] + r[None, :] * inv_cube_diff[:, None])
+from ._shared import relative_gravity
 
 
 def _inverse3(a: Float[Array, "3 3"]) -> Float[Array, "3 3"]:

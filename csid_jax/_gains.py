@@ -6,9 +6,9 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ._closed_loop import nominal_rigid_inertia
 from ._fea import beam_model
 from ._scenario import PAPER_GAINS, Scenario
+from ._shared import nominal_rigid_inertia
 
 
 def _gain_scales(scenario: Scenario) -> Float[Array, " n_gains"]:

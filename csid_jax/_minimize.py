@@ -105,6 +105,7 @@ def _run(problem, optimizer, z0, max_iter, gtol, state, callback, stop, verbose)
         record = OptimizationRecord(
             optimizer=optimizer.name,
             problem=problem.identity(),
+            gains={"names": list(layout.gain_names), "units": list(layout.gain_units)},
             iteration=0,
             state=opt_state,
             history=[{"f": f, "pg_norm": problem.projected_gradient_norm(z, g), "z": floats(z), "time": 0.0}],

@@ -23,11 +23,11 @@ import numpy as np
 from ._arguments import kind, real
 from ._design import DesignLayout
 from ._fea import beam_mass
+from ._model import slew_check
 from ._performance import cost_breakdown
 from ._scenario import Scenario
 from ._scenario_file import scenario_to_mapping
 from ._sensitivity import sensitivities
-from ._slew import slew_check
 from ._stiffness import solve_failure, start_failure
 
 

@@ -63,7 +63,7 @@ def cost_breakdown(
         gamma, scenario, diffrax.SaveAt(t1=True), adjoint, throw=throw, step_budget=step_budget
     )
     q_int, r_int, s_int = ys[-1, field.layout.costs]
-    m_b = field.flexible.beam.mass
+    m_b = field.structural_mass()
     mass = scenario.mass_weight * m_b
     q = 0.5 * scenario.w_q * q_int
     r = 0.5 * scenario.w_r * r_int

@@ -21,7 +21,7 @@ class OptimizationRecord(dict):
     iterations); `state` (the optimizer's); `history` (per iteration `f` = J, `pg_norm`,
     scaled `z` = [xi, log G], elapsed `time` s); `gamma` (the current design in physical
     units: xi_1..xi_n, then the gains, for the planar model G1 N m/rad, G2 N m s/rad,
-    G3 N/m, G4 N s/m); `J`; `beam_mass` kg; `elapsed` s; the counts `n_values` (J-only
+    G3 N/m, G4 N s/m); `gains` (the layout's gain `names` and `units`); `J`; `beam_mass` kg; `elapsed` s; the counts `n_values` (J-only
     evaluations), `n_gradients` (J + gradient), `n_failures`; `failures` (each failed
     trial: `iteration` during which it happened, `why`); `reason` (a
     [`csid_jax.StopReason`][], None while running).
@@ -75,9 +75,11 @@ class OptimizationRecord(dict):
 
     def _gains_text(self) -> str:
         gains = self.gains
-        if len(gains) != len(PLANAR_GAINS):
+        # The design layout's names and units; a record saved before they were: planar.
+        names = self.get("gains", {"names": PLANAR_GAINS, "units": PLANAR_GAIN_UNITS})
+        if len(gains) != len(names["names"]):
             return " ".join(f"{g:.4g}" for g in gains)
-        return ", ".join(f"{n} = {g:.4g} {u}" for n, g, u in zip(PLANAR_GAINS, gains, PLANAR_GAIN_UNITS, strict=True))
+        return ", ".join(f"{n} = {g:.4g} {u}" for n, g, u in zip(names["names"], gains, names["units"], strict=True))
 
     def summary(self) -> str:
         """A few lines: iterations and stop reason, J, the design in physical units, counts."""

@@ -287,6 +287,13 @@ class Scenario(eqx.Module):
         """Number of beam finite elements."""
         return self.n_sections * self.elements_per_section
 
+    @classmethod
+    def field_rules(cls) -> tuple[dict, dict]:
+        """`(floats, statics)` of this class: each float field's default and rule
+        ("positive", ...), each static field's default and allowed values (an int: the
+        least count). Scenario files and uncertainty read a model's fields from it."""
+        return _FLOATS, _STATICS
+
     @property
     def design(self) -> DesignLayout:
         """The layout of this scenario's design vector gamma: `n_sections` areas, then the

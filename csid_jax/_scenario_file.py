@@ -10,18 +10,20 @@ from pathlib import Path
 
 import numpy as np
 
-from ._scenario import _FLOATS, _STATICS, Scenario
-from ._spatial_scenario import _SPATIAL_FLOATS, _SPATIAL_STATICS, SpatialScenario
+from ._model import model_names, model_of
+from ._scenario import Scenario
 from ._starting_point import starting_point
 
 # Angles a file may give in degrees instead, converted to the field in radians.
 _DEGREES = {"slew_angle_deg": "slew_angle", "theta0_deg": "theta0", "roll0_deg": "roll0", "pitch0_deg": "pitch0"}
 _EXTRAS = ("model", "altitude", "calibrate_weights", "uncertain", "angles_beyond_turn", *_DEGREES)
-# The models a file may name (`model = "spatial"`): class, float fields, static fields.
-_MODELS = {
-    "planar": (Scenario, _FLOATS, _STATICS),
-    "spatial": (SpatialScenario, {**_FLOATS, **_SPATIAL_FLOATS}, {**_STATICS, **_SPATIAL_STATICS}),
-}
+
+
+def _models() -> dict:
+    """The models a file may name (`model = "spatial"`), from the model registry: name ->
+    (scenario class, float fields, static fields)."""
+    return {name: (cls, *cls.field_rules()) for name, cls in model_names().items()}
+
 # Float fields given as lists: their length.
 _LISTS = {"modes": "n_modes", "modes_out": "n_modes_out", "axis": "3"}
 _WEIGHTS = ("w_q", "w_r", "w_s")
@@ -128,9 +130,9 @@ def scenario_from_mapping(mapping: Mapping, source: str = "scenario mapping", ve
     if not isinstance(mapping, Mapping):
         raise ValueError(f"{source} must be a table of Scenario fields, got {type(mapping).__name__}.")
     model = mapping.get("model", "planar")
-    if not isinstance(model, str) or model not in _MODELS:
-        raise ValueError(f"{source}: model must be one of {', '.join(map(repr, _MODELS))}, got {_describe(model)}.")
-    cls, floats, statics = _MODELS[model]
+    if not isinstance(model, str) or model not in _models():
+        raise ValueError(f"{source}: model must be one of {', '.join(map(repr, _models()))}, got {_describe(model)}.")
+    cls, floats, statics = _models()[model]
     fields = {**floats, **statics}
     unknown = [k for k in mapping if k not in fields and k not in _EXTRAS]
     if unknown:
@@ -180,8 +182,8 @@ def scenario_to_mapping(scenario: Scenario) -> dict:
     `eta0_out`, `eta_rate0_out`, with `model = "spatial"`), and the static fields as they
     are. JSON and TOML can hold it, and `scenario_from_mapping` gives the same scenario
     back."""
-    model = next(name for name, (cls, _, _) in _MODELS.items() if type(scenario) is cls)
-    _, floats, statics = _MODELS[model]
+    model = model_of(scenario).name
+    _, floats, statics = _models()[model]
     out: dict = {} if model == "planar" else {"model": model}
     for name, (_, rule) in floats.items():
         value = getattr(scenario, name)
@@ -223,7 +225,7 @@ def _value(key, value, source, floats, statics):
 def _hint(key, known, model) -> str:
     # A field of another model is no typo: taking the closest name of this one would put
     # the value on the wrong field (hub_inertia_1 -> hub_inertia, J3).
-    owners = [name for name, (_, floats, statics) in _MODELS.items() if name != model and key in {**floats, **statics}]
+    owners = [name for name, (_, floats, statics) in _models().items() if name != model and key in {**floats, **statics}]
     if owners:
         return f"{key!r} (a field of model = {owners[0]!r}; add model = {owners[0]!r} to the file)"
     close = difflib.get_close_matches(str(key), known, n=1)

@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int
 
-from ._closed_loop import ClosedLoop, closed_loop, initial_state, state_scales
+from ._model import AbstractClosedLoop, closed_loop, initial_state, state_scales
 from ._scenario import Scenario
 from ._simulate import check_solution, solve
 
@@ -46,9 +46,9 @@ class _AugmentedField(eqx.Module):
     """d/dt [y, S (k, n), G (k, k)] of the closed loop, its sensitivities and the
     Gauss-Newton integral, flattened."""
 
-    params: ClosedLoop  # the field's arrays (None elsewhere)
-    d_params: ClosedLoop  # their tangents, each leaf with a leading axis of length k
-    static: ClosedLoop = eqx.field(static=True)
+    params: AbstractClosedLoop  # the field's arrays (None elsewhere)
+    d_params: AbstractClosedLoop  # their tangents, each leaf with a leading axis of length k
+    static: AbstractClosedLoop = eqx.field(static=True)
     sqrt_weights: Float[Array, " 3"]
 
     def __call__(self, t, state, args):
@@ -127,8 +127,9 @@ def sensitivities(
     costs = static.layout.costs
     half_weights = 0.5 * jnp.stack([scenario.w_q, scenario.w_r, scenario.w_s])
     s_final = final[n : n + k * n].reshape(k, n)
-    value = scenario.mass_weight * params.flexible.beam.mass + half_weights @ final[costs]
-    gradient = scenario.mass_weight * d_params.flexible.beam.mass + s_final[:, costs] @ half_weights
+    # The mass is a leaf of the field: its tangent is the same leaf of d_params.
+    value = scenario.mass_weight * params.structural_mass() + half_weights @ final[costs]
+    gradient = scenario.mass_weight * d_params.structural_mass() + s_final[:, costs] @ half_weights
     gauss_newton = final[n + k * n :].reshape(k, k)
     if not throw:
         nan_if_failed = jnp.where(succeeded, 1.0, jnp.nan)

@@ -35,9 +35,9 @@ import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 from jaxtyping import Array, Float
 
-from ._dynamics import relative_gravity
 from ._fea import BeamModel
 from ._rotation import skew
+from ._shared import relative_gravity
 
 
 class SpatialBeam(eqx.Module):

@@ -19,10 +19,9 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._closed_loop import initial_state, model_closed_loop, reference_torque, state_scales
-from ._dynamics import relative_gravity
 from ._fea import beam_model
 from ._frame import FrameBeam, frame_modes
+from ._model import AbstractClosedLoop, AbstractStateLayout
 from ._rotation import (
     quat_conjugate,
     quat_from_euler321,
@@ -30,6 +29,7 @@ from ._rotation import (
     rotation_matrix,
     rotation_vector,
 )
+from ._shared import reference_torque, relative_gravity
 from ._spatial_dynamics import AxialTorsionModes, SpatialSpacecraft, spatial_beam
 from ._spatial_scenario import SpatialScenario
 
@@ -38,7 +38,7 @@ from ._spatial_scenario import SpatialScenario
 QUATERNION_NORM_RATE = 0.1
 
 
-class SpatialStateLayout(eqx.Module):
+class SpatialStateLayout(AbstractStateLayout):
     """Where each quantity lives in the flat 3-D state:
 
     `[delta (3), q (4), eta (nu), ddelta (3), omega (3), deta (nu)]` of the flexible
@@ -127,7 +127,7 @@ def rigid_inertia_tensor(hub_inertia, hub_mass, hub_radius, point_mass, point_x)
     return jnp.diag(hub_inertia + jnp.stack([0.0 * transverse, transverse, transverse]))
 
 
-class SpatialClosedLoop(eqx.Module):
+class SpatialClosedLoop(AbstractClosedLoop):
     """Vector field `(t, y, args) -> dy/dt` of the 3-D flexible spacecraft, its rigid
     reference and the integrand of J, under the reference torque (`reference_torque`)
     and output feedback:
@@ -190,6 +190,14 @@ class SpatialClosedLoop(eqx.Module):
         rate = self.slew_acceleration * jnp.where(t < half, t, jnp.where(t < self.slew_time, self.slew_time - t, 0.0))
         i_k = self.reference_inertia @ self.slew_axis
         return alpha * i_k + rate**2 * jnp.cross(self.slew_axis, i_k)
+
+    def structural_mass(self) -> Float[Array, ""]:
+        """The beam's mass M_B, kg."""
+        return self.flexible.beam.mass
+
+    def fastest_mode(self) -> Float[Array, ""]:
+        """The highest kept natural frequency, rad/s (the families are concatenated, not sorted)."""
+        return jnp.max(self.flexible.beam.omega)
 
     def controls(self, t, y, errors=None):
         """`(T (3,), T_rb (3,), F (2,))`: hub torque and reference torque in hub axes
@@ -334,11 +342,6 @@ def _n_modes(scenario) -> int:
     return scenario.n_modes + scenario.n_modes_out + scenario.n_modes_axial + scenario.n_modes_torsion
 
 
-@model_closed_loop.register
-def _(scenario: SpatialScenario, gamma):
-    return spatial_closed_loop(gamma, scenario)
-
-
 def spatial_closed_loop(gamma, scenario) -> SpatialClosedLoop:
     """The [`csid_jax.SpatialClosedLoop`][] of design `gamma` `(n_design,)` in a
     [`csid_jax.SpatialScenario`][]."""
@@ -364,7 +367,6 @@ def spatial_closed_loop(gamma, scenario) -> SpatialClosedLoop:
     )
 
 
-@initial_state.register
 def spatial_initial_state(scenario: SpatialScenario) -> Float[Array, " state"]:
     """The 3-D state at t = 0: A* on the circular orbit (delta = 0), attitude (roll0,
     pitch0, theta0) relative to the orbital frame (3-2-1), body rates relative to it
@@ -384,7 +386,6 @@ def spatial_initial_state(scenario: SpatialScenario) -> Float[Array, " state"]:
     return layout.join((zero, q, eta, zero, omega, eta_dot), (zero, q, zero, omega), jnp.zeros(3))
 
 
-@state_scales.register
 def spatial_state_scales(scenario: SpatialScenario) -> Float[Array, " state"]:
     """Characteristic size of each 3-D state component (`atol * scales` is its absolute
     tolerance): delta 1 m, q 1, eta 1e-3, ddelta 1e-3 m/s, omega 1e-2 rad/s; the cost

@@ -149,6 +149,11 @@ class SpatialScenario(Scenario):
         values["hub_inertia_1"] = _check_triangle(values["hub_inertia_1"], values["hub_inertia_2"], values["hub_inertia"])
         return values
 
+    @classmethod
+    def field_rules(cls) -> tuple[dict, dict]:
+        """`(floats, statics)`: the planar fields' and the 3-D model's own."""
+        return {**_FLOATS, **_SPATIAL_FLOATS}, {**_STATICS, **_SPATIAL_STATICS}
+
     @property
     def hub_inertias(self) -> Float[Array, " 3"]:
         """The hub's principal inertias (J1, J2, J3) about a1, a2, a3 through A*, kg m^2."""

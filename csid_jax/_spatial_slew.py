@@ -7,16 +7,15 @@ import diffrax
 import equinox as eqx
 import jax.numpy as jnp
 
-from ._closed_loop import closed_loop, initial_state
+from ._model import closed_loop, initial_state
 from ._rotation import quat_from_matrix, rotation_matrix, rotation_vector
 from ._simulate import solve
-from ._slew import SlewCheck, model_slew_check
+from ._slew import SlewCheck
 from ._spatial_loop import circular_orbit, orbital_frame
 from ._spatial_scenario import SpatialScenario
 
 
-@model_slew_check.register
-def spatial_slew_check(scenario: SpatialScenario, gamma) -> SlewCheck:
+def spatial_slew_check(gamma, scenario: SpatialScenario) -> SlewCheck:
     """The turn of the design's rigid reference from t = 0 to t_m relative to its orbital
     frame, as a rotation vector phi in hub axes, against `slew_angle` about the slew axis
     k: `reference_end` = phi . k, `off_axis` = |phi - (phi . k) k| (rad). The reference

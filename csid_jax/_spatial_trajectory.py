@@ -9,7 +9,7 @@ import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from ._rotation import euler321, quat_from_matrix, rotation_matrix
-from ._simulate import model_trajectory, readable_summary
+from ._simulate import readable_summary
 from ._spatial_loop import SpatialClosedLoop, circular_orbit, orbital_frame
 
 
@@ -86,8 +86,8 @@ def _attitude_in_orbit_frame(t, delta, q, field: SpatialClosedLoop):
     return euler321(quat_from_matrix(c_eb))
 
 
-@model_trajectory.register
-def _(field: SpatialClosedLoop, ts, ys, sol, succeeded) -> SpatialTrajectory:
+def spatial_trajectory(field: SpatialClosedLoop, ts, ys, sol, succeeded) -> SpatialTrajectory:
+    """The 3-D model's [`csid_jax.SpatialTrajectory`][] of a solved [`csid_jax.SpatialClosedLoop`][]."""
     (delta, q, eta, delta_dot, omega, eta_dot), (d_ref, q_ref, _, _), costs = jax.vmap(field.layout.split)(ys)
     errors = jax.vmap(field.errors)(ts, ys)
     torque, t_rb, force = jax.vmap(field.controls)(ts, ys)

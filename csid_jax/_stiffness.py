@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._closed_loop import closed_loop, initial_state
+from ._model import attitude_inertia, closed_loop, initial_state
 from ._scenario import Scenario
 
 STABILITY_RADIUS = {"dopri8": 5.51, "tsit5": 3.55, "dopri5": 3.40}
@@ -50,8 +50,7 @@ class Stiffness(NamedTuple):
 def _jacobian(gamma, scenario: Scenario):
     field = closed_loop(gamma, scenario)
     jacobian = jax.jacfwd(lambda y: field(jnp.zeros(()), y, None))(initial_state(scenario))
-    # The highest kept mode: the 3-D model's families are concatenated, not sorted.
-    return jacobian, jnp.max(field.flexible.beam.omega)
+    return jacobian, field.fastest_mode()
 
 
 def stiffness(gamma, scenario: Scenario) -> Stiffness:
@@ -119,23 +118,13 @@ def solve_failure(gamma, scenario: Scenario, steps: int, limit: int) -> str:
     return f"the solve failed after {steps} steps: its state became non-finite (NaN or inf)"
 
 
-def hub_inertia_about_centre(xi, scenario: Scenario) -> float:
-    """J3 + the undeformed beam's inertia about the hub centre A*, kg m^2: the attitude's
-    diagonal entry of the mass matrix (closed form, section by section; no JAX)."""
-    xi = np.asarray(xi, dtype=np.float64)
-    r_h, length = float(scenario.hub_radius), float(scenario.beam_length)
-    ends = r_h + length * np.arange(xi.size + 1) / xi.size
-    moments = (ends[1:] ** 3 - ends[:-1] ** 3) / 3  # int (r_h + x)^2 dx over each section
-    return float(scenario.hub_inertia) + float(scenario.density * scenario.area_ref) * float(xi @ moments)
-
-
 def start_failure(gamma, scenario: Scenario) -> str | None:
     """Why a solve of `gamma` surely cannot finish within `Scenario.max_steps`, from the hub
     feedback alone (numpy, no compile), or None. The attitude loop's fastest rate is at
     least G2 / M and sqrt(G1 / M) (M the attitude's mass-matrix entry; e^T M^-1 e >= 1 /
     e^T M e) once these gains dominate, which they must for the bound to bind."""
     gamma = np.asarray(gamma, dtype=np.float64)
-    inertia = hub_inertia_about_centre(scenario.design.areas(gamma), scenario)
+    inertia = attitude_inertia(scenario.design.areas(gamma), scenario)
     g1, g2 = scenario.design.gains(gamma)[:2]  # the attitude gains
     rate = max(g2 / inertia, math.sqrt(max(g1, 0.0) / inertia))
     steps = float(scenario.t_final) * rate / STABILITY_RADIUS[scenario.solver]

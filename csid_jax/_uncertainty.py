@@ -18,9 +18,9 @@ from jaxtyping import Array, Float
 from scipy import stats
 from scipy.stats import qmc
 
+from ._model import model_names
 from ._scenario import _FLOATS, EARTH_RADIUS, Scenario, _is_concrete
 from ._scenario_file import read_toml
-from ._spatial_scenario import _SPATIAL_FLOATS, SpatialScenario
 
 DISTRIBUTIONS = ("normal", "uniform", "lognormal")
 SAMPLING = ("sobol", "lhs", "random")
@@ -58,7 +58,7 @@ def float_rules(scenario: Scenario | type[Scenario]) -> dict[str, str]:
     """Every scalar float of `scenario`'s class (or of the class itself): name -> its rule
     ("positive", ...)."""
     cls = scenario if isinstance(scenario, type) else type(scenario)
-    floats = {**_FLOATS, **(_SPATIAL_FLOATS if issubclass(cls, SpatialScenario) else {})}
+    floats, _ = cls.field_rules()
     return {name: rule for name, (_, rule) in floats.items() if rule in _LOWER}
 
 
@@ -512,7 +512,7 @@ def load_uncertainty(path, default: Uncertainty | None = None) -> Uncertainty:
         raise ValueError(f"Scenario file {path} has no [uncertain] table of uncertain fields.")
     source = f"Scenario file {path}: [uncertain]"
     uncertainty = uncertainty_from_mapping(table["uncertain"], source)
-    cls = SpatialScenario if table.get("model") == "spatial" else Scenario
+    cls = model_names().get(table.get("model", "planar"), Scenario)  # load_scenario refuses an unknown model
     rules = float_rules(cls)
     unknown = [name for name in uncertainty.names if name not in rules]
     if unknown:

@@ -1,6 +1,7 @@
 """The repository's import graph: the library's modules form no circle, each layer imports
-only the layers below it (csid_jax < experiments < benchmarks < tests), and nothing outside
-the library reaches into its private modules."""
+only the layers below it (csid_jax < experiments < benchmarks < tests), nothing outside
+the library reaches into its private modules, and inside the library the solve knows no
+model and neither model knows the other (they meet in the protocol, csid_jax._model)."""
 
 import ast
 from pathlib import Path
@@ -80,3 +81,51 @@ def test_each_layer_imports_only_the_layers_below_it_and_no_private_module(packa
                 if any(part.startswith("_") for part in name.split(".")[1:2]):
                     wrong.append(f"{path.relative_to(ROOT)} imports the private {name}")
     assert not wrong, "\n".join(wrong)
+
+
+# Rules inside the library: each family of modules and the library modules it must not
+# import (directly). The model protocol (csid_jax._model) stands between them.
+PLANAR = {"_closed_loop", "_dynamics", "_integrals", "_planar_model", "_planar_slew", "_planar_trajectory"}
+SPATIAL = {"_spatial_dynamics", "_spatial_loop", "_spatial_model", "_spatial_scenario", "_spatial_slew",
+           "_spatial_trajectory", "_frame", "_rotation"}  # fmt: skip
+SOLVE = {"_model", "_shared", "_simulate", "_discrete_adjoint", "_sensitivity", "_performance", "_stiffness", "_slew"}
+RULES = {
+    "the solve and the protocol know no model": (SOLVE, PLANAR | SPATIAL),
+    "the 3-D model does not know the planar one": (SPATIAL, PLANAR),
+    "the planar model does not know the 3-D one": (PLANAR, SPATIAL),
+}
+
+
+def _library_graph() -> dict[str, set[str]]:
+    """Private module name (`_simulate`) -> the private library modules it imports."""
+    modules = _modules("csid_jax")
+    return {
+        m.split(".")[-1]: {n.split(".")[1] for n in _imports(m, p) if n.startswith("csid_jax._")}
+        for m, p in modules.items()
+        if m != "csid_jax"
+    }
+
+
+def _violations(graph: dict[str, set[str]]) -> list[str]:
+    return [
+        f"{rule}: {module} imports {name}"
+        for rule, (family, forbidden) in RULES.items()
+        for module in sorted(family & set(graph))
+        for name in sorted(graph[module] & forbidden)
+    ]
+
+
+def test_the_library_families_keep_their_import_rules():
+    graph = _library_graph()
+    assert set().union(PLANAR, SPATIAL, SOLVE) <= set(graph), "a module named in the rules is gone"
+    assert not _violations(graph), "\n".join(_violations(graph))
+
+
+def test_a_planted_violation_of_a_family_rule_is_found():
+    """The rules are live: the 3-D loop importing the planar closed loop, or the solve
+    importing the 3-D model, is reported."""
+    graph = _library_graph()
+    planted = {**graph, "_spatial_loop": graph["_spatial_loop"] | {"_closed_loop"}}
+    assert _violations(planted) == ["the 3-D model does not know the planar one: _spatial_loop imports _closed_loop"]
+    planted = {**graph, "_simulate": graph["_simulate"] | {"_spatial_loop"}}
+    assert _violations(planted) == ["the solve and the protocol know no model: _simulate imports _spatial_loop"]

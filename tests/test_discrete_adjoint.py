@@ -11,7 +11,8 @@ import pytest
 
 import csid_jax as cj
 from csid_jax._discrete_adjoint import _solve, _step_end, runge_kutta_step
-from csid_jax._simulate import SOLVERS, state_scales, torque_switch_times
+from csid_jax._shared import torque_switch_times
+from csid_jax._simulate import SOLVERS, state_scales
 
 from .helpers import central_difference
 
@@ -189,7 +190,10 @@ def test_vmap_of_the_gradient_over_designs_with_different_step_counts():
     gradient must be its own (to 1e-9: batched kernels round differently)."""
     sc = _loose()
     designs = _designs()
-    batch = jnp.stack([designs["uniform"], designs["random"]])
+    # Designs far apart in steps (uniform 512-513, tailored 484): round-off moves a count
+    # by a few steps from CPU to CPU (uniform and random took 512 and 513 steps with AVX2
+    # code, 513 and 507 with SSE4.2 code), so two close counts may coincide elsewhere.
+    batch = jnp.stack([designs["uniform"], designs["tailored"]])
     steps = [int(cj.cost_breakdown(g, sc).num_steps) for g in batch]
     assert steps[0] != steps[1]
     batched = jax.jit(jax.vmap(jax.grad(lambda x: cj.performance_index(x, sc))))(batch)

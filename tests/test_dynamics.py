@@ -173,7 +173,8 @@ def test_rigid_reference_conserves_energy_and_momentum():
     """The rigid reference (closed-form 3x3 solve) checked on its own invariants."""
     import diffrax
 
-    from csid_jax._simulate import mechanical_energy_and_momentum, solve
+    from csid_jax._planar_trajectory import mechanical_energy_and_momentum
+    from csid_jax._simulate import solve
 
     sc = cj.Scenario(slew_angle=0.0, t_final=60.0, theta_rate0=0.01, rtol=1e-11, atol=1e-11)
     field = cj.closed_loop(FREE, sc)

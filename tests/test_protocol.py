@@ -1,0 +1,214 @@
+"""The model protocol (csid_jax._model): a third model, written here and registered in
+this file alone, gets J, jax.grad, simulate, the slew check and minimize with no library
+file edited; a Scenario subclass that registers nothing is refused; the registry's own
+refusals.
+
+The third model is a rigid hub with a rigid boom (no flexibility, no orbit): I theta'' =
+T, I = J3 + the boom's inertia about the hub centre, under the bang-bang torque T_rb that
+slews the nominal (uniform-boom) body of inertia I*, and the attitude feedback
+T = T_rb - G1 (theta - theta_ref) - G2 (dtheta - dtheta_ref); its reference is that
+nominal rigid body. The checks: the reference ends exactly on the command (the closed
+form T* t_m^2 / (4 I*) = slew_angle), and dJ/dgamma equals central differences.
+"""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jaxtyping import Array, Float
+
+import csid_jax as cj
+
+from .helpers import central_difference
+
+
+class RigidScenario(cj.Scenario):
+    """The paper's fields; its design is the boom's areas and the two attitude gains."""
+
+    @property
+    def design(self) -> cj.DesignLayout:
+        return cj.DesignLayout(self.n_sections, gain_names=("G1", "G2"), gain_units=("N m/rad", "N m s/rad"))
+
+
+class RigidLayout(cj.AbstractStateLayout):
+    """[theta, dtheta, theta_ref, dtheta_ref, Q, R, S]."""
+
+    @property
+    def size(self) -> int:
+        return 7
+
+    @property
+    def costs(self) -> slice:
+        return slice(4, 7)
+
+
+def _inertia(xi, s, xp):
+    """J3 + the rigid boom's inertia about the hub centre, kg m^2 (sections of equal length)."""
+    ends = s.hub_radius + s.beam_length * xp.arange(xi.shape[0] + 1) / xi.shape[0]
+    return s.hub_inertia + s.density * s.area_ref * xi @ ((ends[1:] ** 3 - ends[:-1] ** 3) / 3)
+
+
+class RigidClosedLoop(cj.AbstractClosedLoop):
+    inertia: Float[Array, ""]
+    reference_inertia: Float[Array, ""]
+    mass: Float[Array, ""]
+    gains: Float[Array, " 2"]
+    torque_amplitude: Float[Array, ""]
+    slew_time: Float[Array, ""]
+    layout: RigidLayout
+
+    def controls(self, t, y):
+        t_rb = cj.reference_torque(t, self.torque_amplitude, self.slew_time)
+        return t_rb - self.gains[0] * (y[0] - y[2]) - self.gains[1] * (y[1] - y[3]), t_rb
+
+    def residuals(self, t, y, controls=None):
+        torque, t_rb = self.controls(t, y) if controls is None else controls
+        return jnp.zeros(1), jnp.stack([torque - t_rb]), jnp.stack([y[0] - y[2], y[1] - y[3]])
+
+    def structural_mass(self):
+        return self.mass
+
+    def fastest_mode(self):
+        return jnp.sqrt(self.gains[0] / self.inertia)  # no structure: the attitude loop's
+
+    def __call__(self, t, y, args):
+        del args
+        torque, t_rb = controls = self.controls(t, y)
+        rates = jnp.stack([r @ r for r in self.residuals(t, y, controls)])
+        accelerations = jnp.stack([y[1], torque / self.inertia, y[3], t_rb / self.reference_inertia])
+        return jnp.concatenate([accelerations, rates])
+
+
+def rigid_closed_loop(gamma, scenario) -> RigidClosedLoop:
+    xi, gains = scenario.design.split(jnp.asarray(gamma, dtype=jnp.float64))
+    nominal = _inertia(jnp.ones(scenario.n_sections), scenario, jnp)
+    return RigidClosedLoop(
+        inertia=_inertia(xi, scenario, jnp),
+        reference_inertia=nominal,
+        mass=cj.beam_mass(xi, scenario),
+        gains=gains,
+        torque_amplitude=4 * scenario.slew_angle * nominal / scenario.slew_time**2,
+        slew_time=scenario.slew_time,
+        layout=RigidLayout(),
+    )
+
+
+def rigid_initial_state(s):
+    zero = jnp.zeros(())
+    return jnp.stack([s.theta0, s.theta_rate0, s.theta0, s.theta_rate0, zero, zero, zero])
+
+
+def rigid_state_scales(s):
+    return jnp.concatenate([jnp.array([1.0, 1e-2, 1.0, 1e-2]), 1.0 / jnp.stack([s.w_q, s.w_r, s.w_s])])
+
+
+class RigidTrajectory(eqx.Module):
+    t: Float[Array, " times"]
+    theta: Float[Array, " times"]
+    theta_ref: Float[Array, " times"]
+    torque: Float[Array, " times"]
+    succeeded: object
+
+
+def rigid_trajectory(field, ts, ys, sol, succeeded):
+    torque, _ = jax.vmap(field.controls)(ts, ys)
+    return RigidTrajectory(t=ts, theta=ys[:, 0], theta_ref=ys[:, 2], torque=torque, succeeded=succeeded)
+
+
+def rigid_slew_check(gamma, scenario):
+    # A rigid body of inertia I* under +-T* for t_m / 2 each turns by T* t_m^2 / (4 I*).
+    field = rigid_closed_loop(gamma, scenario)
+    turn = field.torque_amplitude * scenario.slew_time**2 / (4 * field.reference_inertia)
+    return cj.SlewCheck(
+        commanded=scenario.theta0 + scenario.slew_angle,
+        reference_end=scenario.theta0 + turn,
+        slew_angle=jnp.asarray(scenario.slew_angle),
+    )
+
+
+cj.register_model(
+    RigidScenario,
+    cj.Model(
+        name="rigid hub (tests)",
+        closed_loop=rigid_closed_loop,
+        initial_state=rigid_initial_state,
+        state_scales=rigid_state_scales,
+        trajectory=rigid_trajectory,
+        slew_check=rigid_slew_check,
+        attitude_inertia=lambda xi, s: float(_inertia(np.asarray(xi, dtype=float), s, np)),
+    ),
+)
+
+_J = jax.jit(cj.performance_index)
+SCENARIO = RigidScenario(mu=0.0, orbit_radius=1.0, t_final=40.0, slew_time=30.0, n_sections=3)
+GAMMA = jnp.array([1.2, 1.0, 0.8, 1.5, 15.0])
+
+
+def test_a_third_model_gives_j_its_gradient_and_a_trajectory():
+    J, gradient = jax.jit(jax.value_and_grad(cj.performance_index))(GAMMA, SCENARIO)
+    assert np.isfinite(float(J)) and float(J) > 0
+    for i in range(GAMMA.shape[0]):  # the adjoint against central differences
+        fd = central_difference(lambda g: float(_J(g, SCENARIO)), GAMMA, i)
+        np.testing.assert_allclose(float(gradient[i]), fd, rtol=1e-5, atol=1e-9)
+    trajectory = cj.simulate(GAMMA, SCENARIO, jnp.linspace(0.0, 40.0, 9))
+    assert isinstance(trajectory, RigidTrajectory) and bool(trajectory.succeeded)
+    # The nominal reference ends on the command, and stays there (the closed form).
+    np.testing.assert_allclose(float(trajectory.theta_ref[-1]), float(SCENARIO.theta0 + SCENARIO.slew_angle), atol=1e-8)
+    assert bool(cj.slew_check(GAMMA, SCENARIO).ok)
+    # The mass term charges the model's structural mass.
+    heavy = eqx.tree_at(lambda s: s.mass_weight, SCENARIO, 1.0)
+    np.testing.assert_allclose(
+        float(cj.performance_index(GAMMA, heavy) - J), float(cj.beam_mass(GAMMA[:3], SCENARIO)), rtol=1e-9
+    )
+
+
+def test_a_third_model_is_optimized_by_minimize():
+    problem = cj.Problem(SCENARIO, cj.ConstraintSet("CU"))
+    z0 = SCENARIO.design.to_scaled(GAMMA)
+    record = cj.minimize(problem, cj.ProjectedGaussNewton(), z0, max_iter=3)
+    assert record.J < float(cj.performance_index(GAMMA, SCENARIO))
+    assert record.slew is not None and record.slew.ok
+    assert record.gains.shape == (2,) and "G2 = " in record.summary() and "N m s/rad" in record.summary()
+
+
+def test_a_scenario_subclass_that_registers_nothing_is_refused():
+    """It would otherwise run its parent's model silently."""
+
+    class Unregistered(cj.Scenario):
+        pass
+
+    scenario = Unregistered()
+    for call in (
+        lambda: cj.performance_index(cj.initial_design("uniform"), scenario),
+        lambda: cj.simulate(cj.initial_design("uniform"), scenario),
+        lambda: cj.initial_state(scenario),
+        lambda: cj.slew_check(cj.initial_design("uniform"), scenario),
+    ):
+        with pytest.raises(TypeError, match="No model is registered for Unregistered.*register_model"):
+            call()
+
+
+def test_the_registry_refuses_what_it_cannot_serve():
+    model = cj.model_of(cj.Scenario())
+    with pytest.raises(ValueError, match="has a model already"):
+        cj.register_model(cj.Scenario, model)
+    with pytest.raises(TypeError, match="Scenario subclass"):
+        cj.register_model(dict, model)
+    with pytest.raises(TypeError, match="csid_jax.Model"):
+        cj.register_model(type("Other", (cj.Scenario,), {}), "planar")
+    with pytest.raises(TypeError, match="expected a csid_jax.Scenario"):
+        cj.model_of({"hub_mass": 1.0})
+    assert cj.model_of(cj.SpatialScenario()).name == "spatial" and model.name == "planar"
+
+
+def test_the_discrete_adjoint_serves_the_third_model_exactly():
+    """The default adjoint's gradient equals diffrax's reverse mode through the same steps
+    (to 1e-9, as for the planar and 3-D models)."""
+    reverse = jax.grad(lambda g: cj.performance_index(g, SCENARIO, adjoint=diffrax.RecursiveCheckpointAdjoint()))
+    np.testing.assert_allclose(
+        np.asarray(jax.grad(cj.performance_index)(GAMMA, SCENARIO)), np.asarray(reverse(GAMMA)), rtol=1e-9
+    )
