@@ -85,7 +85,6 @@ from ._model import slew_check as slew_check
 from ._model import state_scales as state_scales
 from ._newton import ProjectedNewton as ProjectedNewton
 from ._objective import AbstractObjective as AbstractObjective
-from ._objective import PerformanceObjective as PerformanceObjective
 from ._optax_projected import OptaxProjected as OptaxProjected
 from ._optimizer import AbstractOptimizer as AbstractOptimizer
 from ._optimizer import StopReason as StopReason
@@ -94,6 +93,7 @@ from ._performance import CostBreakdown as CostBreakdown
 from ._performance import calibrate_weights as calibrate_weights
 from ._performance import cost_breakdown as cost_breakdown
 from ._performance import performance_index as performance_index
+from ._performance_objective import PerformanceObjective as PerformanceObjective
 from ._planar_trajectory import Trajectory as Trajectory
 from ._problem import Problem as Problem
 from ._problem import from_scaled as from_scaled

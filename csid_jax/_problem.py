@@ -19,7 +19,7 @@ import numpy as np
 from ._arguments import describe_error, kind
 from ._constraints import ConstraintSet
 from ._design import DesignLayout
-from ._objective import AbstractObjective, EvaluationFailed, PerformanceObjective
+from ._objective import AbstractObjective, EvaluationFailed, scenario_objective
 from ._scenario import Scenario
 
 
@@ -76,7 +76,7 @@ class Problem:
                 f"project(xi), bounds() and mass_fixed; got {kind(constraint)}."
             )
         if isinstance(objective, Scenario):
-            objective = PerformanceObjective(objective, trial_step_factor=trial_step_factor)
+            objective = scenario_objective(objective, trial_step_factor=trial_step_factor)
         elif trial_step_factor != 2.0:
             raise TypeError(
                 "Problem: trial_step_factor is the simulated J's setting; give it to "

@@ -13,14 +13,9 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ._arguments import real
-from ._objective import (
-    AbstractObjective,
-    EvaluationFailed,
-    PerformanceObjective,
-    exact_hessian,
-    first_call,
-)
+from ._objective import AbstractObjective, EvaluationFailed, exact_hessian, first_call
 from ._performance import cost_breakdown
+from ._performance_objective import PerformanceObjective
 from ._scenario import Scenario
 from ._sensitivity import sensitivities
 from ._simulate import simulate

@@ -89,11 +89,16 @@ PLANAR = {"_closed_loop", "_dynamics", "_integrals", "_planar_model", "_planar_s
 SPATIAL = {"_spatial_dynamics", "_spatial_loop", "_spatial_model", "_spatial_scenario", "_spatial_slew",
            "_spatial_trajectory", "_frame", "_rotation"}  # fmt: skip
 SOLVE = {"_model", "_shared", "_simulate", "_discrete_adjoint", "_sensitivity", "_performance", "_stiffness", "_slew"}
+OPTIMIZERS = {"_bfgs", "_gauss_newton", "_newton", "_spg", "_two_metric", "_paper_descent", "_optax_projected",
+              "_optimizer", "_line_search", "_minimize", "_record", "_registry", "_run_checks", "_problem", "_stop"}  # fmt: skip
+SIMULATION = SOLVE - {"_slew"} | {"_performance_objective"} | PLANAR | SPATIAL
 RULES = {
     "the solve and the protocol know no model": (SOLVE, PLANAR | SPATIAL),
     "the 3-D model does not know the planar one": (SPATIAL, PLANAR),
     "the planar model does not know the 3-D one": (PLANAR, SPATIAL),
 }
+# Rules on everything a module imports, directly or through others.
+TRANSITIVE_RULES = {"the optimizers know no simulation": (OPTIMIZERS, SIMULATION)}
 
 
 def _library_graph() -> dict[str, set[str]]:
@@ -106,18 +111,35 @@ def _library_graph() -> dict[str, set[str]]:
     }
 
 
+def _reach(graph: dict[str, set[str]], module: str) -> set[str]:
+    """Every module `module` imports, directly or through others."""
+    seen, todo = set(), [module]
+    while todo:
+        for name in graph.get(todo.pop(), ()):
+            if name not in seen:
+                seen.add(name)
+                todo.append(name)
+    return seen
+
+
 def _violations(graph: dict[str, set[str]]) -> list[str]:
-    return [
+    direct = [
         f"{rule}: {module} imports {name}"
         for rule, (family, forbidden) in RULES.items()
         for module in sorted(family & set(graph))
         for name in sorted(graph[module] & forbidden)
     ]
+    return direct + [
+        f"{rule}: {module} reaches {name}"
+        for rule, (family, forbidden) in TRANSITIVE_RULES.items()
+        for module in sorted(family & set(graph))
+        for name in sorted(_reach(graph, module) & forbidden)
+    ]
 
 
 def test_the_library_families_keep_their_import_rules():
     graph = _library_graph()
-    assert set().union(PLANAR, SPATIAL, SOLVE) <= set(graph), "a module named in the rules is gone"
+    assert set().union(PLANAR, SPATIAL, SOLVE, OPTIMIZERS, SIMULATION) <= set(graph), "a module named in the rules is gone"
     assert not _violations(graph), "\n".join(_violations(graph))
 
 
@@ -129,3 +151,7 @@ def test_a_planted_violation_of_a_family_rule_is_found():
     assert _violations(planted) == ["the 3-D model does not know the planar one: _spatial_loop imports _closed_loop"]
     planted = {**graph, "_simulate": graph["_simulate"] | {"_spatial_loop"}}
     assert _violations(planted) == ["the solve and the protocol know no model: _simulate imports _spatial_loop"]
+    planted = {**graph, "_problem": graph["_problem"] | {"_performance_objective"}}  # as it did before the split
+    found = _violations(planted)
+    assert "the optimizers know no simulation: _problem reaches _simulate" in found
+    assert all(line.startswith("the optimizers know no simulation") for line in found)
