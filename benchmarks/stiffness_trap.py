@@ -17,7 +17,7 @@ with the default explicit Dopri8 at the default tolerances (rtol = atol = 1e-8),
 (b) again with diffrax's implicit Kvaerno5 (an L-stable ESDIRK; VeryChord Newton with
 the step controller's tolerances; (a) too, to tell its order from the stiffness), which the project's solve path cannot name:
 `Scenario.solver` takes only `csid_jax.SOLVERS` (explicit methods). That solve is made
-here with the same controller as `csid_jax._simulate.solve` (PID, per-component atol
+here with the same controller as `csid_jax._solve._simulate.solve` (PID, per-component atol
 `atol * state_scales`, told of the torque switches), forward only. With `--tight` (the
 default; `--no-tight` skips it) (a), (b) and (c) are also solved at rtol = atol = 1e-10,
 so that the model's effect on J can be told from the solver's error at 1e-8.

@@ -35,7 +35,7 @@ from typing import Any
 import equinox as eqx
 from jaxtyping import Array, Float
 
-from ._scenario import Scenario
+from ._scenario._scenario import Scenario
 from ._shared import torque_switch_times
 
 

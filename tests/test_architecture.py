@@ -83,17 +83,23 @@ def test_each_layer_imports_only_the_layers_below_it_and_no_private_module(packa
     assert not wrong, "\n".join(wrong)
 
 
-# Rules inside the library: each family of modules and the library modules it must not
-# import (directly). The model protocol (csid_jax._model) stands between them.
-PLANAR = {"_closed_loop", "_dynamics", "_integrals", "_planar_model", "_planar_slew", "_planar_trajectory"}
-SPATIAL = {"_spatial_dynamics", "_spatial_loop", "_spatial_model", "_spatial_scenario", "_spatial_slew",
-           "_spatial_trajectory", "_frame", "_rotation"}  # fmt: skip
-SOLVE = {"_model", "_shared", "_simulate", "_discrete_adjoint", "_sensitivity", "_performance", "_stiffness", "_slew"}
-OPTIMIZERS = {"_bfgs", "_gauss_newton", "_newton", "_spg", "_two_metric", "_paper_descent", "_optax_projected",
-              "_optimizer", "_line_search", "_minimize", "_record", "_registry", "_run_checks", "_problem", "_stop"}  # fmt: skip
-SIMULATION = SOLVE - {"_slew"} | {"_performance_objective"} | PLANAR | SPATIAL
+# Rules inside the library, on its family sub-packages (csid_jax/_planar/, _spatial/,
+# _solve/, ...): each family and the library modules it must not import (directly). The
+# model protocol (csid_jax._model) stands between the models and the rest.
+def _family(*prefixes: str):
+    """A family: the private module names (`_solve._simulate`) under any of `prefixes`."""
+    return lambda name: any(name == p or name.startswith(p + ".") for p in prefixes)
+
+
+PLANAR = _family("_planar")
+SPATIAL = _family("_spatial")
+MODELS = _family("_planar", "_spatial")
+SOLVE = _family("_solve", "_model", "_shared", "_structure")
+OPTIMIZERS = _family("_optimizers", "_problem")
+SIMULATION = _family("_solve._simulate", "_solve._discrete_adjoint", "_solve._stiffness", "_performance",
+                     "_planar", "_spatial", "_model", "_shared")  # fmt: skip
 RULES = {
-    "the solve and the protocol know no model": (SOLVE, PLANAR | SPATIAL),
+    "the solve, the structure and the protocol know no model": (SOLVE, MODELS),
     "the 3-D model does not know the planar one": (SPATIAL, PLANAR),
     "the planar model does not know the 3-D one": (PLANAR, SPATIAL),
 }
@@ -102,10 +108,12 @@ TRANSITIVE_RULES = {"the optimizers know no simulation": (OPTIMIZERS, SIMULATION
 
 
 def _library_graph() -> dict[str, set[str]]:
-    """Private module name (`_simulate`) -> the private library modules it imports."""
+    """Private module name (`_solve._simulate`; a family's `__init__` is `_planar`) -> the
+    private library modules it imports."""
     modules = _modules("csid_jax")
+    strip = len("csid_jax.")
     return {
-        m.split(".")[-1]: {n.split(".")[1] for n in _imports(m, p) if n.startswith("csid_jax._")}
+        m[strip:]: {n[strip:] for n in _imports(m, p) if n[strip:] in {k[strip:] for k in modules}}
         for m, p in modules.items()
         if m != "csid_jax"
     }
@@ -126,20 +134,27 @@ def _violations(graph: dict[str, set[str]]) -> list[str]:
     direct = [
         f"{rule}: {module} imports {name}"
         for rule, (family, forbidden) in RULES.items()
-        for module in sorted(family & set(graph))
-        for name in sorted(graph[module] & forbidden)
+        for module in sorted(filter(family, graph))
+        for name in sorted(filter(forbidden, graph[module]))
     ]
     return direct + [
         f"{rule}: {module} reaches {name}"
         for rule, (family, forbidden) in TRANSITIVE_RULES.items()
-        for module in sorted(family & set(graph))
-        for name in sorted(_reach(graph, module) & forbidden)
+        for module in sorted(filter(family, graph))
+        for name in sorted(filter(forbidden, _reach(graph, module)))
     ]
+
+
+def test_each_family_is_a_sub_package_the_rules_see():
+    graph = _library_graph()
+    for family in (PLANAR, SPATIAL, SOLVE, OPTIMIZERS):
+        assert len(list(filter(family, graph))) >= 3, "a family named in the rules is gone"
+    assert not [m for m in graph if "." not in m and m not in {"_model", "_shared", "_arguments", "_runtime"}
+                and not (ROOT / "csid_jax" / m).is_dir()], "a flat module outside the families"  # fmt: skip
 
 
 def test_the_library_families_keep_their_import_rules():
     graph = _library_graph()
-    assert set().union(PLANAR, SPATIAL, SOLVE, OPTIMIZERS, SIMULATION) <= set(graph), "a module named in the rules is gone"
     assert not _violations(graph), "\n".join(_violations(graph))
 
 
@@ -147,11 +162,15 @@ def test_a_planted_violation_of_a_family_rule_is_found():
     """The rules are live: the 3-D loop importing the planar closed loop, or the solve
     importing the 3-D model, is reported."""
     graph = _library_graph()
-    planted = {**graph, "_spatial_loop": graph["_spatial_loop"] | {"_closed_loop"}}
-    assert _violations(planted) == ["the 3-D model does not know the planar one: _spatial_loop imports _closed_loop"]
-    planted = {**graph, "_simulate": graph["_simulate"] | {"_spatial_loop"}}
-    assert _violations(planted) == ["the solve and the protocol know no model: _simulate imports _spatial_loop"]
-    planted = {**graph, "_problem": graph["_problem"] | {"_performance_objective"}}  # as it did before the split
+    planted = {**graph, "_spatial._closed_loop": graph["_spatial._closed_loop"] | {"_planar._closed_loop"}}
+    assert _violations(planted) == [
+        "the 3-D model does not know the planar one: _spatial._closed_loop imports _planar._closed_loop"
+    ]
+    planted = {**graph, "_solve._simulate": graph["_solve._simulate"] | {"_spatial._closed_loop"}}
+    assert _violations(planted) == [
+        "the solve, the structure and the protocol know no model: _solve._simulate imports _spatial._closed_loop"
+    ]
+    planted = {**graph, "_problem._problem": graph["_problem._problem"] | {"_performance._objective"}}  # as before the split
     found = _violations(planted)
-    assert "the optimizers know no simulation: _problem reaches _simulate" in found
+    assert "the optimizers know no simulation: _problem._problem reaches _solve._simulate" in found
     assert all(line.startswith("the optimizers know no simulation") for line in found)

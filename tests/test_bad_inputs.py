@@ -294,7 +294,7 @@ def test_bad_save_times_and_tolerances_are_refused(short):
 def test_stability_radii_are_those_of_the_tableaux():
     import diffrax
 
-    from csid_jax._stiffness import STABILITY_RADIUS
+    from csid_jax._solve._stiffness import STABILITY_RADIUS
 
     for name, solver in (("dopri8", diffrax.Dopri8), ("tsit5", diffrax.Tsit5), ("dopri5", diffrax.Dopri5)):
         tableau = solver.tableau
@@ -378,7 +378,7 @@ def test_constraint_set_values_are_checked(kwargs, error, message):
 def test_a_stiff_design_within_the_stability_bound_is_still_named_stiff():
     # The physical gamma passed as z on a short manoeuvre: the stability bound (76 246
     # steps) is below the limit, yet the loop is 3.4e4 times faster than the beam.
-    from csid_jax._stiffness import Stiffness, _limit_message
+    from csid_jax._solve._stiffness import Stiffness, _limit_message
 
     scenario = cj.Scenario(t_final=20.0, slew_time=10.0)
     gamma = scenario.design.join(np.ones(scenario.n_sections), np.exp([1.5, 15.0, 0.035, 0.35]))

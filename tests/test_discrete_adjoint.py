@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 import csid_jax as cj
-from csid_jax._discrete_adjoint import _solve, _step_end, runge_kutta_step
 from csid_jax._shared import torque_switch_times
-from csid_jax._simulate import SOLVERS, state_scales
+from csid_jax._solve._discrete_adjoint import _solve, _step_end, runge_kutta_step
+from csid_jax._solve._simulate import SOLVERS, solve, state_scales
 
 from .helpers import central_difference
 
@@ -97,7 +97,7 @@ def test_time_derivatives(short):
     gamma = cj.initial_design("uniform")
     grad = eqx.filter_jit(eqx.filter_grad(lambda s: cj.performance_index(gamma, s)))(short)
     field = cj.closed_loop(gamma, short)
-    sol = cj._simulate.solve(field, short, diffrax.SaveAt(t1=True), CHECKPOINT)
+    sol = solve(field, short, diffrax.SaveAt(t1=True), CHECKPOINT)
     rates = field(short.t_final, sol.ys[-1], None)[field.layout.costs]
     weights = 0.5 * jnp.stack([short.w_q, short.w_r, short.w_s])
     np.testing.assert_allclose(float(grad.t_final), float(weights @ rates), rtol=1e-8)

@@ -91,7 +91,7 @@ def test_the_readme_scenario_file_values_are_the_example_file_s():
 
 
 def test_the_scenario_page_lists_every_field_with_its_default(site):
-    from csid_jax import _scenario
+    from csid_jax._scenario import _scenario
 
     html = (site / "api" / "scenario" / "index.html").read_text()
     for name in (*_scenario._FLOATS, *_scenario._STATICS):

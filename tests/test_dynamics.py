@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import csid_jax as cj
+from csid_jax._planar import _dynamics as planar_dynamics
 
 from .helpers import simulate
 
@@ -34,7 +35,7 @@ def test_mass_matrix_symmetric_positive_definite(nominal):
     field = cj.closed_loop(gamma, nominal)
     sc = field.flexible
     eta = jnp.array([0.05, -0.01, 0.003])
-    kin = cj._dynamics.body_kinematics(
+    kin = planar_dynamics.body_kinematics(
         sc.hub_radius, sc.beam.point_x, sc.beam.point_shape, sc.beam.point_stiffening,
         eta, 0.1 * eta, 0.02,
     )
@@ -43,11 +44,11 @@ def test_mass_matrix_symmetric_positive_definite(nominal):
     np.testing.assert_allclose(m, m.T, atol=1e-12)
     assert float(jnp.linalg.eigvalsh(m).min()) > 0
     x = jax.random.normal(jax.random.PRNGKey(0), (6,))
-    np.testing.assert_allclose(cj._dynamics.block_spd_solve(m, x), jnp.linalg.solve(m, x), rtol=1e-10)
+    np.testing.assert_allclose(planar_dynamics.block_spd_solve(m, x), jnp.linalg.solve(m, x), rtol=1e-10)
     # Its custom JVP (dx = M^-1 (db - dM x)) against differentiating LAPACK's solve.
     dm, dx = jax.random.normal(jax.random.PRNGKey(1), (6, 6)), jax.random.normal(jax.random.PRNGKey(2), (6,))
     dm = dm + dm.T
-    _, tangent = jax.jvp(cj._dynamics.block_spd_solve, (m, x), (dm, dx))
+    _, tangent = jax.jvp(planar_dynamics.block_spd_solve, (m, x), (dm, dx))
     _, expected = jax.jvp(jnp.linalg.solve, (m, x), (dm, dx))
     np.testing.assert_allclose(tangent, expected, rtol=1e-9, atol=1e-12 * float(jnp.abs(expected).max()))
 
@@ -56,7 +57,7 @@ def _point_sums(sc, q, u):
     """Kane's mass matrix and beam forces summed over the mass points (the definition)."""
     eta, eta_dot, w = q[3:], u[3:], u[1] + u[2]
     b = sc.beam
-    kin = cj._dynamics.body_kinematics(sc.hub_radius, b.point_x, b.point_shape, b.point_stiffening, eta, eta_dot, w)
+    kin = planar_dynamics.body_kinematics(sc.hub_radius, b.point_x, b.point_shape, b.point_stiffening, eta, eta_dot, w)
     hub = jnp.concatenate([jnp.stack([sc.hub_mass, sc.hub_mass, sc.hub_inertia]), jnp.zeros(3)])
     m = jnp.diag(hub) + jnp.einsum("p,pai,paj->ij", b.point_mass, kin.partial, kin.partial)
     r_body = q[0] * jnp.stack([jnp.cos(q[2]), -jnp.sin(q[2])])
@@ -173,8 +174,8 @@ def test_rigid_reference_conserves_energy_and_momentum():
     """The rigid reference (closed-form 3x3 solve) checked on its own invariants."""
     import diffrax
 
-    from csid_jax._planar_trajectory import mechanical_energy_and_momentum
-    from csid_jax._simulate import solve
+    from csid_jax._planar._trajectory import mechanical_energy_and_momentum
+    from csid_jax._solve._simulate import solve
 
     sc = cj.Scenario(slew_angle=0.0, t_final=60.0, theta_rate0=0.01, rtol=1e-11, atol=1e-11)
     field = cj.closed_loop(FREE, sc)

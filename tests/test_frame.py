@@ -1,4 +1,4 @@
-"""The 3-D frame beam (csid_jax._frame): cantilever frequencies against closed forms,
+"""The 3-D frame beam (csid_jax._structure._frame): cantilever frequencies against closed forms,
 mesh convergence, agreement with the planar model, mode-shape consistency, derivatives at
 the degenerate (equal-plane) bending frequencies, and bad inputs."""
 
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import csid_jax as cj
-from csid_jax._fea import _element_dofs, _hermite, beam_modes
-from csid_jax._frame import FAMILIES, FrameBeam, frame_matrices, frame_modes
+from csid_jax._structure._fea import _element_dofs, _hermite, beam_modes
+from csid_jax._structure._frame import FAMILIES, FrameBeam, frame_matrices, frame_modes
 
 # Euler-Bernoulli cantilever eigenvalues beta_k L (Blevins, Formulas for Natural Frequency
 # and Mode Shape, table 8-1, clamped-free).

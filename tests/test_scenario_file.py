@@ -52,7 +52,7 @@ def test_a_file_defaults_to_the_own_spacecraft_recipe():
 
 
 def test_scenario_fields_and_solvers_describe_the_scenario():
-    from csid_jax._stiffness import STABILITY_RADIUS
+    from csid_jax._solve._stiffness import STABILITY_RADIUS
 
     fields = cj.scenario_fields()
     parameters = inspect.signature(cj.Scenario).parameters

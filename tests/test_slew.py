@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import csid_jax as cj
-from csid_jax._scenario import CALIBRATED_W_Q, CALIBRATED_W_R, CALIBRATED_W_S
+from csid_jax._scenario._scenario import CALIBRATED_W_Q, CALIBRATED_W_R, CALIBRATED_W_S
 
 TAILORED = cj.initial_design("tailored")
 UNIFORM = cj.initial_design("uniform")

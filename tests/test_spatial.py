@@ -15,9 +15,14 @@ import numpy as np
 import pytest
 
 import csid_jax as cj
-from csid_jax._rotation import quat_from_euler321, rotation_matrix, rotation_vector
-from csid_jax._simulate import solve
-from csid_jax._spatial_loop import _quat_of_near_identity, circular_orbit, orbital_frame
+from csid_jax._solve._simulate import solve
+from csid_jax._spatial._closed_loop import _quat_of_near_identity, circular_orbit, orbital_frame
+from csid_jax._spatial._rotation import (
+    euler321,
+    quat_from_euler321,
+    rotation_matrix,
+    rotation_vector,
+)
 
 from .helpers import free_tumble
 
@@ -150,7 +155,7 @@ def test_rotation_vector_is_exact_for_a_rotation_about_one_axis():
 
 def test_euler_321_round_trip():
     q = quat_from_euler321(0.3, -0.4, 1.1)
-    np.testing.assert_allclose(np.asarray(cj._rotation.euler321(q)), [0.3, -0.4, 1.1], rtol=1e-14)
+    np.testing.assert_allclose(np.asarray(euler321(q)), [0.3, -0.4, 1.1], rtol=1e-14)
 
 
 @pytest.mark.slow

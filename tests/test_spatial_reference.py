@@ -1,4 +1,4 @@
-"""The 3-D model (csid_jax._spatial_dynamics, csid_jax._spatial_loop) against published
+"""The 3-D model (csid_jax._spatial._dynamics, csid_jax._spatial._closed_loop) against published
 references: the rotating cantilever's frequencies, the spin-up of a cantilever on a moving
 base, and the libration of the rigid spacecraft in a circular orbit.
 
@@ -29,9 +29,8 @@ import scipy.special
 from scipy.integrate import solve_ivp
 
 import csid_jax as cj
-from csid_jax._rotation import rotation_matrix
-from csid_jax._scenario import PAPER_GAINS
-from csid_jax._spatial_loop import (
+from csid_jax._scenario._scenario import PAPER_GAINS
+from csid_jax._spatial._closed_loop import (
     circular_orbit,
     orbital_frame,
     rigid_inertia_tensor,
@@ -39,6 +38,7 @@ from csid_jax._spatial_loop import (
     spatial_initial_state,
     spatial_spacecraft,
 )
+from csid_jax._spatial._rotation import rotation_matrix
 
 # A hub this heavy holds a prescribed spin: the beam's reaction changes its rate by ~1e-8.
 HUGE = 1e12

@@ -23,10 +23,10 @@ import numpy as np
 import pytest
 
 import csid_jax as cj
-from csid_jax._frame import FrameBeam, frame_modes
-from csid_jax._rotation import rotation_matrix
-from csid_jax._simulate import solve
-from csid_jax._spatial_loop import spatial_spacecraft
+from csid_jax._solve._simulate import solve
+from csid_jax._spatial._closed_loop import spatial_spacecraft
+from csid_jax._spatial._rotation import rotation_matrix
+from csid_jax._structure._frame import FrameBeam, frame_modes
 
 from .helpers import free_tumble
 

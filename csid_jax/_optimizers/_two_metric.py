@@ -1,0 +1,110 @@
+"""Bertsekas' two-metric projected step, written once for any metric: the step of
+[`csid_jax.ProjectedBFGS`][] (a BFGS metric) and of [`csid_jax.ProjectedGaussNewton`][]
+(the Gauss-Newton matrix with a secant correction).
+
+Areas within epsilon of a bound whose gradient pushes outward take a diagonally scaled
+gradient step (the projection then puts them on the bound); on the remaining free
+subspace (intersected with the tangent space of the mass equality, when the set has
+one) the step is d = -N (N^T H N)^-1 N^T g with H the metric. The trial points
+z(t) = P(z + t d) are accepted by an Armijo test along the projection arc; if d is not a
+descent direction or its line search fails, a projected-gradient step with a scaled
+identity metric is tried instead.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .._arguments import check_armijo, check_count, check_positive
+from .._problem._problem import Problem
+from ._line_search import armijo_backtrack, bounded
+
+
+@dataclasses.dataclass
+class TwoMetricSettings:
+    """The settings of the two-metric step (fields of both optimizers that take it)."""
+
+    first_step: float = 0.05  # largest change of any scaled variable in a first (identity) step
+    armijo: float = 1e-4
+    max_backtracks: int = 30
+    active_tol: float = 1e-2  # epsilon of the epsilon-active set
+    max_step: float = 2.0  # largest change of any scaled variable in one trial
+    # Under the mass equality, judge "pushed towards a bound" by the gradient less its
+    # multiplier estimate, not the raw gradient (each optimizer sets its own default).
+    multiplier_active_set: bool = False
+
+
+def check_settings(settings: TwoMetricSettings) -> None:
+    """Refuse settings out of range, naming the optimizer's field."""
+    check_positive(settings, "max_step", "first_step")
+    check_positive(settings, "active_tol", zero=True)
+    check_armijo(settings)
+    check_count(settings, "max_backtracks")
+
+
+def identity_scale(g, first_step: float) -> float:
+    """The scale of the identity metric: a step -g / scale changes no scaled variable by
+    more than `first_step`."""
+    return max(float(np.max(np.abs(g))), 1e-300) / first_step
+
+
+def free_basis(problem: Problem, z, g, settings: TwoMetricSettings):
+    """`(basis, active, pushed)`: an orthonormal basis of the free subspace, the
+    epsilon-active areas, and the areas' gradient that judged them."""
+    layout = problem.design
+    lower, upper = (float(b) for b in problem.constraint.bounds())
+    xi, gx = layout.areas(z), layout.areas(g)
+    # Bertsekas' epsilon-active set: near a bound and pushed towards it.
+    eps = min(settings.active_tol, problem.projected_gradient_norm(z, g))
+    if problem.constraint.mass_fixed and settings.multiplier_active_set:
+        # Pushed along the equality: the gradient less its multiplier estimate (the mean
+        # over the areas away from the bounds); the raw gradient would mark areas
+        # active that the equality holds off their bound, and the step would fail.
+        interior = (xi > lower + eps) & (xi < upper - eps)
+        if interior.any():
+            gx = gx - gx[interior].mean()
+    active = ((xi <= lower + eps) & (gx > 0)) | ((xi >= upper - eps) & (gx < 0))
+    free = np.concatenate([~active, np.ones(layout.n_gains, dtype=bool)])
+    basis = np.eye(len(z))[:, free]
+    if problem.constraint.mass_fixed:
+        # Remove the direction that changes sum(xi) over the free areas.
+        normal = np.concatenate([~active, np.zeros(layout.n_gains, dtype=bool)]).astype(float)
+        if normal.sum() > 0:
+            normal /= np.linalg.norm(normal)
+            basis = basis - np.outer(normal, normal @ basis)
+            u, sv, _ = np.linalg.svd(basis, full_matrices=False)
+            basis = u[:, sv > 1e-10]
+    return basis, active, gx
+
+
+def two_metric_search(problem: Problem, z, g, f, metric, evaluate, settings: TwoMetricSettings):
+    """The two-metric step with `metric` and its line search, falling back to a
+    projected-gradient step. `evaluate(z)` gives what the optimizer needs at the
+    accepted point. **Returns:** `(accepted, restarted)`, `accepted` as from
+    `armijo_backtrack`, `restarted` True if the fallback step was taken."""
+    layout = problem.design
+    basis, active, pushed = free_basis(problem, z, g, settings)
+    reduced = basis.T @ metric @ basis
+    d = -basis @ np.linalg.solve(reduced, basis.T @ g) if basis.size else np.zeros_like(z)
+    d = bounded(d, settings.max_step)
+    # Epsilon-active areas take a diagonally scaled gradient step, so the projection
+    # puts them on their bound (Bertsekas' two-metric method); held still they stall.
+    # (Unbounded: the projection stops them at the bound.)
+    diagonal = np.maximum(layout.areas(np.diag(metric)), 1e-12 * np.max(np.abs(np.diag(metric))))
+    d = layout.join(np.where(active, -pushed / diagonal, layout.areas(d)), layout.gains(d))
+    accepted = None
+    if float(g @ d) < 0:
+        accepted = armijo_backtrack(
+            problem, z, g, f, lambda t: problem.project(z + t * d), settings.armijo, settings.max_backtracks, evaluate
+        )
+    if isinstance(accepted, tuple):
+        return accepted, False
+    # The metric has gone bad (or the active set changed under it): a projected-
+    # gradient step with a scaled identity.
+    d = bounded(problem.project(z - g / identity_scale(g, settings.first_step)) - z, settings.max_step)
+    accepted = armijo_backtrack(
+        problem, z, g, f, lambda t: z + t * d, settings.armijo, settings.max_backtracks, evaluate
+    )
+    return accepted, True
