@@ -46,7 +46,9 @@ def benchmark_parser(module: str, description: str):
     import argparse
 
     return argparse.ArgumentParser(
-        prog=f"python -m benchmarks.{module}", description=description, formatter_class=argparse.RawDescriptionHelpFormatter
+        prog=f"python -m benchmarks.{module}",
+        description=description,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
 
 
@@ -64,7 +66,9 @@ def add_output_arguments(parser, what: str = "every figure") -> None:
     """A benchmark's common options: `--json PATH` (write `what` there) and
     `--xla-defaults` (`add_runtime_argument`). Read them with `parse_arguments`."""
     parser.add_argument(
-        "--json", default=None, help=f"write {what} to this file, checked before measuring (default: print only)"
+        "--json",
+        default=None,
+        help=f"write {what} to this file, checked before measuring (default: print only)",
     )
     add_runtime_argument(parser)
 

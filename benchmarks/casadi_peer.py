@@ -102,7 +102,9 @@ def _csid_ipopt(case, tol: float, max_iter: int, max_steps: int) -> dict:
     return out
 
 
-def _casadi_ipopt(case, tol: float, max_iter: int, max_steps: int, max_wall: float | None = None) -> dict:
+def _casadi_ipopt(
+    case, tol: float, max_iter: int, max_steps: int, max_wall: float | None = None
+) -> dict:
     scenario = case.scenario(max_steps=max_steps)
     gamma0 = np.asarray(case.initial_design({}))
     peer = CasadiPeer(numbers_of(scenario), max_num_steps=max_steps)
@@ -112,7 +114,15 @@ def _casadi_ipopt(case, tol: float, max_iter: int, max_steps: int, max_wall: flo
         return peer.objective(ca.vertcat(z[:n], ca.exp(z[n:])))
 
     constraint = case.constraint(gamma0)
-    return ipopt(objective, scenario.design.to_scaled(gamma0), constraint, n, tol=tol, max_iter=max_iter, max_wall=max_wall)
+    return ipopt(
+        objective,
+        scenario.design.to_scaled(gamma0),
+        constraint,
+        n,
+        tol=tol,
+        max_iter=max_iter,
+        max_wall=max_wall,
+    )
 
 
 METHODS = ("csid_default", "csid_ipopt", "casadi_ipopt")
@@ -144,7 +154,11 @@ def optimize_case(
     for run in runs.values():
         z = problem.project(run.pop("z"))
         f, g = problem.value_and_grad(z)
-        run.update(Jf=f, pg_norm=problem.projected_gradient_norm(z, g), evaluations=run["objective_calls"] + run["gradient_calls"])
+        run.update(
+            Jf=f,
+            pg_norm=problem.projected_gradient_norm(z, g),
+            evaluations=run["objective_calls"] + run["gradient_calls"],
+        )
     best = min(run["Jf"] for run in runs.values())
     for run in runs.values():
         # Time to the best J any method found, to 1e-6 relative: the three stop on
@@ -190,12 +204,16 @@ def nominal(repeats: int = 3) -> dict:
     import jax
 
     scenario = cj.Scenario()
-    p = parameters.numbers()  # the peer's own numbers: tests/test_peer.py checks they are Scenario()'s
+    p = (
+        parameters.numbers()
+    )  # the peer's own numbers: tests/test_peer.py checks they are Scenario()'s
     gamma = np.asarray(cj.initial_design("uniform"))
     value = eqx.filter_jit(cj.performance_index)
     grad = eqx.filter_jit(jax.grad(cj.performance_index))
-    out = {"csid_compile_J_s": compile_time(value, gamma, scenario),
-           "csid_compile_grad_s": compile_time(grad, gamma, scenario)}
+    out = {
+        "csid_compile_J_s": compile_time(value, gamma, scenario),
+        "csid_compile_grad_s": compile_time(grad, gamma, scenario),
+    }
     out["csid_J"] = float(value(gamma, scenario))
     csid_grad = np.asarray(grad(gamma, scenario))
     out["csid_J_s"] = best_time(value, gamma, scenario, repeats=5)
@@ -214,23 +232,32 @@ def nominal(repeats: int = 3) -> dict:
     out["casadi_J_s"] = _best(lambda: peer.cost(gamma), repeats)
     out["casadi_grad_s"] = _best(lambda: peer.value_and_grad(gamma), max(1, repeats - 1))
     # Setup: construction plus what the first J and gradient cost beyond a warm call.
-    out["casadi_setup_s"] = (out["casadi_construct_s"] + max(0.0, j_first - out["casadi_J_s"])
-                             + max(0.0, grad_first - out["casadi_grad_s"]))
+    out["casadi_setup_s"] = (
+        out["casadi_construct_s"]
+        + max(0.0, j_first - out["casadi_J_s"])
+        + max(0.0, grad_first - out["casadi_grad_s"])
+    )
     start = time.perf_counter()
     forward = np.asarray(peer.forward_gradient(gamma)).ravel()
     out["casadi_forward_grad_s"] = time.perf_counter() - start
     out["J_rel_diff"] = abs(out["casadi_J"] - out["csid_J"]) / abs(out["csid_J"])
     out["grad_rel_diff"] = _rel(casadi_grad, csid_grad)
     out["forward_grad_rel_diff"] = _rel(forward, csid_grad)
-    out["grad_max_component_rel_diff"] = float(np.max(np.abs(casadi_grad - csid_grad) / np.abs(csid_grad)))
+    out["grad_max_component_rel_diff"] = float(
+        np.max(np.abs(casadi_grad - csid_grad) / np.abs(csid_grad))
+    )
     out["casadi_gradient"], out["csid_gradient"] = casadi_grad.tolist(), csid_grad.tolist()
     out["csid_grad_over_casadi_grad"] = out["csid_grad_s"] / out["casadi_grad_s"]
     out["csid_J_over_casadi_J"] = out["csid_J_s"] / out["casadi_J_s"]
 
     other = random_design()
     j_other, g_other = peer.value_and_grad(other)
-    out["random_J_rel_diff"] = abs(float(j_other) - float(value(other, scenario))) / abs(float(value(other, scenario)))
-    out["random_grad_rel_diff"] = _rel(np.asarray(g_other).ravel(), np.asarray(grad(other, scenario)))
+    out["random_J_rel_diff"] = abs(float(j_other) - float(value(other, scenario))) / abs(
+        float(value(other, scenario))
+    )
+    out["random_grad_rel_diff"] = _rel(
+        np.asarray(g_other).ravel(), np.asarray(grad(other, scenario))
+    )
 
     bdf = CasadiPeer(p, method="bdf")
     bdf.cost(gamma)
@@ -240,36 +267,74 @@ def nominal(repeats: int = 3) -> dict:
         rk = CasadiPeer(p, method="rk", rk_steps_per_second=rate)
         rk.cost(gamma)
         out[f"casadi_rk4_{rate}_J_s"] = _best(lambda: rk.cost(gamma), max(1, repeats - 1))
-        out[f"casadi_rk4_{rate}_J_rel_diff"] = abs(float(rk.cost(gamma)) - out["csid_J"]) / out["csid_J"]
+        out[f"casadi_rk4_{rate}_J_rel_diff"] = (
+            abs(float(rk.cost(gamma)) - out["csid_J"]) / out["csid_J"]
+        )
     return out
 
 
 def _print_nominal(n: dict) -> None:
     print("| quantity | CasADi (CVODES Adams, SX) | csid_jax | csid_jax / CasADi |")
     print("|---|---|---|---|")
-    print(f"| J (s) | {n['casadi_J_s']:.3f} | {n['csid_J_s']:.4f} | {n['csid_J_over_casadi_J']:.3f} |")
-    print(f"| gradient, reverse (s) | {n['casadi_grad_s']:.2f} | {n['csid_grad_s']:.3f} | {n['csid_grad_over_casadi_grad']:.3f} |")
+    print(
+        f"| J (s) | {n['casadi_J_s']:.3f} | {n['csid_J_s']:.4f} | {n['csid_J_over_casadi_J']:.3f} |"
+    )
+    print(
+        f"| gradient, reverse (s) | {n['casadi_grad_s']:.2f} | {n['csid_grad_s']:.3f} | {n['csid_grad_over_casadi_grad']:.3f} |"
+    )
     print(f"| gradient, forward (s) | {n['casadi_forward_grad_s']:.1f} | | |")
-    print(f"| setup / compile (s) | {n['casadi_setup_s']:.1f} | {n['csid_compile_J_s']:.1f} + {n['csid_compile_grad_s']:.1f} | |")
+    print(
+        f"| setup / compile (s) | {n['casadi_setup_s']:.1f} | {n['csid_compile_J_s']:.1f} + {n['csid_compile_grad_s']:.1f} | |"
+    )
     print(f"| J | {n['casadi_J']:.10f} | {n['csid_J']:.10f} | rel. diff {n['J_rel_diff']:.1e} |")
-    print(f"| gradient rel. diff (inf norm) | reverse {n['grad_rel_diff']:.1e}, forward {n['forward_grad_rel_diff']:.1e} | | |")
-    print(f"| random design: J, gradient rel. diff | {n['random_J_rel_diff']:.1e}, {n['random_grad_rel_diff']:.1e} | | |")
-    print(f"| CasADi CVODES BDF J (s) | {n['casadi_bdf_J_s']:.3f} (rel. diff {n['casadi_bdf_J_rel_diff']:.1e}) | | |")
+    print(
+        f"| gradient rel. diff (inf norm) | reverse {n['grad_rel_diff']:.1e}, forward {n['forward_grad_rel_diff']:.1e} | | |"
+    )
+    print(
+        f"| random design: J, gradient rel. diff | {n['random_J_rel_diff']:.1e}, {n['random_grad_rel_diff']:.1e} | | |"
+    )
+    print(
+        f"| CasADi CVODES BDF J (s) | {n['casadi_bdf_J_s']:.3f} (rel. diff {n['casadi_bdf_J_rel_diff']:.1e}) | | |"
+    )
     for rate in (25, 50):
-        print(f"| CasADi RK4, {rate} steps/s, J (s) | {n[f'casadi_rk4_{rate}_J_s']:.3f} "
-              f"(rel. diff {n[f'casadi_rk4_{rate}_J_rel_diff']:.1e}) | | |")
+        print(
+            f"| CasADi RK4, {rate} steps/s, J (s) | {n[f'casadi_rk4_{rate}_J_s']:.3f} "
+            f"(rel. diff {n[f'casadi_rk4_{rate}_J_rel_diff']:.1e}) | | |"
+        )
 
 
 def make_parser() -> argparse.ArgumentParser:
     parser = benchmark_parser("casadi_peer", __doc__)
     parser.add_argument(
-        "--quick", action="store_true", help="nominal figures only, a few minutes (default: the optimizations too)"
+        "--quick",
+        action="store_true",
+        help="nominal figures only, a few minutes (default: the optimizations too)",
     )
     parser.add_argument("--cases", default="1,3,5", help="cases to optimize (default: %(default)s)")
-    parser.add_argument("--ipopt-tol", type=real(0.0, above=True), default=1e-5, help="IPOPT's tol (default: %(default)s)")
-    parser.add_argument("--gtol", type=real(0.0), default=1e-3, help="csid_jax's gradient tolerance (default: %(default)s)")
-    parser.add_argument("--max-iter", type=count(1), default=300, help="iteration limit of every method (default: %(default)s)")
-    parser.add_argument("--max-steps", type=count(1), default=20_000, help="solver step limit (default: %(default)s)")
+    parser.add_argument(
+        "--ipopt-tol",
+        type=real(0.0, above=True),
+        default=1e-5,
+        help="IPOPT's tol (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--gtol",
+        type=real(0.0),
+        default=1e-3,
+        help="csid_jax's gradient tolerance (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--max-iter",
+        type=count(1),
+        default=300,
+        help="iteration limit of every method (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--max-steps",
+        type=count(1),
+        default=20_000,
+        help="solver step limit (default: %(default)s)",
+    )
     parser.add_argument(
         "--casadi-max-wall",
         type=real(0.0, above=True),
@@ -279,7 +344,9 @@ def make_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--methods", default=",".join(METHODS), help="optimizations per case (default: %(default)s)"
     )
-    parser.add_argument("--repeats", type=count(1), default=3, help="timing repeats (default: %(default)s)")
+    parser.add_argument(
+        "--repeats", type=count(1), default=3, help="timing repeats (default: %(default)s)"
+    )
     add_output_arguments(parser, "the results")
     return parser
 
@@ -294,7 +361,9 @@ def main(argv=None):
     _print_nominal(results["nominal"])
     if not args.quick:
         results["cases"] = {}
-        print("\n| case | method | iterations | J calls | gradient calls | wall (s) | time to best J (s) | Jf | pg norm | stop |")
+        print(
+            "\n| case | method | iterations | J calls | gradient calls | wall (s) | time to best J (s) | Jf | pg norm | stop |"
+        )
         print("|---|---|---|---|---|---|---|---|---|---|")
         for case_id in args.cases.split(","):
             runs = optimize_case(
@@ -308,9 +377,14 @@ def main(argv=None):
             )
             results["cases"][case_id] = runs
             for name, r in runs.items():
-                to_best = "not reached" if r["time_to_best_s"] is None else f"{r['time_to_best_s']:.1f}"
-                print(f"| {case_id} | {name} | {r['iterations']} | {r['objective_calls']} | {r['gradient_calls']} | "
-                      f"{r['wall_s']:.1f} | {to_best} | {r['Jf']:.6f} | {r['pg_norm']:.1e} | {r['stop']} |", flush=True)
+                to_best = (
+                    "not reached" if r["time_to_best_s"] is None else f"{r['time_to_best_s']:.1f}"
+                )
+                print(
+                    f"| {case_id} | {name} | {r['iterations']} | {r['objective_calls']} | {r['gradient_calls']} | "
+                    f"{r['wall_s']:.1f} | {to_best} | {r['Jf']:.6f} | {r['pg_norm']:.1e} | {r['stop']} |",
+                    flush=True,
+                )
     if args.json:
         write_json(args.json, results, indent=1)
 

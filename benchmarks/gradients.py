@@ -41,7 +41,9 @@ from .peers.numpy_peer import peer_cost, peer_fd_gradient
 from .simulation import grad, grad_checkpoint
 
 _J = eqx.filter_jit(cj.performance_index)
-_jacfwd = eqx.filter_jit(jax.jacfwd(lambda g, s: cj.performance_index(g, s, adjoint=diffrax.ForwardMode())))
+_jacfwd = eqx.filter_jit(
+    jax.jacfwd(lambda g, s: cj.performance_index(g, s, adjoint=diffrax.ForwardMode()))
+)
 
 
 def _steps(gamma, rel):
@@ -51,14 +53,20 @@ def _steps(gamma, rel):
 def forward_difference(gamma, scenario, rel):
     h = _steps(gamma, rel)
     j0 = float(_J(gamma, scenario))
-    return np.array([(float(_J(gamma.at[i].add(h[i]), scenario)) - j0) / h[i] for i in range(gamma.size)])
+    return np.array(
+        [(float(_J(gamma.at[i].add(h[i]), scenario)) - j0) / h[i] for i in range(gamma.size)]
+    )
 
 
 def central_difference(gamma, scenario, rel):
     h = _steps(gamma, rel)
     return np.array(
         [
-            (float(_J(gamma.at[i].add(h[i]), scenario)) - float(_J(gamma.at[i].add(-h[i]), scenario))) / (2 * h[i])
+            (
+                float(_J(gamma.at[i].add(h[i]), scenario))
+                - float(_J(gamma.at[i].add(-h[i]), scenario))
+            )
+            / (2 * h[i])
             for i in range(gamma.size)
         ]
     )
@@ -91,7 +99,9 @@ def _error(g, ref):
     g, ref = np.asarray(g), np.asarray(ref)
     return {
         "rel_norm_error": float(np.linalg.norm(g - ref) / np.linalg.norm(ref)),
-        "max_component_rel_error": float(np.max(np.abs(g - ref) / np.maximum(np.abs(ref), 1e-3 * np.abs(ref).max()))),
+        "max_component_rel_error": float(
+            np.max(np.abs(g - ref) / np.maximum(np.abs(ref), 1e-3 * np.abs(ref).max()))
+        ),
     }
 
 
@@ -104,7 +114,9 @@ def benchmark_design(gamma, scenario, steps, repeats, reference_tol=1e-12) -> di
     reverse = np.asarray(grad(gamma, scenario))
     forward = np.asarray(_jacfwd(gamma, scenario))
     checkpoint = np.asarray(grad_checkpoint(gamma, scenario))
-    out["reverse_vs_checkpoint_rel"] = float(np.linalg.norm(reverse - checkpoint) / np.linalg.norm(checkpoint))
+    out["reverse_vs_checkpoint_rel"] = float(
+        np.linalg.norm(reverse - checkpoint) / np.linalg.norm(checkpoint)
+    )
     ref, tight = reference_gradient(gamma, scenario, tol=reference_tol)
     out["reference_tol"] = reference_tol
     out["reference_gradient"] = [float(v) for v in ref]
@@ -122,7 +134,12 @@ def benchmark_design(gamma, scenario, steps, repeats, reference_tol=1e-12) -> di
         methods[f"forward_fd_{rel:g}"] = _timed(forward_difference, gamma, scenario, rel)
         methods[f"central_fd_{rel:g}"] = _timed(central_difference, gamma, scenario, rel)
     out["methods"] = {
-        name: {"time_s": t, "time_over_J": t / out["J_s"], **_error(g, ref), "gradient": [float(v) for v in g]}
+        name: {
+            "time_s": t,
+            "time_over_J": t / out["J_s"],
+            **_error(g, ref),
+            "gradient": [float(v) for v in g],
+        }
         for name, (g, t) in methods.items()
     }
     rev_t = out["methods"]["reverse"]["time_s"]
@@ -140,8 +157,16 @@ def peer_speed(gamma, reverse_s, j_s, full: bool) -> dict:
     numbers, `benchmarks.peers.parameters`) against csid_jax's J and adjoint."""
     p = parameters.numbers()
     rtol = p["rtol"]
-    (j_peer, steps), t_j = _timed(lambda: peer_cost(np.asarray(gamma), p, rtol=rtol, atol=rtol, return_steps=True))
-    out = {"peer_J": j_peer, "peer_steps": steps, "peer_J_s": t_j, "csid_J_s": j_s, "csid_reverse_s": reverse_s}
+    (j_peer, steps), t_j = _timed(
+        lambda: peer_cost(np.asarray(gamma), p, rtol=rtol, atol=rtol, return_steps=True)
+    )
+    out = {
+        "peer_J": j_peer,
+        "peer_steps": steps,
+        "peer_J_s": t_j,
+        "csid_J_s": j_s,
+        "csid_reverse_s": reverse_s,
+    }
     if full:
         _, t_g = _timed(lambda: peer_fd_gradient(np.asarray(gamma), p, rtol=rtol, atol=rtol))
         out["peer_fd_gradient_measured"] = True
@@ -178,27 +203,50 @@ def main(argv=None):
         noise = jnp.exp(jax.random.uniform(k2, (layout.n_gains,), minval=-0.5, maxval=0.5))
         designs["random"] = layout.join(xi, layout.gains(cj.initial_design("uniform")) * noise)
     steps = (1e-3,) if args.quick else (1e-2, 1e-3, 1e-4, 1e-6, 1e-8)
-    result = {"device": str(jax.devices()[0]), "runtime": runtime, "rtol": float(scenario.rtol), "designs": {}}
+    result = {
+        "device": str(jax.devices()[0]),
+        "runtime": runtime,
+        "rtol": float(scenario.rtol),
+        "designs": {},
+    }
     for name, gamma in designs.items():
         r = benchmark_design(
-            gamma, scenario, steps, repeats=1 if args.quick else 3, reference_tol=1e-9 if args.quick else 1e-12
+            gamma,
+            scenario,
+            steps,
+            repeats=1 if args.quick else 3,
+            reference_tol=1e-9 if args.quick else 1e-12,
         )
         result["designs"][name] = r
-        print(f"\n{name} design: J = {r['J']:.6f}, J time {r['J_s'] * 1e3:.0f} ms, noise floor {r['noise_floor_rel']:.1e} "
-              f"(best step: forward {r['best_forward_step_rel']:.0e}, central {r['best_central_step_rel']:.0e})")
+        print(
+            f"\n{name} design: J = {r['J']:.6f}, J time {r['J_s'] * 1e3:.0f} ms, noise floor {r['noise_floor_rel']:.1e} "
+            f"(best step: forward {r['best_forward_step_rel']:.0e}, central {r['best_central_step_rel']:.0e})"
+        )
         a = r["autodiff_at_tight_tolerance_vs_reference"]
-        print(f"autodiff at rtol={r['reference_tol']:g} vs reference: rel error {a['rel_norm_error']:.1e}")
-        print(f"discrete adjoint vs diffrax's reverse mode: rel error {r['reverse_vs_checkpoint_rel']:.1e}")
-        print(f"{'method':<22}{'time (s)':>10}{'/ J':>8}{'/ reverse':>11}{'rel error':>12}{'max comp err':>14}")
+        print(
+            f"autodiff at rtol={r['reference_tol']:g} vs reference: rel error {a['rel_norm_error']:.1e}"
+        )
+        print(
+            f"discrete adjoint vs diffrax's reverse mode: rel error {r['reverse_vs_checkpoint_rel']:.1e}"
+        )
+        print(
+            f"{'method':<22}{'time (s)':>10}{'/ J':>8}{'/ reverse':>11}{'rel error':>12}{'max comp err':>14}"
+        )
         for m, v in r["methods"].items():
-            print(f"{m:<22}{v['time_s']:>10.3f}{v['time_over_J']:>8.1f}{v['time_over_reverse']:>11.2f}"
-                  f"{v['rel_norm_error']:>12.1e}{v['max_component_rel_error']:>14.1e}")
-        print(f"compile: J {r['compile_J_s']:.1f} s, reverse {r['compile_reverse_s']:.1f} s, forward {r['compile_forward_s']:.1f} s")
+            print(
+                f"{m:<22}{v['time_s']:>10.3f}{v['time_over_J']:>8.1f}{v['time_over_reverse']:>11.2f}"
+                f"{v['rel_norm_error']:>12.1e}{v['max_component_rel_error']:>14.1e}"
+            )
+        print(
+            f"compile: J {r['compile_J_s']:.1f} s, reverse {r['compile_reverse_s']:.1f} s, forward {r['compile_forward_s']:.1f} s"
+        )
     if args.quick:  # the peer's solves alone take ~10 s per J; run it in the full benchmark
         print("\npeer: skipped with --quick")
         return _write(result, args.json)
     nominal = result["designs"]["uniform"]
-    peer = peer_speed(designs["uniform"], nominal["methods"]["reverse"]["time_s"], nominal["J_s"], True)
+    peer = peer_speed(
+        designs["uniform"], nominal["methods"]["reverse"]["time_s"], nominal["J_s"], True
+    )
     result["peer"] = peer
     print(
         f"\npeer (NumPy + solve_ivp DOP853, rtol {float(scenario.rtol):g}): J = {peer['peer_J']:.6f} in "

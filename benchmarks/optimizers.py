@@ -78,7 +78,9 @@ def run_csid(name: str, case_id: str, max_iter: int, gtol: float, max_steps: int
     }
 
 
-def run_scipy(method: str, case_id: str, max_iter: int, max_steps: int, scenario: dict | None = None) -> dict:
+def run_scipy(
+    method: str, case_id: str, max_iter: int, max_steps: int, scenario: dict | None = None
+) -> dict:
     """`scipy.optimize.minimize` (`method`: "SLSQP" or "trust-constr") on study case
     `case_id` (Scenario fields `scenario` on top, as `case_problem`): iterations,
     evaluations, wall time (s), the start's J0 and the final Jf and projected-gradient norm."""
@@ -142,15 +144,26 @@ def run_scipy(method: str, case_id: str, max_iter: int, max_steps: int, scenario
 
 def make_parser() -> argparse.ArgumentParser:
     parser = benchmark_parser("optimizers", __doc__)
-    parser.add_argument("--cases", default="1,3,5,7-mass", help="comma-separated case ids (default: %(default)s)")
+    parser.add_argument(
+        "--cases", default="1,3,5,7-mass", help="comma-separated case ids (default: %(default)s)"
+    )
     parser.add_argument(
         "--methods",
         default="spg,bfgs,slsqp,trust-constr",
         help="comma-separated csid_jax optimizers and SciPy methods (default: %(default)s)",
     )
-    parser.add_argument("--max-iter", type=count(1), default=500, help="iteration limit (default: %(default)s)")
-    parser.add_argument("--gtol", type=real(0.0), default=1e-3, help="csid_jax's tolerance (default: %(default)s)")
-    parser.add_argument("--max-steps", type=count(1), default=20_000, help="solver step limit (default: %(default)s)")
+    parser.add_argument(
+        "--max-iter", type=count(1), default=500, help="iteration limit (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--gtol", type=real(0.0), default=1e-3, help="csid_jax's tolerance (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--max-steps",
+        type=count(1),
+        default=20_000,
+        help="solver step limit (default: %(default)s)",
+    )
     add_output_arguments(parser, "the results")
     return parser
 

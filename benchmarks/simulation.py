@@ -42,7 +42,9 @@ from ._timing import (
 
 
 def _checkpoint_J(gamma, scenario):
-    return cj.performance_index(gamma, scenario, adjoint=cj.checkpoint_adjoint(scenario, diffrax.SaveAt(t1=True)))
+    return cj.performance_index(
+        gamma, scenario, adjoint=cj.checkpoint_adjoint(scenario, diffrax.SaveAt(t1=True))
+    )
 
 
 grad = eqx.filter_jit(jax.grad(cj.performance_index))
@@ -80,14 +82,26 @@ def integrator_floor(scenario: cj.Scenario, num_steps: int, size: int):
     def trivial_discrete(y0, k, t1):
         field = jax.tree_util.Partial(_decay, k)
         sol = cj.solve_final_state(
-            field, solver, 0.0, t1, y0, diffrax.ConstantStepSize(), max_steps=num_steps + 2, dt0=t1 / num_steps
+            field,
+            solver,
+            0.0,
+            t1,
+            y0,
+            diffrax.ConstantStepSize(),
+            max_steps=num_steps + 2,
+            dt0=t1 / num_steps,
         )
         return jnp.sum(sol.ys)
 
     floor = jax.jit(trivial)
     floor_gradient = jax.jit(jax.grad(trivial, argnums=(0, 1)))
     floor_discrete_gradient = jax.jit(jax.grad(trivial_discrete, argnums=(0, 1)))
-    return floor, floor_gradient, floor_discrete_gradient, (jnp.ones(size), jnp.asarray(1e-3), scenario.t_final)
+    return (
+        floor,
+        floor_gradient,
+        floor_discrete_gradient,
+        (jnp.ones(size), jnp.asarray(1e-3), scenario.t_final),
+    )
 
 
 def temp_memory_mb(jitted, *args) -> float:
@@ -106,12 +120,16 @@ def measure(scenario: cj.Scenario, gamma, repeats: int, with_grad: bool = True) 
     out = {"compile_J_s": compile_time(J, gamma, scenario)}
     out["num_steps"] = int(steps(gamma, scenario))
     size = cj.StateLayout(scenario.n_modes).size
-    floor, floor_gradient, floor_discrete_gradient, args = integrator_floor(scenario, out["num_steps"], size)
+    floor, floor_gradient, floor_discrete_gradient, args = integrator_floor(
+        scenario, out["num_steps"], size
+    )
     jax.block_until_ready(floor(*args))
     calls = {"J_s": (J, (gamma, scenario)), "floor_s": (floor, args)}
     if with_grad:
         direction = jnp.linspace(-1.0, 1.0, gamma.shape[0])
-        hvp = eqx.filter_jit(lambda g, v, s: jax.jvp(lambda x: jax.grad(cj.performance_index)(x, s), (g,), (v,))[1])
+        hvp = eqx.filter_jit(
+            lambda g, v, s: jax.jvp(lambda x: jax.grad(cj.performance_index)(x, s), (g,), (v,))[1]
+        )
         hessian = eqx.filter_jit(jax.hessian(cj.performance_index))
         sens = eqx.filter_jit(cj.sensitivities)
         out["compile_grad_s"] = compile_time(grad, gamma, scenario)
@@ -218,7 +236,9 @@ def _loop_and_batch(per_sample, batched, gamma, scenario, scenarios, samples, re
     `batched` on `samples` (its compile timed first)."""
     jax.block_until_ready(per_sample(gamma, scenarios[0]))  # compiles on the first batch size only
     loop_out: list = []
-    loop_s = best_time(_kept(lambda: [per_sample(gamma, s) for s in scenarios], loop_out), repeats=repeats)
+    loop_s = best_time(
+        _kept(lambda: [per_sample(gamma, s) for s in scenarios], loop_out), repeats=repeats
+    )
     batch_out: list = []
     batch = _kept(batched, batch_out)
     compile_s = compile_time(batch, gamma, scenario, samples)
@@ -275,10 +295,16 @@ def cluster_part(gamma, values, names) -> dict:
     samples = cj.ScenarioSamples(values=jnp.asarray(values), names=tuple(names))
     start = time.perf_counter()
     J, steps = jax.block_until_ready(batch_J(jnp.asarray(gamma), _WORKER_SCENARIO[0], samples))
-    return {"J": [float(v) for v in J], "steps": [int(v) for v in steps], "s": time.perf_counter() - start}
+    return {
+        "J": [float(v) for v in J],
+        "steps": [int(v) for v in steps],
+        "s": time.perf_counter() - start,
+    }
 
 
-def measure_cluster(gamma, scenario: cj.Scenario, sizes, workers: int, repeats: int, cores: list[int]) -> dict:
+def measure_cluster(
+    gamma, scenario: cj.Scenario, sizes, workers: int, repeats: int, cores: list[int]
+) -> dict:
     """J per second of each batch size split into `workers` parts (`numpy.array_split`;
     fewer where the batch is smaller), each part vmapped on its own worker of a
     `distributed.LocalCluster(n_workers=workers, threads_per_worker=1)`, made and pinned
@@ -294,7 +320,9 @@ def measure_cluster(gamma, scenario: cj.Scenario, sizes, workers: int, repeats: 
 
     from experiments.cluster import connect
 
-    part = importlib.import_module("benchmarks.simulation").cluster_part  # by reference, also under -m
+    part = importlib.import_module(
+        "benchmarks.simulation"
+    ).cluster_part  # by reference, also under -m
     pinned = os.sched_getaffinity(0) if hasattr(os, "sched_setaffinity") else None
     out = {"workers": workers, "sizes": {}}
     with tempfile.TemporaryDirectory() as folder, contextlib.ExitStack() as stack:
@@ -306,14 +334,19 @@ def measure_cluster(gamma, scenario: cj.Scenario, sizes, workers: int, repeats: 
             if pinned is not None:
                 os.sched_setaffinity(0, pinned)
         info = client.scheduler_info()["workers"]
-        addresses = sorted(info, key=lambda a: str(info[a].get("name")))  # workers 0, 1, ...: cores 0, 1, ...
-        cores_of = client.run(lambda: sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None)
+        addresses = sorted(
+            info, key=lambda a: str(info[a].get("name"))
+        )  # workers 0, 1, ...: cores 0, 1, ...
+        cores_of = client.run(
+            lambda: sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
+        )
         out["worker_cores"] = [cores_of[a] for a in addresses]
         gamma_np = np.asarray(gamma)
 
         def round_trip(parts, names):
             futures = [
-                client.submit(part, gamma_np, p, names, workers=[a], pure=False) for p, a in zip(parts, addresses)
+                client.submit(part, gamma_np, p, names, workers=[a], pure=False)
+                for p, a in zip(parts, addresses)
             ]
             wait(futures)
             return client.gather(futures)
@@ -352,8 +385,16 @@ def batch_targets(batch: dict) -> dict:
     grad = None if row is None else row["grad_mean_over_batch_J"]
     return {
         "size": BATCH_TARGET_SIZE,
-        "speedup_over_loop": {"value": speedup, "target": f">= {SPEEDUP_TARGET:g}", "met": None if row is None else speedup >= SPEEDUP_TARGET},
-        "grad_mean_over_batch_J": {"value": grad, "target": f"<= {GRAD_TARGET:g}", "met": None if row is None else grad <= GRAD_TARGET},
+        "speedup_over_loop": {
+            "value": speedup,
+            "target": f">= {SPEEDUP_TARGET:g}",
+            "met": None if row is None else speedup >= SPEEDUP_TARGET,
+        },
+        "grad_mean_over_batch_J": {
+            "value": grad,
+            "target": f"<= {GRAD_TARGET:g}",
+            "met": None if row is None else grad <= GRAD_TARGET,
+        },
     }
 
 
@@ -362,7 +403,11 @@ def print_batch(batch: dict, setup: dict, targets: dict) -> None:
     print(
         f"batch: J over N samples of paper_uncertainty() (sobol, seed 0), uniform design, one core "
         f"{setup['cores']}; loop: {setup['loop_compiles']} compile(s) of jax.jit(performance_index)"
-        + (f"; {cluster['workers']}-worker Dask cluster, worker cores {cluster['worker_cores']}" if cluster else "")
+        + (
+            f"; {cluster['workers']}-worker Dask cluster, worker cores {cluster['worker_cores']}"
+            if cluster
+            else ""
+        )
     )
     for key, r in batch.items():
         line = (
@@ -381,12 +426,18 @@ def print_batch(batch: dict, setup: dict, targets: dict) -> None:
     for name, unit in (("speedup_over_loop", "x the loop"), ("grad_mean_over_batch_J", "batch J")):
         t = targets[name]
         if t["met"] is None:
-            print(f"  target {name} {t['target']} at N={targets['size']}: not measured (N={targets['size']} not in --batch-sizes)")
+            print(
+                f"  target {name} {t['target']} at N={targets['size']}: not measured (N={targets['size']} not in --batch-sizes)"
+            )
         else:
-            print(f"  target {name} {t['target']} at N={targets['size']}: {t['value']:.2f} {unit}, {'met' if t['met'] else 'missed'}")
+            print(
+                f"  target {name} {t['target']} at N={targets['size']}: {t['value']:.2f} {unit}, {'met' if t['met'] else 'missed'}"
+            )
 
 
-def run_batch(gamma, scenario: cj.Scenario, sizes, workers: int, repeats: int, cores: list[int]) -> tuple[dict, dict, dict]:
+def run_batch(
+    gamma, scenario: cj.Scenario, sizes, workers: int, repeats: int, cores: list[int]
+) -> tuple[dict, dict, dict]:
     """`(batch, batch_setup, batch_targets)` of the JSON: `batch[str(N)]` per size."""
     sizes = list(dict.fromkeys(sizes))  # each size once, in the order given
     batch = {str(n): measure_batch(gamma, scenario, n, repeats) for n in sizes}
@@ -420,7 +471,11 @@ def run_batch(gamma, scenario: cj.Scenario, sizes, workers: int, repeats: int, c
 
 def make_parser() -> argparse.ArgumentParser:
     parser = benchmark_parser("simulation", __doc__)
-    parser.add_argument("--quick", action="store_true", help="the nominal section only (unless --sections), 3 repeats (default: every section, 5)")
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="the nominal section only (unless --sections), 3 repeats (default: every section, 5)",
+    )
     parser.add_argument(
         "--sections",
         nargs="+",
@@ -453,7 +508,9 @@ def make_parser() -> argparse.ArgumentParser:
         help="timed repetitions of each nominal and batch figure, the best kept; the batch's gradients take "
         "half as many, the scaling rows 2 (default: 3 with --quick, else 5)",
     )
-    parser.add_argument("--plot", type=str, default=None, help="log-log scaling plot (PNG; default: none)")
+    parser.add_argument(
+        "--plot", type=str, default=None, help="log-log scaling plot (PNG; default: none)"
+    )
     add_output_arguments(parser)
     return parser
 
@@ -461,13 +518,24 @@ def make_parser() -> argparse.ArgumentParser:
 def main(argv=None):
     parser = make_parser()
     args = parse_arguments(parser, argv)
-    sections = args.sections if args.sections is not None else (["nominal"] if args.quick else list(SECTIONS))
-    cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None  # before pinning
+    sections = (
+        args.sections
+        if args.sections is not None
+        else (["nominal"] if args.quick else list(SECTIONS))
+    )
+    cores = (
+        sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
+    )  # before pinning
     runtime = apply_runtime(args)
     repeats = args.repeats if args.repeats is not None else (3 if args.quick else 5)
     gamma = cj.initial_design("uniform")
     nominal = cj.Scenario()
-    result = {"device": str(jax.devices()[0]), "runtime": runtime, "sections": sections, "repeats": repeats}
+    result = {
+        "device": str(jax.devices()[0]),
+        "runtime": runtime,
+        "sections": sections,
+        "repeats": repeats,
+    }
     if "nominal" in sections:
         _nominal_section(result, gamma, nominal, repeats)
     if "scaling" in sections:
@@ -490,14 +558,18 @@ def _nominal_section(result: dict, gamma, nominal: cj.Scenario, repeats: int) ->
     longer = cj.Scenario(t_final=12 * float(nominal.t_final))
     result["longer"] = {
         "t_final": float(longer.t_final),
-        "num_steps": int(eqx.filter_jit(lambda g, s: cj.cost_breakdown(g, s).num_steps)(gamma, longer)),
+        "num_steps": int(
+            eqx.filter_jit(lambda g, s: cj.cost_breakdown(g, s).num_steps)(gamma, longer)
+        ),
         "grad_memory_MB": temp_memory_mb(grad, gamma, longer),
         "grad_checkpoint_memory_MB": temp_memory_mb(grad_checkpoint, gamma, longer),
     }
     result["longer"]["steps_over_nominal"] = result["longer"]["num_steps"] / n["num_steps"]
     result["spatial"] = measure_spatial(gamma, n["J_s"], repeats)
     print(f"nominal: {n['num_steps']} steps ({nominal.solver}, rtol={float(nominal.rtol):g})")
-    print(f"  J {n['J_s'] * 1e3:.1f} ms, floor {n['floor_s'] * 1e3:.1f} ms, J/floor {n['J_over_floor']:.2f}")
+    print(
+        f"  J {n['J_s'] * 1e3:.1f} ms, floor {n['floor_s'] * 1e3:.1f} ms, J/floor {n['J_over_floor']:.2f}"
+    )
     print(
         f"  grad {n['grad_s'] * 1e3:.1f} ms, grad/J {n['grad_over_J']:.2f} (discrete adjoint, {n['grad_memory_MB']:.1f} MB); "
         f"diffrax's RecursiveCheckpointAdjoint {n['grad_checkpoint_s'] * 1e3:.1f} ms, /J {n['grad_checkpoint_over_J']:.2f} "
@@ -548,7 +620,9 @@ def _scaling_section(result: dict, gamma, nominal: cj.Scenario, plot: str | None
             sc = cj.Scenario(**kw)
             m = measure(sc, gamma, repeats=2, with_grad=False)
             rows.append({"value": list(kw.values())[0], **m})
-            print(f"{name}={rows[-1]['value']}: J {m['J_s'] * 1e3:.1f} ms, {m['num_steps']} steps, J/floor {m['J_over_floor']:.2f}")
+            print(
+                f"{name}={rows[-1]['value']}: J {m['J_s'] * 1e3:.1f} ms, {m['num_steps']} steps, J/floor {m['J_over_floor']:.2f}"
+            )
         result["scaling"][name] = rows
     batch_rows = []
     batched = eqx.filter_jit(jax.vmap(cj.performance_index, in_axes=(0, None)))

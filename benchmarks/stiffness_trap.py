@@ -57,7 +57,9 @@ TIGHT_TOL = 1e-10
 
 
 def scenario_of(manoeuvre: str, variant: str, tol: float = DEFAULT_TOL) -> cj.SpatialScenario:
-    fields = {k: np.asarray(v) if isinstance(v, list) else v for k, v in MANOEUVRES[manoeuvre].items()}
+    fields = {
+        k: np.asarray(v) if isinstance(v, list) else v for k, v in MANOEUVRES[manoeuvre].items()
+    }
     # The tight solves of (c) take ~1e5 steps or more: room for them.
     steps = {} if tol == DEFAULT_TOL else {"max_steps": 2_000_000}
     return cj.SpatialScenario(**fields, **VARIANTS[variant], rtol=tol, atol=tol, **steps)
@@ -72,7 +74,10 @@ def explicit_terms(gamma, scenario):
 
 def _weighted(scenario, field, ys, steps):
     q_int, r_int, s_int = ys[-1, field.layout.costs]
-    q, r, s = (0.5 * w * v for w, v in zip((scenario.w_q, scenario.w_r, scenario.w_s), (q_int, r_int, s_int)))
+    q, r, s = (
+        0.5 * w * v
+        for w, v in zip((scenario.w_q, scenario.w_r, scenario.w_s), (q_int, r_int, s_int))
+    )
     return q + r + s + scenario.mass_weight * field.flexible.beam.mass, q, r, s, steps
 
 
@@ -82,7 +87,8 @@ def implicit_terms(gamma, scenario):
     field = cj.closed_loop(gamma, scenario)
     jump_ts = jnp.stack([0.5 * scenario.slew_time, scenario.slew_time])  # the torque's switches
     controller = diffrax.ClipStepSizeController(
-        diffrax.PIDController(rtol=scenario.rtol, atol=scenario.atol * cj.state_scales(scenario)), jump_ts=jump_ts
+        diffrax.PIDController(rtol=scenario.rtol, atol=scenario.atol * cj.state_scales(scenario)),
+        jump_ts=jump_ts,
     )
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(field),
@@ -107,7 +113,15 @@ def measure(fn, gamma, scenario, repeats: int) -> dict:
     first = time.perf_counter() - start
     seconds = best_time(fn, gamma, scenario, repeats=repeats) if repeats > 0 else first
     total, q, r, s, steps = (float(v) for v in values)
-    return {"J": total, "Q": q, "R": r, "S": s, "steps": int(steps), "J_s": seconds, "first_call_s": first}
+    return {
+        "J": total,
+        "Q": q,
+        "R": r,
+        "S": s,
+        "steps": int(steps),
+        "J_s": seconds,
+        "first_call_s": first,
+    }
 
 
 def run(manoeuvres, repeats: int, implicit: bool, tight: bool) -> dict:
@@ -122,47 +136,80 @@ def run(manoeuvres, repeats: int, implicit: bool, tight: bool) -> dict:
         for variant, solver, tol in cases:
             scenario = scenario_of(m, variant, tol)
             fn = explicit_terms if solver == "dopri8" else implicit_terms
-            row = {"manoeuvre": m, "variant": variant, "solver": solver, "rtol": tol, **VARIANTS[variant]}
+            row = {
+                "manoeuvre": m,
+                "variant": variant,
+                "solver": solver,
+                "rtol": tol,
+                **VARIANTS[variant],
+            }
             # The tight solves are for J only: their time is the first call's, compiling included.
             row.update(measure(fn, gamma, scenario, repeats if tol == DEFAULT_TOL else 0))
             rows.append(row)
             print(_line(row), flush=True)
     for row in rows:  # relative J difference against (a), same manoeuvre and tolerance, Dopri8
-        base = next(r for r in rows if r["manoeuvre"] == row["manoeuvre"] and r["variant"] == "a"
-                    and r["solver"] == "dopri8" and r["rtol"] == row["rtol"])
+        base = next(
+            r
+            for r in rows
+            if r["manoeuvre"] == row["manoeuvre"]
+            and r["variant"] == "a"
+            and r["solver"] == "dopri8"
+            and r["rtol"] == row["rtol"]
+        )
         row["dJ_rel_vs_a"] = (row["J"] - base["J"]) / base["J"]
         for term in ("Q", "R", "S"):
             row[f"d{term}_rel_vs_a"] = (row[term] - base[term]) / base[term] if base[term] else None
         row["steps_over_a"] = row["steps"] / base["steps"]
         row["time_over_a"] = row["J_s"] / base["J_s"]
-        tight_row = next((r for r in rows if r["manoeuvre"] == row["manoeuvre"] and r["variant"] == row["variant"]
-                          and r["solver"] == "dopri8" and r["rtol"] == TIGHT_TOL), None)
-        row["J_rel_vs_tight_same_variant"] = None if tight_row is None else (row["J"] - tight_row["J"]) / tight_row["J"]
+        tight_row = next(
+            (
+                r
+                for r in rows
+                if r["manoeuvre"] == row["manoeuvre"]
+                and r["variant"] == row["variant"]
+                and r["solver"] == "dopri8"
+                and r["rtol"] == TIGHT_TOL
+            ),
+            None,
+        )
+        row["J_rel_vs_tight_same_variant"] = (
+            None if tight_row is None else (row["J"] - tight_row["J"]) / tight_row["J"]
+        )
     return {"rows": rows}
 
 
 def _line(r) -> str:
     mark = "" if r["rtol"] == DEFAULT_TOL else "*"
-    return (f"{r['manoeuvre']:<13}{r['variant']:>3} {r['solver']:<9}{r['rtol']:>7.0e}{r['J']:>16.9f}{r['Q']:>14.7f}"
-            f"{r['R']:>14.7f}{r['S']:>14.7f}{r['steps']:>8d}{r['J_s']:>9.2f}{mark}")
+    return (
+        f"{r['manoeuvre']:<13}{r['variant']:>3} {r['solver']:<9}{r['rtol']:>7.0e}{r['J']:>16.9f}{r['Q']:>14.7f}"
+        f"{r['R']:>14.7f}{r['S']:>14.7f}{r['steps']:>8d}{r['J_s']:>9.2f}{mark}"
+    )
 
 
-HEADER = (f"{'manoeuvre':<13}{'var':>3} {'solver':<9}{'rtol':>7}{'J':>16}{'Q':>14}{'R':>14}{'S':>14}"
-          f"{'steps':>8}{'J (s)':>9}")
+HEADER = (
+    f"{'manoeuvre':<13}{'var':>3} {'solver':<9}{'rtol':>7}{'J':>16}{'Q':>14}{'R':>14}{'S':>14}"
+    f"{'steps':>8}{'J (s)':>9}"
+)
 
 
 def table(result) -> str:
     lines = [HEADER]
     lines += [_line(r) for r in result["rows"]]
-    lines.append("J (s): one jitted J, best of the repeats; * the first call, compiling included (tight solves).")
+    lines.append(
+        "J (s): one jitted J, best of the repeats; * the first call, compiling included (tight solves)."
+    )
     lines.append("")
-    lines.append(f"{'manoeuvre':<13}{'var':>3} {'solver':<9}{'rtol':>7}{'dJ/J vs (a)':>13}{'dQ/Q':>11}{'dR/R':>11}"
-                 f"{'dS/S':>11}{'J vs tight':>12}{'steps/(a)':>10}{'time/(a)':>10}")
+    lines.append(
+        f"{'manoeuvre':<13}{'var':>3} {'solver':<9}{'rtol':>7}{'dJ/J vs (a)':>13}{'dQ/Q':>11}{'dR/R':>11}"
+        f"{'dS/S':>11}{'J vs tight':>12}{'steps/(a)':>10}{'time/(a)':>10}"
+    )
     for r in result["rows"]:
         if r["variant"] == "a" and r["solver"] == "dopri8":
             rel = r["J_rel_vs_tight_same_variant"]
-            lines.append(f"{r['manoeuvre']:<13}{'a':>3} {r['solver']:<9}{r['rtol']:>7.0e}{'':>13}{'':>11}{'':>11}{'':>11}"
-                         f"{'' if rel is None else f'{rel:.2e}':>12}{1.0:>10.2f}{1.0:>10.2f}")
+            lines.append(
+                f"{r['manoeuvre']:<13}{'a':>3} {r['solver']:<9}{r['rtol']:>7.0e}{'':>13}{'':>11}{'':>11}{'':>11}"
+                f"{'' if rel is None else f'{rel:.2e}':>12}{1.0:>10.2f}{1.0:>10.2f}"
+            )
             continue
         rel = r["J_rel_vs_tight_same_variant"]
         lines.append(
@@ -175,10 +222,26 @@ def table(result) -> str:
 
 def make_parser() -> argparse.ArgumentParser:
     parser = benchmark_parser("stiffness_trap", __doc__)
-    parser.add_argument("--manoeuvres", default=",".join(MANOEUVRES), help="comma-separated, of " + ", ".join(MANOEUVRES))
-    parser.add_argument("--repeats", type=int, default=2, help="timed calls after the compiling one (best of; 0: the first call's time)")
-    parser.add_argument("--no-implicit", dest="implicit", action="store_false", help="skip the Kvaerno5 solve of (b)")
-    parser.add_argument("--no-tight", dest="tight", action="store_false", help="skip the rtol = 1e-10 solves")
+    parser.add_argument(
+        "--manoeuvres",
+        default=",".join(MANOEUVRES),
+        help="comma-separated, of " + ", ".join(MANOEUVRES),
+    )
+    parser.add_argument(
+        "--repeats",
+        type=int,
+        default=2,
+        help="timed calls after the compiling one (best of; 0: the first call's time)",
+    )
+    parser.add_argument(
+        "--no-implicit",
+        dest="implicit",
+        action="store_false",
+        help="skip the Kvaerno5 solve of (b)",
+    )
+    parser.add_argument(
+        "--no-tight", dest="tight", action="store_false", help="skip the rtol = 1e-10 solves"
+    )
     add_output_arguments(parser)
     return parser
 

@@ -116,11 +116,17 @@ def register_model(scenario_type: type, model: Model) -> None:
     `ValueError` if the type or the model's name is registered already.
     """
     if not (isinstance(scenario_type, type) and issubclass(scenario_type, Scenario)):
-        raise TypeError(f"register_model: scenario_type must be a csid_jax.Scenario subclass, got {scenario_type!r}.")
+        raise TypeError(
+            f"register_model: scenario_type must be a csid_jax.Scenario subclass, got {scenario_type!r}."
+        )
     if not isinstance(model, Model):
-        raise TypeError(f"register_model: model must be a csid_jax.Model, got {type(model).__name__}.")
+        raise TypeError(
+            f"register_model: model must be a csid_jax.Model, got {type(model).__name__}."
+        )
     if scenario_type in _MODELS:
-        raise ValueError(f"register_model: {scenario_type.__name__} has a model already ({_MODELS[scenario_type].name!r}).")
+        raise ValueError(
+            f"register_model: {scenario_type.__name__} has a model already ({_MODELS[scenario_type].name!r})."
+        )
     if model.name in model_names():
         raise ValueError(f"register_model: a model named {model.name!r} is registered already.")
     _MODELS[scenario_type] = model

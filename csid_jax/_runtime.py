@@ -52,10 +52,14 @@ def configure_cpu(core: int | None = None) -> bool:
         if isinstance(core, np.integer):
             core = int(core)
         if not isinstance(core, int) or isinstance(core, bool):
-            raise TypeError(f"configure_cpu: core must be an int (a CPU core index) or None, got {type(core).__name__} {core!r}.")
+            raise TypeError(
+                f"configure_cpu: core must be an int (a CPU core index) or None, got {type(core).__name__} {core!r}."
+            )
         count = os.cpu_count() or 1
         if not 0 <= core < count:
-            raise ValueError(f"configure_cpu: core must be in 0 .. {count - 1} (this machine has {count} cores), got {core}.")
+            raise ValueError(
+                f"configure_cpu: core must be in 0 .. {count - 1} (this machine has {count} cores), got {core}."
+            )
     if core is not None and hasattr(os, "sched_setaffinity"):
         cores = sorted(os.sched_getaffinity(0))
         os.sched_setaffinity(0, {cores[core % len(cores)]})

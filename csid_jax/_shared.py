@@ -45,7 +45,9 @@ def hub_inertia_about_centre(xi, scenario) -> float:
     r_h, length = float(scenario.hub_radius), float(scenario.beam_length)
     ends = r_h + length * np.arange(xi.size + 1) / xi.size
     moments = (ends[1:] ** 3 - ends[:-1] ** 3) / 3  # int (r_h + x)^2 dx over each section
-    return float(scenario.hub_inertia) + float(scenario.density * scenario.area_ref) * float(xi @ moments)
+    return float(scenario.hub_inertia) + float(scenario.density * scenario.area_ref) * float(
+        xi @ moments
+    )
 
 
 def nominal_rigid_inertia(scenario) -> Float[Array, ""]:

@@ -28,7 +28,9 @@ def main(argv=None):
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--quick", action="store_true", help="short manoeuvre, 3 optax steps (smoke run)")
+    parser.add_argument(
+        "--quick", action="store_true", help="short manoeuvre, 3 optax steps (smoke run)"
+    )
     args = parser.parse_args(argv)
     cj.configure_cpu()
 
@@ -37,26 +39,39 @@ def main(argv=None):
     layout = scenario.design  # names the parts of gamma: areas, gains, their units
 
     # vmap: J of several designs in one compiled call (here, the beam thickened 0.8-1.2x).
-    designs = jnp.stack([layout.join(layout.areas(gamma) * s, layout.gains(gamma)) for s in (0.8, 1.0, 1.2)])
-    print("J over designs:", jax.jit(jax.vmap(cj.performance_index, in_axes=(0, None)))(designs, scenario))
+    designs = jnp.stack(
+        [layout.join(layout.areas(gamma) * s, layout.gains(gamma)) for s in (0.8, 1.0, 1.2)]
+    )
+    print(
+        "J over designs:",
+        jax.jit(jax.vmap(cj.performance_index, in_axes=(0, None)))(designs, scenario),
+    )
 
     # Forward mode: a directional derivative of J along a change of all four gains. The
     # default adjoint is reverse mode; forward mode needs diffrax.ForwardMode().
     def J_forward(g):
         return cj.performance_index(g, scenario, adjoint=diffrax.ForwardMode())
 
-    direction = layout.join(jnp.zeros(layout.n_sections), layout.gains(gamma))  # d/ds J(G (1 + s)) at s = 0
+    direction = layout.join(
+        jnp.zeros(layout.n_sections), layout.gains(gamma)
+    )  # d/ds J(G (1 + s)) at s = 0
     value, slope = jax.jit(jax.jvp, static_argnums=0)(J_forward, (gamma,), (direction,))
     print(f"J = {value:.6g}; dJ/ds along G (1 + s): {slope:.6g}")
 
     # dJ/d(scenario field): every float of a Scenario is a leaf. Here the hub inertia
     # (kg m^2) and the orbit radius (m): differentiate a function of those values.
     def J_of(hub_inertia, orbit_radius):
-        changed = eqx.tree_at(lambda s: (s.hub_inertia, s.orbit_radius), scenario, (hub_inertia, orbit_radius))
+        changed = eqx.tree_at(
+            lambda s: (s.hub_inertia, s.orbit_radius), scenario, (hub_inertia, orbit_radius)
+        )
         return cj.performance_index(gamma, changed)
 
-    d_inertia, d_radius = jax.jit(jax.grad(J_of, argnums=(0, 1)))(scenario.hub_inertia, scenario.orbit_radius)
-    print(f"dJ/d(hub inertia) = {d_inertia:.4g} per kg m^2; dJ/d(orbit radius) = {d_radius:.4g} per m")
+    d_inertia, d_radius = jax.jit(jax.grad(J_of, argnums=(0, 1)))(
+        scenario.hub_inertia, scenario.orbit_radius
+    )
+    print(
+        f"dJ/d(hub inertia) = {d_inertia:.4g} per kg m^2; dJ/d(orbit radius) = {d_radius:.4g} per m"
+    )
 
     # Your own optimizer: optax Adam on log G with the areas fixed (log keeps gains > 0).
     areas = layout.areas(gamma)

@@ -31,8 +31,12 @@ def main(argv=None):
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--quick", action="store_true", help="short manoeuvre, 2 iterations (smoke run)")
-    parser.add_argument("--out", default="own_spacecraft", help="folder for the plot (default: %(default)s)")
+    parser.add_argument(
+        "--quick", action="store_true", help="short manoeuvre, 2 iterations (smoke run)"
+    )
+    parser.add_argument(
+        "--out", default="own_spacecraft", help="folder for the plot (default: %(default)s)"
+    )
     args = parser.parse_args(argv)
     cj.configure_cpu()  # before any JAX computation: ~3x faster J on a CPU
 
@@ -65,20 +69,31 @@ def main(argv=None):
     #    adds to the first bending mode); the weights of J recalibrated there (each term
     #    111.73 / 3; the paper's weights balance the terms on its spacecraft only). Keep
     #    the weights for the whole optimization.
-    print("with the paper's weights:", cj.cost_breakdown(jnp.concatenate(
-        [jnp.ones(scenario.n_sections), cj.starting_gains(scenario)]), scenario), sep="\n")
+    print(
+        "with the paper's weights:",
+        cj.cost_breakdown(
+            jnp.concatenate([jnp.ones(scenario.n_sections), cj.starting_gains(scenario)]), scenario
+        ),
+        sep="\n",
+    )
     scenario, gamma0 = cj.starting_point(scenario)
     layout = scenario.design  # names the parts of gamma0: the areas, then the gains
     gains = zip(layout.gain_names, layout.gains(gamma0).tolist(), layout.gain_units, strict=True)
     print("starting gains:", ", ".join(f"{name} = {g:.4g} {unit}" for name, g, unit in gains))
-    print(f"weights: w_q = {float(scenario.w_q):.4g}, w_r = {float(scenario.w_r):.4g}, w_s = {float(scenario.w_s):.4g}")
+    print(
+        f"weights: w_q = {float(scenario.w_q):.4g}, w_r = {float(scenario.w_r):.4g}, w_s = {float(scenario.w_s):.4g}"
+    )
     print("recalibrated:", cj.cost_breakdown(gamma0, scenario), sep="\n")
 
     # 3. Optimize under CU: 0.5 <= xi <= 1.5, mass free; gains free (in log variables).
     problem = cj.Problem(scenario, cj.ConstraintSet("CU"))
     record = cj.minimize(
-        problem, cj.ProjectedGaussNewton(), layout.to_scaled(gamma0),
-        max_iter=2 if args.quick else 200, gtol=1e-3, verbose=True,
+        problem,
+        cj.ProjectedGaussNewton(),
+        layout.to_scaled(gamma0),
+        max_iter=2 if args.quick else 200,
+        gtol=1e-3,
+        verbose=True,
     )
     print(record)  # J, the design in physical units, the stop reason, the counts, the slew
 

@@ -33,8 +33,14 @@ def main(argv=None):
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--quick", action="store_true", help="10 s slew, J to 15 s, 1 + 1 modes, 3 sections, 1 iteration")
-    parser.add_argument("--out", default="spatial_spacecraft", help="folder for the plot (default: %(default)s)")
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="10 s slew, J to 15 s, 1 + 1 modes, 3 sections, 1 iteration",
+    )
+    parser.add_argument(
+        "--out", default="spatial_spacecraft", help="folder for the plot (default: %(default)s)"
+    )
     args = parser.parse_args(argv)
     cj.configure_cpu()  # before any JAX computation
     started = time.perf_counter()
@@ -75,7 +81,12 @@ def main(argv=None):
     #    calibrated there (one simulation, compiled first).
     scenario, gamma0 = cj.starting_point(scenario)
     layout = scenario.design
-    print("hub inertias (J1, J2, J3):", scenario.hub_inertias.tolist(), "kg m^2; slew axis:", scenario.slew_unit_axis.tolist())
+    print(
+        "hub inertias (J1, J2, J3):",
+        scenario.hub_inertias.tolist(),
+        "kg m^2; slew axis:",
+        scenario.slew_unit_axis.tolist(),
+    )
     print(layout.describe(gamma0))
     print(cj.cost_breakdown(gamma0, scenario))
     clock = timed("scenario and starting point (weights calibrated, compile included)", started)
@@ -89,11 +100,16 @@ def main(argv=None):
     J, grad = problem.value_and_grad(z0)
     clock = timed("J and gradient, compiled", clock)
     # z holds xi, then log G: the gains' entries are dJ/dlog G = G dJ/dG.
-    print(f"J = {J:.6g}; dJ/dz:", ", ".join(f"{n} {g:+.4g}" for n, g in zip(layout.names, grad, strict=True)))
+    print(
+        f"J = {J:.6g}; dJ/dz:",
+        ", ".join(f"{n} {g:+.4g}" for n, g in zip(layout.names, grad, strict=True)),
+    )
 
     # 4. A couple of iterations. BFGS needs only J and its gradient, already compiled
     #    (Gauss-Newton's forward sensitivities would compile another solve).
-    record = cj.minimize(problem, cj.ProjectedBFGS(), z0, max_iter=1 if args.quick else 2, verbose=True)
+    record = cj.minimize(
+        problem, cj.ProjectedBFGS(), z0, max_iter=1 if args.quick else 2, verbose=True
+    )
     print(record)
     clock = timed(f"{record.iterations} optimizer iteration(s)", clock)
 
@@ -102,7 +118,9 @@ def main(argv=None):
     simulate = eqx.filter_jit(cj.simulate)
     before, after = simulate(gamma0, scenario), simulate(jnp.asarray(record.gamma), scenario)
     print("after:", after, sep="\n")
-    fig, _ = plot_spatial_trajectory(after, reference=before, label="after", reference_label="start")
+    fig, _ = plot_spatial_trajectory(
+        after, reference=before, label="after", reference_label="start"
+    )
     fig.suptitle("30 degree slew about (0.4, 0.4, 1): 300 kg hub, 15 m beam")
     fig.tight_layout()
     out = Path(args.out)

@@ -43,7 +43,8 @@ PREFIX = "case_"
 def gains_text(gains) -> str:
     """`G1 = ... N m/rad, G2 = ... N m s/rad, G3 = ... N/m, G4 = ... N s/m` (6 digits)."""
     return ", ".join(
-        f"{name} = {g:.6g} {unit}" for name, g, unit in zip(LAYOUT.gain_names, gains, LAYOUT.gain_units, strict=True)
+        f"{name} = {g:.6g} {unit}"
+        for name, g, unit in zip(LAYOUT.gain_names, gains, LAYOUT.gain_units, strict=True)
     )
 
 
@@ -79,7 +80,11 @@ class Case:
         the nominal scenario) with `overrides` on top, then the case's own mass weight,
         zero integral weights for the mass-only index, and mu = 0 without orbit."""
         # The base mapping names its model (`model = "spatial"` for the 3-D one).
-        sc = cj.scenario_from_mapping({**base, **overrides}, "case scenario") if base else cj.Scenario(**overrides)
+        sc = (
+            cj.scenario_from_mapping({**base, **overrides}, "case scenario")
+            if base
+            else cj.Scenario(**overrides)
+        )
         sc = eqx.tree_at(lambda s: s.mass_weight, sc, jnp.asarray(MASS_WEIGHT[self.index]))
         if self.index == "mass_only":
             zero = jnp.zeros(())
@@ -98,7 +103,9 @@ class Case:
             return LAYOUT.join(LAYOUT.areas(np.array(cj.initial_design(self.initial))), gains)
         source = (finished or {}).get(self.depends_on)
         if source is None:
-            raise ValueError(f"Case {self.case_id} starts from case {self.depends_on}, which has not run.")
+            raise ValueError(
+                f"Case {self.case_id} starts from case {self.depends_on}, which has not run."
+            )
         return LAYOUT.join(np.asarray(source["final"]["xi"], dtype=float), gains)
 
     def constraint(self, gamma0) -> cj.ConstraintSet:
@@ -157,7 +164,9 @@ def case_run(case_id: str, options: RunOptions) -> Run:
     # A case that starts from case 5 takes its areas on the worker: the uniform ones stand in.
     uniform = np.asarray(cj.initial_design("uniform"))
     areas = LAYOUT.areas(uniform if depends else np.asarray(cj.initial_design(case.initial)))
-    gamma0 = LAYOUT.join(areas, LAYOUT.gains(uniform) if options.start_gains is None else options.start_gains)
+    gamma0 = LAYOUT.join(
+        areas, LAYOUT.gains(uniform) if options.start_gains is None else options.start_gains
+    )
     return Run(
         key=case_id,
         scenario=mapping(scenario),
@@ -180,7 +189,9 @@ def case_run(case_id: str, options: RunOptions) -> Run:
             "mass_weight": float(scenario.mass_weight),
             "scenario_overrides": dict(options.overrides),
             "base_scenario": None if options.scenario is None else dict(options.scenario),
-            "start_gains": None if options.start_gains is None else [float(g) for g in options.start_gains],
+            "start_gains": None
+            if options.start_gains is None
+            else [float(g) for g in options.start_gains],
         },
     )
 

@@ -94,7 +94,9 @@ def number(kind=float, low: float | None = None, above: bool = False):
         if not math.isfinite(value):
             raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
         if low is not None and (value <= low if above else value < low):
-            raise argparse.ArgumentTypeError(f"must be {'>' if above else '>='} {low:g}, got {text!r}")
+            raise argparse.ArgumentTypeError(
+                f"must be {'>' if above else '>='} {low:g}, got {text!r}"
+            )
         return value
 
     parse.__name__ = kind.__name__  # argparse names the type in some messages
@@ -120,9 +122,17 @@ def make_parser() -> argparse.ArgumentParser:
         choices=sorted(cj.OPTIMIZERS),
         help="for every case (default: gauss-newton on CU, CC, UC; bfgs on UU)",
     )
-    p.add_argument("--max-iter", type=number(int, 0), default=500, help="iteration limit per case (default: %(default)s)")
     p.add_argument(
-        "--gtol", type=number(float, 0), default=1e-3, help="projected-gradient norm tolerance (default: %(default)s)"
+        "--max-iter",
+        type=number(int, 0),
+        default=500,
+        help="iteration limit per case (default: %(default)s)",
+    )
+    p.add_argument(
+        "--gtol",
+        type=number(float, 0),
+        default=1e-3,
+        help="projected-gradient norm tolerance (default: %(default)s)",
     )
     p.add_argument("--out", default="results", help="output folder (default: %(default)s)")
     p.add_argument(
@@ -141,13 +151,29 @@ def make_parser() -> argparse.ArgumentParser:
         "(default: the scenario's own: nominal for the paper's spacecraft, a --scenario file's `reference`, "
         "design if it has none)",
     )
-    p.add_argument("--no-orbit", action="store_true", help="orbital dynamics unmodeled (mu = 0) for every case")
-    p.add_argument("--no-headline", action="store_true", help="leave the mu = 0 reruns 1-no-orbit, 10-no-orbit out of the default cases")
-    p.add_argument("--no-uu-mass", action="store_true", help="leave the well-posed UU reruns 7-mass, 8-mass out of the default cases")
+    p.add_argument(
+        "--no-orbit", action="store_true", help="orbital dynamics unmodeled (mu = 0) for every case"
+    )
+    p.add_argument(
+        "--no-headline",
+        action="store_true",
+        help="leave the mu = 0 reruns 1-no-orbit, 10-no-orbit out of the default cases",
+    )
+    p.add_argument(
+        "--no-uu-mass",
+        action="store_true",
+        help="leave the well-posed UU reruns 7-mass, 8-mass out of the default cases",
+    )
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     again = p.add_mutually_exclusive_group()
-    again.add_argument("--resume", action="store_true", help="continue from the case files in --out")
-    again.add_argument("--force", action="store_true", help="rerun cases whose files exist in --out, replacing them")
+    again.add_argument(
+        "--resume", action="store_true", help="continue from the case files in --out"
+    )
+    again.add_argument(
+        "--force",
+        action="store_true",
+        help="rerun cases whose files exist in --out, replacing them",
+    )
     p.add_argument(
         "--jobs",
         type=number(int, 1),
@@ -207,7 +233,9 @@ def _case_ids(p, args) -> tuple[list[str], list[tuple[str, str]]]:
     """The cases to run, in run order, and the (case, dependency) pairs added to them."""
     dropped = {}
     if args.no_orbit:
-        dropped.update(dict.fromkeys(HEADLINE_IDS, "--no-orbit (they would be cases 1 and 10 again)"))
+        dropped.update(
+            dict.fromkeys(HEADLINE_IDS, "--no-orbit (they would be cases 1 and 10 again)")
+        )
     elif args.no_headline:
         dropped.update(dict.fromkeys(HEADLINE_IDS, "--no-headline"))
     if args.no_uu_mass:
@@ -226,7 +254,11 @@ def _case_ids(p, args) -> tuple[list[str], list[tuple[str, str]]]:
         if cid in dropped:
             p.error(f"--cases names {cid}, which {dropped[cid]} leaves out; drop one of the two")
     order = run_order(named)
-    added = [(cid, get_case(cid).depends_on) for cid in named if get_case(cid).depends_on not in (None, *named)]
+    added = [
+        (cid, get_case(cid).depends_on)
+        for cid in named
+        if get_case(cid).depends_on not in (None, *named)
+    ]
     return order, list(dict.fromkeys(added))
 
 
@@ -247,7 +279,11 @@ def _options(args):
                 f"(the paper's Table 2); n_sections is {base.n_sections}."
             )
     overrides = _overrides(args, base)
-    scenario = cj.Scenario(**overrides) if args.scenario is None else _with_flags(args.scenario, base, overrides)
+    scenario = (
+        cj.Scenario(**overrides)
+        if args.scenario is None
+        else _with_flags(args.scenario, base, overrides)
+    )
     return RunOptions(
         max_iter=args.max_iter,
         gtol=args.gtol,
@@ -255,7 +291,9 @@ def _options(args):
         orbit=not args.no_orbit,
         overrides=overrides,
         scenario=None if args.scenario is None else mapping(scenario),
-        start_gains=None if args.scenario is None else tuple(float(g) for g in cj.starting_gains(scenario)),
+        start_gains=None
+        if args.scenario is None
+        else tuple(float(g) for g in cj.starting_gains(scenario)),
     ), scenario
 
 
@@ -281,7 +319,9 @@ def _overrides(args, base: cj.Scenario) -> dict:
     if t_final < slew_time:
         whose = f"{args.scenario}'s" if args.scenario else "the paper's"
         if args.slew_time is not None:
-            raise ValueError(f"--slew-time {slew_time:g} s is longer than t_final, {t_final:g} s: J's integral must cover the slew.")
+            raise ValueError(
+                f"--slew-time {slew_time:g} s is longer than t_final, {t_final:g} s: J's integral must cover the slew."
+            )
         raise ValueError(
             f"--t-final {t_final:g} s is shorter than the slew time, {slew_time:g} s ({whose} slew_time): "
             f"give --slew-time at most {t_final:g}, or a --scenario file with a shorter slew_time."
@@ -298,7 +338,9 @@ def _with_flags(path: str, base: cj.Scenario, overrides: dict) -> cj.Scenario:
         return base
     fields = mapping(base, **overrides)
     if _calibrated_file(path):
-        fields = {k: v for k, v in fields.items() if k not in ("w_q", "w_r", "w_s")} | {"calibrate_weights": True}
+        fields = {k: v for k, v in fields.items() if k not in ("w_q", "w_r", "w_s")} | {
+            "calibrate_weights": True
+        }
     flags = ", ".join(f"{k} = {v!r}" for k, v in overrides.items())
     return cj.scenario_from_mapping(fields, source=f"--scenario: Scenario file {path} with {flags}")
 
@@ -308,7 +350,11 @@ def _calibrated_file(path: str) -> bool:
     when it gives no weights, as `load_scenario` reads a file)."""
     import tomllib
 
-    return bool(cj.scenario_file_defaults(tomllib.loads(Path(path).read_text())).get("calibrate_weights", False))
+    return bool(
+        cj.scenario_file_defaults(tomllib.loads(Path(path).read_text())).get(
+            "calibrate_weights", False
+        )
+    )
 
 
 def _start_lines(args, options, scenario: cj.Scenario) -> list[str]:
@@ -318,7 +364,11 @@ def _start_lines(args, options, scenario: cj.Scenario) -> list[str]:
     weights = ", ".join(f"{w} = {float(getattr(scenario, w)):.6g}" for w in ("w_q", "w_r", "w_s"))
     reference = f"reference: {scenario.reference} ({REFERENCES[scenario.reference]})"
     if args.scenario is None:
-        return [f"starting gains (the paper's Table 2): {listed}", f"weights (the paper's): {weights}", reference]
+        return [
+            f"starting gains (the paper's Table 2): {listed}",
+            f"weights (the paper's): {weights}",
+            reference,
+        ]
     calibrated = _calibrated_file(args.scenario)
     how = (
         "calibrated at the uniform areas with these gains"
@@ -423,9 +473,13 @@ def _sweep(args, out: Path, options, runs: list, saved: dict) -> int:
             evaluations = Values.load(out / FILE)
             for spec, value in zip(specs, compute(client, evaluate, specs, evaluations)):
                 if isinstance(value, Exception):
-                    print(f"note: the {spec['kind']} evaluation of case {spec['case']} failed ({value}); left out")
+                    print(
+                        f"note: the {spec['kind']} evaluation of case {spec['case']} failed ({value}); left out"
+                    )
     except KeyboardInterrupt:
-        print(f"interrupted: every task cancelled; `--resume --out {out}` continues from the last saved iterations")
+        print(
+            f"interrupted: every task cancelled; `--resume --out {out}` continues from the last saved iterations"
+        )
         return 130
     wall = time.perf_counter() - start
     failed = {c: r for c, r in {**every, **ran}.items() if r.failure is not None}
@@ -438,12 +492,17 @@ def _sweep(args, out: Path, options, runs: list, saved: dict) -> int:
         return 2
     print(f"sweep done in {wall:.0f} s; report: {out / 'report.md'}")
     if failed:
-        print(f"{len(failed)} case(s) failed: " + "; ".join(f"case {c}: {r.failure['error']}" for c, r in failed.items()))
+        print(
+            f"{len(failed)} case(s) failed: "
+            + "; ".join(f"case {c}: {r.failure['error']}" for c, r in failed.items())
+        )
         return 1
     return 0
 
 
-def _write_outputs(args, out: Path, options, finished: dict, evaluations, failed: dict, wall: float) -> list[str]:
+def _write_outputs(
+    args, out: Path, options, finished: dict, evaluations, failed: dict, wall: float
+) -> list[str]:
     """evaluations.json, the figures and report.md, each attempted even when another
     could not be written (a full disk); **returns** what could not be written."""
     from .figures import draw
@@ -460,7 +519,11 @@ def _write_outputs(args, out: Path, options, finished: dict, evaluations, failed
             return default
 
     # evaluations.json last: the largest, and --resume recomputes it without optimizing.
-    figures = [] if args.no_figures else attempt(f"the figures in {out}", lambda: draw(finished, evaluations, out), [])
+    figures = (
+        []
+        if args.no_figures
+        else attempt(f"the figures in {out}", lambda: draw(finished, evaluations, out), [])
+    )
     attempt(
         out / "report.md",
         lambda: write_report(

@@ -94,11 +94,19 @@ def _task(spec: dict, saved: dict | None, after: dict | None) -> dict:
 
     def send(message: dict) -> None:
         # As JSON text: Dask's events travel as msgpack, which takes no str enums.
-        worker.log_event(PROGRESS_TOPIC, json.dumps({"key": run.key, "attempt": attempt, **message}))
+        worker.log_event(
+            PROGRESS_TOPIC, json.dumps({"key": run.key, "attempt": attempt, **message})
+        )
 
     send({"start": saved["iteration"] if saved is not None else 0})
-    start = RunResult.from_json(after, f"the result {run.after} passed to {run.key}") if after is not None else None
-    return tasks.run(run, saved, start, checkpoint=lambda result: send({"result": result.to_json()})).to_json()
+    start = (
+        RunResult.from_json(after, f"the result {run.after} passed to {run.key}")
+        if after is not None
+        else None
+    )
+    return tasks.run(
+        run, saved, start, checkpoint=lambda result: send({"result": result.to_json()})
+    ).to_json()
 
 
 class _Progress:
@@ -108,7 +116,14 @@ class _Progress:
     Writes each checkpoint to its file in `store` (never over a finished one); the first
     write that fails is kept in `error` and nothing more is written."""
 
-    def __init__(self, store: Store, total: int, enabled: bool, noun: str = "case", interval: float = STATUS_INTERVAL):
+    def __init__(
+        self,
+        store: Store,
+        total: int,
+        enabled: bool,
+        noun: str = "case",
+        interval: float = STATUS_INTERVAL,
+    ):
         self.store, self.noun, self.lock = store, noun, threading.Lock()
         self.latest: dict[str, tuple[int, float, float]] = {}
         self.closed: set[str] = set()
@@ -119,7 +134,13 @@ class _Progress:
         terminal = sys.stdout.isatty()
         self.interval = interval if enabled and not terminal else None
         self.shown = time.monotonic() if self.interval else 0.0
-        self.bar = tqdm(total=total, desc=f"{noun}s", unit=noun, disable=not (enabled and terminal), dynamic_ncols=True)
+        self.bar = tqdm(
+            total=total,
+            desc=f"{noun}s",
+            unit=noun,
+            disable=not (enabled and terminal),
+            dynamic_ncols=True,
+        )
 
     def checkpoint(self, event) -> None:
         """A worker's event (`(time, JSON text)`): a run's start, or its latest iteration."""
@@ -138,11 +159,15 @@ class _Progress:
             try:
                 self.store.write(result)
             except OSError as error:  # a full disk, say: the run ends (run_all reads it)
-                self.error = f"cannot write {self.store.path(result.key)} ({error.strerror or error})"
+                self.error = (
+                    f"cannot write {self.store.path(result.key)} ({error.strerror or error})"
+                )
                 return
             failures = record.get("failures", [])
             for failure in failures[self.failures_shown.get(result.key, 0) :]:
-                tqdm.write(f"{self.noun} {result.key}: failed trial in iteration {failure['iteration']}: {failure['why']}")
+                tqdm.write(
+                    f"{self.noun} {result.key}: failed trial in iteration {failure['iteration']}: {failure['why']}"
+                )
             self.failures_shown[result.key] = len(failures)
             last = record["history"][-1]
             self.latest[result.key] = (record["iteration"], last["f"], last["pg_norm"])
@@ -157,10 +182,20 @@ class _Progress:
         if seen != attempt:
             self.attempts[key] = attempt
             saved = self.latest.get(key, (None,))[0]
-            kept = f"; its file keeps iteration {saved} until the rerun passes it" if saved is not None else ""
+            kept = (
+                f"; its file keeps iteration {saved} until the rerun passes it"
+                if saved is not None
+                else ""
+            )
             start = message.get("start")
-            where = f" from iteration {start}, where this command started it" if start is not None else ""
-            tqdm.write(f"{self.noun} {key}: its worker was lost; Dask reruns it on another worker{where}{kept}")
+            where = (
+                f" from iteration {start}, where this command started it"
+                if start is not None
+                else ""
+            )
+            tqdm.write(
+                f"{self.noun} {key}: its worker was lost; Dask reruns it on another worker{where}{kept}"
+            )
 
     def finish(self, key: str, line: str) -> None:
         with self.lock:
@@ -171,7 +206,9 @@ class _Progress:
             self._show(force=True)
 
     def _show(self, force: bool = False) -> None:
-        running = "; ".join(f"{c}: it {i} J {f:.5g} pg {g:.1e}" for c, (i, f, g) in sorted(self.latest.items()))
+        running = "; ".join(
+            f"{c}: it {i} J {f:.5g} pg {g:.1e}" for c, (i, f, g) in sorted(self.latest.items())
+        )
         now = time.monotonic()
         if self.interval is not None:
             if running and now - self.shown >= self.interval:
@@ -233,7 +270,11 @@ def connect(scheduler: str | None, jobs: int, out: Path):
             silence_logs=logging.ERROR,
         )
         client = Client(cluster)
-        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+        cores = (
+            len(os.sched_getaffinity(0))
+            if hasattr(os, "sched_getaffinity")
+            else os.cpu_count() or 1
+        )
         client.register_plugin(WorkerSetup(cache_dir=str(out), pin=jobs <= cores))
     else:
         check_scheduler(scheduler)
@@ -258,7 +299,8 @@ def check_scheduler(address: str, timeout: float | None = None) -> None:
 
     async def identity():
         comm = await asyncio.wait_for(
-            dask_connect(address, timeout=timeout, **Security().get_connection_args("client")), timeout
+            dask_connect(address, timeout=timeout, **Security().get_connection_args("client")),
+            timeout,
         )
         try:
             await asyncio.wait_for(comm.write({"op": "identity", "reply": True}), timeout)
@@ -276,7 +318,9 @@ def check_scheduler(address: str, timeout: float | None = None) -> None:
     except (OSError, ValueError, TypeError) as error:  # refused, unknown host, bad address
         raise ResultsError(f"--scheduler {address}: cannot connect ({_one_line(error)}).") from None
     except Exception as error:  # something answered, not in Dask's protocol
-        raise ResultsError(f"--scheduler {address}: not a Dask scheduler ({type(error).__name__}).") from None
+        raise ResultsError(
+            f"--scheduler {address}: not a Dask scheduler ({type(error).__name__})."
+        ) from None
     kind = reply.get("type") if isinstance(reply, dict) else None
     if kind != "Scheduler":
         raise ResultsError(
@@ -371,7 +415,9 @@ def _collect(futures, by_key, order, store, bar, results, noun) -> None:
     names = {future.key: key for key, future in futures.items()}
     pending = set(futures.values())
     while pending:
-        with contextlib.suppress(TimeoutError, _FuturesCancelled):  # cancelled: collected as such below
+        with contextlib.suppress(
+            TimeoutError, _FuturesCancelled
+        ):  # cancelled: collected as such below
             wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
         done = {f for f in pending if f.status != "pending"}
         pending -= done
@@ -382,7 +428,9 @@ def _collect(futures, by_key, order, store, bar, results, noun) -> None:
             try:
                 results[key] = _result(future, by_key[key], results, store, bar, noun)
             except OSError as error:
-                raise write_error(f"cannot write {store.path(key)} ({error.strerror or error})") from None
+                raise write_error(
+                    f"cannot write {store.path(key)} ({error.strerror or error})"
+                ) from None
 
 
 def _result(future, run: Run, results: dict, store: Store, bar: _Progress, noun: str) -> RunResult:
@@ -397,7 +445,10 @@ def _result(future, run: Run, results: dict, store: Store, bar: _Progress, noun:
     if run.after is not None and results.get(run.after, RunResult(run)).failure is not None:
         message, trace = f"starts from {noun} {run.after}, which failed", ""
     else:
-        message, trace = f"{type(error).__name__}: {error}", "".join(traceback.format_exception(error))
+        message, trace = (
+            f"{type(error).__name__}: {error}",
+            "".join(traceback.format_exception(error)),
+        )
     bar.finish(run.key, f"{noun} {run.key}: FAILED: {message}")
     failure = {"error": message, "traceback": trace}
     try:

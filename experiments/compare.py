@@ -33,7 +33,9 @@ def _check_folders(folders: list[Path]) -> None:
         if key in seen:
             if str(seen[key]) == str(folder):
                 raise ResultsError(f"folder {folder} is given twice; give each folder once.")
-            raise ResultsError(f"folders {seen[key]} and {folder} are the same folder; give each folder once.")
+            raise ResultsError(
+                f"folders {seen[key]} and {folder} are the same folder; give each folder once."
+            )
         seen[key] = folder
 
 
@@ -44,7 +46,9 @@ def _failed_row(result: RunResult) -> dict:
         "case": result.key,
         "constraints": run.constraints,
         "optimizer": run.optimizer,
-        **dict.fromkeys(("iterations", "values", "gradients", "failures", "J0", "Jf", "pg_norm", "wall"), None),
+        **dict.fromkeys(
+            ("iterations", "values", "gradients", "failures", "J0", "Jf", "pg_norm", "wall"), None
+        ),
         "reason": ("failed: " + result.failure["error"]) if result.failure else "not started",
         "gtol": run.gtol,
     }
@@ -78,7 +82,9 @@ def load_rows(folders: list[Path], cases: set[str] | None = None) -> list[dict]:
                     "values": rec["n_values"],
                     "gradients": rec["n_gradients"],
                     "failures": rec["n_failures"],
-                    "reason": ("failed: " + result.failure["error"]) if result.failure else (rec["reason"] or "running"),
+                    "reason": ("failed: " + result.failure["error"])
+                    if result.failure
+                    else (rec["reason"] or "running"),
                     "J0": rec["history"][0]["f"],
                     "Jf": rec["history"][-1]["f"],
                     "pg_norm": rec["history"][-1]["pg_norm"],
@@ -116,11 +122,15 @@ def markdown_table(rows: list[dict]) -> str:
 
 def make_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
-        prog="python -m experiments.compare", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+        prog="python -m experiments.compare",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("folders", nargs="+", type=Path, help="sweep output folders")
     p.add_argument("--cases", default=None, help="comma-separated case ids to keep (default: all)")
-    p.add_argument("--out", type=Path, default=None, help="write the table here (default: print it)")
+    p.add_argument(
+        "--out", type=Path, default=None, help="write the table here (default: print it)"
+    )
     return p
 
 
@@ -130,7 +140,9 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     cases = None if args.cases is None else {c.strip() for c in args.cases.split(",") if c.strip()}
     if cases is not None and not cases:
-        parser.error("--cases is empty; give case ids such as 1,3,7-mass (or leave it out for every case)")
+        parser.error(
+            "--cases is empty; give case ids such as 1,3,7-mass (or leave it out for every case)"
+        )
     for cid in sorted(cases or (), key=case_order):
         try:
             get_case(cid)

@@ -40,7 +40,9 @@ def needed(results: dict[str, RunResult]) -> list[dict]:
     specs = []
 
     def flown(world: str, gamma, **labels):
-        specs.append({**labels, "case": world, "scenario": results[world].run.scenario, "gamma": gamma})
+        specs.append(
+            {**labels, "case": world, "scenario": results[world].run.scenario, "gamma": gamma}
+        )
 
     for cid in ("7", "8"):
         if cid in results:
@@ -57,5 +59,11 @@ def needed(results: dict[str, RunResult]) -> list[dict]:
     for cid in TRAJECTORY_CASES:
         if cid in results:
             for which in ("initial", "final"):
-                flown(cid, design(results[cid], which), kind="trajectory", which=which, points=TRAJECTORY_POINTS)
+                flown(
+                    cid,
+                    design(results[cid], which),
+                    kind="trajectory",
+                    which=which,
+                    points=TRAJECTORY_POINTS,
+                )
     return specs

@@ -47,7 +47,13 @@ def _variation(xi):
     return float(np.sum(np.abs(np.diff(xi))))
 
 
-def same_design_from_two_starts(results, evaluations, a="1", b="2", what="Cases 1 and 2 (CU) converge to the same design from different starts"):
+def same_design_from_two_starts(
+    results,
+    evaluations,
+    a="1",
+    b="2",
+    what="Cases 1 and 2 (CU) converge to the same design from different starts",
+):
     if a not in results or b not in results:
         return None
     fa, fb = results[a].final, results[b].final
@@ -64,7 +70,11 @@ def same_design_from_two_starts(results, evaluations, a="1", b="2", what="Cases 
 
 def cases_10_11_same_design(results, evaluations):
     return same_design_from_two_starts(
-        results, evaluations, "10", "11", "Cases 10 and 11 reach the same design (independent of the start)"
+        results,
+        evaluations,
+        "10",
+        "11",
+        "Cases 10 and 11 reach the same design (independent of the start)",
     )
 
 
@@ -111,9 +121,14 @@ def uu_gains_mass(results, evaluations):
     final = {c: r.final for c, r in results.items()}
     grew = all(final[c]["beam_mass"] > final[c]["beam_mass_initial"] for c in uu)
     others = [final[c]["Jf"] for c in ("1", "2", "3", "4", "5", "6") if c in final]
-    detail = "M_B: " + ", ".join(
-        f"case {c} {final[c]['beam_mass_initial']:.3f} -> {final[c]['beam_mass']:.3f} kg" for c in uu
-    ) + "."
+    detail = (
+        "M_B: "
+        + ", ".join(
+            f"case {c} {final[c]['beam_mass_initial']:.3f} -> {final[c]['beam_mass']:.3f} kg"
+            for c in uu
+        )
+        + "."
+    )
     numbers = {c: final[c]["beam_mass"] for c in uu}
     if others:
         lowest = all(final[c]["Jf"] <= min(others) for c in uu)
@@ -143,7 +158,9 @@ def uu_rewards_mass(results, evaluations: Values):
             if not hits:
                 return None  # not evaluated: the sweep ran without its evaluation tasks
             value = hits[0][1]
-            rows.append((k, value["beam_mass"], value["J"], float(np.degrees(value["theta_ref"][-1]))))
+            rows.append(
+                (k, value["beam_mass"], value["J"], float(np.degrees(value["theta_ref"][-1])))
+            )
         finite = [r for r in rows[1:] if r[2] is not None]
         best = min(finite, key=lambda r: r[2]) if finite else None
         rewards_mass = best is not None and best[2] < 0.5 * rows[0][2]
@@ -173,7 +190,11 @@ def uu_rewards_mass(results, evaluations: Values):
                     "reference performs the commanded slew; J still falls along the ray, so the index rewards mass "
                     "far past any sensible spacecraft"
                 )
-                + (", and in this model the paper's UU designs (7.2 and 6.9 kg) cannot be minima. " if paper_spacecraft(results) else ". ")
+                + (
+                    ", and in this model the paper's UU designs (7.2 and 6.9 kg) cannot be minima. "
+                    if paper_spacecraft(results)
+                    else ". "
+                )
                 + "Whether a finite minimizer exists out there this probe does not settle (with the gains fixed, "
                 "J is not monotone in k). The reruns 7-mass and 8-mass add the paper's own mass weight, which "
                 "makes UU well posed."
@@ -182,7 +203,13 @@ def uu_rewards_mass(results, evaluations: Values):
             Finding(
                 "Cases 7-8 as specified (a = 0) end far from any minimum: J keeps falling as mass is added",
                 rewards_mass,
-                {"case": c, "ray": [{"k": k, "beam_mass": m, "J": j, "theta_ref_end_deg": th} for k, m, j, th in rows]},
+                {
+                    "case": c,
+                    "ray": [
+                        {"k": k, "beam_mass": m, "J": j, "theta_ref_end_deg": th}
+                        for k, m, j, th in rows
+                    ],
+                },
                 detail,
             )
         )
@@ -193,7 +220,12 @@ def uu_depends_on_start(results, evaluations):
     if "7" not in results or "8" not in results:
         return None
     dxi = float(np.max(np.abs(np.subtract(results["7"].final["xi"], results["8"].final["xi"]))))
-    return Finding("UU designs depend on the start", dxi > 0.02, {"max_area_difference": dxi}, f"max |xi(7) - xi(8)| = {dxi:.3f}.")
+    return Finding(
+        "UU designs depend on the start",
+        dxi > 0.02,
+        {"max_area_difference": dxi},
+        f"max |xi(7) - xi(8)| = {dxi:.3f}.",
+    )
 
 
 def well_posed_uu(results, evaluations):
@@ -290,8 +322,12 @@ def orbit_changes_design(results, evaluations: Values):
                     "case": cid,
                     "orbit_design": g_orbit,
                     "no_orbit_design": g_free,
-                    "J": {"orbit design, orbit world": cross[(cid, cid)], "orbit design, no-orbit world": cross[(cid, free)],
-                          "no-orbit design, orbit world": cross[(free, cid)], "no-orbit design, no-orbit world": cross[(free, free)]},
+                    "J": {
+                        "orbit design, orbit world": cross[(cid, cid)],
+                        "orbit design, no-orbit world": cross[(cid, free)],
+                        "no-orbit design, orbit world": cross[(free, cid)],
+                        "no-orbit design, no-orbit world": cross[(free, free)],
+                    },
                     "largest_area_difference": moved,
                     "cost_of_ignoring_orbit": penalty,
                 },

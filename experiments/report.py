@@ -40,13 +40,18 @@ def _side_by_side(results: dict, cases: list[str], title: str, paper: bool = Tru
         return lines + _model_table(results, present) + [""]
     header = "| |" + "|".join(f" case {c} paper | case {c} model " for c in present) + "|"
     lines += [header, "|---|" + "---|---|" * len(present)]
-    rows = [(name, lambda p, r, i=i: (p["xi"][i], r.final["xi"][i])) for i, name in enumerate(AREAS)]
+    rows = [
+        (name, lambda p, r, i=i: (p["xi"][i], r.final["xi"][i])) for i, name in enumerate(AREAS)
+    ]
     rows += [
         ("M_B (kg)", lambda p, r: (p["M_B"], r.final["beam_mass"])),
         ("J0", lambda p, r: (p["J0"], r.final["J0"])),
         ("Jf", lambda p, r: (p["Jf"], r.final["Jf"])),
     ]
-    rows += [(name, lambda p, r, i=i: (p["G"][i], r.final["gains"][i])) for i, name in enumerate(LAYOUT.gain_names)]
+    rows += [
+        (name, lambda p, r, i=i: (p["G"][i], r.final["gains"][i]))
+        for i, name in enumerate(LAYOUT.gain_names)
+    ]
     for name, get in rows:
         cells = []
         for c in present:
@@ -58,12 +63,21 @@ def _side_by_side(results: dict, cases: list[str], title: str, paper: bool = Tru
 
 def _model_table(results: dict, present: list[str]) -> list[str]:
     """The final designs of `present`, one column per case (no paper values)."""
-    lines = ["| |" + "|".join(f" case {c} " for c in present) + "|", "|---|" + "---|" * len(present)]
+    lines = [
+        "| |" + "|".join(f" case {c} " for c in present) + "|",
+        "|---|" + "---|" * len(present),
+    ]
     rows = [(name, lambda f, i=i: f["xi"][i]) for i, name in enumerate(AREAS)]
-    rows += [("M_B (kg)", lambda f: f["beam_mass"]), ("J0", lambda f: f["J0"]), ("Jf", lambda f: f["Jf"])]
+    rows += [
+        ("M_B (kg)", lambda f: f["beam_mass"]),
+        ("J0", lambda f: f["J0"]),
+        ("Jf", lambda f: f["Jf"]),
+    ]
     rows += [(name, lambda f, i=i: f["gains"][i]) for i, name in enumerate(LAYOUT.gain_names)]
     for name, get in rows:
-        lines.append(f"| {name} |" + "|".join(f" {_fmt(get(results[c].final), 4)} " for c in present) + "|")
+        lines.append(
+            f"| {name} |" + "|".join(f" {_fmt(get(results[c].final), 4)} " for c in present) + "|"
+        )
     return lines
 
 
@@ -72,7 +86,11 @@ def _tables(results: dict, paper: bool) -> list[str]:
     spacecraft, alone on another."""
     groups = [
         (["1", "2"], "Table 4: cases 1-2", "Cases 1-2 (CU; the setup of the paper's Table 4)"),
-        (["3", "4", "5", "6", "7", "8"], "Table 5: cases 3-8", "Cases 3-8 (the setup of the paper's Table 5)"),
+        (
+            ["3", "4", "5", "6", "7", "8"],
+            "Table 5: cases 3-8",
+            "Cases 3-8 (the setup of the paper's Table 5)",
+        ),
         (["9", "10", "11"], "Table 6: cases 9-11", "Cases 9-11 (the setup of the paper's Table 6)"),
         (
             WELL_POSED_UU_IDS,
@@ -80,7 +98,11 @@ def _tables(results: dict, paper: bool) -> list[str]:
             "Well-posed UU: cases 7 and 8 with the mass weight a = 0.1 per kg",
         ),
     ]
-    heading = "## Tables side by side" if paper else "## Final designs (this spacecraft; the paper's values are for its own)"
+    heading = (
+        "## Tables side by side"
+        if paper
+        else "## Final designs (this spacecraft; the paper's values are for its own)"
+    )
     lines = [heading, ""]
     for cases, paper_title, own_title in groups:
         lines += _side_by_side(results, cases, paper_title if paper else own_title, paper)
@@ -90,14 +112,21 @@ def _tables(results: dict, paper: bool) -> list[str]:
 def _slew_text(slew) -> tuple[str, bool]:
     """One case's slew check (`final["slew"]`, a `csid_jax.SlewCheck.to_dict()`) as
     table cells, and whether it warns; "not recorded" for older case files."""
-    if not isinstance(slew, dict) or not all(isinstance(slew.get(k), int | float) for k in ("commanded", "reference_end", "miss")):
+    if not isinstance(slew, dict) or not all(
+        isinstance(slew.get(k), int | float) for k in ("commanded", "reference_end", "miss")
+    ):
         return "not recorded | - | - | - | case file written before the check existed", False
     fraction = slew.get("fraction")  # None: no slew commanded
     ok = bool(slew.get("ok", fraction is None or fraction <= cj.SLEW_MISS_TOLERANCE))
-    verdict = "ok" if ok else f"**WARNING**: misses by more than {100 * cj.SLEW_MISS_TOLERANCE:g} % of the slew"
+    verdict = (
+        "ok"
+        if ok
+        else f"**WARNING**: misses by more than {100 * cj.SLEW_MISS_TOLERANCE:g} % of the slew"
+    )
     cells = (
         f"{np.degrees(slew['commanded']):.2f} | {np.degrees(slew['reference_end']):.2f} | "
-        f"{np.degrees(slew['miss']):+.2f} | " + ("no slew" if fraction is None else f"{100 * fraction:.1f} %")
+        f"{np.degrees(slew['miss']):+.2f} | "
+        + ("no slew" if fraction is None else f"{100 * fraction:.1f} %")
     )
     return f"{cells} | {verdict}", not ok
 
@@ -198,44 +227,90 @@ def _failures(failed: dict) -> list[str]:
     for cid, r in failed.items():
         lines += [f"- **case {cid}**: {r.failure['error']}", ""]
         if r.failure["traceback"]:
-            lines += ["  ```", *("  " + t for t in r.failure["traceback"].rstrip().splitlines()), "  ```", ""]
+            lines += [
+                "  ```",
+                *("  " + t for t in r.failure["traceback"].rstrip().splitlines()),
+                "  ```",
+                "",
+            ]
     return lines
 
 
 # Every field's unit, both models ("" for a dimensionless or static one); the angles
 # (rad) are also given in degrees.
 _UNITS = {
-    "mu": "m^3/s^2", "orbit_radius": "m", "hub_mass": "kg", "hub_inertia": "kg m^2", "hub_radius": "m",
-    "beam_length": "m", "area_ref": "m^2", "density": "kg/m^3", "youngs_modulus": "Pa", "inertia_ref": "m^4",
-    "theta0": "rad", "theta_rate0": "rad/s", "eta0": "m kg^(1/2)", "eta_rate0": "m kg^(1/2)/s",
-    "slew_angle": "rad", "slew_time": "s", "t_final": "s", "mass_weight": "1/kg",
-    "hub_inertia_1": "kg m^2", "hub_inertia_2": "kg m^2", "roll0": "rad", "pitch0": "rad",
-    "roll_rate0": "rad/s", "pitch_rate0": "rad/s", "slew_axis": "hub axes (a1, a2, a3), normalised",
-    "eta0_out": "m kg^(1/2)", "eta_rate0_out": "m kg^(1/2)/s",
+    "mu": "m^3/s^2",
+    "orbit_radius": "m",
+    "hub_mass": "kg",
+    "hub_inertia": "kg m^2",
+    "hub_radius": "m",
+    "beam_length": "m",
+    "area_ref": "m^2",
+    "density": "kg/m^3",
+    "youngs_modulus": "Pa",
+    "inertia_ref": "m^4",
+    "theta0": "rad",
+    "theta_rate0": "rad/s",
+    "eta0": "m kg^(1/2)",
+    "eta_rate0": "m kg^(1/2)/s",
+    "slew_angle": "rad",
+    "slew_time": "s",
+    "t_final": "s",
+    "mass_weight": "1/kg",
+    "hub_inertia_1": "kg m^2",
+    "hub_inertia_2": "kg m^2",
+    "roll0": "rad",
+    "pitch0": "rad",
+    "roll_rate0": "rad/s",
+    "pitch_rate0": "rad/s",
+    "slew_axis": "hub axes (a1, a2, a3), normalised",
+    "eta0_out": "m kg^(1/2)",
+    "eta_rate0_out": "m kg^(1/2)/s",
 }
 _ANGLES = ("theta0", "slew_angle", "roll0", "pitch0")
-_MODELS = {"planar": "csid_jax.Scenario, the planar model", "spatial": "csid_jax.SpatialScenario, the 3-D model"}
+_MODELS = {
+    "planar": "csid_jax.Scenario, the planar model",
+    "spatial": "csid_jax.SpatialScenario, the 3-D model",
+}
 
 
 def _model_defaults(fields: dict) -> dict:
     """The defaults of the model class of `fields` (a `csid_jax.scenario_to_mapping`)."""
-    return cj.scenario_to_mapping(cj.SpatialScenario() if fields.get("model") == "spatial" else cj.Scenario())
+    return cj.scenario_to_mapping(
+        cj.SpatialScenario() if fields.get("model") == "spatial" else cj.Scenario()
+    )
 
 
 def _base_scenario(results: dict, source: str | None) -> str:
     """The base scenario of the case files in words ("" when every one is nominal): the
     fields in which it differs from the defaults of its model."""
-    scenarios = {json.dumps(r.run.labels.get("base_scenario"), sort_keys=True) for r in results.values()}
+    scenarios = {
+        json.dumps(r.run.labels.get("base_scenario"), sort_keys=True) for r in results.values()
+    }
     if scenarios <= {"null"}:
         return ""
     if len(scenarios) > 1:
-        return "The case files were run on different base scenarios: see each case file's `scenario`."
+        return (
+            "The case files were run on different base scenarios: see each case file's `scenario`."
+        )
     fields = json.loads(scenarios.pop())
     defaults = _model_defaults(fields)
-    changed = [f"{k} = {_value(fields[k])}" for k in defaults if k != "model" and k in fields and fields[k] != defaults[k]]
+    changed = [
+        f"{k} = {_value(fields[k])}"
+        for k in defaults
+        if k != "model" and k in fields and fields[k] != defaults[k]
+    ]
     where = f" (`{source}`)" if source else ""
-    model = "the nominal one" if "model" not in fields else f'model = "{fields["model"]}" ({_MODELS[fields["model"]]}), its defaults'
-    return f"Base scenario{where}: {model} with " + (", ".join(changed) if changed else "no field changed") + "."
+    model = (
+        "the nominal one"
+        if "model" not in fields
+        else f'model = "{fields["model"]}" ({_MODELS[fields["model"]]}), its defaults'
+    )
+    return (
+        f"Base scenario{where}: {model} with "
+        + (", ".join(changed) if changed else "no field changed")
+        + "."
+    )
 
 
 def _scenario_lines(results: dict) -> list[str]:
@@ -250,7 +325,7 @@ def _scenario_lines(results: dict) -> list[str]:
     lines = [
         "## Scenario",
         "",
-        f"The model: `model = \"{model}\"` ({_MODELS.get(model, model)}). Every field the cases ran with, SI units; "
+        f'The model: `model = "{model}"` ({_MODELS.get(model, model)}). Every field the cases ran with, SI units; '
         "**bold** where it differs from the model's default; a field that differs between cases (each case's mass "
         "weight, mu = 0 of the no-orbit reruns, zero weights of the mass-only index) is given per case.",
         "",
@@ -266,7 +341,9 @@ def _scenario_lines(results: dict) -> list[str]:
             value = next(iter(by_value))
             shown = value if value == default else f"**{value}**"
         else:
-            shown = "; ".join(f"{v} (case{'s' if len(c) > 1 else ''} {', '.join(c)})" for v, c in by_value.items())
+            shown = "; ".join(
+                f"{v} (case{'s' if len(c) > 1 else ''} {', '.join(c)})" for v, c in by_value.items()
+            )
         lines.append(f"| `{name}` | {shown} | {_UNITS.get(name, '')} | {default} |")
     return lines + [""]
 
@@ -291,12 +368,20 @@ def _paper_heading() -> list[str]:
 def _own_heading(results: dict, failed: dict, source: str | None) -> list[str]:
     """Title and first lines of a report on a spacecraft other than the paper's: the
     scenario file, and what is left out because it is the paper's."""
-    where = f"`{source}`" if source else "the case files' `scenario` (the file it came from is not recorded)"
+    where = (
+        f"`{source}`"
+        if source
+        else "the case files' `scenario` (the file it came from is not recorded)"
+    )
     every = [r.run.labels for r in {**results, **failed}.values()]
     fields = next((labels["base_scenario"] for labels in every if labels.get("base_scenario")), {})
     weights = ", ".join(f"{k} = {_value(fields[k])}" for k in ("w_q", "w_r", "w_s") if k in fields)
     gains = next((labels["start_gains"] for labels in every if labels.get("start_gains")), None)
-    start = "" if gains is None else f" Every case starts from the gains csid_jax.starting_gains gives this spacecraft: {gains_text(gains)}."
+    start = (
+        ""
+        if gains is None
+        else f" Every case starts from the gains csid_jax.starting_gains gives this spacecraft: {gains_text(gains)}."
+    )
     return [
         f"# csid_jax: the paper's eleven cases on another spacecraft ({source or 'own scenario'})",
         "",
@@ -336,7 +421,13 @@ def write_report(
         *(_paper_heading() if paper else _own_heading(results, failed, scenario_source)),
         f"Orbital dynamics {'modeled' if orbit else 'unmodeled (mu = 0) for every case'}."
         + (f" {base}" if base else "")
-        + (f" Scenario overrides: {overrides}." if overrides else "" if base else " Nominal scenario (docs/model.md)."),
+        + (
+            f" Scenario overrides: {overrides}."
+            if overrides
+            else ""
+            if base
+            else " Nominal scenario (docs/model.md)."
+        ),
         *(
             [
                 "Paper values are from `experiments/paper_tables.json`; 'model' is this package. "
@@ -402,8 +493,12 @@ def make_parser():
         "simulations (the mass ray of cases 7-8, the headline's cross evaluations, the trajectories) appear only "
         "when evaluations.json holds them for these very designs.",
     )
-    p.add_argument("folder", type=Path, help="the sweep's --out folder (default of the sweep: results)")
-    p.add_argument("--no-figures", action="store_true", help="skip the figures (the report then shows none)")
+    p.add_argument(
+        "folder", type=Path, help="the sweep's --out folder (default of the sweep: results)"
+    )
+    p.add_argument(
+        "--no-figures", action="store_true", help="skip the figures (the report then shows none)"
+    )
     p.add_argument(
         "--scenario-source",
         default=None,
@@ -418,9 +513,16 @@ def _sweep_settings(results: dict[str, RunResult]) -> tuple[dict, bool, bool]:
     """The sweep-wide settings the case files were run with: scenario overrides, orbit,
     and whether every case file agrees on the overrides and the base scenario."""
     labels = [r.run.labels for r in results.values()]
-    keys = {json.dumps([x.get("scenario_overrides"), x.get("base_scenario")], sort_keys=True) for x in labels}
+    keys = {
+        json.dumps([x.get("scenario_overrides"), x.get("base_scenario")], sort_keys=True)
+        for x in labels
+    }
     # --no-orbit turns the orbit off in every case; otherwise only the -no-orbit reruns lack it.
-    return labels[0].get("scenario_overrides") or {}, any(x.get("orbit", True) for x in labels), len(keys) == 1
+    return (
+        labels[0].get("scenario_overrides") or {},
+        any(x.get("orbit", True) for x in labels),
+        len(keys) == 1,
+    )
 
 
 def main(argv=None) -> int:
@@ -471,10 +573,14 @@ def _rebuild(out: Path, args) -> int:
         scenario_source=args.scenario_source,
         failed=failed,
     )
-    print(f"report: {path} ({len(finished)} finished case(s), {len(failed)} failed, {len(figures)} figure(s))")
+    print(
+        f"report: {path} ({len(finished)} finished case(s), {len(failed)} failed, {len(figures)} figure(s))"
+    )
     missing = len(specs) - len(evaluations.values)
     if not agree:
-        print("note: the case files were run with different scenario settings; see each case file's settings")
+        print(
+            "note: the case files were run with different scenario settings; see each case file's settings"
+        )
     if missing:
         print(
             f"note: {missing} of the {len(specs)} evaluations the findings and figures need are not in "

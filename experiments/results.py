@@ -71,7 +71,9 @@ def read_json(path: Path, what: str = "results file"):
     except OSError as error:
         raise ResultsError(f"{path}: cannot read it ({error.strerror}).") from None
     except ValueError as error:
-        raise ResultsError(f"{path} is not a readable {what} ({error}); move it away to compute it again.") from None
+        raise ResultsError(
+            f"{path} is not a readable {what} ({error}); move it away to compute it again."
+        ) from None
 
 
 def spec_key(spec: dict) -> str:
@@ -110,7 +112,11 @@ class Values:
     def find(self, **match) -> list[tuple[dict, dict]]:
         """(spec, value) pairs whose spec has all of `match`'s items."""
         pairs = [(json.loads(key), value) for key, value in self.values.items()]
-        return [(spec, value) for spec, value in pairs if all(spec.get(k) == v for k, v in match.items())]
+        return [
+            (spec, value)
+            for spec, value in pairs
+            if all(spec.get(k) == v for k, v in match.items())
+        ]
 
     def save(self) -> None:
         write_text_atomic(self.path, json.dumps(self.values))
@@ -125,12 +131,16 @@ def check_writable(out: Path, min_free: int = MIN_FREE_BYTES) -> None:
     try:
         out.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=out, prefix=".write-check") as probe:
-            probe.write(os.urandom(PROBE_BYTES))  # random: a compressing filesystem cannot shrink it
+            probe.write(
+                os.urandom(PROBE_BYTES)
+            )  # random: a compressing filesystem cannot shrink it
             probe.flush()
             os.fsync(probe.fileno())
         free = shutil.disk_usage(out).free
     except OSError as error:
-        raise ResultsError(f"--out {out}: cannot write there ({error.strerror or error}).") from None
+        raise ResultsError(
+            f"--out {out}: cannot write there ({error.strerror or error})."
+        ) from None
     if free < min_free:
         raise ResultsError(
             f"--out {out}: its disk has {free / 2**20:.0f} MiB free; a sweep needs at least "
@@ -151,13 +161,22 @@ def lock_folder(out: Path, note=print, what: str = "sweep"):
     processes cannot be seen from here).
     """
     path = Path(out) / LOCK_FILE
-    me = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.strftime("%Y-%m-%d %H:%M:%S"), "what": what}
+    me = {
+        "pid": os.getpid(),
+        "host": socket.gethostname(),
+        "started": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "what": what,
+    }
     fd = _acquire(path, out)
     try:
         previous = _holder(os.read(fd, 4096))
         if previous and previous.get("pid") != me["pid"]:
-            if previous.get("host") != me["host"] or (fcntl is None and _alive(previous.get("pid"))):
-                raise ResultsError(_held(out, path, previous, other_host=previous.get("host") != me["host"]))
+            if previous.get("host") != me["host"] or (
+                fcntl is None and _alive(previous.get("pid"))
+            ):
+                raise ResultsError(
+                    _held(out, path, previous, other_host=previous.get("host") != me["host"])
+                )
             note(
                 f"note: {path}: took over the lock of pid {previous.get('pid')} on {previous.get('host')} "
                 f"(started {previous.get('started', '?')}), which no longer runs a {_what(previous)} there"
@@ -167,7 +186,9 @@ def lock_folder(out: Path, note=print, what: str = "sweep"):
         os.fsync(fd)
     except OSError as error:
         os.close(fd)
-        raise ResultsError(f"--out {out}: cannot write its lock file {path} ({error.strerror or error}).") from None
+        raise ResultsError(
+            f"--out {out}: cannot write its lock file {path} ({error.strerror or error})."
+        ) from None
     except BaseException:
         os.close(fd)
         raise
@@ -187,7 +208,9 @@ def _acquire(path: Path, out) -> int:
         try:
             fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
         except OSError as error:
-            raise ResultsError(f"--out {out}: cannot create its lock file {path} ({error.strerror or error}).") from None
+            raise ResultsError(
+                f"--out {out}: cannot create its lock file {path} ({error.strerror or error})."
+            ) from None
         if fcntl is None:
             return fd
         try:

@@ -40,7 +40,9 @@ def mapping(scenario: cj.Scenario | None = None, **overrides) -> dict:
     if unknown:
         raise ValueError(f"Unknown Scenario fields {sorted(unknown)}.")
     # numpy floats to Python floats: the spec must be plain JSON.
-    return fields | {k: float(v) if isinstance(v, float | np.floating) else v for k, v in overrides.items()}
+    return fields | {
+        k: float(v) if isinstance(v, float | np.floating) else v for k, v in overrides.items()
+    }
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,18 +84,32 @@ class Run:
 
     def __post_init__(self):
         if not isinstance(self.key, str) or not _KEY.fullmatch(self.key):
-            raise ValueError(f"Run key {self.key!r}: use letters, digits, '-', '_' and '.' only (it names a file).")
+            raise ValueError(
+                f"Run key {self.key!r}: use letters, digits, '-', '_' and '.' only (it names a file)."
+            )
         if self.constraints not in ("CU", "UC", "CC", "UU"):
-            raise ValueError(f"Run {self.key!r}: constraints must be CU, UC, CC or UU, got {self.constraints!r}.")
+            raise ValueError(
+                f"Run {self.key!r}: constraints must be CU, UC, CC or UU, got {self.constraints!r}."
+            )
         if self.warm not in WARM_STARTS:
-            raise ValueError(f"Run {self.key!r}: warm must be one of {WARM_STARTS}, got {self.warm!r}.")
+            raise ValueError(
+                f"Run {self.key!r}: warm must be one of {WARM_STARTS}, got {self.warm!r}."
+            )
         if (self.gamma0 is None) != (self.after is not None and self.warm == "design"):
-            raise ValueError(f"Run {self.key!r}: give gamma0, or after with warm 'design', or both with warm 'areas'.")
+            raise ValueError(
+                f"Run {self.key!r}: give gamma0, or after with warm 'design', or both with warm 'areas'."
+            )
         if self.optimizer not in cj.OPTIMIZERS:
-            raise ValueError(f"Run {self.key!r}: unknown optimizer {self.optimizer!r}; one of {sorted(cj.OPTIMIZERS)}.")
-        clash = set(self.labels) & ({f.name for f in dataclasses.fields(self)} | {"format", "record", "final", "failure"})
+            raise ValueError(
+                f"Run {self.key!r}: unknown optimizer {self.optimizer!r}; one of {sorted(cj.OPTIMIZERS)}."
+            )
+        clash = set(self.labels) & (
+            {f.name for f in dataclasses.fields(self)} | {"format", "record", "final", "failure"}
+        )
         if clash:
-            raise ValueError(f"Run {self.key!r}: labels {sorted(clash)} would hide the run's own fields.")
+            raise ValueError(
+                f"Run {self.key!r}: labels {sorted(clash)} would hide the run's own fields."
+            )
         if self.gamma0 is not None:
             object.__setattr__(self, "gamma0", tuple(float(v) for v in self.gamma0))
         if self.robust is not None:
@@ -101,7 +117,9 @@ class Run:
 
     def to_json(self) -> dict:
         """The run as plain JSON, its labels beside its fields."""
-        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "labels"}
+        out = {
+            f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "labels"
+        }
         out["gamma0"] = None if self.gamma0 is None else list(self.gamma0)
         return {**self.labels, **out}
 
@@ -111,10 +129,16 @@ class Run:
         `ResultsError` naming `source`."""
         names = {f.name for f in dataclasses.fields(cls)} - {"labels"}
         fields = {k: v for k, v in data.items() if k in names}
-        labels = {k: v for k, v in data.items() if k not in names and k not in ("format", "record", "final", "failure")}
+        labels = {
+            k: v
+            for k, v in data.items()
+            if k not in names and k not in ("format", "record", "final", "failure")
+        }
         missing = sorted({"key", "scenario", "constraints"} - set(fields))
         if missing or not isinstance(fields.get("scenario"), dict):
-            raise ResultsError(f"{source} is not a complete csid_jax run file: it lacks {missing or ['a scenario table']}.")
+            raise ResultsError(
+                f"{source} is not a complete csid_jax run file: it lacks {missing or ['a scenario table']}."
+            )
         try:
             return cls(**fields, labels=labels)
         except (TypeError, ValueError) as error:
@@ -143,7 +167,9 @@ class Run:
             return np.asarray(self.gamma0, dtype=np.float64)
         if after is None or after.final is None:
             raise ValueError(f"Run {self.key} starts from {self.after}, which has not finished.")
-        gains = after.final["gains"] if self.warm == "design" else layout.gains(np.asarray(self.gamma0))
+        gains = (
+            after.final["gains"] if self.warm == "design" else layout.gains(np.asarray(self.gamma0))
+        )
         return np.asarray(layout.join(np.asarray(after.final["xi"]), np.asarray(gains)))
 
 
@@ -158,7 +184,12 @@ def _check_robust(key: str, robust) -> None:
     missing = sorted({"uncertainty", "n_samples", "statistic"} - set(robust))
     unknown = sorted(set(robust) - set(_ROBUST_KEYS))
     statistic = robust.get("statistic")
-    if missing or unknown or not isinstance(statistic, dict) or statistic.get("kind") not in _STATISTICS:
+    if (
+        missing
+        or unknown
+        or not isinstance(statistic, dict)
+        or statistic.get("kind") not in _STATISTICS
+    ):
         raise ValueError(
             f"Run {key!r}: robust needs uncertainty, n_samples and a statistic table of kind "
             f"{sorted(_STATISTICS)} (may give {', '.join(_ROBUST_KEYS[3:])}); missing {missing}, unknown {unknown}."
@@ -174,11 +205,15 @@ def _check_robust(key: str, robust) -> None:
     except (TypeError, ValueError) as error:
         raise ValueError(f"Run {key!r}: robust: {error}") from None
     if n < made.min_samples:
-        raise ValueError(f"Run {key!r}: robust: {type(made).__name__} needs at least {made.min_samples} samples, got {n}.")
+        raise ValueError(
+            f"Run {key!r}: robust: {type(made).__name__} needs at least {made.min_samples} samples, got {n}."
+        )
 
 
 def _statistic(table: dict):
-    return getattr(cj, _STATISTICS[table["kind"]])(**{k: v for k, v in table.items() if k != "kind"})
+    return getattr(cj, _STATISTICS[table["kind"]])(
+        **{k: v for k, v in table.items() if k != "kind"}
+    )
 
 
 def robust_objective(scenario: cj.Scenario, robust: dict) -> cj.RobustObjective:
@@ -186,11 +221,17 @@ def robust_objective(scenario: cj.Scenario, robust: dict) -> cj.RobustObjective:
     samples drawn again from the same seed (the same on every worker)."""
     uncertainty = cj.uncertainty_from_mapping(robust["uncertainty"], "run robust.uncertainty")
     samples = uncertainty.sample(
-        scenario, robust["n_samples"], method=robust.get("method", "sobol"), seed=robust.get("seed", 0)
+        scenario,
+        robust["n_samples"],
+        method=robust.get("method", "sobol"),
+        seed=robust.get("seed", 0),
     )
     chance = robust.get("chance")
     return cj.RobustObjective(
-        scenario, samples, _statistic(robust["statistic"]), chance=None if chance is None else cj.ChanceConstraint(**chance)
+        scenario,
+        samples,
+        _statistic(robust["statistic"]),
+        chance=None if chance is None else cj.ChanceConstraint(**chance),
     )
 
 
@@ -228,7 +269,10 @@ class RunResult:
         an iteration limit that `run.max_iter` now raises."""
         if not self.finished:
             return False
-        more = self.record["reason"] == cj.StopReason.ITERATION_LIMIT and self.record["iteration"] < run.max_iter
+        more = (
+            self.record["reason"] == cj.StopReason.ITERATION_LIMIT
+            and self.record["iteration"] < run.max_iter
+        )
         return not more
 
     def to_json(self) -> dict:
@@ -249,15 +293,23 @@ class RunResult:
                 )
             raise ResultsError(f"{source} is not a csid_jax run file (no key).")
         if data.get("format") != FORMAT:
-            raise ResultsError(f"{source} has format {data.get('format')!r}; this version reads {FORMAT!r}.")
+            raise ResultsError(
+                f"{source} has format {data.get('format')!r}; this version reads {FORMAT!r}."
+            )
         run = Run.from_json(data, source)
         record, final, failure = data.get("record"), data.get("final"), data.get("failure")
         keys = {"iteration", "state", "history", "reason", "n_values", "n_gradients"}
-        if record is not None and (not isinstance(record, dict) or not keys <= set(record) or not record["history"]):
+        if record is not None and (
+            not isinstance(record, dict) or not keys <= set(record) or not record["history"]
+        ):
             raise ResultsError(f"{source}: its optimizer record is incomplete.")
-        if final is not None and not (isinstance(final, dict) and {"xi", "gains", "J0", "Jf"} <= set(final)):
+        if final is not None and not (
+            isinstance(final, dict) and {"xi", "gains", "J0", "Jf"} <= set(final)
+        ):
             raise ResultsError(f"{source}: its final design is incomplete.")
-        if failure is not None and not (isinstance(failure, dict) and {"error", "traceback"} <= set(failure)):
+        if failure is not None and not (
+            isinstance(failure, dict) and {"error", "traceback"} <= set(failure)
+        ):
             raise ResultsError(f"{source}: its failure is not an error and a traceback.")
         return cls(run, record, final, failure)
 
@@ -273,7 +325,10 @@ class Store:
 
     def keys(self) -> list[str]:
         """The keys of the run files present, in file-name order."""
-        return [p.name[len(self.prefix) : -len(".json")] for p in sorted(self.folder.glob(f"{self.prefix}*.json"))]
+        return [
+            p.name[len(self.prefix) : -len(".json")]
+            for p in sorted(self.folder.glob(f"{self.prefix}*.json"))
+        ]
 
     def read(self, key: str) -> RunResult | None:
         """The saved result of `key`, None if there is none; **raises** `ResultsError`
@@ -303,7 +358,9 @@ def summary(record: cj.OptimizationRecord, scenario: cj.Scenario) -> dict:
         "xi": [float(v) for v in record.xi],
         "gains": [float(v) for v in record.gains],
         "beam_mass": record["beam_mass"],
-        "beam_mass_initial": float(cj.beam_mass(scenario.design.areas(np.asarray(first["z"])), scenario)),
+        "beam_mass_initial": float(
+            cj.beam_mass(scenario.design.areas(np.asarray(first["z"])), scenario)
+        ),
         "J0": first["f"],
         "Jf": record.J,
         "pg_norm": last["pg_norm"],
@@ -389,7 +446,9 @@ def evaluate(spec: dict) -> dict:
     out["integral"] = out["q"] + out["r"] + out["s"]
     out["num_steps"], out["succeeded"] = int(terms.num_steps), bool(terms.succeeded)
     if spec.get("points"):
-        tr = simulate(gamma, scenario, jnp.linspace(0.0, 1.0, spec["points"]) * scenario.t_final, throw=False)
+        tr = simulate(
+            gamma, scenario, jnp.linspace(0.0, 1.0, spec["points"]) * scenario.t_final, throw=False
+        )
         names = ("t", "tip_deflection", "theta", "theta_ref")
         if isinstance(tr, cj.SpatialTrajectory):  # figures.py draws roll, pitch, yaw and phi
             names += ("attitude", "attitude_ref", "attitude_error")

@@ -28,7 +28,9 @@ def run_study(study, folder, plan):
     from experiments.studies._common import StudySettings
 
     settings = StudySettings(folder=folder, scenario=cj.Scenario(), progress=False)
-    with LocalCluster(n_workers=1, processes=False, threads_per_worker=1, dashboard_address=":0") as cluster:
+    with LocalCluster(
+        n_workers=1, processes=False, threads_per_worker=1, dashboard_address=":0"
+    ) as cluster:
         with Client(cluster) as client:
             written = study.run(client, settings, plan)
     return settings, written

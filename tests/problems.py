@@ -59,7 +59,9 @@ class JaxObjective(cj.AbstractObjective):
         return float(np.sum(xi))
 
     def identity(self) -> dict:
-        labelled = {} if self.scenario is None else cj.PerformanceObjective(self.scenario).identity()
+        labelled = (
+            {} if self.scenario is None else cj.PerformanceObjective(self.scenario).identity()
+        )
         return {**labelled, "objective": self.label}
 
     def start_failure(self, z) -> str | None:
@@ -112,7 +114,10 @@ def quadratic(label: str, area_sum: float | None = None) -> cj.Problem:
     matrix is its own Hessian 2 diag(w)."""
     hessian = 2 * np.diag(np.asarray(WEIGHTS))
     objective = JaxObjective(weighted(), LAYOUT, "quadratic CENTER/WEIGHTS", lambda z: hessian)
-    return cj.Problem(objective, cj.ConstraintSet(label, area_sum=AREA_SUMS[label] if area_sum is None else area_sum))
+    return cj.Problem(
+        objective,
+        cj.ConstraintSet(label, area_sum=AREA_SUMS[label] if area_sum is None else area_sum),
+    )
 
 
 def known_minimum(label: str) -> np.ndarray:
@@ -139,7 +144,10 @@ def failing(mode: str) -> cj.Problem:
         return jnp.sum(w * (z - c) ** 2)
 
     hessian = 2 * np.diag(np.asarray(WEIGHTS))
-    return cj.Problem(JaxObjective(f, LAYOUT, f"failing quadratic ({mode})", lambda z: hessian), cj.ConstraintSet("CU"))
+    return cj.Problem(
+        JaxObjective(f, LAYOUT, f"failing quadratic ({mode})", lambda z: hessian),
+        cj.ConstraintSet("CU"),
+    )
 
 
 def falling() -> cj.Problem:
@@ -148,7 +156,9 @@ def falling() -> cj.Problem:
     c = jnp.asarray(CENTER)
 
     def f(z):
-        return 1.0 / (1.0 + jnp.sum(LAYOUT.areas(z))) + jnp.sum((LAYOUT.gains(z) - LAYOUT.gains(c)) ** 2)
+        return 1.0 / (1.0 + jnp.sum(LAYOUT.areas(z))) + jnp.sum(
+            (LAYOUT.gains(z) - LAYOUT.gains(c)) ** 2
+        )
 
     return cj.Problem(JaxObjective(f, LAYOUT, "falling along the mass ray"), cj.ConstraintSet("UU"))
 
@@ -182,12 +192,18 @@ def rosenbrock_minimum(label: str) -> np.ndarray:
     return np.concatenate([[1.0, 1.0], rest])
 
 
-def unit_quadratic(label: str = "CU", n: int = 3, scenario: cj.Scenario | None = None) -> cj.Problem:
+def unit_quadratic(
+    label: str = "CU", n: int = 3, scenario: cj.Scenario | None = None
+) -> cj.Problem:
     """J(z) = |z - c|^2, c = linspace(0.6, 1.4), on `n` areas and four log-gains, the sum
     of the areas `n` under a mass equality; `scenario` only labels the record's identity."""
     center = jnp.linspace(0.6, 1.4, n + 4)
     objective = JaxObjective(
-        lambda z: jnp.sum((z - center) ** 2), cj.DesignLayout(n), "unit quadratic", lambda z: 2 * np.eye(n + 4), scenario
+        lambda z: jnp.sum((z - center) ** 2),
+        cj.DesignLayout(n),
+        "unit quadratic",
+        lambda z: 2 * np.eye(n + 4),
+        scenario,
     )
     return cj.Problem(objective, cj.ConstraintSet(label, area_sum=float(n)))
 
@@ -215,7 +231,10 @@ def sensitivity_quadratic(s: float = 0.0) -> cj.Problem:
     """The study's quadratic at parameter `s`; its Gauss-Newton matrix is A."""
     a, c = jnp.asarray(A), jnp.asarray(C0 + s * C1)
     objective = JaxObjective(
-        lambda z: 0.5 * (z - c) @ a @ (z - c), SENSITIVITY_LAYOUT, f"sensitivity quadratic s = {s!r}", lambda z: A
+        lambda z: 0.5 * (z - c) @ a @ (z - c),
+        SENSITIVITY_LAYOUT,
+        f"sensitivity quadratic s = {s!r}",
+        lambda z: A,
     )
     return cj.Problem(objective, cj.ConstraintSet("CU", area_sum=4.0))
 
@@ -249,7 +268,12 @@ KNOWN_MINIMA = [
         for label in ("CU", "UC", "CC", "UU")
     ),
     *(
-        KnownMinimum(f"unit-quadratic-{label}", lambda label=label: unit_quadratic(label), unit_minimum(label), np.ones(7))
+        KnownMinimum(
+            f"unit-quadratic-{label}",
+            lambda label=label: unit_quadratic(label),
+            unit_minimum(label),
+            np.ones(7),
+        )
         for label in ("CU", "CC")
     ),
     *(
@@ -258,12 +282,21 @@ KNOWN_MINIMA = [
             f"rosenbrock-{label}",
             lambda label=label: rosenbrock(label),
             rosenbrock_minimum(label),
-            np.array([0.6, 1.4, 1.0, 0.0, 0.0, 0.0, 0.0]) if label == "UU" else np.array([1.5, 0.5, 0.5, 0, 0, 0, 0.0]),
+            np.array([0.6, 1.4, 1.0, 0.0, 0.0, 0.0, 0.0])
+            if label == "UU"
+            else np.array([1.5, 0.5, 0.5, 0, 0, 0, 0.0]),
             gtol=1e-8,
             atol=1e-6,
         )
         for label in ("CU", "UU")
     ),
-    KnownMinimum("sensitivity-quadratic", sensitivity_quadratic, Z_STAR, Z_STAR + 0.05 * C1, gtol=1e-10, atol=1e-8),
+    KnownMinimum(
+        "sensitivity-quadratic",
+        sensitivity_quadratic,
+        Z_STAR,
+        Z_STAR + 0.05 * C1,
+        gtol=1e-10,
+        atol=1e-8,
+    ),
 ]
 """The catalogue of problems with known minima."""

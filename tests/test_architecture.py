@@ -162,7 +162,10 @@ def test_a_planted_violation_of_a_family_rule_is_found():
     """The rules are live: the 3-D loop importing the planar closed loop, or the solve
     importing the 3-D model, is reported."""
     graph = _library_graph()
-    planted = {**graph, "_spatial._closed_loop": graph["_spatial._closed_loop"] | {"_planar._closed_loop"}}
+    planted = {
+        **graph,
+        "_spatial._closed_loop": graph["_spatial._closed_loop"] | {"_planar._closed_loop"},
+    }
     assert _violations(planted) == [
         "the 3-D model does not know the planar one: _spatial._closed_loop imports _planar._closed_loop"
     ]
@@ -170,7 +173,10 @@ def test_a_planted_violation_of_a_family_rule_is_found():
     assert _violations(planted) == [
         "the solve, the structure and the protocol know no model: _solve._simulate imports _spatial._closed_loop"
     ]
-    planted = {**graph, "_problem._problem": graph["_problem._problem"] | {"_performance._objective"}}  # as before the split
+    planted = {
+        **graph,
+        "_problem._problem": graph["_problem._problem"] | {"_performance._objective"},
+    }  # as before the split
     found = _violations(planted)
     assert "the optimizers know no simulation: _problem._problem reaches _solve._simulate" in found
     assert all(line.startswith("the optimizers know no simulation") for line in found)

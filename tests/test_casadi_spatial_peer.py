@@ -52,7 +52,11 @@ def test_the_peers_3d_table_is_the_nominal_spatial_scenario():
 def _circular_orbit(mu, radius, t):
     n = math.sqrt(mu / radius**3)
     c, s = math.cos(n * t), math.sin(n * t)
-    return radius * np.array([c, s, 0.0]), radius * n * np.array([-s, c, 0.0]), -(n**2) * radius * np.array([c, s, 0.0])
+    return (
+        radius * np.array([c, s, 0.0]),
+        radius * n * np.array([-s, c, 0.0]),
+        -(n**2) * radius * np.array([c, s, 0.0]),
+    )
 
 
 @eqx.filter_jit
@@ -68,7 +72,9 @@ def test_rates_errors_and_controls_agree_at_one_state():
     gravity-gradient torque acts), an out-of-plane family of its own stiffness and two
     modes: the peer's rates, attitude errors, torques, tip force and integrands are
     csid_jax's."""
-    values = dict(THREE_AXIS, hub_inertia_1=50.0, hub_inertia_2=80.0, bending_inertia_ratio=1.5, n_modes_out=2)
+    values = dict(
+        THREE_AXIS, hub_inertia_1=50.0, hub_inertia_2=80.0, bending_inertia_ratio=1.5, n_modes_out=2
+    )
     scenario = cj.SpatialScenario(**values, **CSID_TOL)
     peer = CasadiSpatialPeer(spatial_numbers_of(scenario))
     gamma = TAILORED
@@ -96,7 +102,21 @@ def test_rates_errors_and_controls_agree_at_one_state():
 
     t = 7.0  # in the first half of the slew: T_rb = a I* k + (a t)^2 k x I* k
     r_c, v_c, a_c = _circular_orbit(scenario.mu, scenario.orbit_radius, t)
-    state = np.concatenate([r_c + delta, q, eta, v_c + ddelta, omega, deta, r_c + d_ref, q_ref, v_c + dd_ref, w_ref, costs])
+    state = np.concatenate(
+        [
+            r_c + delta,
+            q,
+            eta,
+            v_c + ddelta,
+            omega,
+            deta,
+            r_c + d_ref,
+            q_ref,
+            v_c + dd_ref,
+            w_ref,
+            costs,
+        ]
+    )
     a = 4 * scenario.slew_angle / scenario.slew_time**2
     half = 0.5 * scenario.slew_time
     tau = t / half
@@ -113,21 +133,40 @@ def test_rates_errors_and_controls_agree_at_one_state():
     theirs[n : n + 3] -= v_c
     theirs[n + 7 : n + 10] -= a_c
     blocks = {
-        "ddelta": slice(0, 3), "dq": slice(3, 7), "deta": slice(7, 7 + nu), "d2delta": slice(7 + nu, 10 + nu),
-        "domega": slice(10 + nu, 13 + nu), "d2eta": slice(13 + nu, n), "reference ddelta": slice(n, n + 3),
-        "reference dq": slice(n + 3, n + 7), "reference d2delta": slice(n + 7, n + 10),
-        "reference domega": slice(n + 10, n + 13), "integrands": slice(n + 13, n + 16),
+        "ddelta": slice(0, 3),
+        "dq": slice(3, 7),
+        "deta": slice(7, 7 + nu),
+        "d2delta": slice(7 + nu, 10 + nu),
+        "domega": slice(10 + nu, 13 + nu),
+        "d2eta": slice(13 + nu, n),
+        "reference ddelta": slice(n, n + 3),
+        "reference dq": slice(n + 3, n + 7),
+        "reference d2delta": slice(n + 7, n + 10),
+        "reference domega": slice(n + 10, n + 13),
+        "integrands": slice(n + 13, n + 16),
     }
     # The hub's rates relative to the circular orbit lose ~1e-16 of the inertial v and a
     # to the subtraction above: a floor of 1e-15 of those.
-    floor = {"ddelta": np.linalg.norm(v_c), "reference ddelta": np.linalg.norm(v_c),
-             "d2delta": np.linalg.norm(a_c), "reference d2delta": np.linalg.norm(a_c)}
+    floor = {
+        "ddelta": np.linalg.norm(v_c),
+        "reference ddelta": np.linalg.norm(v_c),
+        "d2delta": np.linalg.norm(a_c),
+        "reference d2delta": np.linalg.norm(a_c),
+    }
     for name, part in blocks.items():
         bound = 1e-9 * np.max(np.abs(ours[part])) + 1e-15 * floor.get(name, 0.0)
         assert np.max(np.abs(theirs[part] - ours[part])) <= bound, name
-    for name, value in {"phi": phi, "rate_error": rate_error, "T": torque, "T_rb": t_rb, "F": force}.items():
+    for name, value in {
+        "phi": phi,
+        "rate_error": rate_error,
+        "T": torque,
+        "T_rb": t_rb,
+        "F": force,
+    }.items():
         peer_value = np.asarray(out[name]).ravel()
-        assert np.max(np.abs(peer_value - np.asarray(value))) <= 1e-10 * np.max(np.abs(np.asarray(value))), name
+        assert np.max(np.abs(peer_value - np.asarray(value))) <= 1e-10 * np.max(
+            np.abs(np.asarray(value))
+        ), name
 
 
 @pytest.fixture(scope="module")
@@ -154,7 +193,9 @@ def test_planar_motion_gives_the_planar_peers_j():
     numbers = spatial_numbers(**PEER_TOL)
     peer = CasadiSpatialPeer(numbers)
     j3 = float(peer.cost(TAILORED))
-    planar_peer = CasadiPeer(parameters.numbers(**PEER_TOL))  # kept alive: its functions call its callbacks
+    planar_peer = CasadiPeer(
+        parameters.numbers(**PEER_TOL)
+    )  # kept alive: its functions call its callbacks
     planar = float(planar_peer.cost(TAILORED))
     assert abs(j3 - planar) <= 1e-8 * planar, (j3, planar)
     ours = float(J(TAILORED, cj.SpatialScenario(**CSID_TOL)))
@@ -162,5 +203,7 @@ def test_planar_motion_gives_the_planar_peers_j():
     final = np.asarray(peer.final_state(TAILORED)).ravel()
     nv, nw = numbers["n_modes"], numbers["n_modes_out"]
     nu = nv + nw
-    out_of_plane = np.r_[2, 4, 5, 7 + nv : 7 + nu, 7 + nu + 2, 10 + nu, 11 + nu, 13 + nu + nv : 13 + 2 * nu]
+    out_of_plane = np.r_[
+        2, 4, 5, 7 + nv : 7 + nu, 7 + nu + 2, 10 + nu, 11 + nu, 13 + nu + nv : 13 + 2 * nu
+    ]
     assert np.all(final[out_of_plane] == 0.0)

@@ -17,7 +17,18 @@ from experiments.cases import store
 
 pytestmark = pytest.mark.slow  # Dask clusters and the sweep on them
 
-ARGV = ["--cases", "1", "--no-figures", "--no-progress", "--t-final", "20", "--slew-time", str(20 / 3), "--rtol", "1e-7"]
+ARGV = [
+    "--cases",
+    "1",
+    "--no-figures",
+    "--no-progress",
+    "--t-final",
+    "20",
+    "--slew-time",
+    str(20 / 3),
+    "--rtol",
+    "1e-7",
+]
 
 
 @pytest.fixture(scope="module")
@@ -27,8 +38,16 @@ def scheduler(tmp_path_factory):
     quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "cwd": folder}
     processes = [
         subprocess.Popen(
-            [sys.executable, "-m", "distributed.cli.dask_scheduler", "--scheduler-file", str(address_file),
-             "--port", "0", "--no-dashboard"],
+            [
+                sys.executable,
+                "-m",
+                "distributed.cli.dask_scheduler",
+                "--scheduler-file",
+                str(address_file),
+                "--port",
+                "0",
+                "--no-dashboard",
+            ],
             **quiet,
         )
     ]
@@ -38,8 +57,16 @@ def scheduler(tmp_path_factory):
     for _ in range(2):
         processes.append(
             subprocess.Popen(
-                [sys.executable, "-m", "distributed.cli.dask_worker", "--scheduler-file", str(address_file),
-                 "--nthreads", "1", "--no-dashboard"],
+                [
+                    sys.executable,
+                    "-m",
+                    "distributed.cli.dask_worker",
+                    "--scheduler-file",
+                    str(address_file),
+                    "--nthreads",
+                    "1",
+                    "--no-dashboard",
+                ],
                 **quiet,
             )
         )
@@ -63,15 +90,25 @@ def embedded_result(tmp_path_factory):
 
 
 def _assert_same(a, b):
-    assert a.record["iteration"] == b.record["iteration"] and a.record["reason"] == b.record["reason"]
+    assert (
+        a.record["iteration"] == b.record["iteration"] and a.record["reason"] == b.record["reason"]
+    )
     assert [h["f"] for h in a.record["history"]] == [h["f"] for h in b.record["history"]]
     assert [h["z"] for h in a.record["history"]] == [h["z"] for h in b.record["history"]]
-    assert (a.record["n_values"], a.record["n_gradients"]) == (b.record["n_values"], b.record["n_gradients"])
+    assert (a.record["n_values"], a.record["n_gradients"]) == (
+        b.record["n_values"],
+        b.record["n_gradients"],
+    )
     assert a.final == b.final
 
 
-def test_sweep_on_an_existing_cluster_matches_the_embedded_one(scheduler, embedded_result, tmp_path):
-    assert sweep.main([*ARGV, "--max-iter", "6", "--scheduler", scheduler, "--out", str(tmp_path)]) == 0
+def test_sweep_on_an_existing_cluster_matches_the_embedded_one(
+    scheduler, embedded_result, tmp_path
+):
+    assert (
+        sweep.main([*ARGV, "--max-iter", "6", "--scheduler", scheduler, "--out", str(tmp_path)])
+        == 0
+    )
     _assert_same(store(tmp_path).read("1"), embedded_result)
 
 
@@ -87,7 +124,11 @@ def test_a_worker_killed_mid_case_changes_nothing(scheduler, embedded_result, tm
         deadline = time.monotonic() + 300
         while killed is None and time.monotonic() < deadline and run.is_alive():
             if path.exists():
-                busy = [w for w, keys in client.processing().items() if any("run-1-" in str(k) for k in keys)]
+                busy = [
+                    w
+                    for w, keys in client.processing().items()
+                    if any("run-1-" in str(k) for k in keys)
+                ]
                 record = store(tmp_path).read("1").record
                 # Mid-case (iteration 1 or 2 of 6), far from the task's end: a kill while
                 # the result is in transfer can leave the future stuck (dask/distributed#3196).
@@ -101,14 +142,28 @@ def test_a_worker_killed_mid_case_changes_nothing(scheduler, embedded_result, tm
     _assert_same(store(tmp_path).read("1"), embedded_result)
     # Said, not silent: the case is rerun from where this sweep started it.
     reruns = [line for line in capsys.readouterr().out.splitlines() if "worker was lost" in line]
-    assert len(reruns) == 1 and reruns[0].startswith("case 1: its worker was lost; Dask reruns it"), reruns
+    assert len(reruns) == 1 and reruns[0].startswith(
+        "case 1: its worker was lost; Dask reruns it"
+    ), reruns
 
 
 def test_ctrl_c_cancels_the_sweep_and_leaves_no_process(tmp_path):
     import psutil
 
-    command = [sys.executable, "-m", "experiments.sweep", *ARGV, "--max-iter", "200", "--gtol", "0",
-               "--jobs", "2", "--out", str(tmp_path)]
+    command = [
+        sys.executable,
+        "-m",
+        "experiments.sweep",
+        *ARGV,
+        "--max-iter",
+        "200",
+        "--gtol",
+        "0",
+        "--jobs",
+        "2",
+        "--out",
+        str(tmp_path),
+    ]
     # SIGINT as a terminal's Ctrl-C delivers it (a shell's background job inherits it ignored).
     sweep_process = subprocess.Popen(
         command,

@@ -51,32 +51,46 @@ def test_replayed_steps_reproduce_diffrax_states(solver):
         diffrax.PIDController(rtol=sc.rtol, atol=sc.atol * state_scales(sc)), jump_ts=jumps
     )
     dynamic, static = eqx.partition(field, eqx.is_inexact_array)
-    differentiable = (dynamic, cj.initial_state(sc), {"t1": sc.t_final, "jump_ts": jumps}, (controller, None))
-    sol = _solve(differentiable, static, 0.0, SOLVERS[solver](), sc.max_steps, diffrax.SaveAt(steps=True))
+    differentiable = (
+        dynamic,
+        cj.initial_state(sc),
+        {"t1": sc.t_final, "jump_ts": jumps},
+        (controller, None),
+    )
+    sol = _solve(
+        differentiable, static, 0.0, SOLVERS[solver](), sc.max_steps, diffrax.SaveAt(steps=True)
+    )
     n = int(sol.stats["num_accepted_steps"])
     ts, ys = sol.ts[:n], sol.ys[:n]
     step = jax.vmap(runge_kutta_step(static, SOLVERS[solver]().tableau), in_axes=(0, 0, 0, None))
     starts = jnp.concatenate([jnp.zeros(1), ts[:-1]])
     ends = jax.vmap(lambda t: _step_end(t, jumps))(ts)
     replayed = step(starts, ends, jnp.concatenate([cj.initial_state(sc)[None], ys[:-1]]), dynamic)
-    assert bool(jnp.any(ends != ts)), "no step ended at a torque switch: the test would not cover them"
+    assert bool(jnp.any(ends != ts)), (
+        "no step ended at a torque switch: the test would not cover them"
+    )
     error = np.max(np.abs(np.asarray(replayed - ys)) / np.asarray(state_scales(sc)))
     assert error < 1e-11, error
 
 
 @pytest.mark.parametrize(
-    "solver", [pytest.param(s, marks=() if s == "dopri8" else pytest.mark.slow) for s in sorted(SOLVERS)]
+    "solver",
+    [pytest.param(s, marks=() if s == "dopri8" else pytest.mark.slow) for s in sorted(SOLVERS)],
 )
 def test_gradient_equals_diffrax_reverse_and_forward_mode(solver):
     """Step sizes are constants in diffrax's derivatives too, so all three differentiate
     the same discrete solution: they must agree to rounding (1e-9 relative, issue 21)."""
     sc = _loose(solver)
     discrete, checkpoint = _gradient(cj.DiscreteAdjoint(), sc), _gradient(CHECKPOINT, sc)
-    forward = jax.jit(jax.jacfwd(lambda x: cj.performance_index(x, sc, adjoint=diffrax.ForwardMode())))
+    forward = jax.jit(
+        jax.jacfwd(lambda x: cj.performance_index(x, sc, adjoint=diffrax.ForwardMode()))
+    )
     designs = _designs() if solver == "dopri8" else {"random": _designs()["random"]}
     for name, gamma in designs.items():
         g = np.asarray(discrete(gamma))
-        references = (checkpoint(gamma), forward(gamma)) if solver == "dopri8" else (checkpoint(gamma),)
+        references = (
+            (checkpoint(gamma), forward(gamma)) if solver == "dopri8" else (checkpoint(gamma),)
+        )
         for reference in references:
             reference = np.asarray(reference)
             error = np.linalg.norm(g - reference) / np.linalg.norm(reference)
@@ -86,7 +100,14 @@ def test_gradient_equals_diffrax_reverse_and_forward_mode(solver):
 def test_gradient_matches_central_differences_on_a_random_design(short):
     gamma = _designs()["random"]
     g = np.asarray(_gradient(cj.DiscreteAdjoint(), short)(gamma))
-    fd = np.array([central_difference(lambda x: float(cj.performance_index(x, short)), gamma, i, rel_step=1e-4) for i in range(short.n_design)])
+    fd = np.array(
+        [
+            central_difference(
+                lambda x: float(cj.performance_index(x, short)), gamma, i, rel_step=1e-4
+            )
+            for i in range(short.n_design)
+        ]
+    )
     np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-7 * np.abs(g).max())
 
 
@@ -103,7 +124,9 @@ def test_time_derivatives(short):
     np.testing.assert_allclose(float(grad.t_final), float(weights @ rates), rtol=1e-8)
 
     def j_of_slew(tm):
-        return float(cj.performance_index(gamma, eqx.tree_at(lambda s: s.slew_time, short, jnp.asarray(tm))))
+        return float(
+            cj.performance_index(gamma, eqx.tree_at(lambda s: s.slew_time, short, jnp.asarray(tm)))
+        )
 
     fd = (j_of_slew(short.slew_time + 1e-3) - j_of_slew(short.slew_time - 1e-3)) / 2e-3
     np.testing.assert_allclose(float(grad.slew_time), fd, rtol=1e-5)
@@ -117,13 +140,21 @@ def test_hessian_and_hessian_vector_product():
     gamma = cj.initial_design("tailored")
     hessian = np.asarray(jax.jit(jax.hessian(lambda x: cj.performance_index(x, short)))(gamma))
     reference = np.asarray(
-        jax.jit(jax.jacfwd(jax.jacfwd(lambda x: cj.performance_index(x, short, adjoint=diffrax.ForwardMode()))))(gamma)
+        jax.jit(
+            jax.jacfwd(
+                jax.jacfwd(lambda x: cj.performance_index(x, short, adjoint=diffrax.ForwardMode()))
+            )
+        )(gamma)
     )
     assert np.linalg.norm(hessian - reference) / np.linalg.norm(reference) < 1e-9
     assert np.linalg.norm(hessian - hessian.T) / np.linalg.norm(hessian) < 1e-9
     v = jnp.linspace(-1.0, 1.0, short.n_design)
-    hvp = jax.jit(lambda x, v: jax.jvp(jax.grad(lambda x: cj.performance_index(x, short)), (x,), (v,))[1])
-    np.testing.assert_allclose(hvp(gamma, v), reference @ np.asarray(v), rtol=1e-8, atol=1e-10 * np.abs(reference).max())
+    hvp = jax.jit(
+        lambda x, v: jax.jvp(jax.grad(lambda x: cj.performance_index(x, short)), (x,), (v,))[1]
+    )
+    np.testing.assert_allclose(
+        hvp(gamma, v), reference @ np.asarray(v), rtol=1e-8, atol=1e-10 * np.abs(reference).max()
+    )
 
 
 def test_refuses_saved_trajectories():
@@ -151,7 +182,9 @@ def test_objective_exact_hessian_in_scaled_variables():
 
     # J and its gradient come out of 14 batched jvps, whose kernels round differently.
     np.testing.assert_allclose(float(f), float(j_of_z(z)), rtol=1e-9)
-    np.testing.assert_allclose(g, jax.grad(j_of_z)(z), rtol=1e-9, atol=1e-12 * float(jnp.abs(g).max()))
+    np.testing.assert_allclose(
+        g, jax.grad(j_of_z)(z), rtol=1e-9, atol=1e-12 * float(jnp.abs(g).max())
+    )
     reference = np.asarray(jax.hessian(j_of_z)(z))
     assert np.linalg.norm(np.asarray(h) - reference) / np.linalg.norm(reference) < 1e-9
 
@@ -168,7 +201,9 @@ def test_any_vector_field_against_the_closed_form():
     def total(y0, k):
         field = jax.tree_util.Partial(_decay, k)
         controller = diffrax.PIDController(rtol=1e-12, atol=1e-12)
-        sol = cj.solve_final_state(field, diffrax.Tsit5(), 0.0, horizon, y0, controller, max_steps=10_000)
+        sol = cj.solve_final_state(
+            field, diffrax.Tsit5(), 0.0, horizon, y0, controller, max_steps=10_000
+        )
         return jnp.sum(sol.ys)
 
     d_y0, d_k = jax.grad(total, argnums=(0, 1))(y0, jnp.asarray(k))
@@ -177,7 +212,14 @@ def test_any_vector_field_against_the_closed_form():
 
     def closure(y0, k):
         sol = cj.solve_final_state(
-            lambda t, y, args: -k * y, diffrax.Tsit5(), 0.0, horizon, y0, diffrax.ConstantStepSize(), max_steps=100, dt0=0.1
+            lambda t, y, args: -k * y,
+            diffrax.Tsit5(),
+            0.0,
+            horizon,
+            y0,
+            diffrax.ConstantStepSize(),
+            max_steps=100,
+            dt0=0.1,
         )
         return jnp.sum(sol.ys)
 
@@ -199,4 +241,6 @@ def test_vmap_of_the_gradient_over_designs_with_different_step_counts():
     batched = jax.jit(jax.vmap(jax.grad(lambda x: cj.performance_index(x, sc))))(batch)
     single = _gradient(cj.DiscreteAdjoint(), sc)
     for row, gamma in zip(batched, batch):
-        np.testing.assert_allclose(row, single(gamma), rtol=1e-9, atol=1e-12 * float(jnp.abs(row).max()))
+        np.testing.assert_allclose(
+            row, single(gamma), rtol=1e-9, atol=1e-12 * float(jnp.abs(row).max())
+        )

@@ -58,7 +58,11 @@ def test_every_public_name_is_in_the_api_reference():
     import csid_jax
 
     pages = "".join(p.read_text() for p in (ROOT / "docs" / "api").glob("*.md"))
-    public = [n for n in vars(csid_jax) if not n.startswith("_") and not isinstance(getattr(csid_jax, n), types.ModuleType)]
+    public = [
+        n
+        for n in vars(csid_jax)
+        if not n.startswith("_") and not isinstance(getattr(csid_jax, n), types.ModuleType)
+    ]
     missing = [n for n in public if f"::: csid_jax.{n}\n" not in pages]
     assert not missing, f"not in docs/api/*.md: {missing}"
 
@@ -71,10 +75,18 @@ def test_the_readme_has_the_three_commands_and_ci_runs_the_test_one():
     readme = (ROOT / "README.md").read_text()
     install_section = readme.split("\n## Install\n", 1)[1].split("\n## ", 1)[0]
     install = 'python -m venv .venv && . .venv/bin/activate && pip install -e ".[dev]"'
-    commands = [install, f"{install} && python -m experiments.sweep", f"{install} && python -m pytest"]
+    commands = [
+        install,
+        f"{install} && python -m experiments.sweep",
+        f"{install} && python -m pytest",
+    ]
     assert _indented_commands(install_section) == commands
     # .ci/run runs the README's test command, and the getting-started page shows the same three.
-    ci = [line for line in (ROOT / ".ci" / "run").read_text().splitlines() if line and not line.startswith("#")]
+    ci = [
+        line
+        for line in (ROOT / ".ci" / "run").read_text().splitlines()
+        if line and not line.startswith("#")
+    ]
     assert ci[-1] == commands[2]
     assert _indented_commands((ROOT / "docs" / "getting-started.md").read_text()) == commands
 
@@ -86,8 +98,12 @@ def test_the_readme_scenario_file_values_are_the_example_file_s():
     (block,) = re.findall(r"```toml\n(.*?)```", readme, flags=re.S)
     shown = tomllib.loads(block)
     actual = tomllib.loads((ROOT / "examples" / "scenarios" / "heavy_long.toml").read_text())
-    assert shown == {key: actual[key] for key in shown}, "the README's TOML block differs from heavy_long.toml"
-    assert set(shown) == set(actual), f"keys of heavy_long.toml missing from the README: {set(actual) - set(shown)}"
+    assert shown == {key: actual[key] for key in shown}, (
+        "the README's TOML block differs from heavy_long.toml"
+    )
+    assert set(shown) == set(actual), (
+        f"keys of heavy_long.toml missing from the README: {set(actual) - set(shown)}"
+    )
 
 
 def test_the_scenario_page_lists_every_field_with_its_default(site):
@@ -121,7 +137,9 @@ def test_a_figure_that_drifts_is_caught_and_filled(tmp_path):
         '[figures.count]\ntext = "7"\nsource = "a commit message"\n'
     )
     (tmp_path / "docs" / "bench.txt").write_text("the run took 12 s\n")
-    (tmp_path / "README.md").write_text("Done in <!-- fig:wall -->11 s<!-- /fig -->, <!-- fig:nope -->3<!-- /fig -->.\n")
+    (tmp_path / "README.md").write_text(
+        "Done in <!-- fig:wall -->11 s<!-- /fig -->, <!-- fig:nope -->3<!-- /fig -->.\n"
+    )
     (tmp_path / "docs" / "page.md").write_text("<!-- fig:count -->7<!-- /fig --> tests\n")
     found = figures.problems(tmp_path)
     assert any("README.md:1: wall reads '11 s'" in p for p in found), found
@@ -141,14 +159,18 @@ def test_the_readme_names_only_options_the_sweep_has():
     section = readme.split("\n## The main job", 1)[1].split("\n## ", 1)[0]
     named = set(re.findall(r"`(--[a-z][a-z-]*)", section))
     known = {flag for action in make_parser()._actions for flag in action.option_strings}
-    assert named and named <= known, f"the README names options the sweep lacks: {sorted(named - known)}"
+    assert named and named <= known, (
+        f"the README names options the sweep lacks: {sorted(named - known)}"
+    )
 
 
 def test_the_readme_jax_block_calls_configure_cpu_first():
     readme = (ROOT / "README.md").read_text()
     section = readme.split("\n## J in your own JAX code\n", 1)[1].split("\n## ", 1)[0]
     (block,) = re.findall(r"```python\n(.*?)```", section, flags=re.S)
-    calls = [line for line in block.splitlines() if line and not line.startswith(("import", "from"))]
+    calls = [
+        line for line in block.splitlines() if line and not line.startswith(("import", "from"))
+    ]
     assert calls[0].startswith("cj.configure_cpu()"), calls[0]
 
 
@@ -157,5 +179,13 @@ def test_help_csid_jax_warns_of_float64_and_names_real_entry_points():
 
     doc = csid_jax.__doc__
     assert "WARNING: importing csid_jax turns on float64" in doc and "jax_enable_x64" in doc
-    for name in ("Scenario", "performance_index", "Problem", "minimize", "starting_point", "simulate", "slew_check"):
+    for name in (
+        "Scenario",
+        "performance_index",
+        "Problem",
+        "minimize",
+        "starting_point",
+        "simulate",
+        "slew_check",
+    ):
         assert f"{name}" in doc and hasattr(csid_jax, name), name

@@ -12,7 +12,9 @@ from csid_jax._planar import _dynamics as planar_dynamics
 from .helpers import simulate
 
 _DESIGN = cj.Scenario().design
-FREE = _DESIGN.join(jnp.ones(_DESIGN.n_sections), jnp.zeros(_DESIGN.n_gains))  # uniform beam, feedback off
+FREE = _DESIGN.join(
+    jnp.ones(_DESIGN.n_sections), jnp.zeros(_DESIGN.n_gains)
+)  # uniform beam, feedback off
 
 
 def test_relative_gravity_keeps_the_tidal_digits():
@@ -36,28 +38,42 @@ def test_mass_matrix_symmetric_positive_definite(nominal):
     sc = field.flexible
     eta = jnp.array([0.05, -0.01, 0.003])
     kin = planar_dynamics.body_kinematics(
-        sc.hub_radius, sc.beam.point_x, sc.beam.point_shape, sc.beam.point_stiffening,
-        eta, 0.1 * eta, 0.02,
+        sc.hub_radius,
+        sc.beam.point_x,
+        sc.beam.point_shape,
+        sc.beam.point_stiffening,
+        eta,
+        0.1 * eta,
+        0.02,
     )
     hub = jnp.array([sc.hub_mass, sc.hub_mass, sc.hub_inertia, 0, 0, 0])
     m = jnp.diag(hub) + jnp.einsum("p,pai,paj->ij", sc.beam.point_mass, kin.partial, kin.partial)
     np.testing.assert_allclose(m, m.T, atol=1e-12)
     assert float(jnp.linalg.eigvalsh(m).min()) > 0
     x = jax.random.normal(jax.random.PRNGKey(0), (6,))
-    np.testing.assert_allclose(planar_dynamics.block_spd_solve(m, x), jnp.linalg.solve(m, x), rtol=1e-10)
+    np.testing.assert_allclose(
+        planar_dynamics.block_spd_solve(m, x), jnp.linalg.solve(m, x), rtol=1e-10
+    )
     # Its custom JVP (dx = M^-1 (db - dM x)) against differentiating LAPACK's solve.
-    dm, dx = jax.random.normal(jax.random.PRNGKey(1), (6, 6)), jax.random.normal(jax.random.PRNGKey(2), (6,))
+    dm, dx = (
+        jax.random.normal(jax.random.PRNGKey(1), (6, 6)),
+        jax.random.normal(jax.random.PRNGKey(2), (6,)),
+    )
     dm = dm + dm.T
     _, tangent = jax.jvp(planar_dynamics.block_spd_solve, (m, x), (dm, dx))
     _, expected = jax.jvp(jnp.linalg.solve, (m, x), (dm, dx))
-    np.testing.assert_allclose(tangent, expected, rtol=1e-9, atol=1e-12 * float(jnp.abs(expected).max()))
+    np.testing.assert_allclose(
+        tangent, expected, rtol=1e-9, atol=1e-12 * float(jnp.abs(expected).max())
+    )
 
 
 def _point_sums(sc, q, u):
     """Kane's mass matrix and beam forces summed over the mass points (the definition)."""
     eta, eta_dot, w = q[3:], u[3:], u[1] + u[2]
     b = sc.beam
-    kin = planar_dynamics.body_kinematics(sc.hub_radius, b.point_x, b.point_shape, b.point_stiffening, eta, eta_dot, w)
+    kin = planar_dynamics.body_kinematics(
+        sc.hub_radius, b.point_x, b.point_shape, b.point_stiffening, eta, eta_dot, w
+    )
     hub = jnp.concatenate([jnp.stack([sc.hub_mass, sc.hub_mass, sc.hub_inertia]), jnp.zeros(3)])
     m = jnp.diag(hub) + jnp.einsum("p,pai,paj->ij", b.point_mass, kin.partial, kin.partial)
     r_body = q[0] * jnp.stack([jnp.cos(q[2]), -jnp.sin(q[2])])
@@ -72,7 +88,9 @@ def test_modal_integrals_reproduce_the_point_sums(nominal, seed):
     gamma = cj.initial_design("tailored")
     sc = cj.closed_loop(gamma, nominal).flexible
     key = jax.random.split(jax.random.PRNGKey(seed), 3)
-    q = jnp.concatenate([jnp.array([nominal.orbit_radius, 0.3, 0.7]), 0.3 * jax.random.normal(key[0], (3,))])
+    q = jnp.concatenate(
+        [jnp.array([nominal.orbit_radius, 0.3, 0.7]), 0.3 * jax.random.normal(key[0], (3,))]
+    )
     u = jnp.concatenate([jnp.array([2.0, 1.1e-3, 0.05]), 0.5 * jax.random.normal(key[1], (3,))])
     m_ref, inertial_ref, tidal_ref = _point_sums(sc, q, u)
     m, forces = sc.mass_matrix_and_forces(q, u)
@@ -81,7 +99,9 @@ def test_modal_integrals_reproduce_the_point_sums(nominal, seed):
     m_exact, forces_exact = exact.mass_matrix_and_forces(q, u)
     np.testing.assert_array_equal(m_exact, m)
     scale = float(jnp.abs(inertial_ref + tidal_ref).max())
-    np.testing.assert_allclose(forces_exact, inertial_ref + tidal_ref, rtol=1e-12, atol=1e-12 * scale)
+    np.testing.assert_allclose(
+        forces_exact, inertial_ref + tidal_ref, rtol=1e-12, atol=1e-12 * scale
+    )
     # The expansion's error is third order in |rho|/R (~3e-6) relative to the tidal force.
     tidal = forces - inertial_ref
     err = float(jnp.abs(tidal - tidal_ref).max() / jnp.abs(tidal_ref).max())
@@ -89,7 +109,9 @@ def test_modal_integrals_reproduce_the_point_sums(nominal, seed):
     assert err < 1e-6, err
     # Without gravity the two paths are the same algebra.
     free = eqx.tree_at(lambda s: s.mu, sc, jnp.zeros(()))
-    np.testing.assert_allclose(free.mass_matrix_and_forces(q, u)[1], inertial_ref, rtol=1e-12, atol=1e-12 * scale)
+    np.testing.assert_allclose(
+        free.mass_matrix_and_forces(q, u)[1], inertial_ref, rtol=1e-12, atol=1e-12 * scale
+    )
 
 
 @pytest.mark.parametrize("n_modes", [1, 3])
@@ -135,7 +157,9 @@ def test_state_layout_joins_what_it_splits(nominal):
     np.testing.assert_allclose(u[1], np.sqrt(nominal.mu / nominal.orbit_radius**3), rtol=1e-15)
     np.testing.assert_array_equal(costs, 0.0)
     scales = layout.split(cj.state_scales(nominal))[4]
-    np.testing.assert_allclose(scales, 1 / np.array([nominal.w_q, nominal.w_r, nominal.w_s]), rtol=1e-15)
+    np.testing.assert_allclose(
+        scales, 1 / np.array([nominal.w_q, nominal.w_r, nominal.w_s]), rtol=1e-15
+    )
     with pytest.raises(ValueError, match="StateLayout.join needs parts of lengths"):
         layout.join(q, u, q_ref, u_ref, costs[:2])
 
@@ -146,22 +170,31 @@ def test_expanded_gravity_of_the_rigid_reference(nominal):
     exact = dataclasses.replace(sc, gravity="exact").rigid_accelerations(q, u, jnp.asarray(0.3))
     expanded = sc.rigid_accelerations(q, u, jnp.asarray(0.3))
     free = eqx.tree_at(lambda s: s.mu, sc, jnp.zeros(()))
-    tidal_part = np.abs(np.asarray(exact) - np.asarray(free.rigid_accelerations(q, u, jnp.asarray(0.3))))
+    tidal_part = np.abs(
+        np.asarray(exact) - np.asarray(free.rigid_accelerations(q, u, jnp.asarray(0.3)))
+    )
     np.testing.assert_allclose(expanded, exact, rtol=0, atol=1e-9 * tidal_part.max())
 
 
 @pytest.mark.parametrize("mu", [3.986004418e14, 0.0])
 def test_energy_and_angular_momentum_conserved_without_control(mu):
     sc = cj.Scenario(
-        mu=mu, slew_angle=0.0, t_final=60.0, theta_rate0=0.01,
-        eta0=jnp.array([0.05, 0.01, 0.002]), eta_rate0=jnp.array([0.0, 0.02, 0.0]),
-        rtol=1e-11, atol=1e-11,
+        mu=mu,
+        slew_angle=0.0,
+        t_final=60.0,
+        theta_rate0=0.01,
+        eta0=jnp.array([0.05, 0.01, 0.002]),
+        eta_rate0=jnp.array([0.0, 0.02, 0.0]),
+        rtol=1e-11,
+        atol=1e-11,
     )
     tr = simulate(FREE, sc, jnp.linspace(0.0, 60.0, 61))
     assert bool(tr.succeeded)
     e, h = np.asarray(tr.energy), np.asarray(tr.angular_momentum)
     # The motion is not trivial: energy flows between beam, attitude and orbit.
-    elastic = 0.5 * np.sum((np.asarray(cj.beam_modes(jnp.ones(sc.n_sections), sc)[0]) * np.asarray(tr.eta)) ** 2, -1)
+    elastic = 0.5 * np.sum(
+        (np.asarray(cj.beam_modes(jnp.ones(sc.n_sections), sc)[0]) * np.asarray(tr.eta)) ** 2, -1
+    )
     assert np.ptp(elastic) > 1e-4
     assert np.ptp(np.asarray(tr.theta)) > 0.1
     # Conserved to round-off of the state size (|E| ~ 4e9 J in orbit).
@@ -212,7 +245,13 @@ def test_gravity_gradient_torque_on_the_rigid_body(nominal):
     acc = field.flexible.rigid_accelerations(q, u, jnp.zeros(()))
     i_star = float(cj.rigid_inertia(field.flexible.beam, nominal))
     n2 = float(nominal.mu / nominal.orbit_radius**3)
-    expected = -1.5 * n2 * (i_star - float(nominal.hub_inertia)) / i_star * np.sin(2 * float(nominal.theta0))
+    expected = (
+        -1.5
+        * n2
+        * (i_star - float(nominal.hub_inertia))
+        / i_star
+        * np.sin(2 * float(nominal.theta0))
+    )
     np.testing.assert_allclose(acc[2], expected, rtol=1e-4)
     # Circular orbit to O(offset / R): no radial acceleration of note.
     assert abs(float(acc[0])) < 1e-5
@@ -221,7 +260,14 @@ def test_gravity_gradient_torque_on_the_rigid_body(nominal):
 def test_geometric_stiffening_keeps_a_spinning_beam_stable():
     """Spinning at 1.5 rad/s (> omega_1 = 0.62): the foreshortening term stiffens the
     beam (bounded vibration); the classic linear model without it diverges."""
-    kwargs = dict(mu=0.0, slew_angle=0.0, slew_time=20.0, theta_rate0=1.5, t_final=20.0, eta0=jnp.array([1e-3, 0.0, 0.0]))
+    kwargs = dict(
+        mu=0.0,
+        slew_angle=0.0,
+        slew_time=20.0,
+        theta_rate0=1.5,
+        t_final=20.0,
+        eta0=jnp.array([1e-3, 0.0, 0.0]),
+    )
     peaks = []
     for stiffening in (True, False):
         sc = cj.Scenario(geometric_stiffening=stiffening, **kwargs)

@@ -23,7 +23,12 @@ def environment():
 
 def _run(arguments, cwd, environment):
     done = subprocess.run(
-        [sys.executable, *arguments], cwd=cwd, env=environment, capture_output=True, text=True, timeout=600
+        [sys.executable, *arguments],
+        cwd=cwd,
+        env=environment,
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     assert done.returncode == 0, done.stdout + done.stderr
     return done.stdout
@@ -41,7 +46,9 @@ def test_the_readme_quick_start_runs_as_written(tmp_path, environment):
     (tmp_path / "quickstart.py").write_text(quick_start_block())
     out = _run(["quickstart.py"], tmp_path, environment)
     J = float(re.search(r"^J = ([0-9.]+)", out, flags=re.M).group(1))
-    assert J == pytest.approx(111.73, rel=1e-6)  # the paper's J0 of case 1, by the weights' calibration
+    assert J == pytest.approx(
+        111.73, rel=1e-6
+    )  # the paper's J0 of case 1, by the weights' calibration
     assert "gauss-newton: 5 iterations, stopped: iteration limit" in out
     final = float(re.search(r"J = 111\.73 -> ([0-9.]+)", out).group(1))
     assert final < 111.73  # five iterations descend
@@ -49,12 +56,21 @@ def test_the_readme_quick_start_runs_as_written(tmp_path, environment):
 
 
 def test_the_own_spacecraft_example_runs(tmp_path, environment):
-    out = _run([str(ROOT / "examples" / "own_spacecraft.py"), "--quick", "--out", str(tmp_path)], tmp_path, environment)
+    out = _run(
+        [str(ROOT / "examples" / "own_spacecraft.py"), "--quick", "--out", str(tmp_path)],
+        tmp_path,
+        environment,
+    )
     # Recalibrated: the three integral terms equal, 111.73 / 3 each.
-    terms = re.search(r"recalibrated:\nCostBreakdown: J = ([0-9.]+)\s+\(mass 0 \+ Q ([0-9.]+) \+ R ([0-9.]+) \+ S ([0-9.]+)\)", out)
+    terms = re.search(
+        r"recalibrated:\nCostBreakdown: J = ([0-9.]+)\s+\(mass 0 \+ Q ([0-9.]+) \+ R ([0-9.]+) \+ S ([0-9.]+)\)",
+        out,
+    )
     assert terms is not None, out
     J, q, r, s = (float(x) for x in terms.groups())
-    assert J == pytest.approx(111.73, rel=1e-5) and q == pytest.approx(r, rel=1e-5) == pytest.approx(s, rel=1e-5)
+    assert J == pytest.approx(111.73, rel=1e-5) and q == pytest.approx(
+        r, rel=1e-5
+    ) == pytest.approx(s, rel=1e-5)
     assert "gauss-newton: 2 iterations" in out and "G1 = " in out
     assert (tmp_path / "manoeuvre.png").stat().st_size > 10_000
 

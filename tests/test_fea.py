@@ -63,7 +63,10 @@ def test_uniform_stiffening_matches_independent_integral(nominal):
     full = np.concatenate([np.zeros((2, 3)), np.asarray(shapes)])
     h = 1.0
     s = (np.arange(2000) + 0.5) / 2000
-    dn = np.stack([(-6 * s + 6 * s**2) / h, 1 - 4 * s + 3 * s**2, (6 * s - 6 * s**2) / h, -2 * s + 3 * s**2], -1)
+    dn = np.stack(
+        [(-6 * s + 6 * s**2) / h, 1 - 4 * s + 3 * s**2, (6 * s - 6 * s**2) / h, -2 * s + 3 * s**2],
+        -1,
+    )
     total = np.zeros((3, 3))
     for e in range(20):
         slope = dn @ full[2 * e : 2 * e + 4]
@@ -73,15 +76,16 @@ def test_uniform_stiffening_matches_independent_integral(nominal):
 
 def test_modes_depend_on_areas_and_are_differentiable(nominal):
     xi = jnp.linspace(1.4, 0.6, nominal.n_sections)
+
     def omega_fn(x):
         return cj.beam_modes(x, nominal)[0]
+
     jac = jax.jacrev(omega_fn)(xi)
     for i in (0, nominal.n_sections // 2 - 1, nominal.n_sections - 1):
         # The eigensolver's round-off (~1e-13 rad/s) limits the step: Richardson-
         # extrapolated central differences at h = 2e-3 and 1e-3 instead.
         d = [
-            (omega_fn(xi.at[i].add(h)) - omega_fn(xi.at[i].add(-h))) / (2 * h)
-            for h in (2e-3, 1e-3)
+            (omega_fn(xi.at[i].add(h)) - omega_fn(xi.at[i].add(-h))) / (2 * h) for h in (2e-3, 1e-3)
         ]
         fd = (4 * d[1] - d[0]) / 3
         np.testing.assert_allclose(jac[:, i], fd, rtol=1e-6, atol=1e-9)

@@ -28,7 +28,9 @@ def make_beam(elements_per_section=2, **material):
         youngs_modulus=sc.youngs_modulus,
         inertia_ref=sc.inertia_ref,
     )
-    return FrameBeam.from_material(**{**args, **material}, elements_per_section=elements_per_section)
+    return FrameBeam.from_material(
+        **{**args, **material}, elements_per_section=elements_per_section
+    )
 
 
 def all_modes(xi, beam, n=N_MODES):
@@ -160,7 +162,9 @@ def derivatives(beam):
     return first_frequencies(xi, beam), reverse, forward
 
 
-def test_first_frequency_gradients_match_finite_differences_at_the_uniform_design(beam, derivatives):
+def test_first_frequency_gradients_match_finite_differences_at_the_uniform_design(
+    beam, derivatives
+):
     """At xi = 1 bending_y and bending_z share omega_1, yet each family's gradient exists.
 
     Central differences with step 3e-4: omega_1 of bending carries ~3e-12 relative
@@ -175,7 +179,10 @@ def test_first_frequency_gradients_match_finite_differences_at_the_uniform_desig
     xi, step = jnp.ones(beam.n_sections), 3e-4
     f = jax.jit(first_frequencies)
     fd = np.stack(
-        [(f(xi.at[i].add(step), beam) - f(xi.at[i].add(-step), beam)) / (2 * step) for i in range(xi.size)],
+        [
+            (f(xi.at[i].add(step), beam) - f(xi.at[i].add(-step), beam)) / (2 * step)
+            for i in range(xi.size)
+        ],
         axis=1,
     )
     relative = np.linalg.norm(fd - grad, axis=1) / np.linalg.norm(grad, axis=1)
@@ -311,7 +318,9 @@ def test_bad_inputs_raise_value_errors(beam):
     for bad in (0.0, -0.5, np.nan):
         with pytest.raises(ValueError, match="finite and positive"):
             frame_modes(good.at[3].set(bad), beam)
-    with pytest.raises(ValueError, match="FrameBeam.bending_rigidity_y must be finite and positive"):
+    with pytest.raises(
+        ValueError, match="FrameBeam.bending_rigidity_y must be finite and positive"
+    ):
         FrameBeam(20.0, 0.2, 5e6, -1.0, 1e3, 1e3, 1e-4)
     with pytest.raises(ValueError, match="youngs_modulus must be finite and positive"):
         make_beam(youngs_modulus=-70e9)
@@ -323,7 +332,9 @@ def test_bad_inputs_raise_value_errors(beam):
     with pytest.raises(ValueError, match="FrameBeam.polar_inertia"):
         frame_modes(good, broken)
     n_el = beam.n_elements
-    with pytest.raises(ValueError, match=f"n_bending_y = {2 * n_el + 1} exceeds the {2 * n_el} free"):
+    with pytest.raises(
+        ValueError, match=f"n_bending_y = {2 * n_el + 1} exceeds the {2 * n_el} free"
+    ):
         frame_modes(good, beam, n_bending_y=2 * n_el + 1)
     with pytest.raises(ValueError, match=f"n_axial = {n_el + 1} exceeds the {n_el} free"):
         frame_modes(good, beam, n_axial=n_el + 1)

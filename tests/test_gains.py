@@ -26,17 +26,29 @@ def _invariants(gains, scenario):
 
 
 def test_starting_gains_are_table_2_on_the_paper_spacecraft():
-    np.testing.assert_allclose(cj.starting_gains(cj.Scenario()), cj.Scenario().design.gains(cj.initial_design("uniform")), rtol=1e-12)
+    np.testing.assert_allclose(
+        cj.starting_gains(cj.Scenario()),
+        cj.Scenario().design.gains(cj.initial_design("uniform")),
+        rtol=1e-12,
+    )
 
 
 def test_starting_gains_keep_the_closed_loop_of_the_paper_spacecraft():
     paper = cj.Scenario()
     other = cj.Scenario.at_altitude(
-        500e3, hub_mass=300.0, hub_inertia=400.0, beam_length=30.0, slew_time=90.0, t_final=270.0,
-        theta0=math.pi / 2, slew_angle=-math.pi / 2,
+        500e3,
+        hub_mass=300.0,
+        hub_inertia=400.0,
+        beam_length=30.0,
+        slew_time=90.0,
+        t_final=270.0,
+        theta0=math.pi / 2,
+        slew_angle=-math.pi / 2,
     )
     gains = cj.starting_gains(other)
     # The new spacecraft is stiffer to turn and its beam softer: the gains do change...
     assert not np.allclose(gains, cj.starting_gains(paper), rtol=0.1)
     # ... so that the closed loop keeps the paper's frequencies and damping ratios.
-    np.testing.assert_allclose(_invariants(gains, other), _invariants(cj.starting_gains(paper), paper), rtol=1e-9)
+    np.testing.assert_allclose(
+        _invariants(gains, other), _invariants(cj.starting_gains(paper), paper), rtol=1e-9
+    )

@@ -34,7 +34,9 @@ def test_optimizers_reach_the_known_minimum(name, case):
     problem = case.make()
     optimizer = cj.OPTIMIZERS[name](**OPTIONS.get(name, {}))
     exact = name in EXACT
-    record = cj.minimize(problem, optimizer, case.z0, max_iter=1500, gtol=case.gtol if exact else 2e-3)
+    record = cj.minimize(
+        problem, optimizer, case.z0, max_iter=1500, gtol=case.gtol if exact else 2e-3
+    )
     z = np.array(record["state"]["z"])
     np.testing.assert_allclose(z, case.minimum, atol=case.atol if exact else 3e-2)
     if exact:
@@ -42,7 +44,9 @@ def test_optimizers_reach_the_known_minimum(name, case):
         if name in case.iterations:
             assert record["iteration"] < case.iterations[name]
     if problem.constraint.mass_fixed:
-        np.testing.assert_allclose(problem.design.areas(z).sum(), float(problem.constraint.area_sum), atol=1e-10)
+        np.testing.assert_allclose(
+            problem.design.areas(z).sum(), float(problem.constraint.area_sum), atol=1e-10
+        )
     # Every iterate is feasible: the projection holds the areas in the set.
     for entry in record["history"]:
         z = np.array(entry["z"])
@@ -78,7 +82,11 @@ def test_a_failed_trial_is_rejected_and_the_run_goes_on(name, mode):
     problem = problems.failing(mode)
     record = cj.minimize(problem, cj.OPTIMIZERS[name](**RECKLESS[name]), Z0, max_iter=30, gtol=1e-6)
     assert record["n_failures"] > 0
-    expected = "non-finite design" if mode == "overflow" else "EquinoxRuntimeError: J: this design is refused."
+    expected = (
+        "non-finite design"
+        if mode == "overflow"
+        else "EquinoxRuntimeError: J: this design is refused."
+    )
     assert expected in problem.last_failure, problem.last_failure
     assert all(np.isfinite(h["f"]) for h in record["history"])
     if name in ("spg", "bfgs"):
@@ -103,7 +111,9 @@ def test_bounded_steps_propose_no_failing_design(name):
 def test_a_failed_initial_design_raises_with_the_reason():
     problem = problems.failing("raises")
     start = LAYOUT.join(LAYOUT.areas(Z0), [200.0, 0.0, 0.0, 0.0])
-    with pytest.raises(RuntimeError, match="initial design failed: EquinoxRuntimeError: J: this design is refused"):
+    with pytest.raises(
+        RuntimeError, match="initial design failed: EquinoxRuntimeError: J: this design is refused"
+    ):
         cj.minimize(problem, cj.SpectralProjectedGradient(), start)
 
 
@@ -174,12 +184,21 @@ def test_mass_ray_stop_ends_a_run_without_finite_minimizer_and_only_that():
     assert probe["f"] == pytest.approx(float(problem.objective.value(heavier)), rel=1e-15)
     # With a minimizer (the quadratic), the same check never fires.
     bounded = problems.quadratic("UU")
-    record = cj.minimize(bounded, cj.ProjectedBFGS(), Z0, max_iter=200, gtol=1e-6, stop=cj.MassRayStop(bounded, every=2))
+    record = cj.minimize(
+        bounded,
+        cj.ProjectedBFGS(),
+        Z0,
+        max_iter=200,
+        gtol=1e-6,
+        stop=cj.MassRayStop(bounded, every=2),
+    )
     assert record["reason"] == "gradient tolerance"
 
 
 def test_new_options_refuse_bad_values():
-    with pytest.raises(ValueError, match="SpectralProjectedGradient.max_step must be a finite number > 0"):
+    with pytest.raises(
+        ValueError, match="SpectralProjectedGradient.max_step must be a finite number > 0"
+    ):
         cj.SpectralProjectedGradient(max_step=0.0)
     with pytest.raises(ValueError, match="ProjectedBFGS.max_step must be a finite number > 0"):
         cj.ProjectedBFGS(max_step=-1.0)
@@ -194,7 +213,13 @@ def test_new_options_refuse_bad_values():
 def test_gauss_newton_solves_rosenbrock_in_few_iterations(secant):
     # A zero-residual problem: Gauss-Newton converges fast where BFGS needs many steps.
     z0 = np.array([0.6, 1.4, 1.0, 0.0, 0.0, 0.0, 0.0])
-    gn = cj.minimize(problems.rosenbrock("UU"), cj.ProjectedGaussNewton(secant=secant), z0, max_iter=100, gtol=1e-8)
+    gn = cj.minimize(
+        problems.rosenbrock("UU"),
+        cj.ProjectedGaussNewton(secant=secant),
+        z0,
+        max_iter=100,
+        gtol=1e-8,
+    )
     assert gn["reason"] == "gradient tolerance"
     np.testing.assert_allclose(gn["history"][-1]["z"][:2], [1.0, 1.0], atol=1e-6)
     bfgs = cj.minimize(problems.rosenbrock("UU"), cj.ProjectedBFGS(), z0, max_iter=500, gtol=1e-8)
@@ -207,7 +232,9 @@ def test_gauss_newton_solves_rosenbrock_in_few_iterations(secant):
 def test_gauss_newton_respects_the_box():
     # With the box [0.5, 1.5], sum-free (CU): the minimum (1, 1) is inside; start at a bound.
     problem = problems.rosenbrock("CU")
-    record = cj.minimize(problem, cj.ProjectedGaussNewton(), [1.5, 0.5, 0.5, 0, 0, 0, 0], max_iter=100, gtol=1e-8)
+    record = cj.minimize(
+        problem, cj.ProjectedGaussNewton(), [1.5, 0.5, 0.5, 0, 0, 0, 0], max_iter=100, gtol=1e-8
+    )
     z = np.array(record["history"][-1]["z"])
     assert record["reason"] == "gradient tolerance"
     np.testing.assert_allclose(z[:2], [1.0, 1.0], atol=1e-6)
@@ -226,7 +253,17 @@ def test_a_resumed_run_is_the_uninterrupted_run_to_the_bit(name):
     saved = json.loads(json.dumps(partial))
     resumed = cj.minimize(problems.quadratic("CC"), optimizer, state=saved, max_iter=6, gtol=0.0)
     assert resumed.iterations == whole.iterations > partial.iterations == 3
-    for key in ("state", "gamma", "J", "beam_mass", "n_values", "n_gradients", "n_failures", "reason", "problem"):
+    for key in (
+        "state",
+        "gamma",
+        "J",
+        "beam_mass",
+        "n_values",
+        "n_gradients",
+        "n_failures",
+        "reason",
+        "problem",
+    ):
         assert resumed[key] == whole[key], key
     assert [h["z"] for h in resumed["history"]] == [h["z"] for h in whole["history"]]
     assert [h["f"] for h in resumed["history"]] == [h["f"] for h in whole["history"]]
@@ -236,7 +273,9 @@ def test_a_gauss_newton_state_saved_with_its_old_key_resumes_to_the_bit():
     # The Gauss-Newton matrix was saved as "hessian" before it was named "gauss_newton".
     optimizer = cj.ProjectedGaussNewton()
     whole = cj.minimize(problems.rosenbrock("UU"), optimizer, Z0, max_iter=4, gtol=0.0)
-    partial = json.loads(json.dumps(cj.minimize(problems.rosenbrock("UU"), optimizer, Z0, max_iter=2, gtol=0.0)))
+    partial = json.loads(
+        json.dumps(cj.minimize(problems.rosenbrock("UU"), optimizer, Z0, max_iter=2, gtol=0.0))
+    )
     assert "gauss_newton" in partial["state"] and "hessian" not in partial["state"]
     partial["state"]["hessian"] = partial["state"].pop("gauss_newton")
     resumed = cj.minimize(problems.rosenbrock("UU"), optimizer, state=partial, max_iter=4, gtol=0.0)
@@ -247,17 +286,31 @@ def test_callback_fires_once_per_iteration_and_the_record_is_in_physical_units()
     problem = problems.quadratic("CU")
     seen = []
     record = cj.minimize(
-        problem, cj.ProjectedGaussNewton(), Z0, callback=lambda r: seen.append((r["iteration"], r["reason"]))
+        problem,
+        cj.ProjectedGaussNewton(),
+        Z0,
+        callback=lambda r: seen.append((r["iteration"], r["reason"])),
     )
     # Once at the start, then once per iteration; only the last call carries the reason.
     assert [i for i, _ in seen] == list(range(record.iterations + 1))
     assert all(reason is None for _, reason in seen[:-1]) and seen[-1][1] == record.reason
-    assert isinstance(record, cj.OptimizationRecord) and record.reason == cj.StopReason.GRADIENT_TOLERANCE
-    np.testing.assert_allclose(record.gamma, cj.from_scaled(np.array(record["history"][-1]["z"]), LAYOUT))
+    assert (
+        isinstance(record, cj.OptimizationRecord)
+        and record.reason == cj.StopReason.GRADIENT_TOLERANCE
+    )
+    np.testing.assert_allclose(
+        record.gamma, cj.from_scaled(np.array(record["history"][-1]["z"]), LAYOUT)
+    )
     np.testing.assert_allclose(record.gains, np.exp(LAYOUT.gains(known_minimum("CU"))), rtol=1e-6)
     np.testing.assert_array_equal(record.xi, LAYOUT.areas(record.gamma))
-    assert record.J == record["history"][-1]["f"] and record["n_failures"] == 0 and record["failures"] == []
-    assert record["beam_mass"] == pytest.approx(float(np.sum(record.xi)), rel=1e-15)  # the objective's
+    assert (
+        record.J == record["history"][-1]["f"]
+        and record["n_failures"] == 0
+        and record["failures"] == []
+    )
+    assert record["beam_mass"] == pytest.approx(
+        float(np.sum(record.xi)), rel=1e-15
+    )  # the objective's
     text = str(record)
     assert "gradient tolerance" in text and "G1 = " in text and "N m/rad" in text
 
@@ -312,13 +365,20 @@ def test_step_budget_ends_a_solve_early_and_changes_nothing_when_not_reached():
     # The steps of the compiled gradient's solve: those of the eager solve above up to the
     # round-off of another compiled program, which can move the adaptive steps a little.
     steps = objective.reference_steps
-    assert abs(steps - int(full.num_steps)) <= 0.02 * int(full.num_steps) and objective.step_budget() == 2 * steps
+    assert (
+        abs(steps - int(full.num_steps)) <= 0.02 * int(full.num_steps)
+        and objective.step_budget() == 2 * steps
+    )
     # Another compiled program: its round-off can move the adaptive steps, and J with them
     # by a fraction of its error at rtol 1e-8 (5e-11 against rtol 1e-12; 1-ulp gains moved
     # 4 of 527 steps and J by 5e-12), so 1e-10, not 1e-12.
     assert problem.value(z) == pytest.approx(f, rel=1e-10)
     stiff = z.copy()
-    stiff[scenario.design.names.index("G4")] += np.log(1e3)  # a stiff tip damper, ~10x the explicit steps
+    stiff[scenario.design.names.index("G4")] += np.log(
+        1e3
+    )  # a stiff tip damper, ~10x the explicit steps
     assert problem.value(stiff) == np.inf
-    assert problem.last_failure.startswith(f"step budget: the solve needed more than {2 * steps} steps (2 x the {steps}")
+    assert problem.last_failure.startswith(
+        f"step budget: the solve needed more than {2 * steps} steps (2 x the {steps}"
+    )
     assert problem.failures[-1] == problem.last_failure and problem.n_failures == 1

@@ -35,12 +35,24 @@ def wheel(tmp_path_factory):
     # --no-build-isolation: the build backend (hatchling, in the dev extra) is already
     # installed, and no index is needed.
     run = subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", str(ROOT), "--no-deps", "--no-build-isolation", "-w", str(out)],
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            str(ROOT),
+            "--no-deps",
+            "--no-build-isolation",
+            "-w",
+            str(out),
+        ],
         capture_output=True,
         text=True,
         timeout=300,
     )
-    assert run.returncode == 0, f"building the wheel failed (is hatchling installed?):\n{run.stdout}\n{run.stderr}"
+    assert run.returncode == 0, (
+        f"building the wheel failed (is hatchling installed?):\n{run.stdout}\n{run.stderr}"
+    )
     (path,) = out.glob("csid_jax-*.whl")
     with zipfile.ZipFile(path) as z:
         names = z.namelist()
@@ -59,10 +71,16 @@ def test_the_wheel_holds_the_library_and_its_license_only(wheel):
 
 def test_the_wheel_version_is_the_package_version(wheel):
     _, metadata = wheel
-    fields = dict(line.split(": ", 1) for line in metadata.splitlines() if ": " in line and not line.startswith(" "))
+    fields = dict(
+        line.split(": ", 1)
+        for line in metadata.splitlines()
+        if ": " in line and not line.startswith(" ")
+    )
     assert fields["Name"] == "csid_jax" and fields["License-File"] == "LICENSE"
     assert fields["Version"] == PYPROJECT["project"]["version"]
-    assert fields["Version"] == cj.__version__, "csid_jax.__version__ differs from pyproject.toml's version"
+    assert fields["Version"] == cj.__version__, (
+        "csid_jax.__version__ differs from pyproject.toml's version"
+    )
 
 
 def test_release_files_name_the_same_version():
@@ -73,7 +91,9 @@ def test_release_files_name_the_same_version():
     changelog = (ROOT / "CHANGELOG.md").read_text()
     latest = re.search(r"^## \[(\d+\.\d+\.\d+)\] - (\d{4}-\d{2}-\d{2})$", changelog, re.M)
     assert latest is not None and latest.group(1) == version, "CHANGELOG.md's latest release"
-    assert re.search(rf'^date-released: "{latest.group(2)}"$', citation, re.M), "CITATION.cff's date-released"
+    assert re.search(rf'^date-released: "{latest.group(2)}"$', citation, re.M), (
+        "CITATION.cff's date-released"
+    )
     assert (ROOT / "LICENSE").read_text().startswith("MIT License")
 
 
@@ -84,9 +104,17 @@ def test_help_names_the_command_and_shows_every_default(module):
     assert parser.prog == f"python -m {command}"
     assert parser.format_usage().startswith(f"usage: python -m {command} ")
     for action in parser._actions:
-        if not action.option_strings or isinstance(action, argparse._HelpAction) or action.default in (False, argparse.SUPPRESS):
+        if (
+            not action.option_strings
+            or isinstance(action, argparse._HelpAction)
+            or action.default in (False, argparse.SUPPRESS)
+        ):
             continue  # positionals (required), -h, and flags that are off unless given
         if action.default is None:
-            assert "default" in (action.help or ""), f"{action.option_strings}: say what leaving it out does"
+            assert "default" in (action.help or ""), (
+                f"{action.option_strings}: say what leaving it out does"
+            )
         else:
-            assert "%(default)s" in (action.help or ""), f"{action.option_strings}: show its default"
+            assert "%(default)s" in (action.help or ""), (
+                f"{action.option_strings}: show its default"
+            )

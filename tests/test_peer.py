@@ -56,7 +56,9 @@ def test_the_peer_refuses_what_it_does_not_model():
 
 
 @pytest.mark.parametrize(
-    "gamma", [cj.initial_design("uniform"), cj.initial_design("tailored"), random_design(3)], ids=["uniform", "tailored", "random"]
+    "gamma",
+    [cj.initial_design("uniform"), cj.initial_design("tailored"), random_design(3)],
+    ids=["uniform", "tailored", "random"],
 )
 def test_independent_peer_agrees_on_j(gamma):
     ours = float(J(gamma, SCENARIO))

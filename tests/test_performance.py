@@ -39,8 +39,10 @@ def test_every_design_variable_changes_j(short):
 def test_reverse_gradient_matches_central_differences(short):
     gamma = cj.initial_design("tailored")
     g = np.asarray(grad_J(gamma, short))
+
     def f(x):
         return float(J(x, short))
+
     fd = np.array([central_difference(f, gamma, i, rel_step=1e-4) for i in range(short.n_design)])
     scale = np.abs(g).max()
     np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-7 * scale)
@@ -77,7 +79,9 @@ def test_vmap_over_designs_and_scenario_values(short):
         lambda mu: cj.performance_index(gammas[0], eqx.tree_at(lambda s: s.mu, short, mu))
     )(mus)
     assert over_mu[0] != over_mu[1]
-    np.testing.assert_allclose(over_mu[1], J(gammas[0], eqx.tree_at(lambda s: s.mu, short, 0.0)), rtol=1e-8)
+    np.testing.assert_allclose(
+        over_mu[1], J(gammas[0], eqx.tree_at(lambda s: s.mu, short, 0.0)), rtol=1e-8
+    )
 
 
 def test_gradient_with_respect_to_scenario_fields(short):
@@ -128,12 +132,16 @@ def test_infeasible_mass_equality_raises_under_jit():
     project = jax.jit(lambda c, xi: c.project(xi))
     with pytest.raises(Exception, match="mass equality sum"):
         project(cj.ConstraintSet("CC", area_sum=20.0), jnp.ones(10))  # at most 10 x 1.5 = 15
-    np.testing.assert_allclose(jnp.sum(project(cj.ConstraintSet("CC", area_sum=12.0), jnp.ones(10))), 12.0)
+    np.testing.assert_allclose(
+        jnp.sum(project(cj.ConstraintSet("CC", area_sum=12.0), jnp.ones(10))), 12.0
+    )
 
 
 def test_failed_solve_without_throw_has_a_nan_gradient():
     starved = cj.Scenario(t_final=40.0, slew_time=30.0, max_steps=20)
-    g = jax.grad(lambda x: cj.performance_index(x, starved, throw=False))(cj.initial_design("uniform"))
+    g = jax.grad(lambda x: cj.performance_index(x, starved, throw=False))(
+        cj.initial_design("uniform")
+    )
     assert np.all(np.isnan(np.asarray(g)))
 
 

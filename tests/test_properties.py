@@ -40,7 +40,9 @@ area_sums = st.floats(5.5, 14.5)
 def _feasible(p, constraint) -> bool:
     lower, upper = (float(b) for b in constraint.bounds())
     inside = p.min() >= lower - TIGHT and p.max() <= upper + TIGHT
-    return inside and (not constraint.mass_fixed or abs(p.sum() - float(constraint.area_sum)) <= TIGHT)
+    return inside and (
+        not constraint.mass_fixed or abs(p.sum() - float(constraint.area_sum)) <= TIGHT
+    )
 
 
 @pytest.mark.parametrize("label", LABELS)
@@ -64,7 +66,11 @@ def test_a_projection_is_the_nearest_feasible_point(label, y, other, total):
     assert np.sum((y - p) ** 2) <= np.sum((y - q) ** 2) + 1e-9
     lower, upper = (float(b) for b in constraint.bounds())
     residual = y - p
-    free, low, high = (p > lower + TIGHT) & (p < upper - TIGHT), p <= lower + TIGHT, p >= upper - TIGHT
+    free, low, high = (
+        (p > lower + TIGHT) & (p < upper - TIGHT),
+        p <= lower + TIGHT,
+        p >= upper - TIGHT,
+    )
     if not constraint.mass_fixed:
         multipliers = (0.0, 0.0)
     elif free.any():
@@ -73,22 +79,32 @@ def test_a_projection_is_the_nearest_feasible_point(label, y, other, total):
         multipliers = (residual[low].max(initial=-np.inf), residual[high].min(initial=np.inf))
         assert multipliers[0] <= multipliers[1] + 1e-9
     np.testing.assert_allclose(residual[free], multipliers[0], atol=1e-9)
-    assert np.all(residual[low] <= multipliers[1] + 1e-9)  # y lies below the bound, or the mass pulls it there
+    assert np.all(
+        residual[low] <= multipliers[1] + 1e-9
+    )  # y lies below the bound, or the mass pulls it there
     assert np.all(residual[high] >= multipliers[0] - 1e-9)
 
 
 # -- Scenario mappings and files --------------------------------------------------------
 
-_FIELDS = sorted(set(cj.SpatialScenario.__init__.__signature__.parameters) - {"self"})  # both models
+_FIELDS = sorted(
+    set(cj.SpatialScenario.__init__.__signature__.parameters) - {"self"}
+)  # both models
 _values = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True),
     st.integers(-10, 10**6),
     st.booleans(),
     st.text(string.ascii_letters, max_size=8),
     st.lists(st.floats(-1e3, 1e3), max_size=4),
-    st.sampled_from(["dopri8", "tsit5", "exact", "expanded", "design", "nominal", "spatial", "planar"]),
+    st.sampled_from(
+        ["dopri8", "tsit5", "exact", "expanded", "design", "nominal", "spatial", "planar"]
+    ),
 )
-_keys = st.one_of(st.sampled_from(_FIELDS), st.sampled_from(["model", "altitude", "slew_angle_deg"]), st.text(max_size=6))
+_keys = st.one_of(
+    st.sampled_from(_FIELDS),
+    st.sampled_from(["model", "altitude", "slew_angle_deg"]),
+    st.text(max_size=6),
+)
 # Weights given: no file is calibrated (that is a simulation, not a door).
 _WEIGHTS = {"w_q": 1.0, "w_r": 1.0, "w_s": 1.0}
 
@@ -102,14 +118,22 @@ def test_a_scenario_mapping_is_a_scenario_or_a_value_error(mapping):
         assert str(error).startswith("generated")  # names its source
     else:
         assert isinstance(scenario, cj.Scenario)
-        assert cj.scenario_from_mapping(cj.scenario_to_mapping(scenario)) == scenario  # and round-trips
+        assert (
+            cj.scenario_from_mapping(cj.scenario_to_mapping(scenario)) == scenario
+        )  # and round-trips
 
 
 def _toml(value) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, float):
-        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf") if math.isinf(value) else repr(value)
+        return (
+            "nan"
+            if math.isnan(value)
+            else ("inf" if value > 0 else "-inf")
+            if math.isinf(value)
+            else repr(value)
+        )
     if isinstance(value, str):
         return '"' + value + '"'
     if isinstance(value, list):
@@ -117,7 +141,10 @@ def _toml(value) -> str:
     return repr(value)
 
 
-@given(lines=st.dictionaries(st.sampled_from(_FIELDS + ["model"]), _values, max_size=4), junk=st.text(max_size=12))
+@given(
+    lines=st.dictionaries(st.sampled_from(_FIELDS + ["model"]), _values, max_size=4),
+    junk=st.text(max_size=12),
+)
 def test_a_scenario_file_is_a_scenario_or_a_value_error_naming_it(tmp_path_factory, lines, junk):
     path = tmp_path_factory.mktemp("files") / "generated.toml"
     body = "\n".join(f"{k} = {_toml(v)}" for k, v in {**lines, **_WEIGHTS}.items())
@@ -132,7 +159,9 @@ def test_a_scenario_file_is_a_scenario_or_a_value_error_naming_it(tmp_path_facto
 
 # -- Run files and the sweep's command line ----------------------------------------------
 
-_run_values = st.one_of(_values, st.none(), st.dictionaries(st.text(max_size=4), st.integers(), max_size=2))
+_run_values = st.one_of(
+    _values, st.none(), st.dictionaries(st.text(max_size=4), st.integers(), max_size=2)
+)
 
 
 @given(st.dictionaries(st.sampled_from(["key", "scenario", "constraints", "gamma0", "after", "warm", "optimizer",
@@ -148,7 +177,10 @@ def test_a_run_file_is_a_run_or_a_results_error(data):
 
 _FLAGS = ["--cases", "--optimizer", "--max-iter", "--gtol", "--reference", "--jobs", "--t-final", "--slew-time",
           "--rtol", "--max-steps", "--no-orbit", "--no-headline", "--resume", "--force", "--no-figures"]  # fmt: skip
-_words = st.one_of(st.sampled_from(_FLAGS), st.sampled_from(["1", "1,2", "0", "-3", "nan", "1e-6", "bfgs", "x", "99"]))
+_words = st.one_of(
+    st.sampled_from(_FLAGS),
+    st.sampled_from(["1", "1,2", "0", "-3", "nan", "1e-6", "bfgs", "x", "99"]),
+)
 
 
 @given(st.lists(_words, max_size=6))
@@ -176,7 +208,9 @@ _DOORS = {
     "to_scaled": lambda g: cj.to_scaled(g, 10),
     "save_design": lambda g: cj.save_design("/nonexistent/x.json", g, cj.Scenario()),
 }
-_dtypes = st.sampled_from([np.float64, np.float32, np.int64, np.bool_, np.complex128, np.dtype("<U2")])
+_dtypes = st.sampled_from(
+    [np.float64, np.float32, np.int64, np.bool_, np.complex128, np.dtype("<U2")]
+)
 
 
 @pytest.mark.parametrize("door", _DOORS)

@@ -31,7 +31,9 @@ class RigidScenario(cj.Scenario):
 
     @property
     def design(self) -> cj.DesignLayout:
-        return cj.DesignLayout(self.n_sections, gain_names=("G1", "G2"), gain_units=("N m/rad", "N m s/rad"))
+        return cj.DesignLayout(
+            self.n_sections, gain_names=("G1", "G2"), gain_units=("N m/rad", "N m s/rad")
+        )
 
 
 class RigidLayout(cj.AbstractStateLayout):
@@ -79,7 +81,9 @@ class RigidClosedLoop(cj.AbstractClosedLoop):
         del args
         torque, t_rb = controls = self.controls(t, y)
         rates = jnp.stack([r @ r for r in self.residuals(t, y, controls)])
-        accelerations = jnp.stack([y[1], torque / self.inertia, y[3], t_rb / self.reference_inertia])
+        accelerations = jnp.stack(
+            [y[1], torque / self.inertia, y[3], t_rb / self.reference_inertia]
+        )
         return jnp.concatenate([accelerations, rates])
 
 
@@ -103,7 +107,9 @@ def rigid_initial_state(s):
 
 
 def rigid_state_scales(s):
-    return jnp.concatenate([jnp.array([1.0, 1e-2, 1.0, 1e-2]), 1.0 / jnp.stack([s.w_q, s.w_r, s.w_s])])
+    return jnp.concatenate(
+        [jnp.array([1.0, 1e-2, 1.0, 1e-2]), 1.0 / jnp.stack([s.w_q, s.w_r, s.w_s])]
+    )
 
 
 class RigidTrajectory(eqx.Module):
@@ -116,7 +122,9 @@ class RigidTrajectory(eqx.Module):
 
 def rigid_trajectory(field, ts, ys, sol, succeeded):
     torque, _ = jax.vmap(field.controls)(ts, ys)
-    return RigidTrajectory(t=ts, theta=ys[:, 0], theta_ref=ys[:, 2], torque=torque, succeeded=succeeded)
+    return RigidTrajectory(
+        t=ts, theta=ys[:, 0], theta_ref=ys[:, 2], torque=torque, succeeded=succeeded
+    )
 
 
 def rigid_slew_check(gamma, scenario):
@@ -157,12 +165,16 @@ def test_a_third_model_gives_j_its_gradient_and_a_trajectory():
     trajectory = cj.simulate(GAMMA, SCENARIO, jnp.linspace(0.0, 40.0, 9))
     assert isinstance(trajectory, RigidTrajectory) and bool(trajectory.succeeded)
     # The nominal reference ends on the command, and stays there (the closed form).
-    np.testing.assert_allclose(float(trajectory.theta_ref[-1]), float(SCENARIO.theta0 + SCENARIO.slew_angle), atol=1e-8)
+    np.testing.assert_allclose(
+        float(trajectory.theta_ref[-1]), float(SCENARIO.theta0 + SCENARIO.slew_angle), atol=1e-8
+    )
     assert bool(cj.slew_check(GAMMA, SCENARIO).ok)
     # The mass term charges the model's structural mass.
     heavy = eqx.tree_at(lambda s: s.mass_weight, SCENARIO, 1.0)
     np.testing.assert_allclose(
-        float(cj.performance_index(GAMMA, heavy) - J), float(cj.beam_mass(GAMMA[:3], SCENARIO)), rtol=1e-9
+        float(cj.performance_index(GAMMA, heavy) - J),
+        float(cj.beam_mass(GAMMA[:3], SCENARIO)),
+        rtol=1e-9,
     )
 
 
@@ -172,7 +184,11 @@ def test_a_third_model_is_optimized_by_minimize():
     record = cj.minimize(problem, cj.ProjectedGaussNewton(), z0, max_iter=3)
     assert record.J < float(cj.performance_index(GAMMA, SCENARIO))
     assert record.slew is not None and record.slew.ok
-    assert record.gains.shape == (2,) and "G2 = " in record.summary() and "N m s/rad" in record.summary()
+    assert (
+        record.gains.shape == (2,)
+        and "G2 = " in record.summary()
+        and "N m s/rad" in record.summary()
+    )
 
 
 def test_a_scenario_subclass_that_registers_nothing_is_refused():
@@ -188,7 +204,9 @@ def test_a_scenario_subclass_that_registers_nothing_is_refused():
         lambda: cj.initial_state(scenario),
         lambda: cj.slew_check(cj.initial_design("uniform"), scenario),
     ):
-        with pytest.raises(TypeError, match="No model is registered for Unregistered.*register_model"):
+        with pytest.raises(
+            TypeError, match="No model is registered for Unregistered.*register_model"
+        ):
             call()
 
 
@@ -208,7 +226,11 @@ def test_the_registry_refuses_what_it_cannot_serve():
 def test_the_discrete_adjoint_serves_the_third_model_exactly():
     """The default adjoint's gradient equals diffrax's reverse mode through the same steps
     (to 1e-9, as for the planar and 3-D models)."""
-    reverse = jax.grad(lambda g: cj.performance_index(g, SCENARIO, adjoint=diffrax.RecursiveCheckpointAdjoint()))
+    reverse = jax.grad(
+        lambda g: cj.performance_index(g, SCENARIO, adjoint=diffrax.RecursiveCheckpointAdjoint())
+    )
     np.testing.assert_allclose(
-        np.asarray(jax.grad(cj.performance_index)(GAMMA, SCENARIO)), np.asarray(reverse(GAMMA)), rtol=1e-9
+        np.asarray(jax.grad(cj.performance_index)(GAMMA, SCENARIO)),
+        np.asarray(reverse(GAMMA)),
+        rtol=1e-9,
     )

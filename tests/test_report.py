@@ -26,8 +26,14 @@ def slew(miss_fraction, angle=math.radians(30.0)):
     """A `SlewCheck.to_dict()` whose reference misses by `miss_fraction` of the slew."""
     commanded = 0.0
     end = commanded - miss_fraction * angle
-    return {"commanded": commanded, "reference_end": end, "slew_angle": angle, "miss": end - commanded,
-            "fraction": abs(miss_fraction), "ok": abs(miss_fraction) <= cj.SLEW_MISS_TOLERANCE}
+    return {
+        "commanded": commanded,
+        "reference_end": end,
+        "slew_angle": angle,
+        "miss": end - commanded,
+        "fraction": abs(miss_fraction),
+        "ok": abs(miss_fraction) <= cj.SLEW_MISS_TOLERANCE,
+    }
 
 
 def case(cid, scenario=None, slew_check=None, xi=None):
@@ -36,11 +42,31 @@ def case(cid, scenario=None, slew_check=None, xi=None):
     xi = list(np.linspace(1.4, 0.6, LAYOUT.n_sections)) if xi is None else xi
     gamma = [*xi, 1.5, 15.0, 0.035, 0.35]
     z = [float(v) for v in LAYOUT.to_scaled(np.asarray(gamma))]
-    history = [{"f": 111.73, "pg_norm": 1.0, "z": z, "time": 0.0}, {"f": 42.0, "pg_norm": 1e-4, "z": z, "time": 1.0}]
-    record = {"iteration": 1, "state": {"z": z}, "history": history, "reason": "gradient tolerance",
-              "n_values": 3, "n_gradients": 2, "n_failures": 0, "elapsed": 5.0}
-    final = {"xi": xi, "gains": list(LAYOUT.gains(np.asarray(gamma))), "beam_mass": 4.0, "beam_mass_initial": 4.0,
-             "J0": 111.73, "Jf": 42.0, "pg_norm": 1e-4, "iterations": 1, "reason": "gradient tolerance"}
+    history = [
+        {"f": 111.73, "pg_norm": 1.0, "z": z, "time": 0.0},
+        {"f": 42.0, "pg_norm": 1e-4, "z": z, "time": 1.0},
+    ]
+    record = {
+        "iteration": 1,
+        "state": {"z": z},
+        "history": history,
+        "reason": "gradient tolerance",
+        "n_values": 3,
+        "n_gradients": 2,
+        "n_failures": 0,
+        "elapsed": 5.0,
+    }
+    final = {
+        "xi": xi,
+        "gains": list(LAYOUT.gains(np.asarray(gamma))),
+        "beam_mass": 4.0,
+        "beam_mass_initial": 4.0,
+        "J0": 111.73,
+        "Jf": 42.0,
+        "pg_norm": 1e-4,
+        "iterations": 1,
+        "reason": "gradient tolerance",
+    }
     if slew_check is not None:
         final["slew"] = slew_check
     return RunResult(run, record, final)
@@ -56,7 +82,9 @@ def cases(scenario=None):
 
 
 def written(tmp_path, results, **kwargs):
-    path = report.write_report(results, tmp_path, findings=all_findings(results, Values()), figures=[], **kwargs)
+    path = report.write_report(
+        results, tmp_path, findings=all_findings(results, Values()), figures=[], **kwargs
+    )
     return path.read_text()
 
 
@@ -77,14 +105,20 @@ def test_another_spacecraft_drops_the_papers_values_and_names_its_file(tmp_path)
     title, _, first = text.splitlines()[:3]
     assert "Section V" not in title and "craft.toml" in title and "`craft.toml`" in first
     assert "not the paper's spacecraft" in first
-    assert "paper |" not in text and "### Table 4: cases 1-2" not in text and "(paper 80.00)" not in text
+    assert (
+        "paper |" not in text
+        and "### Table 4: cases 1-2" not in text
+        and "(paper 80.00)" not in text
+    )
     assert "| case 1 | case 2 |" in text
     assert "## The paper's findings, checked on this spacecraft" in text
     assert "Findings of the paper, checked with this model" not in text
     assert "starts from the gains" not in first  # these hand-made cases record none
     gains = [2.0, 20.0, 0.05, 0.5]
     with_gains = {
-        c: dataclasses.replace(r, run=dataclasses.replace(r.run, labels={**r.run.labels, "start_gains": gains}))
+        c: dataclasses.replace(
+            r, run=dataclasses.replace(r.run, labels={**r.run.labels, "start_gains": gains})
+        )
         for c, r in results.items()
     }
     first = written(tmp_path, with_gains, scenario_source="craft.toml").splitlines()[2]
@@ -99,7 +133,11 @@ def test_fig5_overlays_the_papers_design_only_on_the_papers_spacecraft(tmp_path,
 
     labels = []
     step = matplotlib.axes.Axes.step
-    monkeypatch.setattr(matplotlib.axes.Axes, "step", lambda ax, *a, **k: labels.append(k.get("label")) or step(ax, *a, **k))
+    monkeypatch.setattr(
+        matplotlib.axes.Axes,
+        "step",
+        lambda ax, *a, **k: labels.append(k.get("label")) or step(ax, *a, **k),
+    )
     for scenario, paper in ((None, True), (OWN, False)):
         labels.clear()
         made = dict(draw(cases(scenario), Values(), tmp_path))
@@ -110,14 +148,18 @@ def test_fig5_overlays_the_papers_design_only_on_the_papers_spacecraft(tmp_path,
 
 def test_each_case_states_where_its_reference_ends_and_warns_past_2_percent(tmp_path):
     text = written(tmp_path, cases())
-    section = text[text.index("## Where the rigid reference ends"):text.index("## Tables side by side")]
-    lines = {line.split(" | ")[0][2:]: line for line in section.splitlines() if line.startswith("| ")}
+    section = text[
+        text.index("## Where the rigid reference ends") : text.index("## Tables side by side")
+    ]
+    lines = {
+        line.split(" | ")[0][2:]: line for line in section.splitlines() if line.startswith("| ")
+    }
     assert lines["1"] == "| 1 | 0.00 | -0.03 | -0.03 | 0.1 % | ok |"
     assert lines["2"].startswith("| 2 | 0.00 | -3.00 | -3.00 | 10.0 % | **WARNING**")
     assert "not recorded" in lines["7"] and "WARNING" not in lines["7"]
     assert lines["9"].endswith("| 0.0 % | ok |")
     # The warning is also at the top, naming only the case that misses.
-    top = text[:text.index("## Convergence")]
+    top = text[: text.index("## Convergence")]
     assert "**WARNING**: in case(s) 2 the rigid reference misses" in top
     ok = {c: case(c, None, slew(0.01)) for c in ("1", "2")}
     assert "**WARNING**" not in written(tmp_path, ok)
@@ -133,19 +175,32 @@ def test_report_command_rebuilds_the_report_from_a_folder(tmp_path, capsys):
     ray = [s for s in needed(results) if s["kind"] == "mass_ray"]
     stale = {**ray[0], "gamma": [1.0] * LAYOUT.size}  # read first, it would make the ray's J rise
     values = {spec_key(stale): {"beam_mass": 1.0, "J": 1.0, "theta_ref": [0.0, 0.0]}}
-    values.update({spec_key(s): {"beam_mass": 4.0 * s["k"], "J": 42.0 / s["k"], "theta_ref": [0.0, 0.0]} for s in ray})
+    values.update(
+        {
+            spec_key(s): {"beam_mass": 4.0 * s["k"], "J": 42.0 / s["k"], "theta_ref": [0.0, 0.0]}
+            for s in ray
+        }
+    )
     Values(tmp_path / FILE, values).save()
     with lock_folder(tmp_path):  # a sweep writing into the folder: no report now
         assert report.main([str(tmp_path), "--no-figures"]) == 2
-    assert "in use by another sweep" in capsys.readouterr().out and not (tmp_path / "report.md").exists()
+    assert (
+        "in use by another sweep" in capsys.readouterr().out
+        and not (tmp_path / "report.md").exists()
+    )
     assert report.main([str(tmp_path), "--no-figures"]) == 0
     said = capsys.readouterr().out
     assert "4 finished case(s), 1 failed, 0 figure(s)" in said
-    assert "note: 4 of the 11 evaluations" in said  # the trajectories of cases 1 and 9 (the stale one is not used)
+    assert (
+        "note: 4 of the 11 evaluations" in said
+    )  # the trajectories of cases 1 and 9 (the stale one is not used)
     text = (tmp_path / "report.md").read_text()
     assert text.startswith("# csid_jax: the paper's Section V redone")
     assert "**case 5**: KeyError: 'z'" in text and "| 9 | 0.00 |" in text
-    assert "J keeps falling as mass is added*: **holds**. (case 7" in text and "k = 1: M_B = 4 kg, J = 42" in text
+    assert (
+        "J keeps falling as mass is added*: **holds**. (case 7" in text
+        and "k = 1: M_B = 4 kg, J = 42" in text
+    )
     # Another spacecraft's folder, named by --scenario-source; without evaluations.json.
     own = tmp_path / "own"
     for r in cases(OWN).values():
@@ -167,16 +222,25 @@ def test_report_command_refuses_a_folder_without_case_files(tmp_path, capsys):
     assert "case_notes.json is not a csid_jax run file" in capsys.readouterr().out
     with pytest.raises(SystemExit) as exit_:
         report.main(["--help"])
-    assert exit_.value.code == 0 and "usage: python -m experiments.report" in capsys.readouterr().out
+    assert (
+        exit_.value.code == 0 and "usage: python -m experiments.report" in capsys.readouterr().out
+    )
     # The module is a command: `python -m experiments.report` runs main().
-    run = subprocess.run([sys.executable, "-m", "experiments.report", str(tmp_path / "absent")],
-                         capture_output=True, text=True, timeout=120, cwd=Path(__file__).parents[1])
+    run = subprocess.run(
+        [sys.executable, "-m", "experiments.report", str(tmp_path / "absent")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=Path(__file__).parents[1],
+    )
     assert run.returncode == 2 and "is not a folder" in run.stdout
 
 
 def test_a_design_reference_is_named_as_another_problem(tmp_path):
     results = cases()
-    results["1"].run = dataclasses.replace(results["1"].run, scenario={**results["1"].run.scenario, "reference": "design"})
+    results["1"].run = dataclasses.replace(
+        results["1"].run, scenario={**results["1"].run.scenario, "reference": "design"}
+    )
     text = written(tmp_path, results)
     assert "Reference torque of case(s) 1: each design's own (reference = 'design')" in text
     assert "Reference torque of" not in written(tmp_path, cases())

@@ -14,13 +14,21 @@ from experiments.cases import LAYOUT, RunOptions, case_run, read_folder, store
 from experiments.results import ResultsError, check_json_target
 from experiments.tasks import RunResult
 
-OPTIONS = RunOptions(max_iter=5, overrides={"max_steps": 20_000, "t_final": 20.0, "slew_time": 20.0 / 3})
+OPTIONS = RunOptions(
+    max_iter=5, overrides={"max_steps": 20_000, "t_final": 20.0, "slew_time": 20.0 / 3}
+)
 Z = [1.0] * LAYOUT.size
 
 
 def _saved(tmp_path, options=OPTIONS, case="1"):
-    record = {"iteration": 1, "state": {"z": Z}, "history": [{"f": 2.0, "pg_norm": 1.0, "z": Z}],
-              "reason": None, "n_values": 1, "n_gradients": 1}
+    record = {
+        "iteration": 1,
+        "state": {"z": Z},
+        "history": [{"f": 2.0, "pg_norm": 1.0, "z": Z}],
+        "reason": None,
+        "n_values": 1,
+        "n_gradients": 1,
+    }
     store(tmp_path).write(RunResult(case_run(case, options), record))
     return store(tmp_path).read(case)
 
@@ -33,8 +41,21 @@ def test_a_case_file_round_trips_with_normal_permissions(tmp_path):
     assert list(read_folder(tmp_path)) == ["1"]
     # The fields docs/sweep.md documents, beside the record.
     data = json.loads((tmp_path / "case_1.json").read_text())
-    documented = ("case", "constraints", "initial", "index", "orbit", "optimizer", "gtol", "max_iter",
-                  "scenario_overrides", "mass_weight", "area_sum", "scenario", "record")
+    documented = (
+        "case",
+        "constraints",
+        "initial",
+        "index",
+        "orbit",
+        "optimizer",
+        "gtol",
+        "max_iter",
+        "scenario_overrides",
+        "mass_weight",
+        "area_sum",
+        "scenario",
+        "record",
+    )
     assert all(k in data for k in documented) and data["format"] == "csid_jax.run/1"
 
 
@@ -46,11 +67,20 @@ def _other_case(tmp_path):
 
 @pytest.mark.parametrize(
     "text, message",
-    [(lambda _: '{"key": "1", "rec', "is not a readable run file"), (lambda _: "[1, 2]", "not a csid_jax run file"),
-     (lambda _: '{"key": "1", "format": "csid_jax.run/1", "optimizer": "bfgs"}', "not a complete csid_jax run file"),
-     (lambda _: '{"key": "1", "format": "csid_jax.run/0"}', "has format 'csid_jax.run/0'"),
-     (_other_case, "holds '2', not the run its name says"),
-     (lambda _: '{"format": "csid_jax.case/1", "case": "1"}', "written by an earlier version .format 'csid_jax.case/1'")],
+    [
+        (lambda _: '{"key": "1", "rec', "is not a readable run file"),
+        (lambda _: "[1, 2]", "not a csid_jax run file"),
+        (
+            lambda _: '{"key": "1", "format": "csid_jax.run/1", "optimizer": "bfgs"}',
+            "not a complete csid_jax run file",
+        ),
+        (lambda _: '{"key": "1", "format": "csid_jax.run/0"}', "has format 'csid_jax.run/0'"),
+        (_other_case, "holds '2', not the run its name says"),
+        (
+            lambda _: '{"format": "csid_jax.case/1", "case": "1"}',
+            "written by an earlier version .format 'csid_jax.case/1'",
+        ),
+    ],
 )
 def test_corrupt_foreign_or_old_files_are_named(tmp_path, text, message):
     content = text(tmp_path)
@@ -63,15 +93,23 @@ def test_corrupt_foreign_or_old_files_are_named(tmp_path, text, message):
 
 @pytest.mark.parametrize(
     "changed, named",
-    [(dict(optimizer="spg"), "optimizer: 'gauss-newton' (saved) != 'spg'"), (dict(gtol=1e-4), "gtol: 0.001 (saved)"),
-     (dict(overrides={"max_steps": 20_000, "t_final": 30.0, "slew_time": 10.0}), "scenario.slew_time: "),
-     (dict(orbit=False), "scenario.mu: 398600441800000.0 (saved) != 0.0 (this command)")],
+    [
+        (dict(optimizer="spg"), "optimizer: 'gauss-newton' (saved) != 'spg'"),
+        (dict(gtol=1e-4), "gtol: 0.001 (saved)"),
+        (
+            dict(overrides={"max_steps": 20_000, "t_final": 30.0, "slew_time": 10.0}),
+            "scenario.slew_time: ",
+        ),
+        (dict(orbit=False), "scenario.mu: 398600441800000.0 (saved) != 0.0 (this command)"),
+    ],
 )
 def test_resume_refuses_other_settings(tmp_path, changed, named):
     saved = _saved(tmp_path)
     resume = argparse.Namespace(resume=True, force=False)
     other = RunOptions(**{**OPTIONS.__dict__, **changed})
-    with pytest.raises(ResultsError, match="case 1: the saved case was run with other settings") as error:
+    with pytest.raises(
+        ResultsError, match="case 1: the saved case was run with other settings"
+    ) as error:
         cli._saved_cases(tmp_path, [case_run("1", other)], resume)
     assert named in str(error.value)
     # A larger iteration budget is the one change --resume accepts.
@@ -81,11 +119,26 @@ def test_resume_refuses_other_settings(tmp_path, changed, named):
 
 # A case file as the sweep wrote it before the one task layer (format csid_jax.case/1).
 OLD_CASE_FILE = {
-    "format": "csid_jax.case/1", "case": "1", "constraints": "CU", "initial": "uniform", "index": "no_mass",
-    "orbit": True, "optimizer": "gauss-newton", "gtol": 0.001, "max_iter": 500, "scenario_overrides": {"max_steps": 20000},
-    "mass_weight": 0.0, "area_sum": 10.0,
-    "record": {"iteration": 1, "state": {"z": Z}, "history": [{"f": 2.0, "pg_norm": 1.0, "z": Z}], "reason": None,
-               "n_values": 1, "n_gradients": 1},
+    "format": "csid_jax.case/1",
+    "case": "1",
+    "constraints": "CU",
+    "initial": "uniform",
+    "index": "no_mass",
+    "orbit": True,
+    "optimizer": "gauss-newton",
+    "gtol": 0.001,
+    "max_iter": 500,
+    "scenario_overrides": {"max_steps": 20000},
+    "mass_weight": 0.0,
+    "area_sum": 10.0,
+    "record": {
+        "iteration": 1,
+        "state": {"z": Z},
+        "history": [{"f": 2.0, "pg_norm": 1.0, "z": Z}],
+        "reason": None,
+        "n_values": 1,
+        "n_gradients": 1,
+    },
 }
 
 
@@ -97,10 +150,28 @@ def test_resume_of_a_folder_in_the_old_format_is_refused_saying_so(tmp_path, cap
 
     monkeypatch.setattr(cluster, "connect", refuse)
     (tmp_path / "case_1.json").write_text(json.dumps(OLD_CASE_FILE))
-    for again in ("--resume", None):  # also a plain run into the folder: the report would read the file
-        assert cli.main(["--cases", "1", "--no-headline", "--out", str(tmp_path), *([again] if again else [])]) == 2
+    for again in (
+        "--resume",
+        None,
+    ):  # also a plain run into the folder: the report would read the file
+        assert (
+            cli.main(
+                [
+                    "--cases",
+                    "1",
+                    "--no-headline",
+                    "--out",
+                    str(tmp_path),
+                    *([again] if again else []),
+                ]
+            )
+            == 2
+        )
         said = capsys.readouterr().out
-        assert str(tmp_path / "case_1.json") in said and "written by an earlier version (format 'csid_jax.case/1')" in said
+        assert (
+            str(tmp_path / "case_1.json") in said
+            and "written by an earlier version (format 'csid_jax.case/1')" in said
+        )
         assert "can neither continue nor report it: rerun it with --force" in said
     assert json.loads((tmp_path / "case_1.json").read_text()) == OLD_CASE_FILE  # untouched
 
@@ -110,12 +181,26 @@ def test_sweep_refuses_existing_results_without_resume_or_force(tmp_path, capsys
     assert cli.main(["--cases", "1", "--no-headline", "--out", str(tmp_path)]) == 2
     out = capsys.readouterr().out
     assert str(tmp_path) in out and "--resume" in out and "--force" in out
-    assert json.loads((tmp_path / "case_1.json").read_text())["record"]["iteration"] == 1  # untouched
+    assert (
+        json.loads((tmp_path / "case_1.json").read_text())["record"]["iteration"] == 1
+    )  # untouched
 
 
 def test_sweep_resume_refuses_a_changed_command(tmp_path, capsys):
     _saved(tmp_path)
-    argv = ["--cases", "1", "--out", str(tmp_path), "--resume", "--max-iter", "5", "--t-final", "20", "--slew-time", str(20 / 3)]
+    argv = [
+        "--cases",
+        "1",
+        "--out",
+        str(tmp_path),
+        "--resume",
+        "--max-iter",
+        "5",
+        "--t-final",
+        "20",
+        "--slew-time",
+        str(20 / 3),
+    ]
     assert cli.main([*argv, "--optimizer", "spg"]) == 2
     assert "optimizer" in capsys.readouterr().out
 
@@ -151,10 +236,19 @@ def test_the_progress_output_shows_each_failed_trial_once(tmp_path, capsys):
     failure = {"iteration": 2, "why": "step budget: the solve needed more than 3140 steps"}
 
     def event(iteration, failures):
-        record = {"iteration": iteration, "state": {"z": Z}, "reason": None, "n_values": 3,
-                  "n_gradients": 2, "n_failures": len(failures), "failures": failures,
-                  "history": [{"f": 2.0, "pg_norm": 1.0, "z": Z}] * (iteration + 1)}
-        return None, json.dumps({"key": "1", "attempt": "a", "result": RunResult(run, record).to_json()})
+        record = {
+            "iteration": iteration,
+            "state": {"z": Z},
+            "reason": None,
+            "n_values": 3,
+            "n_gradients": 2,
+            "n_failures": len(failures),
+            "failures": failures,
+            "history": [{"f": 2.0, "pg_norm": 1.0, "z": Z}] * (iteration + 1),
+        }
+        return None, json.dumps(
+            {"key": "1", "attempt": "a", "result": RunResult(run, record).to_json()}
+        )
 
     progress = _Progress(store(tmp_path), total=1, enabled=False)
     progress.checkpoint(event(1, []))
@@ -162,5 +256,7 @@ def test_the_progress_output_shows_each_failed_trial_once(tmp_path, capsys):
     progress.checkpoint(event(3, [failure]))  # the same failure again: not shown twice
     progress.close()
     shown = [line for line in capsys.readouterr().out.splitlines() if "failed trial" in line]
-    assert shown == ["case 1: failed trial in iteration 2: step budget: the solve needed more than 3140 steps"]
+    assert shown == [
+        "case 1: failed trial in iteration 2: step budget: the solve needed more than 3140 steps"
+    ]
     assert store(tmp_path).read("1").record["failures"] == [failure]

@@ -57,7 +57,9 @@ def _paper_with(**spreads) -> cj.Uncertainty:
 
 def _zero_samples() -> cj.ScenarioSamples:
     """Every spread 0: N copies of the nominal spacecraft."""
-    return _paper_with(**{name: 0.0 for name in cj.paper_uncertainty().names}).sample(TIGHT, N, seed=3)
+    return _paper_with(**{name: 0.0 for name in cj.paper_uncertainty().names}).sample(
+        TIGHT, N, seed=3
+    )
 
 
 @pytest.fixture(scope="module")
@@ -121,18 +123,26 @@ def test_mean_std_against_numpy_and_its_gradient():
 
 def test_chance_estimate_is_a_mean_of_logistic_functions_within_its_bound():
     peaks = jnp.asarray(np.random.default_rng(4).uniform(0.5, 1.5, size=9))
-    chance = cj.ChanceConstraint("tip_deflection", bound=1.0, probability=0.2, weight=50.0, width=0.1)
+    chance = cj.ChanceConstraint(
+        "tip_deflection", bound=1.0, probability=0.2, weight=50.0, width=0.1
+    )
     x = (np.asarray(peaks) - 1.0) / 0.1
     estimate = float(chance.estimate(peaks))
     assert estimate == pytest.approx(np.mean(1 / (1 + np.exp(-x))), rel=1e-14)
     frequency = np.mean(np.asarray(peaks) > 1.0)  # 6 of 9
-    assert float(chance.frequency(peaks)) == pytest.approx(frequency, rel=1e-7)  # float32: see below
+    assert float(chance.frequency(peaks)) == pytest.approx(
+        frequency, rel=1e-7
+    )  # float32: see below
     assert abs(estimate - frequency) <= float(chance.error_bound(peaks))
     assert float(chance.error_bound(peaks)) == pytest.approx(np.mean(np.exp(-np.abs(x))), rel=1e-14)
     # The penalty: weight max(0, P~ - probability)^2, zero when the estimate is below it.
-    assert float(chance.penalty(peaks)) == pytest.approx(50.0 * max(estimate - 0.2, 0.0) ** 2, rel=1e-14)
+    assert float(chance.penalty(peaks)) == pytest.approx(
+        50.0 * max(estimate - 0.2, 0.0) ** 2, rel=1e-14
+    )
     assert float(cj.ChanceConstraint("torque", bound=10.0, probability=0.2).penalty(peaks)) == 0.0
-    assert cj.ChanceConstraint("torque", bound=10.0, probability=0.2).scale == pytest.approx(0.5)  # 5 %
+    assert cj.ChanceConstraint("torque", bound=10.0, probability=0.2).scale == pytest.approx(
+        0.5
+    )  # 5 %
 
 
 def test_chance_frequency_is_float64():
@@ -159,7 +169,11 @@ def test_samples_lie_within_the_declared_support(method):
     s = uncertainty.sample(scenario, 1024, method=method, seed=11)
     assert s.names == uncertainty.names and s.values.shape == (1024, 4)
     inertia, radius, slew, modulus = np.asarray(s.values).T
-    for x, center, half in ((inertia, 130.0, 13.0), (radius, float(scenario.orbit_radius), 50e3), (slew, 60.0, 3.0)):
+    for x, center, half in (
+        (inertia, 130.0, 13.0),
+        (radius, float(scenario.orbit_radius), 50e3),
+        (slew, 60.0, 3.0),
+    ):
         assert np.all(np.abs(x - center) <= half * (1 + 1e-12)), method
         # ... and fill it: the extremes of 1024 draws lie within 2 % of the ends.
         assert x.min() < center - 0.96 * half and x.max() > center + 0.96 * half, method
@@ -181,7 +195,12 @@ def test_the_same_seed_gives_the_same_samples():
         c = uncertainty.sample(TIGHT, 16, method=method, seed=6)
         np.testing.assert_array_equal(a.values, b.values)
         assert not np.any(np.asarray(a.values) == np.asarray(c.values)), method
-        assert a.identity() == {"names": list(uncertainty.names), "n": 16, "method": method, "seed": 5}
+        assert a.identity() == {
+            "names": list(uncertainty.names),
+            "n": 16,
+            "method": method,
+            "seed": 5,
+        }
 
 
 @pytest.mark.parametrize("method", ["sobol", "random"])
@@ -194,9 +213,15 @@ def test_correlation_is_imposed_and_the_marginals_kept(method):
     )
     theta, rate = np.asarray(uncertainty.sample(TIGHT, 4096, method=method, seed=2).values).T
     assert abs(np.corrcoef(theta, rate)[0, 1] - 0.8) < 0.03
-    assert np.mean(theta) == pytest.approx(math.pi / 4, abs=0.01) and np.mean(rate) == pytest.approx(0.0, abs=1e-4)
-    assert np.std(theta) == pytest.approx(0.1, rel=0.05) and np.std(rate) == pytest.approx(1e-3, rel=0.05)
-    independent = cj.Uncertainty(dict(uncertainty.fields)).sample(TIGHT, 4096, method=method, seed=2).values
+    assert np.mean(theta) == pytest.approx(math.pi / 4, abs=0.01) and np.mean(
+        rate
+    ) == pytest.approx(0.0, abs=1e-4)
+    assert np.std(theta) == pytest.approx(0.1, rel=0.05) and np.std(rate) == pytest.approx(
+        1e-3, rel=0.05
+    )
+    independent = (
+        cj.Uncertainty(dict(uncertainty.fields)).sample(TIGHT, 4096, method=method, seed=2).values
+    )
     assert abs(np.corrcoef(np.asarray(independent).T)[0, 1]) < 0.05
 
 
@@ -208,8 +233,12 @@ def test_lognormal_median_is_the_center():
     assert np.median(x) == pytest.approx(70e9, rel=0.03)
     assert np.mean(x) == pytest.approx(70e9 * math.exp(0.125), rel=0.03)
     assert np.std(np.log(x)) == pytest.approx(0.5, rel=0.05)
-    centered = cj.Uncertainty({"youngs_modulus": cj.Uncertain("lognormal", 0.5, center=60e9, relative=True)})
-    assert np.median(centered.sample(TIGHT, 4096, method="random", seed=8).values) == pytest.approx(60e9, rel=0.03)
+    centered = cj.Uncertainty(
+        {"youngs_modulus": cj.Uncertain("lognormal", 0.5, center=60e9, relative=True)}
+    )
+    assert np.median(centered.sample(TIGHT, 4096, method="random", seed=8).values) == pytest.approx(
+        60e9, rel=0.03
+    )
 
 
 # --- bad input --------------------------------------------------------------------------
@@ -233,16 +262,24 @@ def test_bad_uncertainties_are_refused_naming_the_field():
     with pytest.raises(ValueError, match=r"hub_inertia\.truncate applies to a normal"):
         cj.Uncertainty({"hub_inertia": cj.Uncertain("uniform", 1.0, truncate=2.0)})
     with pytest.raises(
-        ValueError, match=r"Uncertainty\.sample: samples\[\d+\] \(slew_time = [\d.]+ s\) .*t_final = .* must be at least slew_time"
+        ValueError,
+        match=r"Uncertainty\.sample: samples\[\d+\] \(slew_time = [\d.]+ s\) .*t_final = .* must be at least slew_time",
     ):
         cj.Uncertainty({"slew_time": cj.Uncertain("uniform", 15.0)}).sample(TIGHT, 8)
     # A bound Scenario checks beyond the lower one: the Poisson ratio's 0.5, per sample.
-    with pytest.raises(ValueError, match=r"samples\[\d+\] \(poisson_ratio = [\d.]+\) .*poisson_ratio must be in \(-1, 0.5\]"):
-        cj.Uncertainty({"poisson_ratio": cj.Uncertain("uniform", 0.3)}).sample(cj.SpatialScenario(), 8)
+    with pytest.raises(
+        ValueError,
+        match=r"samples\[\d+\] \(poisson_ratio = [\d.]+\) .*poisson_ratio must be in \(-1, 0.5\]",
+    ):
+        cj.Uncertainty({"poisson_ratio": cj.Uncertain("uniform", 0.3)}).sample(
+            cj.SpatialScenario(), 8
+        )
     with pytest.raises(ValueError, match="density.relative must be True or False"):
         cj.Uncertainty({"density": cj.Uncertain("uniform", 0.1, relative="no")})
     with pytest.raises(ValueError, match="theta_rate0 has a relative spread about a center of 0"):
-        cj.Uncertainty({"theta_rate0": cj.Uncertain("uniform", 0.1, relative=True)}).sample(TIGHT, 4)
+        cj.Uncertainty({"theta_rate0": cj.Uncertain("uniform", 0.1, relative=True)}).sample(
+            TIGHT, 4
+        )
     with pytest.raises(ValueError, match="non-empty"):
         cj.Uncertainty({})
 
@@ -265,14 +302,22 @@ def test_absurd_spreads_are_refused_with_the_fraction_meant():
     with pytest.raises(ValueError, match=r"by e\^-1163 at the 1st percentile .*no tolerance\.$"):
         cj.Uncertainty({"density": cj.Uncertain("lognormal", 500.0, relative=True)})
     # theta0 may cross zero, so the support check would take 1000 % of it: refused as relative.
-    with pytest.raises(ValueError, match=r"theta0 has a relative spread of 10, 1000 % .*give spread=0\.1\."):
+    with pytest.raises(
+        ValueError, match=r"theta0 has a relative spread of 10, 1000 % .*give spread=0\.1\."
+    ):
         cj.Uncertainty({"theta0": cj.Uncertain("uniform", 10.0, relative=True)})
     with pytest.raises(ValueError, match=r"slew_time has a relative spread of 2"):
         cj.Uncertainty({"slew_time": cj.Uncertain("normal", 2.0, relative=True, truncate=3.0)})
-    cj.Uncertainty({"theta0": cj.Uncertain("uniform", 1.0, relative=True)}).sample(TIGHT, 4)  # 100 %
-    cj.Uncertainty({"theta0": cj.Uncertain("uniform", 10 * math.pi / 4)}).sample(TIGHT, 4)  # in SI units
+    cj.Uncertainty({"theta0": cj.Uncertain("uniform", 1.0, relative=True)}).sample(
+        TIGHT, 4
+    )  # 100 %
+    cj.Uncertainty({"theta0": cj.Uncertain("uniform", 10 * math.pi / 4)}).sample(
+        TIGHT, 4
+    )  # in SI units
     # A relative half-width of 100 % takes a positive field to 0: refused by the support check.
-    with pytest.raises(ValueError, match=r"density ~ uniform\(center 2800, spread 2800\) can give density = 0"):
+    with pytest.raises(
+        ValueError, match=r"density ~ uniform\(center 2800, spread 2800\) can give density = 0"
+    ):
         cj.Uncertainty({"density": cj.Uncertain("uniform", 1.0, relative=True)}).sample(TIGHT, 4)
 
 
@@ -293,12 +338,17 @@ def test_every_entry_refuses_samples_that_do_not_fit_their_names(who):
     call = ENTRIES[who]
     for values in (jnp.ones((2, 3)), jnp.ones(2), jnp.ones((0, 1))):
         shape = re.escape(str(values.shape))
-        with pytest.raises(ValueError, match=rf"^{re.escape(who)}: samples\.values must have shape \(n, 1\).*got {shape}"):
+        with pytest.raises(
+            ValueError,
+            match=rf"^{re.escape(who)}: samples\.values must have shape \(n, 1\).*got {shape}",
+        ):
             call(cj.ScenarioSamples(values=values, names=("density",)))
     with pytest.raises(ValueError, match=rf"^{re.escape(who)}: samples\.names repeats a field"):
         call(cj.ScenarioSamples(values=jnp.ones((2, 2)), names=("density", "density")))
     if who != "ScenarioSamples.check":  # a method of the samples themselves
-        with pytest.raises(TypeError, match=rf"^{re.escape(who)}: samples must be cj\.ScenarioSamples"):
+        with pytest.raises(
+            TypeError, match=rf"^{re.escape(who)}: samples must be cj\.ScenarioSamples"
+        ):
             call(jnp.ones((2, 1)))
 
 
@@ -306,7 +356,9 @@ def test_the_shape_is_checked_under_jit_too():
     """Traced samples (the caller's jit) keep their shapes: the same refusal, at trace time."""
     extra = cj.ScenarioSamples(values=jnp.ones((2, 3)), names=("density",))
     for jitted in (robust_index, sampled_costs):
-        with pytest.raises(ValueError, match=r"samples\.values must have shape \(n, 1\).*got \(2, 3\)"):
+        with pytest.raises(
+            ValueError, match=r"samples\.values must have shape \(n, 1\).*got \(2, 3\)"
+        ):
             jitted(GAMMA, TIGHT, extra)
 
 
@@ -322,10 +374,15 @@ def test_every_entry_names_the_invalid_sample(who):
         match=rf"^{re.escape(who)}: samples\[3\] \(density = -5 kg/m\^3, youngs_modulus = 7e\+10 Pa\) is not a "
         r"valid scenario: Scenario\.density must be positive, got -5\.0\.$",
     ):
-        ENTRIES[who](cj.ScenarioSamples(values=jnp.asarray(values), names=("density", "youngs_modulus")))
+        ENTRIES[who](
+            cj.ScenarioSamples(values=jnp.asarray(values), names=("density", "youngs_modulus"))
+        )
     # Fields checked together: a sample whose slew ends after t_final (40 s).
     late = cj.ScenarioSamples(values=jnp.asarray([[30.0], [45.0]]), names=("slew_time",))
-    with pytest.raises(ValueError, match=r"samples\[1\] \(slew_time = 45 s\) .*t_final = 40 s must be at least slew_time"):
+    with pytest.raises(
+        ValueError,
+        match=r"samples\[1\] \(slew_time = 45 s\) .*t_final = 40 s must be at least slew_time",
+    ):
         ENTRIES[who](late)
 
 
@@ -354,8 +411,13 @@ def test_an_uncertainty_prints_each_field():
         "  correlation: density-theta_rate0 0.8",
     ]
     # One Uncertain knows no field, so no unit; its repr stays the dataclass's.
-    assert str(cj.Uncertain("uniform", 0.1, center=130.0, relative=True)) == "uniform, midpoint 130, half-width 10 % of the center"
-    assert repr(cj.Uncertain("uniform", 0.1)).startswith("Uncertain(distribution='uniform', spread=0.1")
+    assert (
+        str(cj.Uncertain("uniform", 0.1, center=130.0, relative=True))
+        == "uniform, midpoint 130, half-width 10 % of the center"
+    )
+    assert repr(cj.Uncertain("uniform", 0.1)).startswith(
+        "Uncertain(distribution='uniform', spread=0.1"
+    )
 
 
 def test_bad_correlations_are_refused():
@@ -436,7 +498,9 @@ def test_a_scenario_file_declares_its_uncertain_fields(tmp_path):
     # Independent fields write no correlation, and read back as independent.
     independent = cj.Uncertainty(dict(uncertainty.fields))
     assert "correlation" not in independent.to_mapping()
-    np.testing.assert_array_equal(cj.uncertainty_from_mapping(independent.to_mapping()).correlation, np.eye(2))
+    np.testing.assert_array_equal(
+        cj.uncertainty_from_mapping(independent.to_mapping()).correlation, np.eye(2)
+    )
 
 
 def test_a_bad_uncertain_table_is_refused_naming_the_file_and_the_key(tmp_path):
@@ -444,14 +508,18 @@ def test_a_bad_uncertain_table_is_refused_naming_the_file_and_the_key(tmp_path):
     path.write_text(SCENARIO_FILE.replace("truncate = 3.0", "truncate = 3.0\nsigma = 2.0"))
     with pytest.raises(ValueError, match=r"craft\.toml.*slew_time.*unknown: \['sigma'\]"):
         cj.load_uncertainty(path)
-    path.write_text(SCENARIO_FILE.replace('spread = 0.6                 # s\n', ""))
+    path.write_text(SCENARIO_FILE.replace("spread = 0.6                 # s\n", ""))
     with pytest.raises(ValueError, match=r"craft\.toml.*slew_time needs distribution and spread"):
         cj.load_uncertainty(path)
     path.write_text(SCENARIO_FILE.replace("relative = true", "relative = 1"))
     with pytest.raises(ValueError, match=r"youngs_modulus\.relative must be true or false"):
         cj.load_uncertainty(path)
-    path.write_text(SCENARIO_FILE.replace("[[1.0, 0.3], [0.3, 1.0]]", "[[1.0, 0.3], [0.3, 1.0], [0.0, 0.0]]"))
-    with pytest.raises(ValueError, match=r"craft\.toml.*correlation must be a finite \(2, 2\) matrix"):
+    path.write_text(
+        SCENARIO_FILE.replace("[[1.0, 0.3], [0.3, 1.0]]", "[[1.0, 0.3], [0.3, 1.0], [0.0, 0.0]]")
+    )
+    with pytest.raises(
+        ValueError, match=r"craft\.toml.*correlation must be a finite \(2, 2\) matrix"
+    ):
         cj.load_uncertainty(path)
     path.write_text(SCENARIO_FILE.replace("[uncertain]\n", "[uncertain]\nseed = 3\n"))
     with pytest.raises(ValueError, match=r"craft\.toml.*seed must be a table"):
@@ -461,7 +529,9 @@ def test_a_bad_uncertain_table_is_refused_naming_the_file_and_the_key(tmp_path):
         cj.load_uncertainty(path)
     # A misspelt field is refused on loading, naming the file and the field.
     path.write_text(SCENARIO_FILE.replace("uncertain.youngs_modulus", "uncertain.youngs_modulu"))
-    with pytest.raises(ValueError, match=r"craft\.toml.*'youngs_modulu' is not a scalar float of Scenario"):
+    with pytest.raises(
+        ValueError, match=r"craft\.toml.*'youngs_modulu' is not a scalar float of Scenario"
+    ):
         cj.load_uncertainty(path)
 
 
@@ -483,7 +553,9 @@ def test_mean_gradient_against_central_differences_and_the_samples(samples, per_
     f, g = robust_value_and_grad(GAMMA, TIGHT, samples)
     loop, grads = per_sample
     assert float(f) == pytest.approx(np.mean(loop), rel=1e-12)
-    np.testing.assert_allclose(np.asarray(g), grads.mean(axis=0), rtol=1e-10, atol=1e-12 * np.abs(grads).max())
+    np.testing.assert_allclose(
+        np.asarray(g), grads.mean(axis=0), rtol=1e-10, atol=1e-12 * np.abs(grads).max()
+    )
 
     def sampled_mean(gamma):
         return float(jnp.mean(sampled_costs(gamma, TIGHT, samples)[0]))
@@ -544,7 +616,10 @@ def test_the_chance_estimate_against_the_sampled_frequency(samples):
     # A narrow logistic is the indicator: the estimate is the frequency (a bound between samples).
     bound = 0.5 * (low + middle)
     sharp = cj.ChanceConstraint(
-        "tip_deflection", bound=float(bound), probability=0.1, width=float(np.min(np.abs(peaks - bound)) / 50)
+        "tip_deflection",
+        bound=float(bound),
+        probability=0.1,
+        width=float(np.min(np.abs(peaks - bound)) / 50),
     )
     assert float(sharp.estimate(peaks)) == pytest.approx(2 / 3, abs=1e-15)  # two of three above
     assert float(sharp.error_bound(peaks)) < 1e-20
@@ -572,7 +647,9 @@ def test_gauss_newton_metric_is_symmetric_positive_semidefinite(samples):
     f, g = objective.value_and_grad(z)
     f2, g2, h = objective.value_grad_hessian(z)
     assert float(f2) == pytest.approx(float(f), rel=1e-10)
-    np.testing.assert_allclose(np.asarray(g2), np.asarray(g), rtol=1e-8, atol=1e-10 * float(jnp.abs(g).max()))
+    np.testing.assert_allclose(
+        np.asarray(g2), np.asarray(g), rtol=1e-8, atol=1e-10 * float(jnp.abs(g).max())
+    )
     h = np.asarray(h)
     np.testing.assert_allclose(h, h.T, rtol=0, atol=1e-12 * np.abs(h).max())
     assert np.linalg.eigvalsh(h).min() >= -1e-10 * np.abs(h).max()
@@ -581,7 +658,9 @@ def test_gauss_newton_metric_is_symmetric_positive_semidefinite(samples):
 
 @pytest.mark.slow
 def test_the_robust_mean_on_the_3d_model():
-    spatial = cj.SpatialScenario(n_modes=2, n_modes_out=1, t_final=40.0, slew_time=30.0, rtol=1e-10, atol=1e-10)
+    spatial = cj.SpatialScenario(
+        n_modes=2, n_modes_out=1, t_final=40.0, slew_time=30.0, rtol=1e-10, atol=1e-10
+    )
     s = cj.paper_uncertainty().sample(spatial, N, seed=3)
     f, g = robust_value_and_grad(GAMMA, spatial, s)
     loop = [float(J(GAMMA, s.scenario(spatial, row))) for row in s.values]
@@ -602,7 +681,11 @@ def test_mean_std_of_equal_values_has_zero_variance_and_curvature():
 def test_a_run_refuses_a_bad_robust_table_where_it_is_made():
     from experiments.tasks import Run
 
-    table = {"uncertainty": cj.paper_uncertainty().to_mapping(), "n_samples": 4, "statistic": {"kind": "mean"}}
+    table = {
+        "uncertainty": cj.paper_uncertainty().to_mapping(),
+        "n_samples": 4,
+        "statistic": {"kind": "mean"},
+    }
     base = dict(key="r", scenario={}, constraints="CU", gamma0=tuple(range(14)))
     Run(**base, robust=table)  # a good one is taken
     with pytest.raises(ValueError, match="statistic table"):
@@ -614,4 +697,7 @@ def test_a_run_refuses_a_bad_robust_table_where_it_is_made():
     with pytest.raises(ValueError, match="n_samples must be an int"):
         Run(**base, robust={**table, "n_samples": 4.7})
     with pytest.raises(ValueError, match="ChanceConstraint.quantity"):
-        Run(**base, robust={**table, "chance": {"quantity": "tip", "bound": 0.1, "probability": 0.05}})
+        Run(
+            **base,
+            robust={**table, "chance": {"quantity": "tip", "bound": 0.1, "probability": 0.05}},
+        )

@@ -18,10 +18,15 @@ def test_flags_are_added_before_jax_starts_and_user_flags_win():
         "import jax.numpy as jnp; print(float(jnp.ones(3).sum()))\n"
     )
     env = {**os.environ, "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=true"}
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+    )
     took, flags, cores, total = out.stdout.split("\n")[:4]
     assert took == "True" and total == "3.0"
-    assert "--xla_cpu_multi_thread_eigen=true" in flags and "--xla_cpu_multi_thread_eigen=false" not in flags
+    assert (
+        "--xla_cpu_multi_thread_eigen=true" in flags
+        and "--xla_cpu_multi_thread_eigen=false" not in flags
+    )
     assert "--xla_cpu_enable_concurrency_optimized_scheduler=false" in flags
     assert len(eval(cores)) == 1
 

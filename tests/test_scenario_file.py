@@ -45,10 +45,15 @@ def test_a_file_sets_its_fields_and_keeps_the_rest_nominal(tmp_path):
 
 def test_a_file_defaults_to_the_own_spacecraft_recipe():
     assert cj.scenario_file_defaults({"hub_mass": 300.0}) == {
-        "reference": "design", "calibrate_weights": True, "hub_mass": 300.0
+        "reference": "design",
+        "calibrate_weights": True,
+        "hub_mass": 300.0,
     }
     # Weights of its own: not calibrated; what the file says wins over the defaults.
-    assert cj.scenario_file_defaults({"w_q": 1.0, "reference": "nominal"}) == {"reference": "nominal", "w_q": 1.0}
+    assert cj.scenario_file_defaults({"w_q": 1.0, "reference": "nominal"}) == {
+        "reference": "nominal",
+        "w_q": 1.0,
+    }
 
 
 def test_scenario_fields_and_solvers_describe_the_scenario():
@@ -63,7 +68,9 @@ def test_scenario_fields_and_solvers_describe_the_scenario():
     (solver,) = [f for f in fields if f.name == "solver"]
     assert solver.allowed == tuple(cj.SOLVERS) == tuple(STABILITY_RADIUS)
     for name, method in cj.SOLVERS.items():
-        assert cj.Scenario(solver=name).solver == name and isinstance(method(), diffrax.AbstractSolver)
+        assert cj.Scenario(solver=name).solver == name and isinstance(
+            method(), diffrax.AbstractSolver
+        )
 
 
 def test_the_example_file_and_its_sign_conventions():
@@ -71,24 +78,37 @@ def test_the_example_file_and_its_sign_conventions():
     assert mapping.pop("calibrate_weights") is True
     sc = scenario_from_mapping(mapping, source=str(EXAMPLE))
     assert (float(sc.hub_mass), float(sc.beam_length), float(sc.altitude)) == (300.0, 30.0, 500e3)
-    assert float(sc.theta0) == pytest.approx(math.pi / 2) and float(sc.slew_angle) == pytest.approx(-math.pi / 2)
+    assert float(sc.theta0) == pytest.approx(math.pi / 2) and float(sc.slew_angle) == pytest.approx(
+        -math.pi / 2
+    )
     # Its comments say: the slew turns the beam from along-track (Theta = 90 deg, toward
     # the orbital motion) to the local vertical; the rigid reference ends the slew there.
     # Checked on a short, coarse run to the end of the slew (t_final = slew_time = 90 s).
     assert float(sc.slew_time) == 90.0 and sc.reference == "design"
-    short = scenario_from_mapping({**mapping, "t_final": 90.0, "n_modes": 1, "rtol": 1e-6, "atol": 1e-6})
+    short = scenario_from_mapping(
+        {**mapping, "t_final": 90.0, "n_modes": 1, "rtol": 1e-6, "atol": 1e-6}
+    )
     traj = cj.simulate(cj.initial_design("uniform"), short, ts=jnp.array([0.0, 45.0, 90.0]))
     np.testing.assert_allclose(np.degrees(traj.theta_ref), [90.0, 45.0, 0.0], atol=0.5)
 
 
 def test_calibrate_weights_gives_three_equal_terms(tmp_path):
-    path = _write(tmp_path, "hub_mass = 200.0\nt_final = 20.0\nslew_time = 10.0\nn_modes = 1\nrtol = 1e-6\natol = 1e-6\ncalibrate_weights = true\n")
+    path = _write(
+        tmp_path,
+        "hub_mass = 200.0\nt_final = 20.0\nslew_time = 10.0\nn_modes = 1\nrtol = 1e-6\natol = 1e-6\ncalibrate_weights = true\n",
+    )
     sc = cj.load_scenario(path)
-    assert float(sc.w_q) != pytest.approx(float(cj.Scenario().w_q), rel=1e-3)  # recalibrated, not the nominal
+    assert float(sc.w_q) != pytest.approx(
+        float(cj.Scenario().w_q), rel=1e-3
+    )  # recalibrated, not the nominal
     # A file that gives no weights is calibrated by default: the same weights.
     path.write_text(path.read_text().replace("calibrate_weights = true\n", ""))
     default = cj.load_scenario(path)
-    assert [float(default.w_q), float(default.w_r), float(default.w_s)] == [float(sc.w_q), float(sc.w_r), float(sc.w_s)]
+    assert [float(default.w_q), float(default.w_r), float(default.w_s)] == [
+        float(sc.w_q),
+        float(sc.w_r),
+        float(sc.w_s),
+    ]
     # At the recipe's start (cj.starting_point): uniform areas, the carried-over gains.
     _, gamma0 = cj.starting_point(sc, calibrate=False)
     terms = cj.cost_breakdown(gamma0, sc)
@@ -114,7 +134,10 @@ def test_calibrate_weights_gives_three_equal_terms(tmp_path):
         ("altitude = 5e5\norbit_radius = 7e6\n", ["altitude or orbit_radius, not both"]),
         ("calibrate_weights = true\nw_s = 1.0\n", ["calibrate_weights", "w_s"]),
         ('calibrate_weights = "yes"\n', ["calibrate_weights must be true or false"]),
-        ("calibrate_weights = true\nslew_angle = 0.0\n", ["calibrate_weights = true", "w_q, w_r and w_s"]),
+        (
+            "calibrate_weights = true\nslew_angle = 0.0\n",
+            ["calibrate_weights = true", "w_q, w_r and w_s"],
+        ),
         ("[hub]\nmass = 300.0\n", ["unknown key(s) 'hub'"]),
     ],
 )

@@ -36,7 +36,9 @@ def test_value_and_gradient_match_reverse_mode(short, design):
     # the steps. J then moves by a fraction of its error at rtol 1e-10 (up to 1.6e-11
     # against rtol 1e-13): 1e-10, not 1e-11.
     np.testing.assert_allclose(out.value, value, rtol=1e-10)
-    np.testing.assert_allclose(out.gradient, grad, rtol=1e-8, atol=1e-10 * float(jnp.max(jnp.abs(grad))))
+    np.testing.assert_allclose(
+        out.gradient, grad, rtol=1e-8, atol=1e-10 * float(jnp.max(jnp.abs(grad)))
+    )
     steps = int(cj.cost_breakdown(gamma, scenario).num_steps)
     assert abs(int(out.num_steps) - steps) <= 0.01 * steps
 
@@ -47,14 +49,18 @@ def test_directions_give_directional_derivatives(short):
     full = _sensitivities(gamma, short)
     along = _sensitivities(gamma, short, directions)
     np.testing.assert_allclose(along.gradient, directions @ full.gradient, rtol=1e-9)
-    np.testing.assert_allclose(along.gauss_newton, directions @ full.gauss_newton @ directions.T, rtol=1e-8)
+    np.testing.assert_allclose(
+        along.gauss_newton, directions @ full.gauss_newton @ directions.T, rtol=1e-8
+    )
 
 
 def test_gauss_newton_is_the_integral_of_the_residual_sensitivities(short):
     """G = int Dr^T Dr dt, checked against forward-mode derivatives of the residuals on a
     fine time grid, integrated by Simpson's rule (independent of the augmented system)."""
     gamma = random_design(7)
-    directions = jnp.eye(DESIGN.size)[jnp.array([DESIGN.names.index(n) for n in ("xi_3", "G2", "G4")])]
+    directions = jnp.eye(DESIGN.size)[
+        jnp.array([DESIGN.names.index(n) for n in ("xi_3", "G2", "G4")])
+    ]
     ts = jnp.linspace(0.0, short.t_final, 2001)
 
     def residuals(c):
@@ -65,7 +71,8 @@ def test_gauss_newton_is_the_integral_of_the_residual_sensitivities(short):
         blocks = [
             jnp.sqrt(short.w_q) * jnp.concatenate([traj.eta_rate, traj.eta * omega], 1),
             jnp.sqrt(short.w_r) * jnp.stack([feedback, short.lever_arm * traj.force], 1),
-            jnp.sqrt(short.w_s) * jnp.stack([traj.theta - traj.theta_ref, traj.theta_rate - traj.theta_ref_rate], 1),
+            jnp.sqrt(short.w_s)
+            * jnp.stack([traj.theta - traj.theta_ref, traj.theta_rate - traj.theta_ref_rate], 1),
         ]
         return jnp.concatenate(blocks, 1)  # (times, residuals)
 
@@ -77,8 +84,12 @@ def test_gauss_newton_is_the_integral_of_the_residual_sensitivities(short):
     expected = dt / 3 * np.einsum("t,tij->ij", weights, integrand)
     out = _sensitivities(gamma, short, directions)
     # The torque switches at t_m/2 and t_m lie on the grid; the residuals are smooth between.
-    np.testing.assert_allclose(out.gauss_newton, expected, rtol=2e-3, atol=1e-6 * np.max(np.abs(expected)))
-    assert np.all(np.linalg.eigvalsh(np.asarray(out.gauss_newton)) > -1e-10 * np.max(np.abs(expected)))
+    np.testing.assert_allclose(
+        out.gauss_newton, expected, rtol=2e-3, atol=1e-6 * np.max(np.abs(expected))
+    )
+    assert np.all(
+        np.linalg.eigvalsh(np.asarray(out.gauss_newton)) > -1e-10 * np.max(np.abs(expected))
+    )
 
 
 def test_bad_directions_and_failed_solves(short):

@@ -27,7 +27,11 @@ def test_reference_end_matches_the_rigid_body_closed_form(reference):
     # Control, 2nd ed., Sec. 7.3, rest-to-rest bang-bang slews).
     scenario = cj.Scenario(mu=0.0, reference=reference)
     inertia = _rigid_inertia(TAILORED, scenario)
-    amplitude = float(cj.reference_torque_amplitude(scenario, cj.beam_model(scenario.design.areas(TAILORED), scenario)))
+    amplitude = float(
+        cj.reference_torque_amplitude(
+            scenario, cj.beam_model(scenario.design.areas(TAILORED), scenario)
+        )
+    )
     expected_turn = amplitude * float(scenario.slew_time) ** 2 / (4 * inertia)
     check = cj.slew_check(TAILORED, scenario)
     # Theta is measured from the local vertical, which turns by Phi = (A*'s sideways
@@ -58,9 +62,13 @@ def test_design_reference_is_the_paper_torque_for_the_uniform_beam():
     nominal, design = cj.Scenario(), cj.Scenario(reference="design")
     beam = cj.beam_model(design.design.areas(UNIFORM), design)
     np.testing.assert_allclose(
-        cj.reference_torque_amplitude(design, beam), cj.reference_torque_amplitude(nominal), rtol=1e-13
+        cj.reference_torque_amplitude(design, beam),
+        cj.reference_torque_amplitude(nominal),
+        rtol=1e-13,
     )
-    np.testing.assert_allclose(cj.performance_index(UNIFORM, design), cj.performance_index(UNIFORM, nominal), rtol=1e-10)
+    np.testing.assert_allclose(
+        cj.performance_index(UNIFORM, design), cj.performance_index(UNIFORM, nominal), rtol=1e-10
+    )
     with pytest.raises(ValueError, match="beam model"):
         cj.reference_torque_amplitude(design)
 
@@ -79,7 +87,13 @@ def test_design_reference_changes_J_and_its_gradient_matches_central_differences
 
 def test_minimize_records_and_prints_the_slew(capsys):
     problem = cj.Problem(cj.Scenario(), cj.ConstraintSet("CU"))
-    record = cj.minimize(problem, cj.ProjectedGaussNewton(), cj.Scenario().design.to_scaled(TAILORED), max_iter=0, verbose=True)
+    record = cj.minimize(
+        problem,
+        cj.ProjectedGaussNewton(),
+        cj.Scenario().design.to_scaled(TAILORED),
+        max_iter=0,
+        verbose=True,
+    )
     assert record.reason == cj.StopReason.ITERATION_LIMIT
     assert record["slew"]["ok"] is False and record["slew"]["fraction"] > 0.02
     out = capsys.readouterr().out
@@ -93,13 +107,17 @@ def test_starting_point_is_the_paper_start_on_the_paper_spacecraft():
     # The frozen weights come from a solve at rtol 1e-8 run elsewhere (other steps): they
     # agree to the solve's tolerance, not to its last bits (w_s by 5.2e-10 measured).
     np.testing.assert_allclose(
-        [scenario.w_q, scenario.w_r, scenario.w_s], [CALIBRATED_W_Q, CALIBRATED_W_R, CALIBRATED_W_S], rtol=1e-8
+        [scenario.w_q, scenario.w_r, scenario.w_s],
+        [CALIBRATED_W_Q, CALIBRATED_W_R, CALIBRATED_W_S],
+        rtol=1e-8,
     )
 
 
 def test_the_tailored_start_needs_the_paper_sections():
     fewer = cj.Scenario(n_sections=5)
-    with pytest.raises(ValueError, match="tailored design has .* sections; this scenario has n_sections = 5"):
+    with pytest.raises(
+        ValueError, match="tailored design has .* sections; this scenario has n_sections = 5"
+    ):
         cj.starting_point(fewer, "tailored", calibrate=False)
     _, gamma0 = cj.starting_point(fewer, calibrate=False)
     assert gamma0.shape == (fewer.n_design,)
@@ -108,14 +126,23 @@ def test_the_tailored_start_needs_the_paper_sections():
 
 def test_starting_point_balances_the_terms_of_another_spacecraft(tmp_path):
     own = cj.Scenario.at_altitude(
-        700e3, hub_mass=500.0, hub_inertia=800.0, beam_length=12.0, slew_angle=-math.radians(30),
-        theta0=math.radians(30), slew_time=40.0, t_final=120.0, reference="design",
+        700e3,
+        hub_mass=500.0,
+        hub_inertia=800.0,
+        beam_length=12.0,
+        slew_angle=-math.radians(30),
+        theta0=math.radians(30),
+        slew_time=40.0,
+        t_final=120.0,
+        reference="design",
     )
     scenario, gamma0 = cj.starting_point(own)
     np.testing.assert_allclose(own.design.gains(gamma0), cj.starting_gains(own), rtol=0)
     terms = cj.cost_breakdown(gamma0, scenario)
     for term in (terms.q, terms.r, terms.s):
-        assert float(term) == pytest.approx(float(cj.performance_index(gamma0, scenario)) / 3, rel=1e-9)
+        assert float(term) == pytest.approx(
+            float(cj.performance_index(gamma0, scenario)) / 3, rel=1e-9
+        )
     # The TOML path does the same: reference "design" by default, weights at this start.
     path = tmp_path / "own.toml"
     path.write_text(
@@ -125,7 +152,9 @@ def test_starting_point_balances_the_terms_of_another_spacecraft(tmp_path):
     )
     loaded = cj.load_scenario(path)
     assert loaded.reference == "design"
-    np.testing.assert_allclose([loaded.w_q, loaded.w_r, loaded.w_s], [scenario.w_q, scenario.w_r, scenario.w_s], rtol=1e-12)
+    np.testing.assert_allclose(
+        [loaded.w_q, loaded.w_r, loaded.w_s], [scenario.w_q, scenario.w_r, scenario.w_s], rtol=1e-12
+    )
     path.write_text(path.read_text() + 'reference = "nominal"\n')
     assert cj.load_scenario(path).reference == "nominal"
 

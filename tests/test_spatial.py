@@ -34,7 +34,12 @@ TIGHT = dict(rtol=1e-11, atol=1e-11, **EXACT)
 
 def _designs():
     rng = np.random.default_rng(22)
-    random = np.concatenate([rng.uniform(0.6, 1.4, 10), np.asarray(cj.initial_design("uniform"))[10:] * rng.uniform(0.7, 1.4, 4)])
+    random = np.concatenate(
+        [
+            rng.uniform(0.6, 1.4, 10),
+            np.asarray(cj.initial_design("uniform"))[10:] * rng.uniform(0.7, 1.4, 4),
+        ]
+    )
     return {
         "uniform": np.asarray(cj.initial_design("uniform")),
         "tailored": np.asarray(cj.initial_design("tailored")),
@@ -73,7 +78,9 @@ def test_planar_motion_in_the_3d_model_gives_the_planar_gradient(name):
     planar = np.asarray(_GRAD(gamma, cj.Scenario(**TIGHT)))
     spatial = np.asarray(_GRAD(gamma, cj.SpatialScenario(**TIGHT)))
     scale = np.abs(planar)
-    np.testing.assert_array_less(np.abs(spatial - planar), 1e-7 * np.maximum(scale, 1e-3 * np.linalg.norm(planar)))
+    np.testing.assert_array_less(
+        np.abs(spatial - planar), 1e-7 * np.maximum(scale, 1e-3 * np.linalg.norm(planar))
+    )
 
 
 def test_planar_motion_keeps_the_out_of_plane_states_at_zero():
@@ -108,7 +115,9 @@ def test_free_flight_conserves_energy_and_angular_momentum():
 
     def invariants(y):
         (delta, q, eta, delta_dot, omega, eta_dot), _, _ = field.layout.split(y)
-        return sc.energy_and_momentum(jnp.array([1.0, 0.0, 0.0]) + delta, delta_dot, rotation_matrix(q), omega, eta, eta_dot)
+        return sc.energy_and_momentum(
+            jnp.array([1.0, 0.0, 0.0]) + delta, delta_dot, rotation_matrix(q), omega, eta, eta_dot
+        )
 
     energy, momentum = jax.vmap(invariants)(ys)
     energy, momentum = np.asarray(energy), np.asarray(momentum)
@@ -121,7 +130,9 @@ def test_free_flight_conserves_energy_and_angular_momentum():
 
 def _three_axis_slew(**values):
     axis = np.array([0.3, -0.5, 1.0])
-    return cj.SpatialScenario(slew_axis=axis, slew_angle=-np.pi / 4, roll0=0.05, pitch0=-0.03, **EXACT, **values)
+    return cj.SpatialScenario(
+        slew_axis=axis, slew_angle=-np.pi / 4, roll0=0.05, pitch0=-0.03, **EXACT, **values
+    )
 
 
 def test_the_quaternion_keeps_its_norm_through_a_three_axis_slew():
@@ -168,11 +179,19 @@ def test_three_axis_slew_gradient_against_central_differences_and_forward_mode()
     reverse = np.asarray(_GRAD(gamma, scenario))
     norm = np.linalg.norm(reverse)
     direction = jnp.asarray(np.random.default_rng(3).normal(size=gamma.shape)) * gamma
-    _, forward = jax.jvp(lambda g: cj.performance_index(g, scenario, adjoint=diffrax.ForwardMode()), (gamma,), (direction,))
-    assert abs(float(forward) - reverse @ np.asarray(direction)) <= 1e-9 * norm * np.linalg.norm(direction)
+    _, forward = jax.jvp(
+        lambda g: cj.performance_index(g, scenario, adjoint=diffrax.ForwardMode()),
+        (gamma,),
+        (direction,),
+    )
+    assert abs(float(forward) - reverse @ np.asarray(direction)) <= 1e-9 * norm * np.linalg.norm(
+        direction
+    )
     for i in (0, 9, 10, 13):
         h = 1e-5 * abs(float(gamma[i]))
-        central = (float(_J(gamma.at[i].add(h), scenario)) - float(_J(gamma.at[i].add(-h), scenario))) / (2 * h)
+        central = (
+            float(_J(gamma.at[i].add(h), scenario)) - float(_J(gamma.at[i].add(-h), scenario))
+        ) / (2 * h)
         assert abs(central - reverse[i]) <= 1e-5 * norm, (i, central, reverse[i])
 
 
@@ -216,7 +235,9 @@ def test_spatial_trajectory_of_the_planar_motion_is_the_planar_trajectory():
     assert isinstance(spatial, cj.SpatialTrajectory)
     np.testing.assert_allclose(spatial.attitude[:, 2], planar.theta, rtol=0, atol=1e-9)
     np.testing.assert_allclose(spatial.attitude_ref[:, 2], planar.theta_ref, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(spatial.tip_deflection[:, 0], planar.tip_deflection, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(
+        spatial.tip_deflection[:, 0], planar.tip_deflection, rtol=0, atol=1e-9
+    )
     np.testing.assert_allclose(spatial.torque[:, 2], planar.torque, rtol=0, atol=1e-9)
     assert np.max(np.abs(spatial.tip_deflection[:, 1])) < 1e-14
     assert np.max(np.abs(spatial.attitude[:, :2])) < 1e-12
@@ -251,7 +272,16 @@ def test_mirror_symmetry_of_the_two_bending_planes():
     base = dict(mu=0.0, theta0=0.0, hub_inertia_2=130.0, hub_inertia=130.0, **EXACT)
     about_a3 = float(_J(gamma, cj.SpatialScenario(slew_axis=np.array([0.0, 0.0, 1.0]), **base)))
     about_a2 = float(_J(gamma, cj.SpatialScenario(slew_axis=np.array([0.0, -1.0, 0.0]), **base)))
-    assert abs(about_a2 - about_a3) <= 1e-10 * about_a3  # round-off in a permuted state: 2e-12 measured
+    assert (
+        abs(about_a2 - about_a3) <= 1e-10 * about_a3
+    )  # round-off in a permuted state: 2e-12 measured
     # and it needs J2 = J3: a lighter hub about a2 changes the slew about a2
-    lighter = float(_J(gamma, cj.SpatialScenario(slew_axis=np.array([0.0, -1.0, 0.0]), **{**base, "hub_inertia_2": 110.0})))
+    lighter = float(
+        _J(
+            gamma,
+            cj.SpatialScenario(
+                slew_axis=np.array([0.0, -1.0, 0.0]), **{**base, "hub_inertia_2": 110.0}
+            ),
+        )
+    )
     assert abs(lighter - about_a3) > 1e-4 * about_a3

@@ -45,7 +45,9 @@ def _at_rest_matrix(scenario):
     zero = jnp.zeros(nu)
 
     def eta_ddot(eta):
-        return sc.accelerations(jnp.array([0.0, 0.0, 1.0]), jnp.zeros(3), eta, zero, jnp.zeros(3), jnp.zeros(2))[2]
+        return sc.accelerations(
+            jnp.array([0.0, 0.0, 1.0]), jnp.zeros(3), eta, zero, jnp.zeros(3), jnp.zeros(2)
+        )[2]
 
     return np.asarray(jax.jit(jax.jacfwd(eta_ddot))(zero)), sc
 
@@ -86,7 +88,14 @@ def test_axial_and_torsion_frequencies_of_the_dynamics():
         return np.sqrt(np.sort(np.linalg.eigvals(-a[block, block]).real))
 
     beam = FrameBeam.from_material(
-        s.beam_length, s.area_ref, s.density, s.youngs_modulus, s.inertia_ref, 0.33, s.n_sections, s.elements_per_section
+        s.beam_length,
+        s.area_ref,
+        s.density,
+        s.youngs_modulus,
+        s.inertia_ref,
+        0.33,
+        s.n_sections,
+        s.elements_per_section,
     )
     fe = frame_modes(jnp.ones(s.n_sections), beam, N_STIFF, N_STIFF, 0, 0)
     got_axial, got_torsion = freqs(axial), freqs(torsion)
@@ -95,7 +104,9 @@ def test_axial_and_torsion_frequencies_of_the_dynamics():
 
     length, h = float(s.beam_length), float(s.beam_length) / s.n_elements
     c_axial = np.sqrt(float(s.youngs_modulus) / float(s.density))  # E A / rho A
-    c_torsion = np.sqrt(float(s.youngs_modulus) / (2 * 1.33) / float(s.density))  # G J / rho I_p, J = I_p
+    c_torsion = np.sqrt(
+        float(s.youngs_modulus) / (2 * 1.33) / float(s.density)
+    )  # G J / rho I_p, J = I_p
     k = np.arange(1, N_STIFF + 1)
     for got, c in ((got_axial, c_axial), (got_torsion, c_torsion)):
         np.testing.assert_allclose(got, _discrete(k, length, h, c), rtol=1e-9)
@@ -137,12 +148,20 @@ def test_free_flight_with_axial_and_torsion_modes_conserves_energy_and_momentum(
     y0 = cj.initial_state(scenario)
     eta, eta_dot = 7, 13 + nu  # offsets of eta and deta in the flexible state
     y0 = y0.at[eta + nb].set(1e-4).at[eta + nb + 1].set(1e-3).at[eta_dot + nb + 1].set(0.05)
-    ys = jax.jit(lambda y: solve(field, scenario, diffrax.SaveAt(ts=jnp.linspace(0.0, scenario.t_final, 41)), y0=y).ys)(y0)
+    ys = jax.jit(
+        lambda y: (
+            solve(
+                field, scenario, diffrax.SaveAt(ts=jnp.linspace(0.0, scenario.t_final, 41)), y0=y
+            ).ys
+        )
+    )(y0)
     sc = field.flexible
 
     def invariants(y):
         (delta, q, e, delta_dot, omega, e_dot), _, _ = field.layout.split(y)
-        return sc.energy_and_momentum(jnp.array([1.0, 0.0, 0.0]) + delta, delta_dot, rotation_matrix(q), omega, e, e_dot)
+        return sc.energy_and_momentum(
+            jnp.array([1.0, 0.0, 0.0]) + delta, delta_dot, rotation_matrix(q), omega, e, e_dot
+        )
 
     energy, momentum = (np.asarray(v) for v in jax.vmap(invariants)(ys))
     print("energy", np.max(np.abs(energy - energy[0])) / abs(energy[0]))
@@ -158,7 +177,9 @@ def test_free_flight_with_axial_and_torsion_modes_conserves_energy_and_momentum(
 
 def _three_axis_slew(**values):
     axis = np.array([0.3, -0.5, 1.0])
-    return cj.SpatialScenario(slew_axis=axis, slew_angle=-np.pi / 4, roll0=0.05, pitch0=-0.03, **EXACT, **values)
+    return cj.SpatialScenario(
+        slew_axis=axis, slew_angle=-np.pi / 4, roll0=0.05, pitch0=-0.03, **EXACT, **values
+    )
 
 
 # J of the 3-axis slew of tests/test_spatial.py (uniform design, J1 = J2 = 130 kg m^2 given
@@ -178,12 +199,16 @@ def test_without_the_stiff_families_J_is_the_bending_only_J():
     gamma = cj.initial_design("uniform")
     scenario = _three_axis_slew(**HUB)
     default = float(_J(gamma, scenario))
-    explicit = float(_J(gamma, _three_axis_slew(n_modes_axial=0, n_modes_torsion=0, poisson_ratio=0.33, **HUB)))
+    explicit = float(
+        _J(gamma, _three_axis_slew(n_modes_axial=0, n_modes_torsion=0, poisson_ratio=0.33, **HUB))
+    )
     assert default == explicit
     tolerance = 10 * float(scenario.rtol)
     assert abs(default - BENDING_ONLY_J) <= tolerance * BENDING_ONLY_J, (default, BENDING_ONLY_J)
     # And the layout is the bending-only one.
-    assert cj.initial_state(_three_axis_slew()).shape == cj.initial_state(cj.SpatialScenario()).shape
+    assert (
+        cj.initial_state(_three_axis_slew()).shape == cj.initial_state(cj.SpatialScenario()).shape
+    )
 
 
 @jax.jit
@@ -205,7 +230,10 @@ def test_a_roll_slew_twists_the_beam_and_the_in_plane_slew_does_not():
     eta_roll, _, _ = _torsion_history(gamma, roll)
     eta_planar, rate_planar, _ = _torsion_history(gamma, planar)
     roll_amplitude = float(np.max(np.abs(np.asarray(eta_roll))))
-    planar_amplitude = max(float(np.max(np.abs(np.asarray(eta_planar)))), float(np.max(np.abs(np.asarray(rate_planar)))))
+    planar_amplitude = max(
+        float(np.max(np.abs(np.asarray(eta_planar)))),
+        float(np.max(np.abs(np.asarray(rate_planar)))),
+    )
     print("torsion amplitude: roll slew", roll_amplitude, "in-plane slew", planar_amplitude)
     # The quasi-static estimate: eta = -(sum J_p Psi_theta) alpha / Omega^2, alpha = 4 (pi/4) / t_m^2.
     sc = spatial_spacecraft(jnp.ones(roll.n_sections), roll)

@@ -49,7 +49,9 @@ def test_worlds_share_the_weights_and_differ_only_in_mu(study):
         for case, a in orbit.CASES.items():
             with_orbit = runs.read(f"case{case}-tm{t_m:g}-orbit").run.scenario
             without = runs.read(f"case{case}-tm{t_m:g}-no-orbit").run.scenario
-            assert without["mu"] == 0.0 and with_orbit["mu"] == pytest.approx(float(cj.Scenario().mu))
+            assert without["mu"] == 0.0 and with_orbit["mu"] == pytest.approx(
+                float(cj.Scenario().mu)
+            )
             assert {k for k in with_orbit if with_orbit[k] != without[k]} == {"mu"}
             assert with_orbit["slew_time"] == t_m and with_orbit["t_final"] == 3 * t_m
             assert with_orbit["mass_weight"] == a
@@ -63,14 +65,20 @@ def test_weights_recalibrated_on_the_uniform_start(study):
         j0 = data["runs"][f"case1-tm{p['t_m']:g}-orbit"]["J0"]
         assert j0 == pytest.approx(111.73, rel=1e-6)
         uniform_mass = float(cj.beam_mass(np.ones(cj.Scenario().n_sections), cj.Scenario()))
-        assert data["runs"][f"case10-tm{p['t_m']:g}-orbit"]["J0"] == pytest.approx(111.73 + 0.1 * uniform_mass, rel=1e-6)
+        assert data["runs"][f"case10-tm{p['t_m']:g}-orbit"]["J0"] == pytest.approx(
+            111.73 + 0.1 * uniform_mass, rel=1e-6
+        )
         # T* ~ 1/t_m^2, the gravity-gradient scale independent of t_m.
-        t_star = float(cj.reference_torque_amplitude(cj.Scenario(slew_time=p["t_m"], t_final=3 * p["t_m"])))
+        t_star = float(
+            cj.reference_torque_amplitude(cj.Scenario(slew_time=p["t_m"], t_final=3 * p["t_m"]))
+        )
         assert p["T_star"] == pytest.approx(t_star)
         n2 = float(cj.Scenario().mu) / float(cj.Scenario().orbit_radius) ** 3
         assert p["T_gg"] == pytest.approx(1.5 * n2 * (p["I_star"] - 130.0))
     ratios = [p["T_gg_over_T_star"] for p in data["physics"]]
-    assert ratios[1] == pytest.approx(ratios[0] * (data["slew_times"][1] / data["slew_times"][0]) ** 2)
+    assert ratios[1] == pytest.approx(
+        ratios[0] * (data["slew_times"][1] / data["slew_times"][0]) ** 2
+    )
 
 
 def test_slew_physics_of_a_design_reference_scenario(monkeypatch):
@@ -79,7 +87,9 @@ def test_slew_physics_of_a_design_reference_scenario(monkeypatch):
     monkeypatch.setattr(cj, "calibrate_weights", lambda scenario, gamma: scenario)
     scenario = cj.Scenario(reference="design")
     p = orbit.slew_physics({"scenario": cj.scenario_to_mapping(scenario)})
-    assert p["T_star"] == pytest.approx(4 * float(scenario.slew_angle) * p["I_star"] / 60.0**2, rel=1e-12)
+    assert p["T_star"] == pytest.approx(
+        4 * float(scenario.slew_angle) * p["I_star"] / 60.0**2, rel=1e-12
+    )
 
 
 def test_cross_flights_are_consistent(study):
@@ -87,7 +97,9 @@ def test_cross_flights_are_consistent(study):
     for r in data["comparisons"]:
         # A design flown in its own world gives its optimizer's J back.
         assert r["own_J_mismatch_rel"] < 1e-8
-        assert r["cost_of_ignoring_orbit"] == pytest.approx(r["J_orbit_of_no_orbit_design"] - r["J_orbit_of_orbit_design"])
+        assert r["cost_of_ignoring_orbit"] == pytest.approx(
+            r["J_orbit_of_no_orbit_design"] - r["J_orbit_of_orbit_design"]
+        )
         assert r["differs"] == (r["largest_relative_difference"] > orbit.THRESHOLD)
         for flights in r["flights"].values():
             for flight in flights.values():

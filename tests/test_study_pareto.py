@@ -34,7 +34,12 @@ def study(tmp_path_factory):
 def test_outputs_exist_and_name_every_mass_weight(study):
     settings, written, data = study
     assert settings.failures == [] and data["failures"] == []
-    assert {p.name for p in written} == {"pareto.json", "pareto.md", "pareto_front.png", "pareto_mass.png"}
+    assert {p.name for p in written} == {
+        "pareto.json",
+        "pareto.md",
+        "pareto_front.png",
+        "pareto_mass.png",
+    }
     for name in ("pareto_front.png", "pareto_mass.png"):
         assert (settings.folder / name).stat().st_size > 1000
     markdown = (settings.folder / "pareto.md").read_text()
@@ -51,10 +56,17 @@ def test_chains_run_from_the_largest_a_down_with_each_sets_optimizer(study):
     assert weights == sorted(weights, reverse=True)
     for constraints, optimizer in (("CU", "gauss-newton"), ("UU", "bfgs")):
         first = runs[pareto.key(constraints, weights[0])]
-        assert first.gamma0 == pytest.approx([float(v) for v in cj.initial_design("uniform")]) and first.after is None
+        assert (
+            first.gamma0 == pytest.approx([float(v) for v in cj.initial_design("uniform")])
+            and first.after is None
+        )
         for larger, smaller in zip(weights, weights[1:]):
             run = runs[pareto.key(constraints, smaller)]
-            assert run.after == pareto.key(constraints, larger) and run.gamma0 is None and run.warm == "design"
+            assert (
+                run.after == pareto.key(constraints, larger)
+                and run.gamma0 is None
+                and run.warm == "design"
+            )
         for a in weights:
             run = runs[pareto.key(constraints, a)]
             assert run.constraints == constraints and run.optimizer == optimizer
@@ -78,7 +90,9 @@ def test_front_is_consistent(study):
         for p in front:
             assert p["integral"] == pytest.approx(p["J"] - p["a"] * p["beam_mass"])
             assert p["J"] >= p["a"] * p["beam_mass"] and p["integral"] > 0
-            assert p["beam_mass"] == pytest.approx(float(cj.beam_mass(np.asarray(p["xi"]), settings.scenario)))
+            assert p["beam_mass"] == pytest.approx(
+                float(cj.beam_mass(np.asarray(p["xi"]), settings.scenario))
+            )
             lo = 0.5 if constraints == "CU" else pareto.FLOOR
             assert min(p["xi"]) >= lo - 1e-12
             if constraints == "CU":
@@ -86,12 +100,21 @@ def test_front_is_consistent(study):
         # The study's monotonicity verdict rests on the converged points alone (2
         # iterations: few or none), and is not given with fewer than 2.
         masses = [p["beam_mass"] for p in front if p["reason"] == "gradient tolerance"]
-        monotone = all(m2 >= m1 * (1 - 1e-3) for m1, m2 in zip(masses, masses[1:])) if len(masses) >= 2 else None
+        monotone = (
+            all(m2 >= m1 * (1 - 1e-3) for m1, m2 in zip(masses, masses[1:]))
+            if len(masses) >= 2
+            else None
+        )
         assert data["monotone"][constraints]["non_increasing_in_a"] == monotone
-        assert data["unconverged"][constraints] == [p["a"] for p in front if p["reason"] != "gradient tolerance"]
+        assert data["unconverged"][constraints] == [
+            p["a"] for p in front if p["reason"] != "gradient tolerance"
+        ]
     markdown = (settings.folder / "pareto.md").read_text()
     if data["unconverged"]["UU"]:
-        assert "finite minimizer at every a > 0" not in markdown and "**UU did not converge** at a = " in markdown
+        assert (
+            "finite minimizer at every a > 0" not in markdown
+            and "**UU did not converge** at a = " in markdown
+        )
     assert data["a_zero"]["UU"]["J"] == pytest.approx(data["a_zero"]["UU"]["integral"])
 
 
@@ -100,7 +123,9 @@ def test_power_law_fit_recovers_an_exponent():
     fit = pareto.power_law(a, 7.0 * a**-0.4)
     assert fit["exponent"] == pytest.approx(-0.4) and fit["coefficient"] == pytest.approx(7.0)
     assert fit["max_log_residual"] < 1e-12 and fit["local_exponents"] == pytest.approx([-0.4, -0.4])
-    assert pareto.power_law([1.0], [2.0]) is None and pareto.power_law([1.0, 2.0], [2.0, 3.0]) is None  # 2 points fit exactly
+    assert (
+        pareto.power_law([1.0], [2.0]) is None and pareto.power_law([1.0, 2.0], [2.0, 3.0]) is None
+    )  # 2 points fit exactly
 
 
 FULL = Path(__file__).parent.parent / "docs" / "studies" / "pareto" / "pareto.json"
@@ -113,11 +138,16 @@ def test_the_full_runs_front_in_the_docs():
     mass term stopped on the mass ray."""
     data = json.loads(FULL.read_text())
     assert data["mode"] == "full" and data["failures"] == []
-    assert len(data["weights"]) >= 8 and max(data["weights"]) >= 100 and min(data["weights"]) <= 0.01
+    assert (
+        len(data["weights"]) >= 8 and max(data["weights"]) >= 100 and min(data["weights"]) <= 0.01
+    )
     for constraints in pareto.SETS:
         front = data["fronts"][constraints]
         masses = [p["beam_mass"] for p in front]
-        assert all(m2 >= m1 * (1 - 1e-3) for m1, m2 in zip(masses, masses[1:])), (constraints, masses)
+        assert all(m2 >= m1 * (1 - 1e-3) for m1, m2 in zip(masses, masses[1:])), (
+            constraints,
+            masses,
+        )
         for p in front:
             assert p["reason"] == "gradient tolerance"
             assert p["integral"] == pytest.approx(p["J"] - p["a"] * p["beam_mass"])
@@ -155,7 +185,11 @@ def test_unconverged_points_are_marked_and_support_no_finding(tmp_path, monkeypa
 
     def keep(fig, settings, name):
         ax = fig.axes[0]
-        open_ = [line for line in ax.get_lines() if line.get_markerfacecolor() == "none" and line.get_xdata().size]
+        open_ = [
+            line
+            for line in ax.get_lines()
+            if line.get_markerfacecolor() == "none" and line.get_xdata().size
+        ]
         figures[name] = ([t.get_text() for t in ax.get_legend().get_texts()], open_)
         return save(fig, settings, name)
 
@@ -168,25 +202,39 @@ def test_unconverged_points_are_marked_and_support_no_finding(tmp_path, monkeypa
         assert "UU, a > 0: not converged (iteration limit)" in legend
         assert not any(t.startswith("CU, a > 0: not converged") for t in legend)
         # The open markers are exactly UU's unconverged a = 100 (and UU's a = 0 on the front figure).
-        assert sorted(line.get_xdata().size for line in open_) == ([1, 1] if name == "pareto_front.png" else [1])
+        assert sorted(line.get_xdata().size for line in open_) == (
+            [1, 1] if name == "pareto_front.png" else [1]
+        )
     assert "UU, a = 0: stopped, no finite minimizer" not in figures["pareto_front.png"][0]
     assert "**UU did not converge** at a = 100 ('iteration limit' after 60 iterations)" in markdown
     assert "finite minimizer at every a > 0" not in markdown
     assert "UU converged to a minimizer only at a = 1, 0.01" in markdown
     # Two converged points: no power law through them, said plainly; no claim about a = 0.
-    assert "least squares" not in markdown and "No power law is fitted to UU's M_B*(a) over every a: 2" in markdown
+    assert (
+        "least squares" not in markdown
+        and "No power law is fitted to UU's M_B*(a) over every a: 2" in markdown
+    )
     assert "the mass-ray stop did not fire, so this run does not show" in markdown
     data = json.loads((tmp_path / "pareto.json").read_text())
     assert data["uu_power_law"] is None and data["unconverged"] == {"CU": [], "UU": [100.0]}
-    assert data["monotone"]["UU"]["non_increasing_in_a"] is True and data["monotone"]["CU"]["non_increasing_in_a"]
+    assert (
+        data["monotone"]["UU"]["non_increasing_in_a"] is True
+        and data["monotone"]["CU"]["non_increasing_in_a"]
+    )
     plt.close("all")
 
     # Every run converged: the findings are stated, the fit made through its 3 points.
-    pareto.outputs(settings, quick_like(converged_uu=[100.0, 1.0, 0.01], uu_zero=cj.StopReason.NO_FINITE_MINIMIZER))
+    pareto.outputs(
+        settings,
+        quick_like(converged_uu=[100.0, 1.0, 0.01], uu_zero=cj.StopReason.NO_FINITE_MINIMIZER),
+    )
     markdown = (tmp_path / "pareto.md").read_text()
     assert "UU has a finite minimizer at every a > 0 of the grid (3 values" in markdown
     assert "least squares in log-log" in markdown and "did not converge" not in markdown
-    assert "without a mass term it has no finite minimizer, while every a > 0 above converged to one" in markdown
+    assert (
+        "without a mass term it has no finite minimizer, while every a > 0 above converged to one"
+        in markdown
+    )
     for legend, open_ in figures.values():
         assert not open_ and "not converged" not in " ".join(legend)
     assert "UU, a = 0: stopped, no finite minimizer" in figures["pareto_front.png"][0]

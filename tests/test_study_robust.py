@@ -32,7 +32,13 @@ def test_outputs_name_every_design(study):
     names = {p.name for p in written}
     assert {"robust.json", "robust.md", "robust_hist_case1.png", "robust_areas_case1.png"} <= names
     designs = data["cases"]["1"]["designs"]
-    assert set(designs) == {"case1-nominal", "case1-mean-N2", "case1-mean-N4", "case1-mean-2std-N2", "case1-mean-2std-N4"}
+    assert set(designs) == {
+        "case1-nominal",
+        "case1-mean-N2",
+        "case1-mean-N4",
+        "case1-mean-2std-N2",
+        "case1-mean-2std-N4",
+    }
     markdown = (settings.folder / "robust.md").read_text()
     assert "| mean + 2 std | 2 |" in markdown and "| nominal | - |" in markdown
     assert set(data["sample_size_check"]) == {"mean", "mean-2std"}
@@ -50,7 +56,10 @@ def test_the_runs_optimize_the_robust_objectives_they_name(study):
         scenario = cj.scenario_from_mapping(result.run.scenario)
         objective = robust_objective(scenario, result.run.robust)
         gamma0 = np.asarray(result.run.gamma0)
-        values = [cj.performance_index(gamma0, objective.samples.scenario(scenario, row)) for row in objective.samples.values]
+        values = [
+            cj.performance_index(gamma0, objective.samples.scenario(scenario, row))
+            for row in objective.samples.values
+        ]
         expected = np.mean(values) + (2.0 * np.std(values, ddof=1) if kind == "mean_std" else 0.0)
         assert result.final["J0"] == pytest.approx(expected, rel=1e-10)
         assert objective.samples.n == int(key.rsplit("N", 1)[1])
@@ -68,5 +77,7 @@ def test_the_statistics_are_those_of_the_fresh_samples(study):
         # The fresh samples are not the optimization's: the spacecraft differ, so J does.
         assert np.std(J) > 0
     nominal = entry["designs"]["case1-nominal"]
-    assert entry["bound_m"] == pytest.approx(robust.BOUND_MARGIN * nominal["peak_nominal"], rel=1e-12)
+    assert entry["bound_m"] == pytest.approx(
+        robust.BOUND_MARGIN * nominal["peak_nominal"], rel=1e-12
+    )
     assert nominal["price_nominal_J"] == 0.0

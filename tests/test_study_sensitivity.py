@@ -70,7 +70,14 @@ SMALL = {
     "eta_rate0": [0.0],
 }
 PLAN = study.Plan(
-    "test", ("1",), ("slew_time",), gtol=1e-4, reopt_gtol=1e-4, max_iter=10, reopt_max_iter=3, overrides=SMALL
+    "test",
+    ("1",),
+    ("slew_time",),
+    gtol=1e-4,
+    reopt_gtol=1e-4,
+    max_iter=10,
+    reopt_max_iter=3,
+    overrides=SMALL,
 )
 
 

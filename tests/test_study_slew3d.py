@@ -49,7 +49,9 @@ def test_the_in_plane_slew_starts_where_the_planar_case_starts(study):
     """At the same start design the in-plane slew's J in the 3-D model is the planar J
     (the 3-D model's planar reduction, to the integrator's tolerance)."""
     _, _, data = study
-    assert data["designs"]["in-plane"]["J0"] == pytest.approx(data["designs"]["planar"]["J0"], rel=1e-8)
+    assert data["designs"]["in-plane"]["J0"] == pytest.approx(
+        data["designs"]["planar"]["J0"], rel=1e-8
+    )
 
 
 def test_the_out_of_plane_slew_bends_the_beam_out_of_plane(study):

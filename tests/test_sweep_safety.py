@@ -19,7 +19,9 @@ from experiments.cases import ALL_IDS, LAYOUT, RunOptions, case_run, store
 from experiments.results import ResultsError, lock_folder, write_text_atomic
 from experiments.tasks import RunResult, summary
 
-SHORT_OPTIONS = RunOptions(max_iter=5, overrides={"max_steps": 20_000, "t_final": 20.0, "slew_time": 20.0 / 3})
+SHORT_OPTIONS = RunOptions(
+    max_iter=5, overrides={"max_steps": 20_000, "t_final": 20.0, "slew_time": 20.0 / 3}
+)
 Z = [1.0] * LAYOUT.size
 
 
@@ -44,7 +46,10 @@ def test_cases_runs_exactly_the_cases_named():
     default = cli.parse_args([])
     assert sorted(default.order) == sorted(ALL_IDS) and len(ALL_IDS) == 15
     assert "1-no-orbit" not in cli.parse_args(["--no-headline"]).order
-    assert "7-mass" not in cli.parse_args(["--no-uu-mass"]).order and "7" in cli.parse_args(["--no-uu-mass"]).order
+    assert (
+        "7-mass" not in cli.parse_args(["--no-uu-mass"]).order
+        and "7" in cli.parse_args(["--no-uu-mass"]).order
+    )
     assert "10-no-orbit" not in cli.parse_args(["--no-orbit"]).order
 
 
@@ -94,7 +99,9 @@ def test_the_paper_spacecraft_keeps_its_step_limit_and_flags_win_only_when_given
     assert options.overrides == {"max_steps": 20_000}  # as every earlier sweep recorded it
     assert options.scenario is None and options.start_gains is None
     assert scenario.max_steps == 20_000 and scenario.reference == "nominal"
-    options, _ = cli._options(cli.parse_args(["--max-steps", "7000", "--t-final", "30", "--slew-time", "10"]))
+    options, _ = cli._options(
+        cli.parse_args(["--max-steps", "7000", "--t-final", "30", "--slew-time", "10"])
+    )
     assert options.overrides == {"max_steps": 7000, "t_final": 30.0, "slew_time": 10.0}
     options, _ = cli._options(cli.parse_args(["--reference", "nominal"]))
     assert "reference" not in options.overrides  # the paper's own: nothing changes
@@ -103,14 +110,22 @@ def test_the_paper_spacecraft_keeps_its_step_limit_and_flags_win_only_when_given
 @pytest.mark.slow
 def test_a_scenario_file_keeps_its_max_steps_rtol_and_t_final_unless_a_flag_is_given(tmp_path):
     craft = tmp_path / "craft.toml"
-    craft.write_text("hub_mass = 150.0\nmax_steps = 5000\nrtol = 1e-7\natol = 1e-7\nt_final = 40.0\nslew_time = 20.0\n")
+    craft.write_text(
+        "hub_mass = 150.0\nmax_steps = 5000\nrtol = 1e-7\natol = 1e-7\nt_final = 40.0\nslew_time = 20.0\n"
+    )
     options, scenario = cli._options(cli.parse_args(["--scenario", str(craft)]))
     assert options.overrides == {}
     assert (scenario.max_steps, float(scenario.rtol), float(scenario.t_final)) == (5000, 1e-7, 40.0)
     assert options.scenario["max_steps"] == 5000 and options.scenario["slew_time"] == 20.0
-    options, scenario = cli._options(cli.parse_args(["--scenario", str(craft), "--max-steps", "9000", "--t-final", "30"]))
+    options, scenario = cli._options(
+        cli.parse_args(["--scenario", str(craft), "--max-steps", "9000", "--t-final", "30"])
+    )
     assert options.overrides == {"max_steps": 9000, "t_final": 30.0}
-    assert (scenario.max_steps, float(scenario.t_final), float(scenario.slew_time)) == (9000, 30.0, 20.0)
+    assert (scenario.max_steps, float(scenario.t_final), float(scenario.slew_time)) == (
+        9000,
+        30.0,
+        20.0,
+    )
     assert options.scenario["max_steps"] == 9000
 
 
@@ -120,12 +135,17 @@ def test_t_final_shorter_than_the_slew_is_refused_not_reset(tmp_path, capsys, mo
     said = capsys.readouterr().out
     assert "--t-final 30 s is shorter than the slew time, 60 s" in said and "--slew-time" in said
     assert "shorter slew_time" in said
-    assert cli.main(["--cases", "1", "--t-final", "30", "--slew-time", "40", "--out", str(tmp_path)]) == 2
+    assert (
+        cli.main(["--cases", "1", "--t-final", "30", "--slew-time", "40", "--out", str(tmp_path)])
+        == 2
+    )
     assert "--slew-time 40 s is longer than t_final, 30 s" in capsys.readouterr().out
     craft = tmp_path / "short_slew.toml"
     craft.write_text("slew_time = 10.0\n")
     options, scenario = cli._options(cli.parse_args(["--scenario", str(craft), "--t-final", "30"]))
-    assert float(scenario.slew_time) == 10.0 and float(scenario.t_final) == 30.0  # the file's slew kept
+    assert (
+        float(scenario.slew_time) == 10.0 and float(scenario.t_final) == 30.0
+    )  # the file's slew kept
 
 
 def test_reference_is_set_for_every_case_and_resume_refuses_a_change(tmp_path):
@@ -140,7 +160,9 @@ def test_reference_is_set_for_every_case_and_resume_refuses_a_change(tmp_path):
     craft = tmp_path / "craft.toml"
     craft.write_text("hub_mass = 150.0\n")
     own, sc = cli._options(cli.parse_args(["--scenario", str(craft)]))
-    assert sc.reference == own.scenario["reference"] == "design" and "reference" not in own.overrides
+    assert (
+        sc.reference == own.scenario["reference"] == "design" and "reference" not in own.overrides
+    )
     nominal, sc = cli._options(cli.parse_args(["--scenario", str(craft), "--reference", "nominal"]))
     assert sc.reference == nominal.scenario["reference"] == "nominal"
     assert case_run("1", own).differences(case_run("1", nominal))
@@ -156,7 +178,9 @@ def test_importing_the_commands_starts_no_jax_so_each_workers_xla_flags_apply():
     # configure_cpu, which warns (here: fails) once JAX's CPU client has started.
     for module in ("experiments.sweep", "experiments.studies.cli"):
         code = f"import {module}, csid_jax as cj; cj.configure_cpu()"
-        run = subprocess.run([sys.executable, "-W", "error", "-c", code], capture_output=True, text=True, timeout=120)
+        run = subprocess.run(
+            [sys.executable, "-W", "error", "-c", code], capture_output=True, text=True, timeout=120
+        )
         assert run.returncode == 0, run.stderr
 
 
@@ -188,7 +212,9 @@ def test_check_writable_fails_early_on_a_full_disk(tmp_path, monkeypatch):
         results.check_writable(tmp_path)
     assert str(tmp_path) in str(error.value)
     monkeypatch.setattr(os, "fsync", real_fsync)
-    usage = type("Usage", (), {"total": 10 * 2**30, "used": 10 * 2**30 - 5 * 2**20, "free": 5 * 2**20})
+    usage = type(
+        "Usage", (), {"total": 10 * 2**30, "used": 10 * 2**30 - 5 * 2**20, "free": 5 * 2**20}
+    )
     monkeypatch.setattr(results.shutil, "disk_usage", lambda path: usage)
     with pytest.raises(ResultsError, match="has 5 MiB free; a sweep needs at least 100 MiB"):
         results.check_writable(tmp_path)
@@ -205,13 +231,17 @@ def test_an_atomic_write_that_fails_leaves_the_old_file_and_no_tmp(tmp_path, mon
     monkeypatch.setattr(os, "fsync", full)
     with pytest.raises(OSError):
         write_text_atomic(path, '{"new": 2}')
-    assert [p.name for p in tmp_path.iterdir()] == ["evaluations.json"] and path.read_text() == '{"old": 1}'
+    assert [p.name for p in tmp_path.iterdir()] == [
+        "evaluations.json"
+    ] and path.read_text() == '{"old": 1}'
     with pytest.raises(OSError):
         write_text_atomic(tmp_path / "report.md", "# report")
     assert not (tmp_path / "report.md").exists()  # never a 0-byte file
 
 
-def test_a_checkpoint_that_cannot_be_written_stops_the_writes_without_a_traceback(tmp_path, monkeypatch, capsys):
+def test_a_checkpoint_that_cannot_be_written_stops_the_writes_without_a_traceback(
+    tmp_path, monkeypatch, capsys
+):
     progress = cluster._Progress(store(tmp_path), total=1, enabled=False)
     calls = []
 
@@ -227,7 +257,9 @@ def test_a_checkpoint_that_cannot_be_written_stops_the_writes_without_a_tracebac
     assert progress.error == f"cannot write {tmp_path / 'case_1.json'} (No space left on device)"
     assert "Traceback" not in capsys.readouterr().out
     error = cluster.write_error(progress.error)
-    assert "the run stops here" in str(error) and "--resume" in str(error) and "\n" not in str(error)
+    assert (
+        "the run stops here" in str(error) and "--resume" in str(error) and "\n" not in str(error)
+    )
 
 
 def _holder(tmp_path, seconds=60):
@@ -236,7 +268,9 @@ def _holder(tmp_path, seconds=60):
         "import sys, time; from experiments.results import lock_folder\n"
         f"with lock_folder({str(tmp_path)!r}):\n    print('held', flush=True); time.sleep({seconds})\n"
     )
-    process = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, cwd=os.getcwd())
+    process = subprocess.Popen(
+        [sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, cwd=os.getcwd()
+    )
     assert process.stdout.readline().strip() == "held"
     return process
 
@@ -247,7 +281,10 @@ def test_a_second_sweep_into_a_locked_folder_is_refused(tmp_path, capsys, monkey
     try:
         assert cli.main(["--cases", "1", "--out", str(tmp_path)]) == 2
         said = capsys.readouterr().out
-        assert f"--out {tmp_path} is in use by another sweep: pid {holder.pid} on host {socket.gethostname()}" in said
+        assert (
+            f"--out {tmp_path} is in use by another sweep: pid {holder.pid} on host {socket.gethostname()}"
+            in said
+        )
         assert ".sweep.lock" in said
     finally:
         holder.kill()
@@ -261,7 +298,9 @@ def test_a_second_sweep_into_a_locked_folder_is_refused(tmp_path, capsys, monkey
 
 
 def test_a_lock_left_on_another_host_is_not_taken_over(tmp_path):
-    (tmp_path / ".sweep.lock").write_text(json.dumps({"pid": 1, "host": "elsewhere.example", "started": "then"}))
+    (tmp_path / ".sweep.lock").write_text(
+        json.dumps({"pid": 1, "host": "elsewhere.example", "started": "then"})
+    )
     with pytest.raises(ResultsError, match="names pid 1 on host elsewhere.example") as error:
         with lock_folder(tmp_path):
             pass
@@ -308,7 +347,9 @@ def silent_server():
     server.close()
 
 
-def test_a_silent_service_as_scheduler_is_refused_after_the_timeout(silent_server, tmp_path, capsys, monkeypatch):
+def test_a_silent_service_as_scheduler_is_refused_after_the_timeout(
+    silent_server, tmp_path, capsys, monkeypatch
+):
     monkeypatch.setattr(cluster, "CONNECT_TIMEOUT", 1.0)
     start = time.monotonic()
     assert cli.main(["--cases", "1", "--scheduler", silent_server, "--out", str(tmp_path)]) == 2
@@ -338,9 +379,16 @@ def test_an_unused_port_as_scheduler_is_refused_in_one_line():
 
 def _event(iteration, attempt="a", failures=(), case="1"):
     """A worker's event: case `case` at `iteration`, in the run attempt `attempt`."""
-    record = {"iteration": iteration, "state": {"z": Z}, "reason": None, "n_values": 3, "n_gradients": 2,
-              "n_failures": len(failures), "failures": list(failures),
-              "history": [{"f": float(iteration), "pg_norm": 1.0, "z": Z}] * (iteration + 1)}
+    record = {
+        "iteration": iteration,
+        "state": {"z": Z},
+        "reason": None,
+        "n_values": 3,
+        "n_gradients": 2,
+        "n_failures": len(failures),
+        "failures": list(failures),
+        "history": [{"f": float(iteration), "pg_norm": 1.0, "z": Z}] * (iteration + 1),
+    }
     result = RunResult(case_run(case, SHORT_OPTIONS), record).to_json()
     return None, json.dumps({"key": case, "attempt": attempt, "result": result})
 
@@ -351,7 +399,9 @@ def test_a_rerun_of_a_case_is_said_in_a_line(tmp_path, capsys):
     progress.checkpoint(_event(1, "a"))
     progress.checkpoint(_event(2, "a"))
     assert "worker was lost" not in capsys.readouterr().out
-    progress.checkpoint((None, json.dumps({"key": "1", "attempt": "b", "start": 0})))  # the worker died
+    progress.checkpoint(
+        (None, json.dumps({"key": "1", "attempt": "b", "start": 0}))
+    )  # the worker died
     progress.checkpoint(_event(1, "b"))
     progress.close()
     lines = [line for line in capsys.readouterr().out.splitlines() if "worker was lost" in line]
@@ -363,7 +413,9 @@ def test_a_rerun_of_a_case_is_said_in_a_line(tmp_path, capsys):
 
 
 def test_off_a_terminal_there_is_no_bar_but_status_lines(tmp_path, capsys):
-    progress = cluster._Progress(store(tmp_path), total=2, enabled=True, interval=0.0)  # capsys: not a terminal
+    progress = cluster._Progress(
+        store(tmp_path), total=2, enabled=True, interval=0.0
+    )  # capsys: not a terminal
     assert progress.bar.disable
     progress.checkpoint(_event(1))
     progress.checkpoint(_event(2))
@@ -373,8 +425,12 @@ def test_off_a_terminal_there_is_no_bar_but_status_lines(tmp_path, capsys):
     out = capsys.readouterr()
     assert "\r" not in out.out + out.err
     lines = out.out.splitlines()
-    assert any(line.endswith("0/2 cases done; running: 1: it 2 J 2 pg 1.0e+00") for line in lines), lines
-    assert any(line.endswith("1/2 cases done; running: 2: it 1 J 1 pg 1.0e+00") for line in lines), lines
+    assert any(
+        line.endswith("0/2 cases done; running: 1: it 2 J 2 pg 1.0e+00") for line in lines
+    ), lines
+    assert any(
+        line.endswith("1/2 cases done; running: 2: it 1 J 1 pg 1.0e+00") for line in lines
+    ), lines
     assert "case 1: done" in lines
 
 
@@ -387,19 +443,33 @@ def test_the_case_line_states_the_slew_and_warns_past_two_percent():
     gamma = cj.initial_design("uniform")
     z = list(scenario.design.to_scaled(gamma))
     record = cj.OptimizationRecord(
-        iteration=3, state={"z": z, "f": 111.73}, history=[{"f": 111.73, "pg_norm": 1.0, "z": z}],
-        gamma=[float(g) for g in gamma], J=111.73, beam_mass=float(cj.beam_mass(scenario.design.areas(gamma), scenario)),
-        reason=cj.StopReason.ITERATION_LIMIT, n_values=4, n_gradients=4, n_failures=0, elapsed=3.0,
+        iteration=3,
+        state={"z": z, "f": 111.73},
+        history=[{"f": 111.73, "pg_norm": 1.0, "z": z}],
+        gamma=[float(g) for g in gamma],
+        J=111.73,
+        beam_mass=float(cj.beam_mass(scenario.design.areas(gamma), scenario)),
+        reason=cj.StopReason.ITERATION_LIMIT,
+        n_values=4,
+        n_gradients=4,
+        n_failures=0,
+        elapsed=3.0,
     )
     for end, warned in ((-0.01 * math.pi / 4, False), (-0.1 * math.pi / 4, True)):
         record["slew"] = {"commanded": 0.0, "reference_end": end, "slew_angle": -math.pi / 4}
         final = summary(record, scenario)
         assert final["slew"] == record["slew"]  # for the report
-        assert final["xi"] == list(scenario.design.areas(gamma)) and final["beam_mass"] == final["beam_mass_initial"]
+        assert (
+            final["xi"] == list(scenario.design.areas(gamma))
+            and final["beam_mass"] == final["beam_mass_initial"]
+        )
         line = cluster.line(RunResult(case_run("1", SHORT_OPTIONS), record, final))
         first, second = line.splitlines()
         assert first.startswith("case 1: J 111.7 -> 111.7, 3 it")
-        assert second.startswith("case 1: rigid reference ends at ") and ("WARNING" in second) is warned
+        assert (
+            second.startswith("case 1: rigid reference ends at ")
+            and ("WARNING" in second) is warned
+        )
     del record["slew"]
     assert "slew" not in summary(record, scenario)  # a record without a slew check
 
@@ -432,10 +502,16 @@ def test_benchmark_counts_are_refused_at_parse_time(module, argv):
     [
         ("benchmarks.optimizers", ["--methods", "bfgs,nope"], "--methods: unknown ['nope']"),
         ("benchmarks.casadi_peer", ["--methods", "typo"], "--methods: unknown ['typo']"),
-        ("benchmarks.stiffness_trap", ["--manoeuvres", "in-plane,sideways"], "--manoeuvres: unknown ['sideways']"),
+        (
+            "benchmarks.stiffness_trap",
+            ["--manoeuvres", "in-plane,sideways"],
+            "--manoeuvres: unknown ['sideways']",
+        ),
     ],
 )
-def test_benchmark_lists_with_an_unknown_entry_are_refused_before_measuring(module, argv, named, capsys):
+def test_benchmark_lists_with_an_unknown_entry_are_refused_before_measuring(
+    module, argv, named, capsys
+):
     import importlib
 
     with pytest.raises(SystemExit) as exit_:
@@ -456,14 +532,18 @@ def test_benchmark_json_is_written_atomically(tmp_path, monkeypatch):
     monkeypatch.setattr(os, "fsync", full)
     with pytest.raises(OSError):
         write_json(path, {"J": 2.0})
-    assert json.loads(path.read_text()) == {"J": 1.0} and [p.name for p in tmp_path.iterdir()] == ["bench.json"]
+    assert json.loads(path.read_text()) == {"J": 1.0} and [p.name for p in tmp_path.iterdir()] == [
+        "bench.json"
+    ]
 
 
 # --- a full disk mid-run (one short sweep) -----------------------------------------
 
 
 @pytest.mark.slow
-def test_a_disk_that_fills_mid_run_ends_it_in_one_line_keeping_what_was_written(tmp_path, capsys, monkeypatch):
+def test_a_disk_that_fills_mid_run_ends_it_in_one_line_keeping_what_was_written(
+    tmp_path, capsys, monkeypatch
+):
     real_write, written = tasks.Store.write, []
 
     def filling(self, result):  # the first checkpoint fits, then the disk is full
@@ -473,8 +553,24 @@ def test_a_disk_that_fills_mid_run_ends_it_in_one_line_keeping_what_was_written(
         return real_write(self, result)
 
     monkeypatch.setattr(tasks.Store, "write", filling)
-    argv = ["--cases", "1", "--max-iter", "3", "--jobs", "1", "--no-figures", "--no-progress", "--t-final", "20",
-            "--slew-time", str(20 / 3), "--rtol", "1e-7", "--out", str(tmp_path)]
+    argv = [
+        "--cases",
+        "1",
+        "--max-iter",
+        "3",
+        "--jobs",
+        "1",
+        "--no-figures",
+        "--no-progress",
+        "--t-final",
+        "20",
+        "--slew-time",
+        str(20 / 3),
+        "--rtol",
+        "1e-7",
+        "--out",
+        str(tmp_path),
+    ]
     assert cli.main(argv) == 2
     captured = capsys.readouterr()
     errors = [line for line in captured.out.splitlines() if line.startswith("error:")]
@@ -497,5 +593,9 @@ def test_a_disk_that_fills_mid_run_ends_it_in_one_line_keeping_what_was_written(
     said = capsys.readouterr().out
     assert f"error: cannot write {tmp_path / 'evaluations.json'} (No space left on device)" in said
     assert store(tmp_path).read("1").finished
-    assert (tmp_path / "report.md").stat().st_size > 0 and not (tmp_path / "evaluations.json").exists()
-    assert all(p.stat().st_size > 0 for p in tmp_path.iterdir() if p.is_file())  # never a 0-byte file
+    assert (tmp_path / "report.md").stat().st_size > 0 and not (
+        tmp_path / "evaluations.json"
+    ).exists()
+    assert all(
+        p.stat().st_size > 0 for p in tmp_path.iterdir() if p.is_file()
+    )  # never a 0-byte file

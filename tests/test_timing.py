@@ -23,7 +23,10 @@ def test_rounds_interleave_the_calls_and_keep_each_minimum(monkeypatch):
         return fn
 
     monkeypatch.setattr(_timing.time, "perf_counter", lambda: now[0])
-    best = best_times({"a": (timed("a"), (1.0,)), "b": (timed("b"), (2.0,)), "c": (timed("c"), (3.0,), 1)}, repeats=3)
+    best = best_times(
+        {"a": (timed("a"), (1.0,)), "b": (timed("b"), (2.0,)), "c": (timed("c"), (3.0,), 1)},
+        repeats=3,
+    )
     # Round-robin: a, b, c in the first round, then c sits out (its own repeats = 1).
     assert order == ["a", "b", "c", "a", "b", "a", "b"]
     # The slow calls (a's second, b's first) are not the minimum.

@@ -67,7 +67,9 @@ def test_a_tiny_or_huge_slew_axis_is_normalised_safely(scale):
     np.testing.assert_allclose(unit, axis / np.linalg.norm(axis), rtol=1e-12)
     with pytest.raises(ValueError, match="nonzero vector"):
         cj.SpatialScenario(slew_axis=np.zeros(3))
-    with pytest.raises(ValueError, match="too small to normalise"):  # subnormal: XLA flushes it to zero
+    with pytest.raises(
+        ValueError, match="too small to normalise"
+    ):  # subnormal: XLA flushes it to zero
         cj.SpatialScenario(slew_axis=axis * 1e-320)
 
 
@@ -95,7 +97,9 @@ def test_a_3d_key_in_a_planar_file_names_its_model(tmp_path):
         (np.ones((14, 1)), ValueError, r"gamma must have shape \(14,\)"),
     ],
 )
-@pytest.mark.parametrize("entry", [cj.performance_index, cj.simulate, cj.slew_check, cj.closed_loop])
+@pytest.mark.parametrize(
+    "entry", [cj.performance_index, cj.simulate, cj.slew_check, cj.closed_loop]
+)
 def test_a_gamma_of_no_real_dtype_is_refused_at_every_door(entry, gamma, error, message):
     """Before anything is traced, naming gamma (a complex gamma was cast silently before)."""
     with pytest.raises(error, match=message):
@@ -111,7 +115,9 @@ def test_jvp_of_j_names_the_forward_mode_adjoint():
     direction = jnp.ones_like(gamma)
     with pytest.raises(TypeError, match=r"adjoint=diffrax.ForwardMode\(\)"):
         jax.jvp(lambda g: cj.performance_index(g, scenario), (gamma,), (direction,))
-    forward = functools.partial(cj.performance_index, scenario=scenario, adjoint=diffrax.ForwardMode())
+    forward = functools.partial(
+        cj.performance_index, scenario=scenario, adjoint=diffrax.ForwardMode()
+    )
     _, tangent = jax.jvp(forward, (gamma,), (direction,))
     gradient = jax.grad(cj.performance_index)(gamma, scenario)
     np.testing.assert_allclose(float(tangent), float(gradient @ direction), rtol=1e-8)
@@ -135,7 +141,10 @@ def test_a_design_saved_with_its_scenario_loads_back_exactly(model, tmp_path):
     assert type(loaded.scenario) is model
     np.testing.assert_array_equal(loaded.gamma, gamma)
     assert cj.scenario_to_mapping(loaded.scenario) == cj.scenario_to_mapping(scenario)
-    assert dict(loaded.record) == dict(record) and loaded.record.reason is cj.StopReason.ITERATION_LIMIT
+    assert (
+        dict(loaded.record) == dict(record)
+        and loaded.record.reason is cj.StopReason.ITERATION_LIMIT
+    )
     assert cj.load_design(cj.save_design(tmp_path / "bare.json", gamma, scenario)).record is None
 
 
@@ -168,7 +177,11 @@ def test_a_first_call_tells_progress_that_it_compiles():
     objective.progress = lines.append
     what = f"a stand-in call {id(lines)}"  # unique to this test: nothing compiled it before
     assert objective._call(what, lambda x: x + 1.0, jnp.asarray(1.0)) == 2.0
-    assert len(lines) == 2 and lines[0].startswith(f"compiling {what}") and "compiled and evaluated" in lines[1]
+    assert (
+        len(lines) == 2
+        and lines[0].startswith(f"compiling {what}")
+        and "compiled and evaluated" in lines[1]
+    )
     objective._call(what, lambda x: x, 1.0)
     cj.PerformanceObjective(cj.Scenario(n_sections=3, hub_mass=200.0)).progress = lines.append
     assert len(lines) == 2

@@ -15,8 +15,12 @@ from .casadi_callback import JacobianCallback
 
 def _hermite(s, h):
     """Cubic Hermite shape functions on [0, 1] and their x-derivatives, element length h."""
-    n = np.array([1 - 3 * s**2 + 2 * s**3, h * (s - 2 * s**2 + s**3), 3 * s**2 - 2 * s**3, h * (s**3 - s**2)])
-    dn = np.array([(-6 * s + 6 * s**2) / h, 1 - 4 * s + 3 * s**2, (6 * s - 6 * s**2) / h, 3 * s**2 - 2 * s])
+    n = np.array(
+        [1 - 3 * s**2 + 2 * s**3, h * (s - 2 * s**2 + s**3), 3 * s**2 - 2 * s**3, h * (s**3 - s**2)]
+    )
+    dn = np.array(
+        [(-6 * s + 6 * s**2) / h, 1 - 4 * s + 3 * s**2, (6 * s - 6 * s**2) / h, 3 * s**2 - 2 * s]
+    )
     return n, dn
 
 
@@ -30,10 +34,29 @@ class BeamFEA:
         self.n_elements = p["n_sections"] * p["elements_per_section"]
         self.h = h = p["beam_length"] / self.n_elements
         self.section = np.repeat(np.arange(self.n_sections), p["elements_per_section"])
-        k_e = np.array([[12, 6 * h, -12, 6 * h], [6 * h, 4 * h * h, -6 * h, 2 * h * h],
-                        [-12, -6 * h, 12, -6 * h], [6 * h, 2 * h * h, -6 * h, 4 * h * h]]) / h**3
-        m_e = np.array([[156, 22 * h, 54, -13 * h], [22 * h, 4 * h * h, 13 * h, -3 * h * h],
-                        [54, 13 * h, 156, -22 * h], [-13 * h, -3 * h * h, -22 * h, 4 * h * h]]) * h / 420
+        k_e = (
+            np.array(
+                [
+                    [12, 6 * h, -12, 6 * h],
+                    [6 * h, 4 * h * h, -6 * h, 2 * h * h],
+                    [-12, -6 * h, 12, -6 * h],
+                    [6 * h, 2 * h * h, -6 * h, 4 * h * h],
+                ]
+            )
+            / h**3
+        )
+        m_e = (
+            np.array(
+                [
+                    [156, 22 * h, 54, -13 * h],
+                    [22 * h, 4 * h * h, 13 * h, -3 * h * h],
+                    [54, 13 * h, 156, -22 * h],
+                    [-13 * h, -3 * h * h, -22 * h, 4 * h * h],
+                ]
+            )
+            * h
+            / 420
+        )
         n_dof = 2 * (self.n_elements + 1)
         d_k = np.zeros((self.n_sections, n_dof, n_dof))
         d_m = np.zeros_like(d_k)
@@ -49,7 +72,9 @@ class BeamFEA:
         # M phi = (1/lam) K phi: Cholesky of K, so the lowest modes are the best-resolved
         # (largest) eigenvalues; eigh(K, M) would resolve the fundamental only relative
         # to the mesh's highest eigenvalue (~1e-9 here).
-        compliance, phi = scipy.linalg.eigh(np.tensordot(xi, self.d_m, 1), np.tensordot(xi, self.d_k, 1))
+        compliance, phi = scipy.linalg.eigh(
+            np.tensordot(xi, self.d_m, 1), np.tensordot(xi, self.d_k, 1)
+        )
         lam, phi = 1.0 / compliance[::-1], phi[:, ::-1] / np.sqrt(compliance[::-1])  # M-normalised
         return lam, phi * np.sign(phi[-2])  # positive tip deflection
 
@@ -171,4 +196,3 @@ def point_data(p: dict, fea: BeamFEA):
     tip = phi[-2, :].T, phi[-1, :].T, ca.vertcat(*[g_root[a, b] for a, b in pairs])
     out = ca.vertcat(ca.sqrt(vec[:nu]), *masses, *shapes, *stiff, *tip)
     return ca.Function("beam_points", [vec, xi], [out]), np.array(xs)
-

@@ -62,14 +62,21 @@ def _body(p, beam, params, x, nu):
     coupling = ca.mtimes(sum_xy, weighted)  # (2, 1 + nu)
     inertia = ca.mtimes(jac.T, weighted)
     inertia[0, 0] += p["hub_inertia"]
-    mass_matrix = ca.vertcat(ca.horzcat(m_total * ca.SX.eye(2), coupling), ca.horzcat(coupling.T, inertia))
+    mass_matrix = ca.vertcat(
+        ca.horzcat(m_total * ca.SX.eye(2), coupling), ca.horzcat(coupling.T, inertia)
+    )
     forces = ca.vertcat(ca.mtimes(sum_xy, load), ca.mtimes(jac.T, load))
     forces[2] += torque
     if nu:
         forces[3:] = forces[3:] - beam["omega"] ** 2 * eta
         g_tip = beam["G_tip"]
-        tip = ca.mtimes(rot, ca.vertcat(p["hub_radius"] + p["beam_length"] - 0.5 * ca.dot(eta, ca.mtimes(g_tip, eta)),
-                                        ca.dot(beam["psi_tip"], eta)))
+        tip = ca.mtimes(
+            rot,
+            ca.vertcat(
+                p["hub_radius"] + p["beam_length"] - 0.5 * ca.dot(eta, ca.mtimes(g_tip, eta)),
+                ca.dot(beam["psi_tip"], eta),
+            ),
+        )
         slope = ca.dot(beam["slope_tip"], eta)
         normal = ca.mtimes(rot, ca.vertcat(-ca.sin(slope), ca.cos(slope)))
         tip_jac = ca.horzcat(ca.SX.eye(2), ca.jacobian(tip, qq))
@@ -106,7 +113,11 @@ def vector_field(p: dict, nu: int, x: np.ndarray):
     m = ca.SX.sym("m", n_points)
     psi = ca.SX.sym("psi", nu * n_points)
     stiff = ca.SX.sym("G", n_pairs * n_points)
-    psi_tip, slope_tip, g_tip = ca.SX.sym("psi_tip", nu), ca.SX.sym("slope_tip", nu), ca.SX.sym("G_tip", n_pairs)
+    psi_tip, slope_tip, g_tip = (
+        ca.SX.sym("psi_tip", nu),
+        ca.SX.sym("slope_tip", nu),
+        ca.SX.sym("G_tip", n_pairs),
+    )
     gains, t_rb, duration = ca.SX.sym("gains", N_GAINS), ca.SX.sym("T_rb"), ca.SX.sym("duration")
     params = ca.vertcat(omega, m, psi, stiff, psi_tip, slope_tip, g_tip, gains, t_rb, duration)
 
@@ -117,10 +128,13 @@ def vector_field(p: dict, nu: int, x: np.ndarray):
         return g
 
     beam = {
-        "omega": omega, "m": m,
+        "omega": omega,
+        "m": m,
         "psi": [psi[i * nu : (i + 1) * nu] for i in range(n_points)],
         "G": [symmetric(stiff[i * n_pairs : (i + 1) * n_pairs]) for i in range(n_points)],
-        "psi_tip": psi_tip, "slope_tip": slope_tip, "G_tip": symmetric(g_tip),
+        "psi_tip": psi_tip,
+        "slope_tip": slope_tip,
+        "G_tip": symmetric(g_tip),
     }
     scales = state_scales(p, nu)
     z = ca.SX.sym("z", scales.size)
@@ -134,13 +148,17 @@ def vector_field(p: dict, nu: int, x: np.ndarray):
     # taken from the two positions directly (no cancellation of two ~1 rad angles).
     cross = r_ref[0] * r[1] - r_ref[1] * r[0]
     error = (ang - ang_ref) - ca.atan2(cross, ca.dot(r_ref, r))
-    error_rate = _attitude_rate(r, v, ang, ang_dot) - _attitude_rate(r_ref, v_ref, ang_ref, ang_ref_dot)
+    error_rate = _attitude_rate(r, v, ang, ang_dot) - _attitude_rate(
+        r_ref, v_ref, ang_ref, ang_ref_dot
+    )
     g1, g2, g3, g4 = gains[0], gains[1], gains[2], gains[3]
     torque = t_rb - g1 * error - g2 * error_rate
     force = -g3 * ca.dot(psi_tip, eta) - g4 * ca.dot(psi_tip, eta_dot)
     acc = _body(p, beam, params, x, nu)(r, ang, eta, ang_dot, eta_dot, torque, force, params)
     empty = ca.SX(0, 1)
-    acc_ref = _body(p, beam, params, x, 0)(r_ref, ang_ref, empty, ang_ref_dot, empty, t_rb, 0, params)
+    acc_ref = _body(p, beam, params, x, 0)(
+        r_ref, ang_ref, empty, ang_ref_dot, empty, t_rb, 0, params
+    )
     t_cost = torque - t_rb if p["control_cost"] == "feedback" else torque
     lever = p["hub_radius"] + p["beam_length"]
     costs = ca.vertcat(
@@ -149,9 +167,15 @@ def vector_field(p: dict, nu: int, x: np.ndarray):
         error**2 + error_rate**2,
     )
     rates = ca.vertcat(
-        v, ang_dot, eta_dot, _gravity(p["mu"], r) + acc[0:2], acc[2:],
-        v_ref, ang_ref_dot, _gravity(p["mu"], r_ref) + acc_ref[0:2], acc_ref[2],
+        v,
+        ang_dot,
+        eta_dot,
+        _gravity(p["mu"], r) + acc[0:2],
+        acc[2:],
+        v_ref,
+        ang_ref_dot,
+        _gravity(p["mu"], r_ref) + acc_ref[0:2],
+        acc_ref[2],
         costs,
     )
     return {"x": z, "p": params, "ode": duration * rates / ca.DM(scales)}, scales
-

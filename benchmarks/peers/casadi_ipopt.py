@@ -104,10 +104,23 @@ class _CsidGradient(JacobianCallback):
 
     def eval(self, arg):
         f, g = self.objective.value_and_grad(np.asarray(arg[0], dtype=float).ravel())
-        return [ca.DM(np.where(np.isfinite(g), g, 0.0)).T if math.isfinite(f) else ca.DM.nan(1, self.objective.n)]
+        return [
+            ca.DM(np.where(np.isfinite(g), g, 0.0)).T
+            if math.isfinite(f)
+            else ca.DM.nan(1, self.objective.n)
+        ]
 
 
-def ipopt(objective, z0, constraint, n_sections: int, *, tol: float, max_iter: int, max_wall: float | None = None) -> dict:
+def ipopt(
+    objective,
+    z0,
+    constraint,
+    n_sections: int,
+    *,
+    tol: float,
+    max_iter: int,
+    max_wall: float | None = None,
+) -> dict:
     """IPOPT (limited-memory Hessian) on min objective(z), z = [xi, log G], with the
     constraint set's bounds on xi and its mass equality sum(xi) = sum(xi_0) as a linear
     constraint. `objective`: z (MX) -> J (MX); `max_wall`: IPOPT's wall-time limit, s."""
@@ -146,4 +159,3 @@ def ipopt(objective, z0, constraint, n_sections: int, *, tol: float, max_iter: i
         "stop": stats["return_status"],
         "trace": log.log,
     }
-

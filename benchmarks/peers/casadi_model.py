@@ -42,12 +42,20 @@ class CasadiPeer:
     symbolic `objective(gamma_mx)` for building NLPs.
     """
 
-    def __init__(self, p: dict, *, method: str = "adams", rk_steps_per_second: float = 50.0,
-                 max_num_steps: int = 100_000):
+    def __init__(
+        self,
+        p: dict,
+        *,
+        method: str = "adams",
+        rk_steps_per_second: float = 50.0,
+        max_num_steps: int = 100_000,
+    ):
         if method not in (*_CVODES_METHODS, "rk"):
             raise ValueError(f"method must be one of {[*_CVODES_METHODS, 'rk']}, got {method!r}.")
         if not p["geometric_stiffening"]:
-            raise ValueError("The CasADi peer models geometric stiffening; use numbers that keep it.")
+            raise ValueError(
+                "The CasADi peer models geometric stiffening; use numbers that keep it."
+            )
         self.p, self.method = p, method
         self.fea = BeamFEA(p)
         nu, n = self.fea.n_modes, self.fea.n_sections
@@ -57,17 +65,31 @@ class CasadiPeer:
         dae, self.scales = vector_field(p, nu, x)
         self._dae = dae
         t_m, t_f = p["slew_time"], p["t_final"]
-        self.pieces = [(0.5 * t_m, 1.0), (0.5 * t_m, -1.0)] + ([(t_f - t_m, 0.0)] if t_f > t_m else [])
+        self.pieces = [(0.5 * t_m, 1.0), (0.5 * t_m, -1.0)] + (
+            [(t_f - t_m, 0.0)] if t_f > t_m else []
+        )
         if method == "rk":
             self._integrators = [
-                ca.integrator(f"rk{i}", "rk", dae, 0.0, 1.0,
-                              {"number_of_finite_elements": max(1, math.ceil(rk_steps_per_second * length))})
+                ca.integrator(
+                    f"rk{i}",
+                    "rk",
+                    dae,
+                    0.0,
+                    1.0,
+                    {"number_of_finite_elements": max(1, math.ceil(rk_steps_per_second * length))},
+                )
                 for i, (length, _) in enumerate(self.pieces)
             ]
         else:
-            opts = {"abstol": p["atol"], "reltol": p["rtol"], "max_num_steps": max_num_steps,
-                    **_CVODES_METHODS[method]}
-            self._integrators = [ca.integrator("cvodes", "cvodes", dae, 0.0, 1.0, opts)] * len(self.pieces)
+            opts = {
+                "abstol": p["atol"],
+                "reltol": p["rtol"],
+                "max_num_steps": max_num_steps,
+                **_CVODES_METHODS[method],
+            }
+            self._integrators = [ca.integrator("cvodes", "cvodes", dae, 0.0, 1.0, opts)] * len(
+                self.pieces
+            )
         gamma = ca.MX.sym("gamma", self.n_design)
         self._gamma = gamma
         j = self.objective(gamma)
@@ -83,7 +105,16 @@ class CasadiPeer:
         p = self.p
         r0 = p["orbit_radius"]
         n0 = math.sqrt(p["mu"] / r0**3)
-        body = [r0, 0.0, p["theta0"], *p["eta0"], 0.0, r0 * n0, n0 + p["theta_rate0"], *p["eta_rate0"]]
+        body = [
+            r0,
+            0.0,
+            p["theta0"],
+            *p["eta0"],
+            0.0,
+            r0 * n0,
+            n0 + p["theta_rate0"],
+            *p["eta_rate0"],
+        ]
         reference = [r0, 0.0, p["theta0"], 0.0, r0 * n0, n0 + p["theta_rate0"]]
         return np.array(body + reference + [0.0, 0.0, 0.0]) / self.scales
 
@@ -91,7 +122,11 @@ class CasadiPeer:
         """T* = 4 dTheta I*/t_m^2 with I* of the nominal uniform rigid spacecraft about its
         mass centre (N m)."""
         p = self.p
-        m_b, r_h, length = p["density"] * p["area_ref"] * p["beam_length"], p["hub_radius"], p["beam_length"]
+        m_b, r_h, length = (
+            p["density"] * p["area_ref"] * p["beam_length"],
+            p["hub_radius"],
+            p["beam_length"],
+        )
         first, second = m_b * (r_h + length / 2), m_b * (r_h**2 + r_h * length + length**2 / 3)
         inertia = p["hub_inertia"] + second - first**2 / (p["hub_mass"] + m_b)
         return 4 * p["slew_angle"] * inertia / p["slew_time"] ** 2
@@ -110,4 +145,3 @@ class CasadiPeer:
         return p["mass_weight"] * beam_mass + 0.5 * (
             p["w_q"] * integrals[0] + p["w_r"] * integrals[1] + p["w_s"] * integrals[2]
         )
-

@@ -113,7 +113,9 @@ def quaternion_matrix(q):
 def quaternion_rate(q, omega):
     """dq/dt = 1/2 q * (0, omega) + k (1 - |q|^2) q, omega in body axes."""
     w, x, y, z = q[0], q[1], q[2], q[3]
-    xi = ca.vertcat(ca.horzcat(-x, -y, -z), ca.horzcat(w, -z, y), ca.horzcat(z, w, -x), ca.horzcat(-y, x, w))
+    xi = ca.vertcat(
+        ca.horzcat(-x, -y, -z), ca.horzcat(w, -z, y), ca.horzcat(z, w, -x), ca.horzcat(-y, x, w)
+    )
     return 0.5 * ca.mtimes(xi, omega) + QUATERNION_NORM_RATE * (1 - ca.dot(q, q)) * q
 
 
@@ -148,7 +150,14 @@ def quaternion_of_matrix(c: np.ndarray) -> np.ndarray:
     k = int(np.argmax([t, c[0, 0], c[1, 1], c[2, 2]]))
     if k == 0:
         w = 0.5 * math.sqrt(1 + t)
-        return np.array([w, (c[2, 1] - c[1, 2]) / (4 * w), (c[0, 2] - c[2, 0]) / (4 * w), (c[1, 0] - c[0, 1]) / (4 * w)])
+        return np.array(
+            [
+                w,
+                (c[2, 1] - c[1, 2]) / (4 * w),
+                (c[0, 2] - c[2, 0]) / (4 * w),
+                (c[1, 0] - c[0, 1]) / (4 * w),
+            ]
+        )
     i, j, m = [(0, 1, 2), (1, 2, 0), (2, 0, 1)][k - 1]
     v = np.zeros(3)
     v[i] = 0.5 * math.sqrt(1 + c[i, i] - c[j, j] - c[m, m])
@@ -197,7 +206,9 @@ class _BeamSymbols:
         part = [v[cut[i] : cut[i + 1]] for i in range(len(cut) - 1)]
         self.omega, self.m = part[0], part[1]
         self.psi = [part[2][i * nu : (i + 1) * nu] for i in range(n_points)]
-        self.g = [self._symmetric(part[3][i * len(pairs) : (i + 1) * len(pairs)]) for i in range(n_points)]
+        self.g = [
+            self._symmetric(part[3][i * len(pairs) : (i + 1) * len(pairs)]) for i in range(n_points)
+        ]
         self.psi_tip, self.slope_tip, self.g_tip = part[4], part[5], self._symmetric(part[6])
 
     def _symmetric(self, upper):
@@ -211,13 +222,27 @@ def _tip_normals(slope_v, slope_w):
     """(n2, n3) of the deformed tip section in hub axes: the section turned by
     theta_y = -w'(L) about a2, then by theta_z = v'(L) about a3."""
     tz, ty = slope_v, -slope_w
-    rz = ca.vertcat(ca.horzcat(ca.cos(tz), -ca.sin(tz), 0), ca.horzcat(ca.sin(tz), ca.cos(tz), 0), ca.horzcat(0, 0, 1))
-    ry = ca.vertcat(ca.horzcat(ca.cos(ty), 0, ca.sin(ty)), ca.horzcat(0, 1, 0), ca.horzcat(-ca.sin(ty), 0, ca.cos(ty)))
+    rz = ca.vertcat(
+        ca.horzcat(ca.cos(tz), -ca.sin(tz), 0),
+        ca.horzcat(ca.sin(tz), ca.cos(tz), 0),
+        ca.horzcat(0, 0, 1),
+    )
+    ry = ca.vertcat(
+        ca.horzcat(ca.cos(ty), 0, ca.sin(ty)),
+        ca.horzcat(0, 1, 0),
+        ca.horzcat(-ca.sin(ty), 0, ca.cos(ty)),
+    )
     section = ca.mtimes(rz, ry)
     return section[:, 1], section[:, 2]
 
 
-def kane(p: dict, x_points: np.ndarray, beam_v: _BeamSymbols | None, beam_w: _BeamSymbols | None, m_points):
+def kane(
+    p: dict,
+    x_points: np.ndarray,
+    beam_v: _BeamSymbols | None,
+    beam_w: _BeamSymbols | None,
+    m_points,
+):
     """`(inputs, z)`: the symbols [r, q, eta, v, omega, deta, T (3), F (2)] and z =
     (dv/dt - g(r), domega/dt, d2eta/dt2) of the hub + beam from Kane's equations in
     inertial Cartesian coordinates, an expression of them and of the beam's symbols
@@ -249,11 +274,18 @@ def kane(p: dict, x_points: np.ndarray, beam_v: _BeamSymbols | None, beam_w: _Be
     n_points = x_points.size
     offsets = []  # p_k - r, inertial axes
     for k in range(n_points):
-        offsets.append(ca.mtimes(c_nb, rho(
-            x_points[k],
-            beam_v.psi[k] if nv else None, beam_w.psi[k] if nw else None,
-            beam_v.g[k] if nv else None, beam_w.g[k] if nw else None,
-        )))
+        offsets.append(
+            ca.mtimes(
+                c_nb,
+                rho(
+                    x_points[k],
+                    beam_v.psi[k] if nv else None,
+                    beam_w.psi[k] if nw else None,
+                    beam_v.g[k] if nv else None,
+                    beam_w.g[k] if nw else None,
+                ),
+            )
+        )
     d = ca.vertcat(*offsets)  # (3 points,)
     positions = ca.repmat(r, n_points, 1) + d
     velocities = ca.jtimes(positions, coords, coords_dot)  # d p_k / dt
@@ -277,9 +309,16 @@ def kane(p: dict, x_points: np.ndarray, beam_v: _BeamSymbols | None, beam_w: _Be
     gravity_gradient = 3 * p["mu"] / ca.dot(r, r) ** 2.5 * ca.cross(r_body, inertia * r_body)
     forces[3:6] += torque - ca.cross(omega, inertia * omega) + gravity_gradient
     if nu:
-        forces[6:] += -ca.vertcat(beam_v.omega if nv else ca.SX(0, 1), beam_w.omega if nw else ca.SX(0, 1)) ** 2 * eta
+        forces[6:] += (
+            -(
+                ca.vertcat(beam_v.omega if nv else ca.SX(0, 1), beam_w.omega if nw else ca.SX(0, 1))
+                ** 2
+            )
+            * eta
+        )
         tip_rho = ca.vertcat(
-            p["hub_radius"] + p["beam_length"]
+            p["hub_radius"]
+            + p["beam_length"]
             - 0.5 * (ca.dot(eta_v, ca.mtimes(beam_v.g_tip, eta_v)) if nv else 0)
             - 0.5 * (ca.dot(eta_w, ca.mtimes(beam_w.g_tip, eta_w)) if nw else 0),
             ca.dot(beam_v.psi_tip, eta_v) if nv else 0,
@@ -287,7 +326,10 @@ def kane(p: dict, x_points: np.ndarray, beam_v: _BeamSymbols | None, beam_w: _Be
         )
         tip_velocity = ca.jtimes(r + ca.mtimes(c_nb, tip_rho), coords, coords_dot)
         tip_partial = ca.jacobian(tip_velocity, speeds)
-        n2, n3 = _tip_normals(ca.dot(beam_v.slope_tip, eta_v) if nv else 0, ca.dot(beam_w.slope_tip, eta_w) if nw else 0)
+        n2, n3 = _tip_normals(
+            ca.dot(beam_v.slope_tip, eta_v) if nv else 0,
+            ca.dot(beam_w.slope_tip, eta_w) if nw else 0,
+        )
         force = ca.mtimes(c_nb, tip_force[0] * n2 + tip_force[1] * n3)  # inertial axes
         forces += ca.mtimes(tip_partial.T, force)
     return [r, q, eta, v, omega, eta_dot, torque, tip_force], ca.solve(mass_matrix, forces)
@@ -313,10 +355,16 @@ def state_scales(p: dict, nu: int) -> np.ndarray:
 def reference_inertia(p: dict) -> np.ndarray:
     """I* (kg m^2, hub axes): the nominal uniform rigid spacecraft's inertia tensor about
     its mass centre, the beam along a1 from r_h to r_h + L (a continuum)."""
-    m_b, r_h, length = p["density"] * p["area_ref"] * p["beam_length"], p["hub_radius"], p["beam_length"]
+    m_b, r_h, length = (
+        p["density"] * p["area_ref"] * p["beam_length"],
+        p["hub_radius"],
+        p["beam_length"],
+    )
     first, second = m_b * (r_h + length / 2), m_b * (r_h**2 + r_h * length + length**2 / 3)
     transverse = second - first**2 / (p["hub_mass"] + m_b)
-    return np.diag([p["hub_inertia_1"], p["hub_inertia_2"] + transverse, p["hub_inertia"] + transverse])
+    return np.diag(
+        [p["hub_inertia_1"], p["hub_inertia_2"] + transverse, p["hub_inertia"] + transverse]
+    )
 
 
 def vector_field(p: dict, nv: int, nw: int, x_points: np.ndarray):
@@ -327,12 +375,16 @@ def vector_field(p: dict, nv: int, nw: int, x_points: np.ndarray):
     n_points = x_points.size
     beam_v, beam_w = _BeamSymbols("beam_v", nv, n_points), _BeamSymbols("beam_w", nw, n_points)
     gains = ca.SX.sym("gains", N_GAINS)
-    alpha, rate0, rate_change, duration = (ca.SX.sym(n) for n in ("alpha", "rate0", "rate_change", "duration"))
+    alpha, rate0, rate_change, duration = (
+        ca.SX.sym(n) for n in ("alpha", "rate0", "rate_change", "duration")
+    )
     params = ca.vertcat(beam_v.sym, beam_w.sym, gains, alpha, rate0, rate_change, duration)
     flex_in, flex_out = kane(p, x_points, beam_v, beam_w, beam_v.m)
     flexible = ca.Function("kane", [*flex_in, params], [flex_out])
     rigid_in, rigid_out = kane(p, x_points, None, None, beam_v.m)
-    rigid = ca.Function("kane_rigid", [*rigid_in[:2], *rigid_in[3:5], rigid_in[6], params], [rigid_out])
+    rigid = ca.Function(
+        "kane_rigid", [*rigid_in[:2], *rigid_in[3:5], rigid_in[6], params], [rigid_out]
+    )
 
     nu = nv + nw
     scales = state_scales(p, nu)
@@ -340,7 +392,9 @@ def vector_field(p: dict, nv: int, nw: int, x_points: np.ndarray):
     zs = ca.SX.sym("z", scales.size)
     y = zs * ca.DM(scales)
     cut = np.cumsum([0, 3, 4, nu, 3, 3, nu, 3, 4, 3, 3, 3])
-    (r, q, eta, v, omega, eta_dot, r_ref, q_ref, v_ref, w_ref, _) = (y[cut[i] : cut[i + 1]] for i in range(len(cut) - 1))
+    (r, q, eta, v, omega, eta_dot, r_ref, q_ref, v_ref, w_ref, _) = (
+        y[cut[i] : cut[i + 1]] for i in range(len(cut) - 1)
+    )
     # Errors: each body's attitude relative to its own orbital frame.
     c_nb, c_nb_ref = quaternion_matrix(q), quaternion_matrix(q_ref)
     frame = orbital_frame_and_rate()
@@ -348,7 +402,9 @@ def vector_field(p: dict, nv: int, nw: int, x_points: np.ndarray):
     c_ne_ref, w_e_ref = frame(r_ref, v_ref)
     c_err = ca.mtimes([c_nb_ref.T, c_ne_ref, c_ne.T, c_nb])  # C_EBref^T C_EB: B to Bref axes
     phi = rotation_log(c_err)
-    rate_error = (omega - ca.mtimes(c_nb.T, w_e)) - ca.mtimes(c_err.T, w_ref - ca.mtimes(c_nb_ref.T, w_e_ref))
+    rate_error = (omega - ca.mtimes(c_nb.T, w_e)) - ca.mtimes(
+        c_err.T, w_ref - ca.mtimes(c_nb_ref.T, w_e_ref)
+    )
     # The reference torque and the feedback.
     inertia = reference_inertia(p)
     k = np.asarray(p["slew_axis"], dtype=float)
@@ -373,14 +429,25 @@ def vector_field(p: dict, nv: int, nw: int, x_points: np.ndarray):
         ca.dot(phi, phi) + ca.dot(rate_error, rate_error),
     )
     rates = ca.vertcat(
-        v, quaternion_rate(q, omega), eta_dot, _gravity(p["mu"], r) + acc[0:3], acc[3:6], acc[6:],
-        v_ref, quaternion_rate(q_ref, w_ref), _gravity(p["mu"], r_ref) + acc_ref[0:3], acc_ref[3:6],
+        v,
+        quaternion_rate(q, omega),
+        eta_dot,
+        _gravity(p["mu"], r) + acc[0:3],
+        acc[3:6],
+        acc[6:],
+        v_ref,
+        quaternion_rate(q_ref, w_ref),
+        _gravity(p["mu"], r_ref) + acc_ref[0:3],
+        acc_ref[3:6],
         costs,
     )
     dae = {"x": zs, "p": params, "t": tau, "ode": duration * rates / ca.DM(scales)}
     diagnostics = ca.Function(
-        "diagnostics", [zs, params, tau], [rates, phi, rate_error, torque, t_rb, force, costs],
-        ["z", "p", "tau"], ["rates", "phi", "rate_error", "T", "T_rb", "F", "integrands"],
+        "diagnostics",
+        [zs, params, tau],
+        [rates, phi, rate_error, torque, t_rb, force, costs],
+        ["z", "p", "tau"],
+        ["rates", "phi", "rate_error", "T", "T_rb", "F", "integrands"],
     )
     return dae, scales, diagnostics
 
@@ -401,16 +468,30 @@ class CasadiSpatialPeer:
     and `diagnostics` (state rates, errors, controls at one scaled state). Keep the peer
     alive while using them: they call its eigensolve callbacks."""
 
-    def __init__(self, p: dict, *, method: str = "adams", rtol: float | None = None, atol: float | None = None,
-                 max_num_steps: int = 200_000):
+    def __init__(
+        self,
+        p: dict,
+        *,
+        method: str = "adams",
+        rtol: float | None = None,
+        atol: float | None = None,
+        max_num_steps: int = 200_000,
+    ):
         if method not in _CVODES_METHODS:
             raise ValueError(f"method must be one of {list(_CVODES_METHODS)}, got {method!r}.")
         if not p["geometric_stiffening"]:
-            raise ValueError("The CasADi peer models geometric stiffening; use numbers that keep it.")
+            raise ValueError(
+                "The CasADi peer models geometric stiffening; use numbers that keep it."
+            )
         self.p = p
         self.fea_v = BeamFEA(p)
-        self.fea_w = BeamFEA({**p, "n_modes": p["n_modes_out"],
-                              "inertia_ref": p["inertia_ref"] * p["bending_inertia_ratio"]})
+        self.fea_w = BeamFEA(
+            {
+                **p,
+                "n_modes": p["n_modes_out"],
+                "inertia_ref": p["inertia_ref"] * p["bending_inertia_ratio"],
+            }
+        )
         self.nv, self.nw = self.fea_v.n_modes, self.fea_w.n_modes
         self.n_sections = self.fea_v.n_sections
         self.n_design = self.n_sections + N_GAINS
@@ -426,8 +507,12 @@ class CasadiSpatialPeer:
         self.pieces = [(half, a, 0.0, a * half), (half, -a, a * half, -a * half)]
         if t_f > t_m:
             self.pieces.append((t_f - t_m, 0.0, 0.0, 0.0))
-        opts = {"abstol": p["atol"] if atol is None else atol, "reltol": p["rtol"] if rtol is None else rtol,
-                "max_num_steps": max_num_steps, **_CVODES_METHODS[method]}
+        opts = {
+            "abstol": p["atol"] if atol is None else atol,
+            "reltol": p["rtol"] if rtol is None else rtol,
+            "max_num_steps": max_num_steps,
+            **_CVODES_METHODS[method],
+        }
         self._integrator = ca.integrator("cvodes", "cvodes", dae, 0.0, 1.0, opts)
         gamma = ca.MX.sym("gamma", self.n_design)
         j, zf = self.objective(gamma, final_state=True)
@@ -441,7 +526,9 @@ class CasadiSpatialPeer:
         if self._forward is None:
             g = ca.MX.sym("gamma", self.n_design)
             fwd = self.cost.forward(self.n_design)
-            self._forward = ca.Function("J_fwd", [g], [fwd(g, self.cost(g), ca.DM.eye(self.n_design)).T])
+            self._forward = ca.Function(
+                "J_fwd", [g], [fwd(g, self.cost(g), ca.DM.eye(self.n_design)).T]
+            )
         return self._forward(gamma)
 
     def initial_state(self) -> np.ndarray:
@@ -452,7 +539,9 @@ class CasadiSpatialPeer:
         n0 = math.sqrt(p["mu"] / r0**3)
         c_eb = euler321_matrix(p["roll0"], p["pitch0"], p["theta0"])
         q0 = quaternion_of_matrix(c_eb)
-        omega0 = c_eb.T @ np.array([0.0, 0.0, n0]) + np.array([p["roll_rate0"], p["pitch_rate0"], p["theta_rate0"]])
+        omega0 = c_eb.T @ np.array([0.0, 0.0, n0]) + np.array(
+            [p["roll_rate0"], p["pitch_rate0"], p["theta_rate0"]]
+        )
         r, v = [r0, 0.0, 0.0], [0.0, r0 * n0, 0.0]
         eta = [*p["eta0"], *p["eta0_out"]]
         eta_dot = [*p["eta_rate0"], *p["eta_rate0_out"]]
@@ -472,7 +561,9 @@ class CasadiSpatialPeer:
         beam = self.beam_parameters(xi)
         z = ca.DM(self.initial_state())
         for length, alpha, rate0, change in self.pieces:
-            z = self._integrator(x0=z, p=ca.vertcat(beam, gains, alpha, rate0, change, length))["xf"]
+            z = self._integrator(x0=z, p=ca.vertcat(beam, gains, alpha, rate0, change, length))[
+                "xf"
+            ]
         integrals = z[-3:] * ca.DM(self.scales[-3:])
         beam_mass = p["density"] * p["area_ref"] * p["beam_length"] / n * ca.sum1(xi)
         j = p["mass_weight"] * beam_mass + 0.5 * (

@@ -20,9 +20,13 @@ N_GAINS = 4  # G1, G2 (attitude, on the hub) and G3, G4 (tip force): the feedbac
 def _check_modelled(p: dict) -> None:
     """Raise ValueError on numbers this peer does not model."""
     if any(p["eta0"]) or any(p["eta_rate0"]):
-        raise ValueError("The NumPy peer starts with the modes at rest: eta0 and eta_rate0 must be zero.")
+        raise ValueError(
+            "The NumPy peer starts with the modes at rest: eta0 and eta_rate0 must be zero."
+        )
     if p["control_cost"] != "feedback" or not p["geometric_stiffening"]:
-        raise ValueError("The NumPy peer models control_cost 'feedback' with geometric stiffening only.")
+        raise ValueError(
+            "The NumPy peer models control_cost 'feedback' with geometric stiffening only."
+        )
 
 
 class PeerModel:
@@ -34,10 +38,29 @@ class PeerModel:
         h = p["beam_length"] / n_el
         ei = p["youngs_modulus"] * p["inertia_ref"] * np.repeat(xi, p["elements_per_section"])
         rho_a = p["density"] * p["area_ref"] * np.repeat(xi, p["elements_per_section"])
-        k_e = np.array([[12, 6 * h, -12, 6 * h], [6 * h, 4 * h * h, -6 * h, 2 * h * h],
-                        [-12, -6 * h, 12, -6 * h], [6 * h, 2 * h * h, -6 * h, 4 * h * h]]) / h**3
-        m_e = np.array([[156, 22 * h, 54, -13 * h], [22 * h, 4 * h * h, 13 * h, -3 * h * h],
-                        [54, 13 * h, 156, -22 * h], [-13 * h, -3 * h * h, -22 * h, 4 * h * h]]) * h / 420
+        k_e = (
+            np.array(
+                [
+                    [12, 6 * h, -12, 6 * h],
+                    [6 * h, 4 * h * h, -6 * h, 2 * h * h],
+                    [-12, -6 * h, 12, -6 * h],
+                    [6 * h, 2 * h * h, -6 * h, 4 * h * h],
+                ]
+            )
+            / h**3
+        )
+        m_e = (
+            np.array(
+                [
+                    [156, 22 * h, 54, -13 * h],
+                    [22 * h, 4 * h * h, 13 * h, -3 * h * h],
+                    [54, 13 * h, 156, -22 * h],
+                    [-13 * h, -3 * h * h, -22 * h, 4 * h * h],
+                ]
+            )
+            * h
+            / 420
+        )
         n_dof = 2 * (n_el + 1)
         K, M = np.zeros((n_dof, n_dof)), np.zeros((n_dof, n_dof))
         for e in range(n_el):
@@ -50,8 +73,22 @@ class PeerModel:
         phi = np.vstack([np.zeros((2, p["n_modes"])), vec])
 
         def shape_fns(s):
-            n = np.array([1 - 3 * s**2 + 2 * s**3, h * (s - 2 * s**2 + s**3), 3 * s**2 - 2 * s**3, h * (s**3 - s**2)])
-            dn = np.array([(-6 * s + 6 * s**2) / h, 1 - 4 * s + 3 * s**2, (6 * s - 6 * s**2) / h, 3 * s**2 - 2 * s])
+            n = np.array(
+                [
+                    1 - 3 * s**2 + 2 * s**3,
+                    h * (s - 2 * s**2 + s**3),
+                    3 * s**2 - 2 * s**3,
+                    h * (s**3 - s**2),
+                ]
+            )
+            dn = np.array(
+                [
+                    (-6 * s + 6 * s**2) / h,
+                    1 - 4 * s + 3 * s**2,
+                    (6 * s - 6 * s**2) / h,
+                    3 * s**2 - 2 * s,
+                ]
+            )
             return n, dn
 
         gx, gw = np.polynomial.legendre.leggauss(p["quadrature_points"])
@@ -96,10 +133,15 @@ class PeerModel:
         d_eta = np.einsum("ab,pbj->paj", rot, np.stack([-g_eta, shape], 1))
         n = len(x)
         jac = np.concatenate([np.broadcast_to(np.eye(2), (n, 2, 2)), perp[:, :, None], d_eta], -1)
-        conv_local = np.stack([
-            -np.einsum("pij,i,j->p", g, eta_dot, eta_dot) - 2 * psi_dot * y_dot - psi_dot**2 * big_x,
-            2 * psi_dot * x_dot - psi_dot**2 * big_y,
-        ], -1)
+        conv_local = np.stack(
+            [
+                -np.einsum("pij,i,j->p", g, eta_dot, eta_dot)
+                - 2 * psi_dot * y_dot
+                - psi_dot**2 * big_x,
+                2 * psi_dot * x_dot - psi_dot**2 * big_y,
+            ],
+            -1,
+        )
         return pos, jac, conv_local @ rot.T
 
     def accelerations(self, r, v, psi, psi_dot, eta, eta_dot, torque, force, rigid=False):
@@ -121,7 +163,14 @@ class PeerModel:
         if not rigid:
             rhs[3:] -= self.omega**2 * eta
             tpos, tjac, _ = self._terms(
-                r, psi, psi_dot, eta, eta_dot, np.array([p["beam_length"]]), self.psi_tip[None], self.g_tip[None]
+                r,
+                psi,
+                psi_dot,
+                eta,
+                eta_dot,
+                np.array([p["beam_length"]]),
+                self.psi_tip[None],
+                self.g_tip[None],
             )
             theta = self.slope_tip @ eta
             c, s = np.cos(psi), np.sin(psi)
@@ -169,30 +218,48 @@ def peer_cost(gamma, p: dict, rtol=1e-10, atol=1e-12, return_steps=False):
         torque = t_rb - g1 * err - g2 * err_dot
         force = -g3 * (model.psi_tip @ eta) - g4 * (model.psi_tip @ eta_dot)
         acc = model.accelerations(r, v, psi, psi_dot, eta, eta_dot, torque, force)
-        acc_ref = model.accelerations(ref[0:2], ref[3:5], ref[2], ref[5], None, None, t_rb, 0.0, rigid=True)
-        costs = [eta_dot @ eta_dot + np.sum((model.omega * eta) ** 2), (torque - t_rb) ** 2 + (lever * force) ** 2,
-                 err**2 + err_dot**2]
-        return np.concatenate([v, [psi_dot], eta_dot, acc[:2], [acc[2]], acc[3:],
-                               ref[3:5], [ref[5]], acc_ref, costs])
+        acc_ref = model.accelerations(
+            ref[0:2], ref[3:5], ref[2], ref[5], None, None, t_rb, 0.0, rigid=True
+        )
+        costs = [
+            eta_dot @ eta_dot + np.sum((model.omega * eta) ** 2),
+            (torque - t_rb) ** 2 + (lever * force) ** 2,
+            err**2 + err_dot**2,
+        ]
+        return np.concatenate(
+            [v, [psi_dot], eta_dot, acc[:2], [acc[2]], acc[3:], ref[3:5], [ref[5]], acc_ref, costs]
+        )
 
     r0, n0 = p["orbit_radius"], np.sqrt(p["mu"] / p["orbit_radius"] ** 3)
     hub0 = [r0, 0.0, p["theta0"]]
     rates0 = [0.0, r0 * n0, n0 + p["theta_rate0"]]
     y = np.array(hub0 + [0.0] * nu + rates0 + [0.0] * nu + hub0 + rates0 + [0.0, 0.0, 0.0])
-    scale = np.concatenate([[r0, r0, 1.0], np.full(nu, 1e-3), [1.0, 1.0, 1e-2], np.full(nu, 1e-3),
-                            [r0, r0, 1.0, 1.0, 1.0, 1e-2], [1e-3, 1e-2, 1e-3]])
+    scale = np.concatenate(
+        [
+            [r0, r0, 1.0],
+            np.full(nu, 1e-3),
+            [1.0, 1.0, 1e-2],
+            np.full(nu, 1e-3),
+            [r0, r0, 1.0, 1.0, 1.0, 1e-2],
+            [1e-3, 1e-2, 1e-3],
+        ]
+    )
     tm = p["slew_time"]
     pieces = [(0.0, tm / 2, t_star), (tm / 2, tm, -t_star), (tm, p["t_final"], 0.0)]
     steps = 0
     for t0, t1, t_rb in pieces:
         if t1 <= t0:
             continue
-        sol = scipy.integrate.solve_ivp(rhs, (t0, t1), y, method="DOP853", rtol=rtol, atol=atol * scale, args=(t_rb,))
+        sol = scipy.integrate.solve_ivp(
+            rhs, (t0, t1), y, method="DOP853", rtol=rtol, atol=atol * scale, args=(t_rb,)
+        )
         if not sol.success:
             raise RuntimeError(f"peer solve failed: {sol.message}")
         y, steps = sol.y[:, -1], steps + sol.t.size - 1
     q_int, r_int, s_int = y[-3:]
-    j = p["mass_weight"] * model.mass + 0.5 * (p["w_q"] * q_int + p["w_r"] * r_int + p["w_s"] * s_int)
+    j = p["mass_weight"] * model.mass + 0.5 * (
+        p["w_q"] * q_int + p["w_r"] * r_int + p["w_s"] * s_int
+    )
     return (j, steps) if return_steps else j
 
 

@@ -43,7 +43,12 @@ class ProjectedBFGS(TwoMetricSettings, AbstractOptimizer):
         return problem.value_and_grad(z)
 
     def init(self, problem: Problem, z, f, g) -> dict:
-        return {"z": floats(z), "f": f, "g": floats(g), "hessian": self._identity_metric(g, len(z)).tolist()}
+        return {
+            "z": floats(z),
+            "f": f,
+            "g": floats(g),
+            "hessian": self._identity_metric(g, len(z)).tolist(),
+        }
 
     def step(self, problem: Problem, state: dict) -> tuple[dict, StopReason | None]:
         z, g, f = np.array(state["z"]), np.array(state["g"]), state["f"]
@@ -61,4 +66,9 @@ class ProjectedBFGS(TwoMetricSettings, AbstractOptimizer):
         if sy > 1e-12 * float(np.linalg.norm(s) * np.linalg.norm(y)):
             hs = hessian @ s
             hessian = hessian - np.outer(hs, hs) / float(s @ hs) + np.outer(y, y) / sy
-        return {"z": floats(trial), "f": f_new, "g": floats(g_new), "hessian": hessian.tolist()}, None
+        return {
+            "z": floats(trial),
+            "f": f_new,
+            "g": floats(g_new),
+            "hessian": hessian.tolist(),
+        }, None

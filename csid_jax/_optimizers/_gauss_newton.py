@@ -78,7 +78,9 @@ class ProjectedGaussNewton(TwoMetricSettings, AbstractOptimizer):
         if gauss_newton is None:  # started from J and its gradient alone
             f, g, gauss_newton = self.evaluate(problem, z)
             if not math.isfinite(f):
-                raise RuntimeError(f"The Gauss-Newton evaluation of the initial design failed: {problem.last_failure}")
+                raise RuntimeError(
+                    f"The Gauss-Newton evaluation of the initial design failed: {problem.last_failure}"
+                )
         return {
             "z": floats(z),
             "f": f,

@@ -21,7 +21,14 @@ def bounded(d, max_step: float):
 
 
 def armijo_backtrack(
-    problem: Problem, z, g, reference: float, path, armijo: float, max_backtracks: int, evaluate=None
+    problem: Problem,
+    z,
+    g,
+    reference: float,
+    path,
+    armijo: float,
+    max_backtracks: int,
+    evaluate=None,
 ):
     """Halve t from 1 until J(path(t)) <= reference + armijo g.(path(t) - z).
 

@@ -62,7 +62,9 @@ def minimize(
             objective.progress = None
 
 
-def _run(problem, optimizer, z0, max_iter, gtol, state, callback, stop, verbose) -> OptimizationRecord:
+def _run(
+    problem, optimizer, z0, max_iter, gtol, state, callback, stop, verbose
+) -> OptimizationRecord:
     layout = problem.design
     seen = len(problem.failures)  # failures of earlier runs on this problem are not ours
 
@@ -100,7 +102,9 @@ def _run(problem, optimizer, z0, max_iter, gtol, state, callback, stop, verbose)
         first = optimizer.evaluate(problem, z)
         f, g = first[0], first[1]
         if not math.isfinite(f):
-            raise RuntimeError(f"The evaluation of the initial design failed: {problem.last_failure}")
+            raise RuntimeError(
+                f"The evaluation of the initial design failed: {problem.last_failure}"
+            )
         opt_state = optimizer.init(problem, z, *first)
         record = OptimizationRecord(
             optimizer=optimizer.name,
@@ -108,7 +112,14 @@ def _run(problem, optimizer, z0, max_iter, gtol, state, callback, stop, verbose)
             gains={"names": list(layout.gain_names), "units": list(layout.gain_units)},
             iteration=0,
             state=opt_state,
-            history=[{"f": f, "pg_norm": problem.projected_gradient_norm(z, g), "z": floats(z), "time": 0.0}],
+            history=[
+                {
+                    "f": f,
+                    "pg_norm": problem.projected_gradient_norm(z, g),
+                    "z": floats(z),
+                    "time": 0.0,
+                }
+            ],
             elapsed=time.perf_counter() - start,
             failures=[],
             reason=None,
@@ -152,5 +163,7 @@ def _run(problem, optimizer, z0, max_iter, gtol, state, callback, stop, verbose)
             finish_check(record)
         emit(record, during)
     if "slew" not in record:  # a finished record saved before the check existed
-        record["slew"] = problem.objective.slew(layout.from_scaled(np.asarray(record["state"]["z"])))
+        record["slew"] = problem.objective.slew(
+            layout.from_scaled(np.asarray(record["state"]["z"]))
+        )
     return record

@@ -62,7 +62,9 @@ class OptaxProjected(AbstractOptimizer):
         leaves = [jnp.asarray(v, dtype=t.dtype) for v, t in zip(state["opt_state"], template)]
         opt_state = jax.tree_util.tree_unflatten(treedef, leaves)
         updates, opt_state = opt.update(jnp.asarray(g), opt_state, jnp.asarray(z))
-        retried = retry_halving(problem, lambda scale: z + scale * np.asarray(updates), state["scale"])
+        retried = retry_halving(
+            problem, lambda scale: z + scale * np.asarray(updates), state["scale"]
+        )
         if not isinstance(retried, tuple):
             return state, retried
         trial, f_new, g_new, scale = retried

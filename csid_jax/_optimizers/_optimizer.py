@@ -53,7 +53,9 @@ class AbstractOptimizer(abc.ABC):
     def terminate(self, problem: Problem, state: dict, gtol: float) -> StopReason | None:
         """Converged when the projected-gradient norm |P(z - g) - z|_inf <= `gtol`."""
         z, g = np.asarray(state["z"]), np.asarray(state["g"])
-        return StopReason.GRADIENT_TOLERANCE if problem.projected_gradient_norm(z, g) <= gtol else None
+        return (
+            StopReason.GRADIENT_TOLERANCE if problem.projected_gradient_norm(z, g) <= gtol else None
+        )
 
 
 def floats(x) -> list[float]:

@@ -38,7 +38,11 @@ class PaperDescent(AbstractOptimizer):
 
     def step(self, problem: Problem, state: dict) -> tuple[dict, StopReason | None]:
         z, g = np.array(state["z"]), np.array(state["g"])
-        retried = retry_halving(problem, lambda scale: z - self.step_size * scale * g / np.sum(np.abs(g)), state["scale"])
+        retried = retry_halving(
+            problem,
+            lambda scale: z - self.step_size * scale * g / np.sum(np.abs(g)),
+            state["scale"],
+        )
         if not isinstance(retried, tuple):
             return state, retried
         trial, f_new, g_new, scale = retried

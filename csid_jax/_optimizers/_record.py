@@ -79,7 +79,10 @@ class OptimizationRecord(dict):
         names = self.get("gains", {"names": PLANAR_GAINS, "units": PLANAR_GAIN_UNITS})
         if len(gains) != len(names["names"]):
             return " ".join(f"{g:.4g}" for g in gains)
-        return ", ".join(f"{n} = {g:.4g} {u}" for n, g, u in zip(names["names"], gains, names["units"], strict=True))
+        return ", ".join(
+            f"{n} = {g:.4g} {u}"
+            for n, g, u in zip(names["names"], gains, names["units"], strict=True)
+        )
 
     def summary(self) -> str:
         """A few lines: iterations and stop reason, J, the design in physical units, counts."""
@@ -89,8 +92,13 @@ class OptimizationRecord(dict):
             [
                 f"{self['optimizer']}: {self['iteration']} iterations, {reason}",
                 f"  J = {first['f']:.6g} -> {self['J']:.6g} (projected-gradient norm {last['pg_norm']:.2e})",
-                "  areas xi, root to tip: " + " ".join(f"{x:.4g}" for x in self.xi)
-                + ("" if self.get("beam_mass") is None else f" (beam mass {self['beam_mass']:.4g} kg)"),
+                "  areas xi, root to tip: "
+                + " ".join(f"{x:.4g}" for x in self.xi)
+                + (
+                    ""
+                    if self.get("beam_mass") is None
+                    else f" (beam mass {self['beam_mass']:.4g} kg)"
+                ),
                 f"  gains: {self._gains_text()}",
                 f"  evaluations: {self['n_values']} J, {self['n_gradients']} J + gradient, "
                 f"{self['n_failures']} failed trials; {self['elapsed']:.3g} s",
@@ -108,7 +116,9 @@ def print_progress(record: OptimizationRecord, failures: list[dict]) -> None:
     """The verbose lines of [`csid_jax.minimize`][]: a header at the start, each failed
     trial, one line per iteration and the stop reason."""
     if record["iteration"] == 0 and len(record["history"]) == 1:
-        print(f"{'iter':>5} {'J':>14} {'pg norm':>9} {'J calls':>8} {'grads':>6} {'failed':>6} {'time s':>8}")
+        print(
+            f"{'iter':>5} {'J':>14} {'pg norm':>9} {'J calls':>8} {'grads':>6} {'failed':>6} {'time s':>8}"
+        )
     for failure in failures:
         print(f"      failed trial (iteration {failure['iteration']}): {failure['why']}")
     last = record["history"][-1]

@@ -12,8 +12,20 @@ from .._arguments import count, kind, real
 from .._problem._problem import Problem
 from ._registry import OPTIMIZERS
 
-_RECORD_KEYS = ("optimizer", "iteration", "state", "history", "n_values", "n_gradients", "n_failures", "reason")
-_PROBLEM_KEYS = ("n_sections", "constraint")  # compared whole; the objective's entries field by field
+_RECORD_KEYS = (
+    "optimizer",
+    "iteration",
+    "state",
+    "history",
+    "n_values",
+    "n_gradients",
+    "n_failures",
+    "reason",
+)
+_PROBLEM_KEYS = (
+    "n_sections",
+    "constraint",
+)  # compared whole; the objective's entries field by field
 
 
 def problem_differences(saved: dict, now: dict) -> list[str]:
@@ -24,11 +36,17 @@ def problem_differences(saved: dict, now: dict) -> list[str]:
     for key in _PROBLEM_KEYS:
         if saved.get(key) != now[key]:
             out.append(f"{key}: {saved.get(key)} -> {now[key]}")
-    keys = [k for k in now if k not in _PROBLEM_KEYS] + [k for k in saved if k not in now and k not in _PROBLEM_KEYS]
+    keys = [k for k in now if k not in _PROBLEM_KEYS] + [
+        k for k in saved if k not in now and k not in _PROBLEM_KEYS
+    ]
     for key in keys:
         before, after = saved.get(key), now.get(key)
         if isinstance(before, dict) and isinstance(after, dict):
-            out += [f"{key}.{k}: {before[k]!r} -> {after[k]!r}" for k in after if k in before and before[k] != after[k]]
+            out += [
+                f"{key}.{k}: {before[k]!r} -> {after[k]!r}"
+                for k in after
+                if k in before and before[k] != after[k]
+            ]
         elif before != after:
             out.append(f"{key}: {_brief(before)} -> {_brief(after)}")
     return out
@@ -44,13 +62,23 @@ def check_optimizer(optimizer) -> None:
     if isinstance(optimizer, type | str):
         by_class = {cls: name for name, cls in OPTIMIZERS.items()}
         name = optimizer if isinstance(optimizer, str) else by_class.get(optimizer)
-        what = f"the name {optimizer!r}" if isinstance(optimizer, str) else f"the class {optimizer.__name__}"
-        make = f"cj.OPTIMIZERS[{name!r}]()" if name in OPTIMIZERS else "an instance, e.g. cj.ProjectedGaussNewton()"
+        what = (
+            f"the name {optimizer!r}"
+            if isinstance(optimizer, str)
+            else f"the class {optimizer.__name__}"
+        )
+        make = (
+            f"cj.OPTIMIZERS[{name!r}]()"
+            if name in OPTIMIZERS
+            else "an instance, e.g. cj.ProjectedGaussNewton()"
+        )
         raise TypeError(
             f"minimize: optimizer must be an optimizer instance, got {what}; pass {make} (settings as its "
             f"arguments). cj.OPTIMIZERS maps the names {', '.join(map(repr, OPTIMIZERS))} to their classes."
         )
-    missing = [m for m in ("name", "evaluate", "init", "step", "terminate") if not hasattr(optimizer, m)]
+    missing = [
+        m for m in ("name", "evaluate", "init", "step", "terminate") if not hasattr(optimizer, m)
+    ]
     if missing:
         raise TypeError(
             f"minimize: optimizer must be a csid_jax optimizer (see cj.AbstractOptimizer and cj.OPTIMIZERS), "
@@ -73,7 +101,9 @@ def check_run(problem, optimizer, z0, state, max_iter, gtol, callback, stop):
         raise ValueError(f"minimize: gtol must be a finite number >= 0, got {gtol!r}.")
     for name, f in (("callback", callback), ("stop", stop)):
         if f is not None and not callable(f):
-            raise TypeError(f"minimize: {name} must be a function of the record or None, got {kind(f)}.")
+            raise TypeError(
+                f"minimize: {name} must be a function of the record or None, got {kind(f)}."
+            )
     if state is not None:
         check_resume(problem, optimizer, state)
         return None, max_iter
@@ -86,7 +116,9 @@ def check_run(problem, optimizer, z0, state, max_iter, gtol, callback, stop):
     try:
         z = np.asarray(z0, dtype=np.float64)
     except (TypeError, ValueError):
-        raise TypeError(f"minimize: z0 must be an array of {layout.size} numbers, got {kind(z0)}.") from None
+        raise TypeError(
+            f"minimize: z0 must be an array of {layout.size} numbers, got {kind(z0)}."
+        ) from None
     if z.ndim != 1 or z.size != layout.size:
         raise ValueError(
             f"minimize: z0 must have shape ({layout.size},) = n_sections areas + {layout.n_gains} log-gains, "

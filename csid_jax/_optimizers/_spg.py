@@ -57,7 +57,13 @@ class SpectralProjectedGradient(AbstractOptimizer):
         # Shrinking d keeps z + t d feasible: it stays on the segment to P(z - alpha g).
         d = bounded(problem.project(z - alpha * g) - z, self.max_step)
         accepted = armijo_backtrack(
-            problem, z, g, max(state["recent"]), lambda t: z + t * d, self.armijo, self.max_backtracks
+            problem,
+            z,
+            g,
+            max(state["recent"]),
+            lambda t: z + t * d,
+            self.armijo,
+            self.max_backtracks,
         )
         if not isinstance(accepted, tuple):
             return state, accepted
@@ -66,4 +72,10 @@ class SpectralProjectedGradient(AbstractOptimizer):
         sy = float(s @ y)
         alpha = float(s @ s) / sy if sy > 0 else self.alpha_max
         recent = (state["recent"] + [f_new])[-self.memory :]
-        return {"z": floats(trial), "f": f_new, "g": floats(g_new), "alpha": alpha, "recent": recent}, None
+        return {
+            "z": floats(trial),
+            "f": f_new,
+            "g": floats(g_new),
+            "alpha": alpha,
+            "recent": recent,
+        }, None

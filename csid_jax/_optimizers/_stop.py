@@ -31,7 +31,9 @@ class MassRayStop:
     def __post_init__(self):
         check_count(self, "every")
         if not self.factor > 1:
-            raise ValueError(f"MassRayStop.factor must be > 1 (a heavier design), got {self.factor!r}.")
+            raise ValueError(
+                f"MassRayStop.factor must be > 1 (a heavier design), got {self.factor!r}."
+            )
 
     def __call__(self, record: dict) -> StopReason | None:
         if record["iteration"] % self.every:

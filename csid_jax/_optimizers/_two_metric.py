@@ -97,13 +97,22 @@ def two_metric_search(problem: Problem, z, g, f, metric, evaluate, settings: Two
     accepted = None
     if float(g @ d) < 0:
         accepted = armijo_backtrack(
-            problem, z, g, f, lambda t: problem.project(z + t * d), settings.armijo, settings.max_backtracks, evaluate
+            problem,
+            z,
+            g,
+            f,
+            lambda t: problem.project(z + t * d),
+            settings.armijo,
+            settings.max_backtracks,
+            evaluate,
         )
     if isinstance(accepted, tuple):
         return accepted, False
     # The metric has gone bad (or the active set changed under it): a projected-
     # gradient step with a scaled identity.
-    d = bounded(problem.project(z - g / identity_scale(g, settings.first_step)) - z, settings.max_step)
+    d = bounded(
+        problem.project(z - g / identity_scale(g, settings.first_step)) - z, settings.max_step
+    )
     accepted = armijo_backtrack(
         problem, z, g, f, lambda t: z + t * d, settings.armijo, settings.max_backtracks, evaluate
     )

@@ -21,7 +21,9 @@ def _gain_scales(scenario: Scenario) -> Float[Array, " n_gains"]:
     return jnp.stack([inertia / t_m**2, inertia / t_m, omega**2 / tip**2, omega / tip**2])
 
 
-def starting_gains(scenario: Scenario, reference: Scenario | None = None) -> Float[Array, " n_gains"]:
+def starting_gains(
+    scenario: Scenario, reference: Scenario | None = None
+) -> Float[Array, " n_gains"]:
     """The paper's starting gains (Table 2) carried over to `scenario`.
 
     They keep, for the uniform design, what the gains do on the `reference` spacecraft

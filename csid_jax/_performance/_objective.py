@@ -30,7 +30,9 @@ from ._sensitivity import sensitivities
 
 def _scaled_objective(z, scenario, step_budget=None):
     """`(J, num_steps)` at scaled design z; NaN J if the solve failed or ran out of budget."""
-    terms = cost_breakdown(scenario.design.from_scaled(z), scenario, throw=False, step_budget=step_budget)
+    terms = cost_breakdown(
+        scenario.design.from_scaled(z), scenario, throw=False, step_budget=step_budget
+    )
     return terms.total, terms.num_steps
 
 
@@ -80,7 +82,9 @@ class PerformanceObjective(AbstractObjective):
                 f"cj.load_scenario(path) for a TOML file), got {kind(scenario)}."
             )
         factor = None if trial_step_factor is None else real(trial_step_factor)
-        if trial_step_factor is not None and not (factor is not None and factor >= 1 and math.isfinite(factor)):
+        if trial_step_factor is not None and not (
+            factor is not None and factor >= 1 and math.isfinite(factor)
+        ):
             raise ValueError(
                 f"PerformanceObjective.trial_step_factor must be a finite number >= 1 or None, got {trial_step_factor!r}."
             )
@@ -110,7 +114,9 @@ class PerformanceObjective(AbstractObjective):
 
     def value(self, z):
         budget = self.step_budget()
-        f, steps = self._call("J", _value, jnp.asarray(z), self.scenario, jnp.asarray(budget, dtype=jnp.int32))
+        f, steps = self._call(
+            "J", _value, jnp.asarray(z), self.scenario, jnp.asarray(budget, dtype=jnp.int32)
+        )
         if not math.isfinite(float(f)) and int(steps) >= budget:
             if budget < self.scenario.max_steps:
                 raise EvaluationFailed(
@@ -121,21 +127,27 @@ class PerformanceObjective(AbstractObjective):
         return f
 
     def value_and_grad(self, z) -> tuple:
-        (f, steps), g = self._call("the gradient of J", _value_and_grad, jnp.asarray(z), self.scenario)
+        (f, steps), g = self._call(
+            "the gradient of J", _value_and_grad, jnp.asarray(z), self.scenario
+        )
         self._check_solved(z, f, steps, self.scenario.max_steps)
         self.reference_steps = int(steps)
         return f, g
 
     def value_grad_hessian(self, z) -> tuple:
         """`(J, dJ/dz, Gauss-Newton matrix in z)` from one forward-sensitivity solve."""
-        f, g, h, steps = self._call("the sensitivities of J", _value_grad_hessian, jnp.asarray(z), self.scenario)
+        f, g, h, steps = self._call(
+            "the sensitivities of J", _value_grad_hessian, jnp.asarray(z), self.scenario
+        )
         self._check_solved(z, f, steps, self.scenario.max_steps)
         self.reference_steps = int(steps)
         return f, g, h
 
     def value_grad_exact_hessian(self, z) -> tuple:
         """`(J, dJ/dz, d^2J/dz^2)`, the exact Hessian in z of the discrete solution."""
-        f, g, h, steps = self._call("the Hessian of J", _value_grad_exact_hessian, jnp.asarray(z), self.scenario)
+        f, g, h, steps = self._call(
+            "the Hessian of J", _value_grad_exact_hessian, jnp.asarray(z), self.scenario
+        )
         self._check_solved(z, f, steps, self.scenario.max_steps)
         self.reference_steps = int(steps)
         return f, g, h
@@ -157,7 +169,9 @@ class PerformanceObjective(AbstractObjective):
                 f"its log-gains log G must lie within +-{LOG_GAIN_LIMIT:g} (gains e^+-{LOG_GAIN_LIMIT:g}), "
                 f"got {log_gains}"
             )
-        return start_failure(self.design.from_scaled(np.asarray(z, dtype=np.float64)), self.scenario)
+        return start_failure(
+            self.design.from_scaled(np.asarray(z, dtype=np.float64)), self.scenario
+        )
 
     def slew(self, gamma) -> dict | None:
         """[`csid_jax.slew_check`][] of `gamma` as a dict; None if the check fails."""

@@ -124,11 +124,15 @@ def performance_index(
 
     **Returns:** J, a scalar (dimensionless).
     """
-    return cost_breakdown(gamma, scenario, adjoint=adjoint, throw=throw, step_budget=step_budget).total
+    return cost_breakdown(
+        gamma, scenario, adjoint=adjoint, throw=throw, step_budget=step_budget
+    ).total
 
 
 def calibrate_weights(
-    scenario: Scenario, gamma: Float[Array, " n_design"] | None = None, target: float = PAPER_J0_CASE1
+    scenario: Scenario,
+    gamma: Float[Array, " n_design"] | None = None,
+    target: float = PAPER_J0_CASE1,
 ) -> Scenario:
     """Weights making each integral term of J equal `target / 3` at design `gamma`.
 
@@ -160,13 +164,22 @@ def calibrate_weights(
     Traced values are checked at run time.
     """
     if _is_concrete(target):
-        if isinstance(target, bool) or not np.ndim(target) == 0 or not np.isfinite(target) or not target > 0:
+        if (
+            isinstance(target, bool)
+            or not np.ndim(target) == 0
+            or not np.isfinite(target)
+            or not target > 0
+        ):
             raise ValueError(f"calibrate_weights: target must be a finite J > 0, got {target!r}.")
     else:
-        target = eqx.error_if(target, ~(jnp.isfinite(target) & (target > 0)), "calibrate_weights: target must be > 0.")
+        target = eqx.error_if(
+            target, ~(jnp.isfinite(target) & (target > 0)), "calibrate_weights: target must be > 0."
+        )
     scenario = scenario.checked()
     at_rest = [scenario.slew_angle, scenario.theta_rate0, scenario.eta0, scenario.eta_rate0]
-    if all(_is_concrete(x) for x in at_rest) and not any(np.any(np.asarray(x) != 0) for x in at_rest):
+    if all(_is_concrete(x) for x in at_rest) and not any(
+        np.any(np.asarray(x) != 0) for x in at_rest
+    ):
         raise ValueError(
             "calibrate_weights: Scenario.slew_angle is 0 and the spacecraft starts at rest, so only the "
             "gravity-gradient drift excites J's integral terms and the weights would be arbitrary; "
@@ -176,7 +189,11 @@ def calibrate_weights(
         gamma = scenario.design.join(jnp.ones(scenario.n_sections), jnp.asarray(PAPER_GAINS))
     terms = cost_breakdown(gamma, scenario)
     share = target / 3.0
-    weights = [2 * share / terms.q_integral, 2 * share / terms.r_integral, 2 * share / terms.s_integral]
+    weights = [
+        2 * share / terms.q_integral,
+        2 * share / terms.r_integral,
+        2 * share / terms.s_integral,
+    ]
     for name, weight in zip(("w_q", "w_r", "w_s"), weights):
         if _is_concrete(weight) and not (np.isfinite(weight) and weight > 0):
             raise ValueError(

@@ -95,9 +95,13 @@ def sensitivities(
     scenario = scenario.checked()
     scenario.design.check(gamma)
     gamma = jnp.asarray(gamma, dtype=jnp.float64)
-    directions = jnp.eye(gamma.shape[-1]) if directions is None else jnp.asarray(directions, jnp.float64)
+    directions = (
+        jnp.eye(gamma.shape[-1]) if directions is None else jnp.asarray(directions, jnp.float64)
+    )
     if directions.ndim != 2 or directions.shape[1] != gamma.shape[-1]:
-        raise ValueError(f"directions must have shape (k, {gamma.shape[-1]}), got {directions.shape}.")
+        raise ValueError(
+            f"directions must have shape (k, {gamma.shape[-1]}), got {directions.shape}."
+        )
     k = directions.shape[0]
 
     def field_arrays(g):
@@ -133,7 +137,11 @@ def sensitivities(
     gauss_newton = final[n + k * n :].reshape(k, k)
     if not throw:
         nan_if_failed = jnp.where(succeeded, 1.0, jnp.nan)
-        value, gradient, gauss_newton = value * nan_if_failed, gradient * nan_if_failed, gauss_newton * nan_if_failed
+        value, gradient, gauss_newton = (
+            value * nan_if_failed,
+            gradient * nan_if_failed,
+            gauss_newton * nan_if_failed,
+        )
     return Sensitivities(
         value=value,
         gradient=gradient,

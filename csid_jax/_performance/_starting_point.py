@@ -43,7 +43,9 @@ def starting_point(
             )
         areas = jnp.asarray(tailored, dtype=jnp.float64)
     else:
-        raise ValueError(f"starting_point: initial must be 'uniform' or 'tailored', got {initial!r}.")
+        raise ValueError(
+            f"starting_point: initial must be 'uniform' or 'tailored', got {initial!r}."
+        )
     gamma0 = scenario.design.join(areas, starting_gains(scenario))
     if calibrate:
         scenario = calibrate_weights(scenario, gamma0)

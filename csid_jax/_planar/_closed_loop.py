@@ -59,7 +59,9 @@ class StateLayout(AbstractStateLayout):
         sizes = (self.n_dof, self.n_dof, 3, 3, 3)
         shapes = tuple(jnp.shape(p) for p in parts)
         if shapes != tuple((n,) for n in sizes):
-            raise ValueError(f"StateLayout.join needs parts of lengths {sizes}, got shapes {shapes}.")
+            raise ValueError(
+                f"StateLayout.join needs parts of lengths {sizes}, got shapes {shapes}."
+            )
         return jnp.concatenate(parts)
 
 
@@ -70,7 +72,11 @@ def planar_initial_state(scenario: Scenario) -> Float[Array, " state"]:
     rigid_q = jnp.stack([s.orbit_radius, jnp.zeros(()), s.theta0])
     rigid_u = jnp.stack([jnp.zeros(()), orbit_rate, s.theta_rate0])
     return StateLayout(s.n_modes).join(
-        jnp.concatenate([rigid_q, s.eta0]), jnp.concatenate([rigid_u, s.eta_rate0]), rigid_q, rigid_u, jnp.zeros(3)
+        jnp.concatenate([rigid_q, s.eta0]),
+        jnp.concatenate([rigid_u, s.eta_rate0]),
+        rigid_q,
+        rigid_u,
+        jnp.zeros(3),
     )
 
 
@@ -113,7 +119,9 @@ def rigid_inertia(beam: BeamModel, scenario: Scenario) -> Float[Array, ""]:
     return scenario.hub_inertia + second - first**2 / total_mass
 
 
-def reference_torque_amplitude(scenario: Scenario, beam: BeamModel | None = None) -> Float[Array, ""]:
+def reference_torque_amplitude(
+    scenario: Scenario, beam: BeamModel | None = None
+) -> Float[Array, ""]:
     """T* = 4 dTheta I* / t_m^2 (N m): the bang-bang torque that turns a rigid body of
     inertia I* through dTheta = `slew_angle` in t_m, at rest at both ends.
 
@@ -124,7 +132,9 @@ def reference_torque_amplitude(scenario: Scenario, beam: BeamModel | None = None
     """
     if scenario.reference == "design":
         if beam is None:
-            raise ValueError('Scenario.reference = "design": the reference torque needs the design\'s beam model.')
+            raise ValueError(
+                'Scenario.reference = "design": the reference torque needs the design\'s beam model.'
+            )
         inertia = rigid_inertia(beam, scenario)
     else:
         inertia = nominal_rigid_inertia(scenario)

@@ -213,7 +213,11 @@ class FlexibleSpacecraft(eqx.Module):
         # (each small product compiled alone would cost a kernel launch of its own).
         x = jnp.stack([eta, eta_dot], 1)  # (modes, 2)
         pairs = jnp.stack(
-            [jnp.outer(a, b).ravel() for a, b in ((eta, eta), (eta, eta_dot), (eta_dot, eta), (eta_dot, eta_dot))], 1
+            [
+                jnp.outer(a, b).ravel()
+                for a, b in ((eta, eta), (eta, eta_dot), (eta_dot, eta), (eta_dot, eta_dot))
+            ],
+            1,
         )  # vec(a b^T), (modes^2, 4)
         lin = ig.linear @ x  # columns: eta, deta
         quad = ig.quadratic @ pairs  # columns: the four pairs above
@@ -284,7 +288,10 @@ class FlexibleSpacecraft(eqx.Module):
             first_order = gamma[0][0] * n00 + gamma[0][1] * (n01 + n10) + gamma[1][1] * n11
             # Second order with rho = (a, 0): its deflection terms are ~1e-3 of it.
             second_order = jnp.concatenate(
-                [jnp.stack([tau[0] * ig.second, tau[1] * ig.second, tau[1] * ig.third]), tau[1] * ig.a2_psi]
+                [
+                    jnp.stack([tau[0] * ig.second, tau[1] * ig.second, tau[1] * ig.third]),
+                    tau[1] * ig.a2_psi,
+                ]
             )
             tidal = k1 * first_order + k2 * second_order
         return mass_matrix, inertial + tidal

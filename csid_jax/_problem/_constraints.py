@@ -39,7 +39,9 @@ class ConstraintSet(eqx.Module):
             if isinstance(value, jax.core.Tracer):
                 continue
             if isinstance(value, bool | str) or np.ndim(value) != 0 or not np.isreal(value):
-                raise TypeError(f"ConstraintSet.{name} must be a number, got {type(value).__name__} {value!r}.")
+                raise TypeError(
+                    f"ConstraintSet.{name} must be a number, got {type(value).__name__} {value!r}."
+                )
             concrete[name] = float(value)
         if len(concrete) == len(values):
             if not 0 < concrete["xi_floor"] <= concrete["xi_min"] < concrete["xi_max"]:
@@ -48,7 +50,9 @@ class ConstraintSet(eqx.Module):
                     f"xi_min = {xi_min!r}, xi_max = {xi_max!r}."
                 )
             if not (np.isfinite(concrete["area_sum"]) and concrete["area_sum"] > 0):
-                raise ValueError(f"ConstraintSet.area_sum must be a finite sum(xi) > 0, got {area_sum!r}.")
+                raise ValueError(
+                    f"ConstraintSet.area_sum must be a finite sum(xi) > 0, got {area_sum!r}."
+                )
         self.label = label
         self.xi_min = jnp.asarray(xi_min, dtype=jnp.float64)
         self.xi_max = jnp.asarray(xi_max, dtype=jnp.float64)
@@ -93,7 +97,9 @@ class ConstraintSet(eqx.Module):
         else:  # traced (inside jit): the same check, at run time
             infeasible = (target < lower * n) | (target > upper * n)
             xi = eqx.error_if(
-                xi, infeasible, "ConstraintSet: the mass equality sum(xi) = area_sum is infeasible with the bounds."
+                xi,
+                infeasible,
+                "ConstraintSet: the mass equality sum(xi) = area_sum is infeasible with the bounds.",
             )
         # Bracket: at lam_lo every xi is at its upper bound (or the sum exceeds target),
         # at lam_hi every xi is at its lower bound.

@@ -60,7 +60,9 @@ class AbstractObjective(abc.ABC):
     def value_grad_exact_hessian(self, z) -> tuple:
         """`(J, dJ/dz, d^2J/dz^2)` at `z` (what [`csid_jax.ProjectedNewton`][] uses). Not
         abstract: an objective without second derivatives raises `NotImplementedError`."""
-        raise NotImplementedError(f"{type(self).__name__} offers no exact Hessian (value_grad_exact_hessian).")
+        raise NotImplementedError(
+            f"{type(self).__name__} offers no exact Hessian (value_grad_exact_hessian)."
+        )
 
     @abc.abstractmethod
     def beam_mass(self, xi) -> float:
@@ -110,7 +112,9 @@ def first_call(progress: Callable[[str], None] | None, what: str, inputs, functi
     if key in _COMPILED:
         return function(*args)
     if progress is not None:
-        progress(f"compiling {what} for this scenario (its first call in this process; minutes for a 3-D one) ...")
+        progress(
+            f"compiling {what} for this scenario (its first call in this process; minutes for a 3-D one) ..."
+        )
     start = time.perf_counter()
     out = jax.block_until_ready(function(*args))
     _COMPILED.add(key)

@@ -63,14 +63,20 @@ class Problem:
         designs (see [`csid_jax.PerformanceObjective`][]); an objective carries its own.
     """
 
-    def __init__(self, objective, constraint: ConstraintSet, *, trial_step_factor: float | None = 2.0):
+    def __init__(
+        self, objective, constraint: ConstraintSet, *, trial_step_factor: float | None = 2.0
+    ):
         if not isinstance(objective, Scenario | AbstractObjective):
             raise TypeError(
                 "Problem: objective must be a csid_jax.Scenario (cj.Scenario(...), or cj.load_scenario(path) "
                 f"for a TOML file) or a csid_jax.AbstractObjective, got {kind(objective)}."
             )
         if isinstance(constraint, str) or not callable(getattr(constraint, "project", None)):
-            hint = f"cj.ConstraintSet({constraint!r})" if isinstance(constraint, str) else "cj.ConstraintSet('CU')"
+            hint = (
+                f"cj.ConstraintSet({constraint!r})"
+                if isinstance(constraint, str)
+                else "cj.ConstraintSet('CU')"
+            )
             raise TypeError(
                 f"Problem: constraint must be a csid_jax.ConstraintSet (e.g. {hint}) or an object with "
                 f"project(xi), bounds() and mass_fixed; got {kind(constraint)}."
@@ -101,11 +107,18 @@ class Problem:
         and values), then the objective's entries (a Scenario's fields)."""
         constraint = self.constraint
         if isinstance(constraint, ConstraintSet):
-            values = {k: float(getattr(constraint, k)) for k in ("xi_min", "xi_max", "xi_floor", "area_sum")}
+            values = {
+                k: float(getattr(constraint, k))
+                for k in ("xi_min", "xi_max", "xi_floor", "area_sum")
+            }
             described = {"type": "ConstraintSet", "label": constraint.label, **values}
         else:
             numbers = (int, float, np.ndarray, np.generic, jax.Array)
-            leaves = [np.asarray(x).tolist() for x in jax.tree_util.tree_leaves(constraint) if isinstance(x, numbers)]
+            leaves = [
+                np.asarray(x).tolist()
+                for x in jax.tree_util.tree_leaves(constraint)
+                if isinstance(x, numbers)
+            ]
             described = {"type": type(constraint).__qualname__, "values": leaves}
         return {"n_sections": self.n_sections, "constraint": described, **self.objective.identity()}
 
@@ -183,7 +196,11 @@ class Problem:
         n = np.size(z)
         if out is None:
             return math.inf, np.full(n, np.nan), np.full((n, n), np.nan)
-        f, g, h = float(out[0]), np.asarray(out[1], dtype=np.float64), np.asarray(out[2], dtype=np.float64)
+        f, g, h = (
+            float(out[0]),
+            np.asarray(out[1], dtype=np.float64),
+            np.asarray(out[2], dtype=np.float64),
+        )
         if not (math.isfinite(f) and np.all(np.isfinite(g)) and np.all(np.isfinite(h))):
             self._fail(f"non-finite J, gradient or {what} (failed simulation)")
             return math.inf, np.full(n, np.nan), np.full((n, n), np.nan)

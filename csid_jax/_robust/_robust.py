@@ -235,12 +235,16 @@ def _robust_value(gamma, scenario, samples, statistic, chance, step_budget=None)
     values, steps = _sampled_costs(gamma, scenario, samples, step_budget)
     total = statistic(values)
     if chance is not None:
-        total = total + chance.penalty(_sampled_peaks(gamma, scenario, samples, chance.quantity, chance.points))
+        total = total + chance.penalty(
+            _sampled_peaks(gamma, scenario, samples, chance.quantity, chance.points)
+        )
     return total, steps, values
 
 
 def _scaled_robust(z, scenario, samples, statistic, chance, step_budget=None):
-    total, steps, values = _robust_value(scenario.design.from_scaled(z), scenario, samples, statistic, chance, step_budget)
+    total, steps, values = _robust_value(
+        scenario.design.from_scaled(z), scenario, samples, statistic, chance, step_budget
+    )
     return total, (jnp.max(steps), values)
 
 
@@ -373,7 +377,13 @@ class RobustObjective(AbstractObjective):
 
     def value(self, z):
         budget = self.nominal.step_budget()
-        f, (steps, values) = self._call("the robust J", _value, jnp.asarray(z), *self._args(), jnp.asarray(budget, dtype=jnp.int32))
+        f, (steps, values) = self._call(
+            "the robust J",
+            _value,
+            jnp.asarray(z),
+            *self._args(),
+            jnp.asarray(budget, dtype=jnp.int32),
+        )
         if (
             not math.isfinite(float(f))
             and int(steps) >= budget
@@ -387,13 +397,17 @@ class RobustObjective(AbstractObjective):
         return f
 
     def value_and_grad(self, z):
-        (f, (steps, values)), g = self._call("the robust gradient", _value_and_grad, jnp.asarray(z), *self._args())
+        (f, (steps, values)), g = self._call(
+            "the robust gradient", _value_and_grad, jnp.asarray(z), *self._args()
+        )
         self._check(z, f, values, steps, self.scenario.max_steps)
         self.nominal.reference_steps = int(steps)
         return f, g
 
     def value_grad_hessian(self, z):
-        f, g, h, steps, values = self._call("the robust sensitivities", _value_grad_hessian, jnp.asarray(z), *self._args())
+        f, g, h, steps, values = self._call(
+            "the robust sensitivities", _value_grad_hessian, jnp.asarray(z), *self._args()
+        )
         self._check(z, f, values, steps, self.scenario.max_steps)
         self.nominal.reference_steps = int(steps)
         return f, g, h

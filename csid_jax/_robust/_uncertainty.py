@@ -28,11 +28,28 @@ SAMPLING = ("sobol", "lhs", "random")
 _LOWER = {"positive": 0.0, "non-negative": 0.0, "finite": -math.inf, "poisson": -1.0}
 # The SI unit of each scalar float, for messages and summaries (absent: dimensionless).
 _UNITS = {
-    "mu": "m^3/s^2", "orbit_radius": "m", "hub_mass": "kg", "hub_inertia": "kg m^2", "hub_radius": "m",
-    "beam_length": "m", "area_ref": "m^2", "density": "kg/m^3", "youngs_modulus": "Pa", "inertia_ref": "m^4",
-    "theta0": "rad", "theta_rate0": "rad/s", "slew_angle": "rad", "slew_time": "s", "t_final": "s",
-    "mass_weight": "1/kg", "hub_inertia_1": "kg m^2", "hub_inertia_2": "kg m^2", "roll0": "rad",
-    "pitch0": "rad", "roll_rate0": "rad/s", "pitch_rate0": "rad/s",
+    "mu": "m^3/s^2",
+    "orbit_radius": "m",
+    "hub_mass": "kg",
+    "hub_inertia": "kg m^2",
+    "hub_radius": "m",
+    "beam_length": "m",
+    "area_ref": "m^2",
+    "density": "kg/m^3",
+    "youngs_modulus": "Pa",
+    "inertia_ref": "m^4",
+    "theta0": "rad",
+    "theta_rate0": "rad/s",
+    "slew_angle": "rad",
+    "slew_time": "s",
+    "t_final": "s",
+    "mass_weight": "1/kg",
+    "hub_inertia_1": "kg m^2",
+    "hub_inertia_2": "kg m^2",
+    "roll0": "rad",
+    "pitch0": "rad",
+    "roll_rate0": "rad/s",
+    "pitch_rate0": "rad/s",
 }
 # The widest lognormal spread (std of ln(value)) taken: at 2 the 1st and 99th percentiles
 # of the factor exp(spread Z) are 1/105 and 105 times the median (see `Uncertain`).
@@ -51,7 +68,11 @@ def _exp_text(x: float) -> str:
 
 def _percent_hint(spread: float, limit: float) -> str:
     """The fraction meant, if `spread` reads as a percentage (50 for 0.5) within `limit`."""
-    return f" If {spread:g} % was meant, give spread={spread / 100:g}." if spread <= 100 * limit else ""
+    return (
+        f" If {spread:g} % was meant, give spread={spread / 100:g}."
+        if spread <= 100 * limit
+        else ""
+    )
 
 
 def float_rules(scenario: Scenario | type[Scenario]) -> dict[str, str]:
@@ -103,13 +124,16 @@ class Uncertain:
     def describe(self, unit: str = "") -> str:
         """One line: the distribution, its center and spread (absolute ones in `unit`, the
         field's SI unit) and the truncation."""
+
         def amount(value):
             return f"{value:.6g} {unit}".rstrip()
 
         center = "the scenario's value" if self.center is None else amount(self.center)
         if self.distribution == "lognormal":
             return f"lognormal, median {center}, std of ln {self.spread:g} (about {100 * self.spread:.3g} %)"
-        spread = f"{100 * self.spread:.6g} % of the center" if self.relative else amount(self.spread)
+        spread = (
+            f"{100 * self.spread:.6g} % of the center" if self.relative else amount(self.spread)
+        )
         if self.distribution == "uniform":
             return f"uniform, midpoint {center}, half-width {spread}"
         cut = "" if self.truncate is None else f", truncated at +-{self.truncate:g} std"
@@ -178,7 +202,9 @@ class Uncertainty:
             if u.center is not None:
                 _number(f"Uncertainty: {name}.center", u.center)
             if not isinstance(u.relative, bool):
-                raise ValueError(f"Uncertainty: {name}.relative must be True or False, got {u.relative!r}.")
+                raise ValueError(
+                    f"Uncertainty: {name}.relative must be True or False, got {u.relative!r}."
+                )
             if u.distribution == "lognormal" and not u.relative:
                 raise ValueError(
                     f"Uncertainty: {name} is lognormal, whose spread is the standard deviation of ln(value), "
@@ -232,7 +258,9 @@ class Uncertainty:
     def summary(self) -> str:
         """A few lines: each field's distribution, center and spread, and the correlations."""
         n, c = len(self.fields), self.correlation
-        dependence = "independent" if np.array_equal(c, np.eye(n)) else "correlated (Gaussian copula)"
+        dependence = (
+            "independent" if np.array_equal(c, np.eye(n)) else "correlated (Gaussian copula)"
+        )
         pairs = [
             f"{a}-{b} {c[i, j]:g}"
             for i, a in enumerate(self.names)
@@ -270,7 +298,9 @@ class Uncertainty:
                 )
             center = float(getattr(scenario, name)) if u.center is None else float(u.center)
             if u.relative and u.distribution != "lognormal" and center == 0 and u.spread > 0:
-                raise ValueError(f"Uncertainty: {name} has a relative spread about a center of 0: give it in SI units.")
+                raise ValueError(
+                    f"Uncertainty: {name} has a relative spread about a center of 0: give it in SI units."
+                )
             spread = float(u.spread) * (
                 abs(center) if u.relative and u.distribution != "lognormal" else 1.0
             )
@@ -287,7 +317,9 @@ class Uncertainty:
                 low = center - spread
             else:
                 if not center > 0:
-                    raise ValueError(f"Uncertainty: {name} is lognormal, so its median (center) must be > 0, got {center}.")
+                    raise ValueError(
+                        f"Uncertainty: {name} is lognormal, so its median (center) must be > 0, got {center}."
+                    )
                 low = math.ulp(0.0)  # a lognormal lies in (0, inf)
             allowed = (
                 lower == -math.inf
@@ -341,7 +373,10 @@ class Uncertainty:
             u = np.clip(stats.norm.cdf(normal), 1e-12, 1 - 1e-12)
         columns = [_quantile(*resolved[name], u[:, j]) for j, name in enumerate(resolved)]
         samples = ScenarioSamples(
-            names=self.names, values=jnp.asarray(np.stack(columns, axis=1)), method=method, seed=int(seed)
+            names=self.names,
+            values=jnp.asarray(np.stack(columns, axis=1)),
+            method=method,
+            seed=int(seed),
         )
         check_samples(samples, scenario, "Uncertainty.sample")
         return samples
@@ -512,7 +547,9 @@ def load_uncertainty(path, default: Uncertainty | None = None) -> Uncertainty:
         raise ValueError(f"Scenario file {path} has no [uncertain] table of uncertain fields.")
     source = f"Scenario file {path}: [uncertain]"
     uncertainty = uncertainty_from_mapping(table["uncertain"], source)
-    cls = model_names().get(table.get("model", "planar"), Scenario)  # load_scenario refuses an unknown model
+    cls = model_names().get(
+        table.get("model", "planar"), Scenario
+    )  # load_scenario refuses an unknown model
     rules = float_rules(cls)
     unknown = [name for name in uncertainty.names if name not in rules]
     if unknown:

@@ -88,15 +88,21 @@ class DesignLayout:
         complex or strings) and `ValueError` unless it has shape `(size,)` and, where it
         is concrete (not traced), is finite."""
         dtype = gamma.dtype if hasattr(gamma, "dtype") else np.asarray(gamma).dtype
-        if dtype == np.bool_ or not (np.issubdtype(dtype, np.floating) or np.issubdtype(dtype, np.integer)):
-            raise TypeError(f"{what} must hold real numbers (float64), got an array of dtype {dtype}.")
+        if dtype == np.bool_ or not (
+            np.issubdtype(dtype, np.floating) or np.issubdtype(dtype, np.integer)
+        ):
+            raise TypeError(
+                f"{what} must hold real numbers (float64), got an array of dtype {dtype}."
+            )
         shape = np.shape(gamma)
         if shape != (self.size,):
             raise ValueError(
                 f"{what} must have shape ({self.size},) = {self.n_sections} section areas + "
                 f"{self.n_gains} gains, got {shape}."
             )
-        if not isinstance(gamma, jax.core.Tracer) and not np.all(np.isfinite(np.asarray(gamma, dtype=np.float64))):
+        if not isinstance(gamma, jax.core.Tracer) and not np.all(
+            np.isfinite(np.asarray(gamma, dtype=np.float64))
+        ):
             raise ValueError(f"{what} must be finite, got {np.asarray(gamma)}.")
 
     def to_scaled(self, gamma) -> np.ndarray:

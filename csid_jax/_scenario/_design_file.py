@@ -39,12 +39,16 @@ def save_design(path, gamma, scenario: Scenario, record: OptimizationRecord | No
     `ValueError` for a gamma of the wrong shape or not finite.
     """
     if not isinstance(scenario, Scenario):
-        raise TypeError(f"save_design: scenario must be a csid_jax.Scenario, got {type(scenario).__name__}.")
+        raise TypeError(
+            f"save_design: scenario must be a csid_jax.Scenario, got {type(scenario).__name__}."
+        )
     layout = scenario.design
     layout.check(gamma, "save_design: gamma")
     values = np.asarray(gamma, dtype=float)
     if record is not None and not isinstance(record, OptimizationRecord):
-        raise TypeError(f"save_design: record must be a csid_jax.OptimizationRecord or None, got {type(record).__name__}.")
+        raise TypeError(
+            f"save_design: record must be a csid_jax.OptimizationRecord or None, got {type(record).__name__}."
+        )
     content = {
         "format": _FORMAT,
         "version": _VERSION,
@@ -73,12 +77,18 @@ def load_design(path) -> SavedDesign:
     except (UnicodeDecodeError, json.JSONDecodeError) as error:
         raise ValueError(f"Design file {path} is not JSON ({error}).") from None
     if not isinstance(content, dict) or content.get("format") != _FORMAT:
-        raise ValueError(f"Design file {path} is not a csid_jax design (written by cj.save_design).")
+        raise ValueError(
+            f"Design file {path} is not a csid_jax design (written by cj.save_design)."
+        )
     if content.get("version") != _VERSION:
-        raise ValueError(f"Design file {path}: version {content.get('version')!r}, this csid_jax reads {_VERSION}.")
+        raise ValueError(
+            f"Design file {path}: version {content.get('version')!r}, this csid_jax reads {_VERSION}."
+        )
     scenario = scenario_from_mapping(content["scenario"], source=f"Design file {path}")
     gamma = np.asarray(content["gamma"], dtype=float)
-    if gamma.shape != (scenario.design.size,) or list(content.get("names", [])) != list(scenario.design.names):
+    if gamma.shape != (scenario.design.size,) or list(content.get("names", [])) != list(
+        scenario.design.names
+    ):
         raise ValueError(
             f"Design file {path}: its design {content.get('names')} does not fit its scenario's layout "
             f"{list(scenario.design.names)}."

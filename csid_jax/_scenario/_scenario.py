@@ -189,7 +189,9 @@ class Scenario(eqx.Module):
     def __init__(self, **values):
         unknown = sorted(set(values) - set(_FLOATS) - set(_STATICS))
         if unknown:
-            raise TypeError(f"Scenario got unknown fields {unknown}; its fields are {sorted({**_FLOATS, **_STATICS})}.")
+            raise TypeError(
+                f"Scenario got unknown fields {unknown}; its fields are {sorted({**_FLOATS, **_STATICS})}."
+            )
         for name, (default, allowed) in _STATICS.items():
             value = values.get(name, default)
             if isinstance(allowed, int):
@@ -202,7 +204,9 @@ class Scenario(eqx.Module):
             setattr(self, name, value)
         dofs = 2 * self.n_sections * self.elements_per_section
         if self.n_modes > dofs:
-            raise ValueError(f"Scenario.n_modes={self.n_modes} exceeds the {dofs} free degrees of freedom of the beam mesh.")
+            raise ValueError(
+                f"Scenario.n_modes={self.n_modes} exceeds the {dofs} free degrees of freedom of the beam mesh."
+            )
         for name, (default, _) in _FLOATS.items():
             value = values.get(name, default)
             setattr(self, name, np.zeros(self.n_modes) if value is None else value)
@@ -219,7 +223,9 @@ class Scenario(eqx.Module):
 
     def _checked_values(self) -> dict:
         values = {
-            name: _check_field(name, getattr(self, name), (self.n_modes,) if rule == "modes" else (), rule)
+            name: _check_field(
+                name, getattr(self, name), (self.n_modes,) if rule == "modes" else (), rule
+            )
             for name, (_, rule) in _FLOATS.items()
         }
         mu, radius = values["mu"], values["orbit_radius"]
@@ -251,7 +257,9 @@ class Scenario(eqx.Module):
         """
         values = self._checked_values()
         names = tuple(values)
-        return eqx.tree_at(lambda s: tuple(getattr(s, n) for n in names), self, tuple(values[n] for n in names))
+        return eqx.tree_at(
+            lambda s: tuple(getattr(s, n) for n in names), self, tuple(values[n] for n in names)
+        )
 
     @classmethod
     def at_altitude(cls, altitude: float, **values) -> Scenario:
@@ -264,12 +272,16 @@ class Scenario(eqx.Module):
         meaningless. Only with `mu=0` (no orbit, no gravity) may it be any value above
         `-EARTH_RADIUS` (then it only places the hub)."""
         if "orbit_radius" in values:
-            raise TypeError("Scenario.at_altitude sets orbit_radius from the altitude; give one or the other.")
+            raise TypeError(
+                "Scenario.at_altitude sets orbit_radius from the altitude; give one or the other."
+            )
         if _is_concrete(altitude):
             mu = values.get("mu", _FLOATS["mu"][0])
             no_orbit = _is_concrete(mu) and np.ndim(mu) == 0 and float(mu) == 0.0
             if no_orbit and not float(altitude) > -EARTH_RADIUS:
-                raise ValueError(f"Scenario.at_altitude: altitude must be > -EARTH_RADIUS, got {altitude!r} m.")
+                raise ValueError(
+                    f"Scenario.at_altitude: altitude must be > -EARTH_RADIUS, got {altitude!r} m."
+                )
             if not no_orbit and not float(altitude) > 0:
                 raise ValueError(
                     f"Scenario.at_altitude: altitude must be > 0 m above EARTH_RADIUS (a circular orbit "
@@ -363,7 +375,9 @@ PAPER_GAINS = (1.50, 15.0, 0.035, 0.35)
 def paper_areas(name: Literal["uniform", "tailored"]) -> tuple[float, ...]:
     """The area ratios of the paper's Table 2 initial design `name`, root first."""
     if name not in _PAPER_AREAS:
-        raise ValueError(f"initial_design name must be one of {sorted(_PAPER_AREAS)}, got {name!r}.")
+        raise ValueError(
+            f"initial_design name must be one of {sorted(_PAPER_AREAS)}, got {name!r}."
+        )
     return _PAPER_AREAS[name]
 
 

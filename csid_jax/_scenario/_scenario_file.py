@@ -15,7 +15,12 @@ from .._performance._starting_point import starting_point
 from ._scenario import Scenario
 
 # Angles a file may give in degrees instead, converted to the field in radians.
-_DEGREES = {"slew_angle_deg": "slew_angle", "theta0_deg": "theta0", "roll0_deg": "roll0", "pitch0_deg": "pitch0"}
+_DEGREES = {
+    "slew_angle_deg": "slew_angle",
+    "theta0_deg": "theta0",
+    "roll0_deg": "roll0",
+    "pitch0_deg": "pitch0",
+}
 _EXTRAS = ("model", "altitude", "calibrate_weights", "uncertain", "angles_beyond_turn", *_DEGREES)
 
 
@@ -23,6 +28,7 @@ def _models() -> dict:
     """The models a file may name (`model = "spatial"`), from the model registry: name ->
     (scenario class, float fields, static fields)."""
     return {name: (cls, *cls.field_rules()) for name, cls in model_names().items()}
+
 
 # Float fields given as lists: their length.
 _LISTS = {"modes": "n_modes", "modes_out": "n_modes_out", "axis": "3"}
@@ -78,7 +84,9 @@ def load_scenario(path, verbose: bool = True) -> Scenario:
     """
     path = Path(path)
     mapping = read_toml(path, "Scenario file")
-    return scenario_from_mapping(scenario_file_defaults(mapping), source=f"Scenario file {path}", verbose=verbose)
+    return scenario_from_mapping(
+        scenario_file_defaults(mapping), source=f"Scenario file {path}", verbose=verbose
+    )
 
 
 def read_toml(path: Path, what: str) -> dict:
@@ -93,7 +101,9 @@ def read_toml(path: Path, what: str) -> dict:
     try:
         mapping = tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError as error:
-        raise ValueError(f"{what} {path} is not UTF-8 text ({error.reason} at byte {error.start}).") from None
+        raise ValueError(
+            f"{what} {path} is not UTF-8 text ({error.reason} at byte {error.start})."
+        ) from None
     except tomllib.TOMLDecodeError as error:
         raise ValueError(f"{what} {path} is not valid TOML: {error}.") from None
     return mapping
@@ -114,7 +124,9 @@ def scenario_file_defaults(mapping: Mapping) -> dict:
     return {**defaults, **mapping}
 
 
-def scenario_from_mapping(mapping: Mapping, source: str = "scenario mapping", verbose: bool = False) -> Scenario:
+def scenario_from_mapping(
+    mapping: Mapping, source: str = "scenario mapping", verbose: bool = False
+) -> Scenario:
     """The [`Scenario`][csid_jax.Scenario] of `mapping`: Scenario field names to values
     (numbers for the floats, lists of `n_modes` numbers for `eta0` and `eta_rate0`, ints,
     bools and strings for the static fields), plus the optional `altitude` (m),
@@ -128,10 +140,14 @@ def scenario_from_mapping(mapping: Mapping, source: str = "scenario mapping", ve
     **Raises:** `ValueError` naming `source` and the key at fault.
     """
     if not isinstance(mapping, Mapping):
-        raise ValueError(f"{source} must be a table of Scenario fields, got {type(mapping).__name__}.")
+        raise ValueError(
+            f"{source} must be a table of Scenario fields, got {type(mapping).__name__}."
+        )
     model = mapping.get("model", "planar")
     if not isinstance(model, str) or model not in _models():
-        raise ValueError(f"{source}: model must be one of {', '.join(map(repr, _models()))}, got {_describe(model)}.")
+        raise ValueError(
+            f"{source}: model must be one of {', '.join(map(repr, _models()))}, got {_describe(model)}."
+        )
     cls, floats, statics = _models()[model]
     fields = {**floats, **statics}
     unknown = [k for k in mapping if k not in fields and k not in _EXTRAS]
@@ -141,10 +157,16 @@ def scenario_from_mapping(mapping: Mapping, source: str = "scenario mapping", ve
             f"{source}: unknown key(s) {', '.join(hints)}. Its keys are the Scenario fields "
             f"({', '.join(fields)}) and {', '.join(_EXTRAS)}."
         )
-    values = {key: _value(key, value, source, floats, statics) for key, value in mapping.items() if key not in _EXTRAS}
+    values = {
+        key: _value(key, value, source, floats, statics)
+        for key, value in mapping.items()
+        if key not in _EXTRAS
+    }
     beyond = mapping.get("angles_beyond_turn", False)
     if not isinstance(beyond, bool):
-        raise ValueError(f"{source}: angles_beyond_turn must be true or false, got {_describe(beyond)}.")
+        raise ValueError(
+            f"{source}: angles_beyond_turn must be true or false, got {_describe(beyond)}."
+        )
     for field in _DEGREES.values():
         # Beyond a full turn is almost surely degrees written as radians (-30 for -30 degrees).
         if field in values and abs(values[field]) > 2 * math.pi and not beyond:
@@ -161,14 +183,18 @@ def scenario_from_mapping(mapping: Mapping, source: str = "scenario mapping", ve
     altitude = mapping.get("altitude")
     if altitude is not None:
         if "orbit_radius" in mapping:
-            raise ValueError(f"{source}: give altitude or orbit_radius, not both (altitude = orbit_radius - EARTH_RADIUS).")
+            raise ValueError(
+                f"{source}: give altitude or orbit_radius, not both (altitude = orbit_radius - EARTH_RADIUS)."
+            )
         altitude = _number("altitude", altitude, source)
     calibrate = mapping.get("calibrate_weights", False)
     if not isinstance(calibrate, bool):
         raise ValueError(f"{source}: calibrate_weights must be true or false, got {calibrate!r}.")
     given = [w for w in _WEIGHTS if w in mapping]
     if calibrate and given:
-        raise ValueError(f"{source}: calibrate_weights = true sets w_q, w_r and w_s; it also gives {', '.join(given)}.")
+        raise ValueError(
+            f"{source}: calibrate_weights = true sets w_q, w_r and w_s; it also gives {', '.join(given)}."
+        )
     try:
         scenario = cls(**values) if altitude is None else cls.at_altitude(altitude, **values)
     except (ValueError, TypeError) as error:
@@ -198,7 +224,9 @@ def scenario_to_mapping(scenario: Scenario) -> dict:
 def _number(key, value, source) -> float:
     # bool is an int in Python: `hub_mass = true` is a mistake, not 1 kg.
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ValueError(f"{source}: {key} must be a number (SI units, radians), got {_describe(value)}.")
+        raise ValueError(
+            f"{source}: {key} must be a number (SI units, radians), got {_describe(value)}."
+        )
     return float(value)
 
 
@@ -208,16 +236,24 @@ def _value(key, value, source, floats, statics):
         if rule not in _LISTS:
             return _number(key, value, source)
         if not isinstance(value, list):
-            raise ValueError(f"{source}: {key} must be a list of {_LISTS[rule]} numbers, got {_describe(value)}.")
+            raise ValueError(
+                f"{source}: {key} must be a list of {_LISTS[rule]} numbers, got {_describe(value)}."
+            )
         return [_number(f"{key}[{i}]", v, source) for i, v in enumerate(value)]
     default, allowed = statics[key]
     if isinstance(allowed, int):  # an integer count: 3.0 is refused rather than rounded
         if isinstance(value, np.integer):  # a mapping built in numpy code
             value = int(value)
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ValueError(f"{source}: {key} must be an integer >= {allowed}, got {_describe(value)}.")
+            raise ValueError(
+                f"{source}: {key} must be an integer >= {allowed}, got {_describe(value)}."
+            )
     elif type(value) is not type(default):
-        kind = "true or false" if isinstance(default, bool) else f"one of {', '.join(map(repr, allowed))}"
+        kind = (
+            "true or false"
+            if isinstance(default, bool)
+            else f"one of {', '.join(map(repr, allowed))}"
+        )
         raise ValueError(f"{source}: {key} must be {kind}, got {_describe(value)}.")
     return value
 
@@ -225,7 +261,11 @@ def _value(key, value, source, floats, statics):
 def _hint(key, known, model) -> str:
     # A field of another model is no typo: taking the closest name of this one would put
     # the value on the wrong field (hub_inertia_1 -> hub_inertia, J3).
-    owners = [name for name, (_, floats, statics) in _models().items() if name != model and key in {**floats, **statics}]
+    owners = [
+        name
+        for name, (_, floats, statics) in _models().items()
+        if name != model and key in {**floats, **statics}
+    ]
     if owners:
         return f"{key!r} (a field of model = {owners[0]!r}; add model = {owners[0]!r} to the file)"
     close = difflib.get_close_matches(str(key), known, n=1)
@@ -233,7 +273,14 @@ def _hint(key, known, model) -> str:
 
 
 def _describe(value) -> str:
-    names = {bool: "a boolean", str: "a string", float: "a float", int: "an integer", list: "a list", dict: "a table"}
+    names = {
+        bool: "a boolean",
+        str: "a string",
+        float: "a float",
+        int: "an integer",
+        list: "a list",
+        dict: "a table",
+    }
     return f"{names.get(type(value), type(value).__name__)} {value!r}"
 
 
@@ -247,5 +294,7 @@ def _calibrated(scenario: Scenario, source: str, verbose: bool) -> Scenario:
     try:  # calibrate_weights refuses a scenario it cannot balance (no slew, at rest)
         calibrated, _ = starting_point(scenario)
     except ValueError as error:
-        raise ValueError(f"{source}: calibrate_weights = true: {error} Give w_q, w_r and w_s instead.") from None
+        raise ValueError(
+            f"{source}: calibrate_weights = true: {error} Give w_q, w_r and w_s instead."
+        ) from None
     return calibrated

@@ -73,7 +73,9 @@ def runge_kutta_step(static, tableau: diffrax.ButcherTableau):
             ti = jnp.where(c[i] == 1, t1, t0 + c[i] * dt)
             return ks.at[i].set(vector_field(dynamic, ti, yi)), None
 
-        ks, _ = jax.lax.scan(stage, jnp.zeros((b.shape[0], y0.shape[0]), y0.dtype), jnp.arange(b.shape[0]))
+        ks, _ = jax.lax.scan(
+            stage, jnp.zeros((b.shape[0], y0.shape[0]), y0.dtype), jnp.arange(b.shape[0])
+        )
         return y0 + dt * (b @ ks)
 
     return step
@@ -132,7 +134,9 @@ def _final_state_fwd(perturbed, differentiable, field_static, t0, solver, max_st
 
 
 @_final_state.def_bwd
-def _final_state_bwd(residuals, grad_sol, perturbed, differentiable, field_static, t0, solver, max_steps):
+def _final_state_bwd(
+    residuals, grad_sol, perturbed, differentiable, field_static, t0, solver, max_steps
+):
     del max_steps
     dynamic, y0, times, steering = differentiable
     ts, ys, num = residuals
@@ -183,7 +187,9 @@ def _final_state_bwd(residuals, grad_sol, perturbed, differentiable, field_stati
 
 def _closes_over_arrays(field) -> bool:
     cells = getattr(field, "__closure__", None) or ()
-    return any(isinstance(getattr(c, "cell_contents", None), (jax.Array, np.ndarray)) for c in cells)
+    return any(
+        isinstance(getattr(c, "cell_contents", None), (jax.Array, np.ndarray)) for c in cells
+    )
 
 
 def solve_final_state(
@@ -217,8 +223,13 @@ def solve_final_state(
             "solve_final_state: the vector field is a function closing over arrays, which the discrete adjoint "
             "cannot see; pass an equinox Module or jax.tree_util.Partial(function, *arrays) instead."
         )
-    if not isinstance(solver.tableau, diffrax.ButcherTableau) or getattr(solver.tableau, "a_diagonal", None) is not None:
-        raise ValueError(f"solve_final_state needs an explicit Runge-Kutta solver, got {type(solver).__name__}.")
+    if (
+        not isinstance(solver.tableau, diffrax.ButcherTableau)
+        or getattr(solver.tableau, "a_diagonal", None) is not None
+    ):
+        raise ValueError(
+            f"solve_final_state needs an explicit Runge-Kutta solver, got {type(solver).__name__}."
+        )
     jump_ts = jnp.zeros((0,)) if jump_ts is None else jnp.asarray(jump_ts)
     dynamic, static = eqx.partition(field, eqx.is_inexact_array)
     times = {"t1": jnp.asarray(t1), "jump_ts": jump_ts}

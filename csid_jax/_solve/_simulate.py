@@ -45,23 +45,34 @@ _SAVE_Y = diffrax.SaveAt(t1=True).subs.fn
 def _final_state_only(saveat: diffrax.SaveAt) -> bool:
     """Whether `saveat` is `SaveAt(t1=True)`: the final state, nothing else."""
     sub = saveat.subs
-    if not isinstance(sub, diffrax.SubSaveAt) or saveat.dense or saveat.solver_state or saveat.controller_state:
+    if (
+        not isinstance(sub, diffrax.SubSaveAt)
+        or saveat.dense
+        or saveat.solver_state
+        or saveat.controller_state
+    ):
         return False
     return sub.t1 and not sub.t0 and sub.ts is None and not sub.steps and sub.fn is _SAVE_Y
 
 
-def checkpoint_adjoint(scenario: Scenario, saveat: diffrax.SaveAt) -> diffrax.RecursiveCheckpointAdjoint:
+def checkpoint_adjoint(
+    scenario: Scenario, saveat: diffrax.SaveAt
+) -> diffrax.RecursiveCheckpointAdjoint:
     """diffrax's reverse mode as this project configures it. When only the final state is
     saved: one checkpoint per step, up to `min(Scenario.max_steps, MAX_CHECKPOINTS)`, so
     the backward pass re-runs each step once, where diffrax's default (binomial
     checkpointing for `max_steps`) re-runs steps several times. Otherwise diffrax's
     default `RecursiveCheckpointAdjoint()`, whose checkpoints do not copy the save buffer."""
     if _final_state_only(saveat):
-        return diffrax.RecursiveCheckpointAdjoint(checkpoints=min(scenario.max_steps, MAX_CHECKPOINTS))
+        return diffrax.RecursiveCheckpointAdjoint(
+            checkpoints=min(scenario.max_steps, MAX_CHECKPOINTS)
+        )
     return diffrax.RecursiveCheckpointAdjoint()
 
 
-def default_adjoint(scenario: Scenario, saveat: diffrax.SaveAt) -> diffrax.AbstractAdjoint | DiscreteAdjoint:
+def default_adjoint(
+    scenario: Scenario, saveat: diffrax.SaveAt
+) -> diffrax.AbstractAdjoint | DiscreteAdjoint:
     """The adjoint a solve uses when none is given: [`csid_jax.DiscreteAdjoint`][] when
     only the final state is saved (J), otherwise `checkpoint_adjoint`."""
     if _final_state_only(saveat):
@@ -97,7 +108,9 @@ class _StepBudget(diffrax.AbstractAdaptiveStepSizeController):
         t1_next, inner = self.controller.init(terms, t0, t1, y0, dt0, args, func, error_order)
         return t1_next, (jnp.zeros((), jnp.int32), inner)
 
-    def adapt_step_size(self, t0, t1, y0, y1_candidate, args, y_error, error_order, controller_state):
+    def adapt_step_size(
+        self, t0, t1, y0, y1_candidate, args, y_error, error_order, controller_state
+    ):
         count, inner = controller_state
         keep, next_t0, next_t1, jump, inner, result = self.controller.adapt_step_size(
             t0, t1, y0, y1_candidate, args, y_error, error_order, inner
@@ -156,7 +169,14 @@ def solve(
                 "for saved trajectories use diffrax.RecursiveCheckpointAdjoint()."
             )
         return solve_final_state(
-            field, solver, 0.0, scenario.t_final, y0, controller, jump_ts=jump_ts, max_steps=scenario.max_steps
+            field,
+            solver,
+            0.0,
+            scenario.t_final,
+            y0,
+            controller,
+            jump_ts=jump_ts,
+            max_steps=scenario.max_steps,
         )
     return diffrax.diffeqsolve(
         diffrax.ODETerm(field),
@@ -261,12 +281,16 @@ def simulate(
     else:
         t_np = np.asarray(ts)
         if not np.all(np.isfinite(t_np)):
-            raise ValueError(f"ts must be finite times in s, got {np.sum(~np.isfinite(t_np))} NaN or inf of {t_np.size}.")
+            raise ValueError(
+                f"ts must be finite times in s, got {np.sum(~np.isfinite(t_np))} NaN or inf of {t_np.size}."
+            )
         t_final = scenario.t_final  # traced: its range is not known here
         if not isinstance(t_final, jax.core.Tracer) and (
             np.any(np.diff(t_np) < 0) or t_np[0] < 0 or t_np[-1] > float(t_final) * (1 + 1e-12)
         ):
             raise ValueError("ts must be non-decreasing and lie within [0, scenario.t_final].")
     scenario = scenario.checked()
-    field, sol, ys, succeeded = solve_design(gamma, scenario, diffrax.SaveAt(ts=ts), adjoint, throw=throw)
+    field, sol, ys, succeeded = solve_design(
+        gamma, scenario, diffrax.SaveAt(ts=ts), adjoint, throw=throw
+    )
     return trajectory(scenario, field, ts, ys, sol, succeeded)

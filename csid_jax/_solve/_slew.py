@@ -72,7 +72,9 @@ class SlewCheck(eqx.Module):
     @classmethod
     def from_dict(cls, values: dict) -> SlewCheck:
         """The check saved by `to_dict` (derived keys are recomputed)."""
-        angles = (jnp.asarray(float(values[k])) for k in ("commanded", "reference_end", "slew_angle"))
+        angles = (
+            jnp.asarray(float(values[k])) for k in ("commanded", "reference_end", "slew_angle")
+        )
         return cls(*angles, off_axis=jnp.asarray(float(values.get("off_axis", 0.0))))
 
     def __str__(self) -> str:

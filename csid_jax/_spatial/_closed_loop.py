@@ -116,7 +116,9 @@ def quaternion_rate(q, omega):
     return 0.5 * quat_multiply(q, pure) + QUATERNION_NORM_RATE * (1 - q @ q) * q
 
 
-def rigid_inertia_tensor(hub_inertia, hub_mass, hub_radius, point_mass, point_x) -> Float[Array, "3 3"]:
+def rigid_inertia_tensor(
+    hub_inertia, hub_mass, hub_radius, point_mass, point_x
+) -> Float[Array, "3 3"]:
     """Inertia tensor `(3, 3)` (kg m^2, hub axes) of the undeformed spacecraft about its
     mass centre: the hub's principal inertias plus the beam's points on the a1 axis."""
     arm = hub_radius + point_x
@@ -187,7 +189,9 @@ class SpatialClosedLoop(AbstractClosedLoop):
         vanishes and T_rb is the planar model's T* k."""
         alpha = reference_torque(t, self.slew_acceleration, self.slew_time)
         half = 0.5 * self.slew_time
-        rate = self.slew_acceleration * jnp.where(t < half, t, jnp.where(t < self.slew_time, self.slew_time - t, 0.0))
+        rate = self.slew_acceleration * jnp.where(
+            t < half, t, jnp.where(t < self.slew_time, self.slew_time - t, 0.0)
+        )
         i_k = self.reference_inertia @ self.slew_axis
         return alpha * i_k + rate**2 * jnp.cross(self.slew_axis, i_k)
 
@@ -224,7 +228,9 @@ class SpatialClosedLoop(AbstractClosedLoop):
             jnp.concatenate(errors),
         )
 
-    def _body_rates(self, body: SpatialSpacecraft, t, delta, q, delta_dot, omega, eta, eta_dot, torque, force):
+    def _body_rates(
+        self, body: SpatialSpacecraft, t, delta, q, delta_dot, omega, eta, eta_dot, torque, force
+    ):
         """The state rates of one body; `body = self.rigid` (no modes) takes the rigid
         closed form."""
         r_c, _ = circular_orbit(body.mu, self.orbit_radius, t)
@@ -234,19 +240,27 @@ class SpatialClosedLoop(AbstractClosedLoop):
             z_a, omega_dot = body.rigid_accelerations(r_body, omega, torque)
             eta_ddot = eta
         else:
-            z_a, omega_dot, eta_ddot = body.accelerations(r_body, omega, eta, eta_dot, torque, force)
+            z_a, omega_dot, eta_ddot = body.accelerations(
+                r_body, omega, eta, eta_dot, torque, force
+            )
         # d2 delta/dt2 = (a_A - g(r_A)) + (g(r_A) - g(r_c)), the second without cancellation.
         delta_ddot = c_nb @ z_a + relative_gravity(body.mu, r_c, delta[None])[0]
         return delta_dot, quaternion_rate(q, omega), eta_dot, delta_ddot, omega_dot, eta_ddot
 
     def __call__(self, t, y, args):
         del args
-        (delta, q, eta, delta_dot, omega, eta_dot), (d_ref, q_ref, dd_ref, w_ref), _ = self.layout.split(y)
+        (delta, q, eta, delta_dot, omega, eta_dot), (d_ref, q_ref, dd_ref, w_ref), _ = (
+            self.layout.split(y)
+        )
         errors = self.errors(t, y)
         torque, t_rb, force = controls = self.controls(t, y, errors)
-        flexible = self._body_rates(self.flexible, t, delta, q, delta_dot, omega, eta, eta_dot, torque, force)
+        flexible = self._body_rates(
+            self.flexible, t, delta, q, delta_dot, omega, eta, eta_dot, torque, force
+        )
         none = jnp.zeros(0)
-        ref = self._body_rates(self.rigid, t, d_ref, q_ref, dd_ref, w_ref, none, none, t_rb, jnp.zeros(2))
+        ref = self._body_rates(
+            self.rigid, t, d_ref, q_ref, dd_ref, w_ref, none, none, t_rb, jnp.zeros(2)
+        )
         rates = jnp.stack([r @ r for r in self.residuals(t, y, controls, errors)])
         return jnp.concatenate([*flexible, ref[0], ref[1], ref[3], ref[4], rates])
 
@@ -280,7 +294,9 @@ def axial_torsion_modes(xi, scenario) -> AxialTorsionModes:
     ends = np.arange(n_el)[:, None] + np.arange(2)[None, :]  # (elements, 2) node numbers
 
     def at_points(nodal):  # (nodes, modes) -> (points, modes)
-        return jnp.einsum("gd,edm->egm", linear, nodal[ends]).reshape(n_el * gauss.size, nodal.shape[-1])
+        return jnp.einsum("gd,edm->egm", linear, nodal[ends]).reshape(
+            n_el * gauss.size, nodal.shape[-1]
+        )
 
     u = modes.shapes_axial[:, 0, :]
     twist = modes.shapes_torsion[:, 3, :]
@@ -326,9 +342,13 @@ def spatial_rigid_inertia(scenario, sc: SpatialSpacecraft | None = None) -> Floa
     of the nominal uniform beam (xi = 1) for `reference = "nominal"`, else of `sc`."""
     if scenario.reference == "design":
         if sc is None:
-            raise ValueError('Scenario.reference = "design": the reference torque needs the design\'s spacecraft.')
+            raise ValueError(
+                'Scenario.reference = "design": the reference torque needs the design\'s spacecraft.'
+            )
         b = sc.beam
-        return rigid_inertia_tensor(sc.hub_inertia, sc.hub_mass, sc.hub_radius, b.point_mass, b.point_x)
+        return rigid_inertia_tensor(
+            sc.hub_inertia, sc.hub_mass, sc.hub_radius, b.point_mass, b.point_x
+        )
     s = scenario
     beam = s.mass_per_length_ref * s.beam_length
     first = beam * (s.hub_radius + 0.5 * s.beam_length)
@@ -339,7 +359,9 @@ def spatial_rigid_inertia(scenario, sc: SpatialSpacecraft | None = None) -> Floa
 
 def _n_modes(scenario) -> int:
     """Every kept mode: in-plane, out-of-plane, axial, torsion."""
-    return scenario.n_modes + scenario.n_modes_out + scenario.n_modes_axial + scenario.n_modes_torsion
+    return (
+        scenario.n_modes + scenario.n_modes_out + scenario.n_modes_axial + scenario.n_modes_torsion
+    )
 
 
 def spatial_closed_loop(gamma, scenario) -> SpatialClosedLoop:

@@ -139,8 +139,12 @@ def spatial_beam(
     points = in_plane.point_shape.shape[0]
     if extra is not None and extra.omega_axial.shape[0] + extra.omega_torsion.shape[0] > 0:
         return _with_axial_torsion(spatial_beam(in_plane, out_of_plane), extra)
-    shape_v = jnp.concatenate([in_plane.point_shape, jnp.zeros((in_plane.point_shape.shape[0], nw))], -1)
-    shape_w = jnp.concatenate([jnp.zeros((out_of_plane.point_shape.shape[0], nv)), out_of_plane.point_shape], -1)
+    shape_v = jnp.concatenate(
+        [in_plane.point_shape, jnp.zeros((in_plane.point_shape.shape[0], nw))], -1
+    )
+    shape_w = jnp.concatenate(
+        [jnp.zeros((out_of_plane.point_shape.shape[0], nv)), out_of_plane.point_shape], -1
+    )
 
     def pad(v, w):
         return jnp.stack([jnp.concatenate([v, jnp.zeros(nw)]), jnp.concatenate([jnp.zeros(nv), w])])
@@ -211,7 +215,9 @@ class PointKinematics(eqx.Module):
     bias: Float[Array, "points 3"]
 
 
-def point_kinematics(hub_radius, x, shape, stiffening, eta, eta_dot, omega, axial=None) -> PointKinematics:
+def point_kinematics(
+    hub_radius, x, shape, stiffening, eta, eta_dot, omega, axial=None
+) -> PointKinematics:
     """Kinematics of points at root distances `x` `(points,)` (m) with mode shapes `shape`
     `(points, 2, modes)`, stiffening G `(points, modes, modes)` and, where given, axial
     shapes Psi_u `axial` `(points, modes)`; see the module doc."""
@@ -269,7 +275,14 @@ class SpatialSpacecraft(eqx.Module):
         b = self.beam
         axial = b.point_axial if b.n_axial else None
         return point_kinematics(
-            self.hub_radius, b.point_x, b.point_shape, b.point_stiffening, eta, eta_dot, omega, axial
+            self.hub_radius,
+            b.point_x,
+            b.point_shape,
+            b.point_stiffening,
+            eta,
+            eta_dot,
+            omega,
+            axial,
         )
 
     def tip(self, eta, eta_dot, omega) -> PointKinematics:
@@ -323,7 +336,13 @@ class SpatialSpacecraft(eqx.Module):
         m = b.point_mass
         inertia = jnp.diag(self.hub_inertia)
         nu = b.n_modes
-        hub = jnp.zeros((6 + nu, 6 + nu)).at[:3, :3].set(self.hub_mass * jnp.eye(3)).at[3:6, 3:6].set(inertia)
+        hub = (
+            jnp.zeros((6 + nu, 6 + nu))
+            .at[:3, :3]
+            .set(self.hub_mass * jnp.eye(3))
+            .at[3:6, 3:6]
+            .set(inertia)
+        )
         mass_matrix = hub + jnp.einsum("p,pai,paj->ij", m, kin.partial, kin.partial)
         inertial = -jnp.einsum("p,pai,pa->i", m, kin.partial, kin.bias - tidal)
         # The hub's own gravity-gradient torque, 3 mu / R^3 e x (I e).
@@ -343,7 +362,12 @@ class SpatialSpacecraft(eqx.Module):
             # mass term and, on the omega rows, the gyroscopic J_p omega_s (omega x a1).
             polar = b.point_polar
             c = jnp.concatenate(
-                [jnp.zeros((polar.shape[0], 3)), jnp.ones((polar.shape[0], 1)), jnp.zeros((polar.shape[0], 2)), b.point_twist],
+                [
+                    jnp.zeros((polar.shape[0], 3)),
+                    jnp.ones((polar.shape[0], 1)),
+                    jnp.zeros((polar.shape[0], 2)),
+                    b.point_twist,
+                ],
                 -1,
             )
             mass_matrix = mass_matrix + jnp.einsum("p,pi,pj->ij", polar, c, c)
@@ -351,7 +375,10 @@ class SpatialSpacecraft(eqx.Module):
             gyro = spin * jnp.cross(omega, jnp.array([1.0, 0.0, 0.0]))
             inertial = inertial - jnp.concatenate([jnp.zeros(3), gyro, jnp.zeros(nu)])
             hub_torque = hub_torque + self._polar_gravity_gradient(r_body)
-        active = jnp.concatenate([jnp.zeros(3), hub_torque, -(b.omega**2) * eta]) + tip.partial[0].T @ force
+        active = (
+            jnp.concatenate([jnp.zeros(3), hub_torque, -(b.omega**2) * eta])
+            + tip.partial[0].T @ force
+        )
         # M is symmetric positive definite: Cholesky, half the cost of a pivoted LU here.
         z = jsl.cho_solve(jsl.cho_factor(mass_matrix), inertial + active)
         return z[:3], z[3:6], z[6:]
@@ -365,7 +392,9 @@ class SpatialSpacecraft(eqx.Module):
         force still summed exactly over the points."""
         b = self.beam
         m = b.point_mass
-        rho = jnp.stack([self.hub_radius + b.point_x, jnp.zeros_like(b.point_x), jnp.zeros_like(b.point_x)], -1)
+        rho = jnp.stack(
+            [self.hub_radius + b.point_x, jnp.zeros_like(b.point_x), jnp.zeros_like(b.point_x)], -1
+        )
         first = m @ rho
         second = jnp.einsum("p,pa,pb->ab", m, rho, rho)
         inertia_beam = jnp.trace(second) * jnp.eye(3) - second
@@ -373,7 +402,9 @@ class SpatialSpacecraft(eqx.Module):
         big_r = jnp.sqrt(r_body @ r_body)
         e = r_body / big_r
         if b.polar:  # the sections' polar inertia, a rigid J_p a1 a1^T
-            inertia_beam = inertia_beam + jnp.sum(b.point_polar) * jnp.diag(jnp.array([1.0, 0.0, 0.0]))
+            inertia_beam = inertia_beam + jnp.sum(b.point_polar) * jnp.diag(
+                jnp.array([1.0, 0.0, 0.0])
+            )
         force = m @ tidal - jnp.cross(omega, jnp.cross(omega, first))
         moment = (
             torque
@@ -409,10 +440,14 @@ class SpatialSpacecraft(eqx.Module):
         )
         elastic = 0.5 * jnp.sum((b.omega * eta) ** 2)
         big_r = jnp.sqrt(r_a @ r_a)
-        gravity = -self.mu * (self.hub_mass / big_r + jnp.sum(b.point_mass / jnp.linalg.norm(p_points, axis=-1)))
+        gravity = -self.mu * (
+            self.hub_mass / big_r + jnp.sum(b.point_mass / jnp.linalg.norm(p_points, axis=-1))
+        )
         # The hub's own gravity-gradient potential, -mu/(2 R^3) (tr I - 3 e.I e).
         e = rotation.T @ r_a / big_r
-        gravity = gravity - 0.5 * self.mu / big_r**3 * (jnp.sum(self.hub_inertia) - 3 * e @ (self.hub_inertia * e))
+        gravity = gravity - 0.5 * self.mu / big_r**3 * (
+            jnp.sum(self.hub_inertia) - 3 * e @ (self.hub_inertia * e)
+        )
         momentum_body = (
             self.hub_mass * jnp.cross(rotation.T @ r_a, u_a)
             + self.hub_inertia * omega

@@ -95,7 +95,16 @@ def quat_from_matrix(c: Float[Array, "3 3"]) -> Float[Array, " 4"]:
     diag = jnp.diagonal(c)
     best = jnp.argmax(jnp.stack([trace, diag[0], diag[1], diag[2]]))
     w = 0.5 * jnp.sqrt(jnp.maximum(1.0 + trace, 1e-30))
-    candidates = [jnp.stack([w, (c[2, 1] - c[1, 2]) / (4 * w), (c[0, 2] - c[2, 0]) / (4 * w), (c[1, 0] - c[0, 1]) / (4 * w)])]
+    candidates = [
+        jnp.stack(
+            [
+                w,
+                (c[2, 1] - c[1, 2]) / (4 * w),
+                (c[0, 2] - c[2, 0]) / (4 * w),
+                (c[1, 0] - c[0, 1]) / (4 * w),
+            ]
+        )
+    ]
     for i in range(3):
         j, k = (i + 1) % 3, (i + 2) % 3
         v = 0.5 * jnp.sqrt(jnp.maximum(1.0 + 2 * c[i, i] - trace, 1e-30))

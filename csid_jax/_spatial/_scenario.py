@@ -84,13 +84,17 @@ class SpatialScenario(Scenario):
     n_modes_torsion: int = eqx.field(static=True)
 
     def __init__(self, **values):
-        spatial = {k: values.pop(k) for k in list(values) if k in _SPATIAL_FLOATS or k in _SPATIAL_STATICS}
+        spatial = {
+            k: values.pop(k) for k in list(values) if k in _SPATIAL_FLOATS or k in _SPATIAL_STATICS
+        }
         for name, (default, minimum) in _SPATIAL_STATICS.items():
             count = spatial.get(name, default)
             if isinstance(count, np.integer):
                 count = int(count)
             if not isinstance(count, int) or isinstance(count, bool) or count < minimum:
-                raise ValueError(f"SpatialScenario.{name} must be an int >= {minimum}, got {count!r}.")
+                raise ValueError(
+                    f"SpatialScenario.{name} must be an int >= {minimum}, got {count!r}."
+                )
             setattr(self, name, count)
         n_out = self.n_modes_out
         for name, (default, _) in _SPATIAL_FLOATS.items():
@@ -99,7 +103,9 @@ class SpatialScenario(Scenario):
         super().__init__(**values)  # checks every field, these included (`_checked_values`)
         dofs = 2 * self.n_elements
         if self.n_modes_out > dofs:
-            raise ValueError(f"SpatialScenario.n_modes_out={n_out} exceeds the {dofs} free degrees of freedom.")
+            raise ValueError(
+                f"SpatialScenario.n_modes_out={n_out} exceeds the {dofs} free degrees of freedom."
+            )
         for name in ("n_modes_axial", "n_modes_torsion"):  # linear elements: one DOF per node
             if getattr(self, name) > self.n_elements:
                 raise ValueError(
@@ -111,7 +117,12 @@ class SpatialScenario(Scenario):
         [inspect.Parameter("self", inspect.Parameter.POSITIONAL_OR_KEYWORD)]
         + [
             inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=default)
-            for name, (default, _) in {**_FLOATS, **_STATICS, **_SPATIAL_FLOATS, **_SPATIAL_STATICS}.items()
+            for name, (default, _) in {
+                **_FLOATS,
+                **_STATICS,
+                **_SPATIAL_FLOATS,
+                **_SPATIAL_STATICS,
+            }.items()
         ]
     )
 
@@ -126,27 +137,43 @@ class SpatialScenario(Scenario):
                 if _is_concrete(axis):
                     largest = float(np.max(np.abs(np.asarray(axis))))
                     if not largest > 0:
-                        raise ValueError(f"SpatialScenario.slew_axis must be a nonzero vector, got {axis}.")
+                        raise ValueError(
+                            f"SpatialScenario.slew_axis must be a nonzero vector, got {axis}."
+                        )
                     if largest < np.finfo(np.float64).tiny:
                         raise ValueError(
                             f"SpatialScenario.slew_axis = {axis} is too small to normalise: its largest component is "
                             "below the smallest normal float64 (2.2e-308), which XLA flushes to zero."
                         )
                 else:
-                    axis = eqx.error_if(axis, ~(jnp.max(jnp.abs(axis)) > 0), "SpatialScenario.slew_axis must be nonzero.")
+                    axis = eqx.error_if(
+                        axis,
+                        ~(jnp.max(jnp.abs(axis)) > 0),
+                        "SpatialScenario.slew_axis must be nonzero.",
+                    )
                 values[name] = axis
             elif rule == "poisson":
                 nu = _check_field(name, getattr(self, name), (), "finite")
                 if _is_concrete(nu):
                     if not -1.0 < float(nu) <= 0.5:
-                        raise ValueError(f"SpatialScenario.poisson_ratio must be in (-1, 0.5], got {float(nu)}.")
+                        raise ValueError(
+                            f"SpatialScenario.poisson_ratio must be in (-1, 0.5], got {float(nu)}."
+                        )
                 else:
-                    nu = eqx.error_if(nu, ~((nu > -1) & (nu <= 0.5)), "SpatialScenario.poisson_ratio must be in (-1, 0.5].")
+                    nu = eqx.error_if(
+                        nu,
+                        ~((nu > -1) & (nu <= 0.5)),
+                        "SpatialScenario.poisson_ratio must be in (-1, 0.5].",
+                    )
                 values[name] = nu
             else:
                 shape = (self.n_modes_out,) if rule == "modes_out" else ()
-                values[name] = _check_field(name, getattr(self, name), shape, "finite" if rule == "modes_out" else rule)
-        values["hub_inertia_1"] = _check_triangle(values["hub_inertia_1"], values["hub_inertia_2"], values["hub_inertia"])
+                values[name] = _check_field(
+                    name, getattr(self, name), shape, "finite" if rule == "modes_out" else rule
+                )
+        values["hub_inertia_1"] = _check_triangle(
+            values["hub_inertia_1"], values["hub_inertia_2"], values["hub_inertia"]
+        )
         return values
 
     @classmethod
@@ -184,5 +211,7 @@ def _check_triangle(j1, j2, j3):
                 "them. Check for a typo."
             )
         return j1
-    message = "SpatialScenario: hub_inertia_1, hub_inertia_2, hub_inertia break the triangle inequality."
+    message = (
+        "SpatialScenario: hub_inertia_1, hub_inertia_2, hub_inertia break the triangle inequality."
+    )
     return eqx.error_if(j1, jnp.any(excess > 0), message)

@@ -88,7 +88,9 @@ def _attitude_in_orbit_frame(t, delta, q, field: SpatialClosedLoop):
 
 def spatial_trajectory(field: SpatialClosedLoop, ts, ys, sol, succeeded) -> SpatialTrajectory:
     """The 3-D model's [`csid_jax.SpatialTrajectory`][] of a solved [`csid_jax.SpatialClosedLoop`][]."""
-    (delta, q, eta, delta_dot, omega, eta_dot), (d_ref, q_ref, _, _), costs = jax.vmap(field.layout.split)(ys)
+    (delta, q, eta, delta_dot, omega, eta_dot), (d_ref, q_ref, _, _), costs = jax.vmap(
+        field.layout.split
+    )(ys)
     errors = jax.vmap(field.errors)(ts, ys)
     torque, t_rb, force = jax.vmap(field.controls)(ts, ys)
     sc = field.flexible

@@ -23,8 +23,12 @@ def _hermite(s: np.ndarray, h: float | Array):
     Returns `(N, dN)`, each shape `s.shape + (4,)`, for element DOFs (w_a, w'_a, w_b, w'_b).
     """
     s = np.asarray(s, dtype=np.float64)
-    n = np.stack([1 - 3 * s**2 + 2 * s**3, s - 2 * s**2 + s**3, 3 * s**2 - 2 * s**3, -(s**2) + s**3], -1)
-    dn = np.stack([-6 * s + 6 * s**2, 1 - 4 * s + 3 * s**2, 6 * s - 6 * s**2, -2 * s + 3 * s**2], -1)
+    n = np.stack(
+        [1 - 3 * s**2 + 2 * s**3, s - 2 * s**2 + s**3, 3 * s**2 - 2 * s**3, -(s**2) + s**3], -1
+    )
+    dn = np.stack(
+        [-6 * s + 6 * s**2, 1 - 4 * s + 3 * s**2, 6 * s - 6 * s**2, -2 * s + 3 * s**2], -1
+    )
     scale_n = jnp.stack([1.0, h, 1.0, h])  # slope DOFs carry a length
     scale_dn = jnp.stack([1.0 / h, 1.0, 1.0 / h, 1.0])
     return jnp.asarray(n) * scale_n, jnp.asarray(dn) * scale_dn
@@ -32,14 +36,17 @@ def _hermite(s: np.ndarray, h: float | Array):
 
 def _element_matrices(h):
     """Unit-property element stiffness (times EI) and consistent mass (times rho A), (4, 4)."""
-    k = jnp.array(
-        [
-            [12.0, 6 * h, -12.0, 6 * h],
-            [6 * h, 4 * h**2, -6 * h, 2 * h**2],
-            [-12.0, -6 * h, 12.0, -6 * h],
-            [6 * h, 2 * h**2, -6 * h, 4 * h**2],
-        ]
-    ) / h**3
+    k = (
+        jnp.array(
+            [
+                [12.0, 6 * h, -12.0, 6 * h],
+                [6 * h, 4 * h**2, -6 * h, 2 * h**2],
+                [-12.0, -6 * h, 12.0, -6 * h],
+                [6 * h, 2 * h**2, -6 * h, 4 * h**2],
+            ]
+        )
+        / h**3
+    )
     m = jnp.array(
         [
             [156.0, 22 * h, 54.0, -13 * h],
@@ -95,7 +102,9 @@ def _check_areas(xi, beam) -> Float[Array, " sections"]:
         return eqx.error_if(xi, bad, "xi: every area ratio must be finite and positive.")
     concrete = np.asarray(xi)
     if not np.all(np.isfinite(concrete) & (concrete > 0)):
-        raise ValueError(f"xi: every area ratio A_i / A0 must be finite and positive, got {concrete}.")
+        raise ValueError(
+            f"xi: every area ratio A_i / A0 must be finite and positive, got {concrete}."
+        )
     return xi
 
 
@@ -165,7 +174,11 @@ class BeamModel(eqx.Module):
 
 
 def beam_model(
-    xi: Float[Array, " sections"], scenario: Scenario, *, n_modes: int | None = None, flexural_rigidity=None
+    xi: Float[Array, " sections"],
+    scenario: Scenario,
+    *,
+    n_modes: int | None = None,
+    flexural_rigidity=None,
 ) -> BeamModel:
     """Build the [`csid_jax.BeamModel`][] of design `xi` (FEA, then quadrature data).
 

@@ -92,8 +92,15 @@ class FrameBeam(eqx.Module):
         n_sections: int = 10,
         elements_per_section: int = 2,
     ):
-        values = (length, mass_per_length, axial_rigidity, bending_rigidity_y,
-                  bending_rigidity_z, torsional_rigidity, polar_inertia)  # in _FIELDS order
+        values = (
+            length,
+            mass_per_length,
+            axial_rigidity,
+            bending_rigidity_y,
+            bending_rigidity_z,
+            torsional_rigidity,
+            polar_inertia,
+        )  # in _FIELDS order
         for name, value in zip(_FIELDS, values, strict=True):
             setattr(self, name, _check_positive(f"FrameBeam.{name}", value))
         self.n_sections = _check_count("FrameBeam.n_sections", n_sections, 1)
@@ -153,7 +160,9 @@ class FrameBeam(eqx.Module):
     def checked(self) -> FrameBeam:
         """This beam with every float field checked (a field set by `eqx.tree_at` skips
         `__init__`): concrete bad values raise `ValueError`, traced ones at run time."""
-        values = {name: _check_positive(f"FrameBeam.{name}", getattr(self, name)) for name in _FIELDS}
+        values = {
+            name: _check_positive(f"FrameBeam.{name}", getattr(self, name)) for name in _FIELDS
+        }
         return eqx.tree_at(lambda b: [getattr(b, n) for n in _FIELDS], self, list(values.values()))
 
 
@@ -181,7 +190,12 @@ def _unit_elements(h) -> Float[Array, "2 4 12 12"]:
 
 def _family_properties(beam: FrameBeam) -> Float[Array, "2 4"]:
     """Reference (stiffness, mass) property of each family: the factors of `_unit_elements`."""
-    stiff = [beam.axial_rigidity, beam.torsional_rigidity, beam.bending_rigidity_y, beam.bending_rigidity_z]
+    stiff = [
+        beam.axial_rigidity,
+        beam.torsional_rigidity,
+        beam.bending_rigidity_y,
+        beam.bending_rigidity_z,
+    ]
     inertia = [beam.mass_per_length, beam.polar_inertia, beam.mass_per_length, beam.mass_per_length]
     return jnp.stack([jnp.stack(stiff), jnp.stack(inertia)])
 

@@ -51,14 +51,18 @@ def optimize(client, settings: StudySettings, runs: list[Run], what: str) -> dic
             continue
         if result is not None and result.record is not None and not result.run.differences(run):
             saved[run.key] = result
-    results = cluster.run_all(client, runs, store, saved=saved, progress=settings.progress, noun="run")
+    results = cluster.run_all(
+        client, runs, store, saved=saved, progress=settings.progress, noun="run"
+    )
     for key, result in results.items():
         if result.failure is not None:
             settings.failures.append(f"{what} {key}: {result.failure['error']}")
     return {key: result for key, result in results.items() if result.finished}
 
 
-def compute(client, settings: StudySettings, function, specs: list[dict], *, errors: bool = False) -> list:
+def compute(
+    client, settings: StudySettings, function, specs: list[dict], *, errors: bool = False
+) -> list:
     """`cluster.compute` of `specs`, the values kept in `<folder>/values.json`; **raises**
     the error of the first task that failed (after saving the others), unless `errors`:
     then a failed task's value is its exception."""
@@ -84,7 +88,9 @@ def kept(folder: Path) -> str:
         except ResultsError:
             continue  # unreadable: the rerun runs it again
         if result is not None and result.record is not None:
-            finished, partial = (finished + 1, partial) if result.finished else (finished, partial + 1)
+            finished, partial = (
+                (finished + 1, partial) if result.finished else (finished, partial + 1)
+            )
     try:
         values = len(Values.load(folder / "values.json").values)
     except ResultsError:
@@ -116,7 +122,9 @@ def save_figure(fig, settings: StudySettings, filename: str) -> Path:
     return path
 
 
-def areas_figure(settings: StudySettings, designs: dict, filename: str, title: str | None = None) -> Path:
+def areas_figure(
+    settings: StudySettings, designs: dict, filename: str, title: str | None = None
+) -> Path:
     """The area ratios of `designs` (label -> xi, root first) as steps per section, saved
     as `filename` in the study folder."""
     import matplotlib.pyplot as plt

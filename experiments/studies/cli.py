@@ -40,13 +40,32 @@ class _Formatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaults
 
 
 def make_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m experiments.studies", description=__doc__, formatter_class=_Formatter)
+    p = argparse.ArgumentParser(
+        prog="python -m experiments.studies", description=__doc__, formatter_class=_Formatter
+    )
     p.add_argument("name", choices=STUDIES, metavar="NAME", help="the study: " + ", ".join(STUDIES))
     p.add_argument("--quick", action="store_true", help="the reduced version of the study")
-    p.add_argument("--out", default="results/studies", help="output folder; the study writes into OUT/NAME/")
-    p.add_argument("--scenario", default=None, metavar="FILE", help="TOML file of Scenario fields: the base spacecraft (not for paper-check)")
-    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="worker processes of the embedded Dask cluster")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run on this existing Dask scheduler instead")
+    p.add_argument(
+        "--out", default="results/studies", help="output folder; the study writes into OUT/NAME/"
+    )
+    p.add_argument(
+        "--scenario",
+        default=None,
+        metavar="FILE",
+        help="TOML file of Scenario fields: the base spacecraft (not for paper-check)",
+    )
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="worker processes of the embedded Dask cluster",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run on this existing Dask scheduler instead",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     return p
 
@@ -64,7 +83,9 @@ def main(argv=None) -> int:
     try:
         return _run(args, folder)
     except KeyboardInterrupt:  # said in two lines, not Dask's traceback
-        command = shlex.join(["python", "-m", "experiments.studies", *(sys.argv[1:] if argv is None else argv)])
+        command = shlex.join(
+            ["python", "-m", "experiments.studies", *(sys.argv[1:] if argv is None else argv)]
+        )
         print(
             f"experiments.studies: interrupted: every task cancelled; {kept(folder)}.\n"
             f"experiments.studies: `{command}` continues: it reuses them and computes the rest.",
@@ -99,7 +120,10 @@ def _run(args, folder: Path) -> int:
     )
     try:
         check_writable(folder)
-        with lock_folder(folder, what="study"), connect(args.scheduler, args.jobs, folder) as client:
+        with (
+            lock_folder(folder, what="study"),
+            connect(args.scheduler, args.jobs, folder) as client,
+        ):
             written = study.run(client, settings, plan)
     except ResultsError as error:  # a folder in use, a --scheduler that is none, a full disk
         return _refuse(error)

@@ -116,7 +116,13 @@ def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
     base = settings.scenario
     gamma0 = tuple(float(v) for v in np.asarray(cj.initial_design("uniform")))
     slew_times = list(plan.slew_times)
-    worlds = [{"kind": "slew_physics", "scenario": mapping(base, slew_time=t, t_final=3 * t, mass_weight=0.0)} for t in slew_times]
+    worlds = [
+        {
+            "kind": "slew_physics",
+            "scenario": mapping(base, slew_time=t, t_final=3 * t, mass_weight=0.0),
+        }
+        for t in slew_times
+    ]
     physics = dict(zip(slew_times, compute(client, settings, slew_physics, worlds)))
 
     def world(t_m: float, case: str, name: str) -> dict:
@@ -127,7 +133,14 @@ def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
         return mapping(base, slew_time=t_m, t_final=3 * t_m, **overrides)
 
     runs = [
-        Run(_key(case, t_m, name), world(t_m, case, name), "CU", gamma0, gtol=plan.gtol, max_iter=plan.max_iter)
+        Run(
+            _key(case, t_m, name),
+            world(t_m, case, name),
+            "CU",
+            gamma0,
+            gtol=plan.gtol,
+            max_iter=plan.max_iter,
+        )
         # The longest slews first: Dask starts them first, so they do not finish last alone.
         for t_m in sorted(slew_times, reverse=True)
         for case in plan.cases
@@ -136,9 +149,18 @@ def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
     results = optimize(client, settings, runs, f"{NAME}: optimization")
 
     # Each pair's two optima, each flown in both worlds.
-    pairs = [(t_m, case) for t_m in slew_times for case in plan.cases if all(_key(case, t_m, w) in results for w in WORLDS)]
+    pairs = [
+        (t_m, case)
+        for t_m in slew_times
+        for case in plan.cases
+        if all(_key(case, t_m, w) in results for w in WORLDS)
+    ]
     specs = [
-        {"kind": "flight", "scenario": world(t_m, case, flown), "gamma": results[_key(case, t_m, design)].gamma}
+        {
+            "kind": "flight",
+            "scenario": world(t_m, case, flown),
+            "gamma": results[_key(case, t_m, design)].gamma,
+        }
         for t_m, case in pairs
         for design in WORLDS
         for flown in WORLDS
@@ -151,7 +173,9 @@ def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
         for d in WORLDS:
             for f in WORLDS:
                 if not J[d][f]["succeeded"]:
-                    settings.failures.append(f"{NAME}: case {case}, t_m = {t_m:g} s: the {d} optimum flown in the {f} world failed")
+                    settings.failures.append(
+                        f"{NAME}: case {case}, t_m = {t_m:g} s: the {d} optimum flown in the {f} world failed"
+                    )
         go, gn = results[_key(case, t_m, "orbit")].final, results[_key(case, t_m, "no-orbit")].final
         row = {"t_m": t_m, "case": case, "mass_weight": CASES[case]}
         row.update(compare(go["xi"], go["gains"], gn["xi"], gn["gains"]))
@@ -166,7 +190,9 @@ def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
                 "cost_of_ignoring_orbit_rel": (J["no-orbit"]["orbit"]["J"] - own_o) / own_o,
                 "cost_of_assuming_orbit_in_no_orbit_world": J["orbit"]["no-orbit"]["J"] - own_n,
                 # A design flown in its own world gives its own optimizer's J back.
-                "own_J_mismatch_rel": max(abs(own_o - go["Jf"]) / abs(own_o), abs(own_n - gn["Jf"]) / abs(own_n)),
+                "own_J_mismatch_rel": max(
+                    abs(own_o - go["Jf"]) / abs(own_o), abs(own_n - gn["Jf"]) / abs(own_n)
+                ),
                 "num_steps_orbit": J["orbit"]["orbit"]["num_steps"],
                 "num_steps_no_orbit": J["no-orbit"]["no-orbit"]["num_steps"],
                 "flights": J,
@@ -187,7 +213,10 @@ def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
         "gtol": plan.gtol,
         "max_iter": plan.max_iter,
         "threshold": THRESHOLD,
-        "cases": {c: {"constraints": "CU", "mass_weight": CASES[c], "start": "uniform"} for c in plan.cases},
+        "cases": {
+            c: {"constraints": "CU", "mass_weight": CASES[c], "start": "uniform"}
+            for c in plan.cases
+        },
         "optimizer": "gauss-newton",
         "scenario_source": settings.scenario_source,
         "physics": [physics[t] for t in slew_times],
@@ -227,8 +256,18 @@ def _figure(settings, comparisons, physics):
         if not rows:
             continue
         x = [r["t_m"] for r in rows]
-        axes[1].loglog(x, [max(r["max_dxi_rel"], floor) for r in rows], style, label=f"case {case}: max |d xi| / xi")
-        axes[1].loglog(x, [max(r["max_dG_rel"], floor) for r in rows], style, label=f"case {case}: max |d G| / G")
+        axes[1].loglog(
+            x,
+            [max(r["max_dxi_rel"], floor) for r in rows],
+            style,
+            label=f"case {case}: max |d xi| / xi",
+        )
+        axes[1].loglog(
+            x,
+            [max(r["max_dG_rel"], floor) for r in rows],
+            style,
+            label=f"case {case}: max |d G| / G",
+        )
         cost = [max(100 * r["cost_of_ignoring_orbit_rel"], floor) for r in rows]
         axes[2].loglog(x, cost, style, label=f"case {case}")
     axes[1].axhline(THRESHOLD, color="grey", lw=0.8, ls=":", label="1 %")
@@ -253,13 +292,17 @@ def _markdown(data) -> str:
         f"Version: {mode}. Base spacecraft: {data['scenario_source']}. Slew times t_m = "
         + ", ".join(f"{t:g}" for t in data["slew_times"])
         + " s, t_f = 3 t_m. At each t_m the weights w_Q, w_R, w_S are **recalibrated on the uniform start in orbit** "
-        "(`csid_jax.calibrate_weights` at `initial_design(\"uniform\")`: xi = 1, the paper's Table 2 gains; each integral "
+        '(`csid_jax.calibrate_weights` at `initial_design("uniform")`: xi = 1, the paper\'s Table 2 gains; each integral '
         "term 111.73/3 there) and the same weights serve the orbit and the no-orbit (mu = 0) optimization. "
         + "Optimized: "
         + " and ".join(f"case {c} (CU, a = {CASES[c]:g} per kg)" for c in data["cases"])
         + ", uniform start, projected Gauss-Newton, "
         f"gtol {data['gtol']:g} on the projected-gradient norm in scaled variables"
-        + (" (tighter than the sweep's 1e-3, so that 1 % differences are resolved)" if data["gtol"] < 1e-3 else "")
+        + (
+            " (tighter than the sweep's 1e-3, so that 1 % differences are resolved)"
+            if data["gtol"] < 1e-3
+            else ""
+        )
         + f", at most {data['max_iter']} iterations.",
         "",
         "**The designs differ** when some variable differs by more than 1 % relative to the orbit optimum's value: "
@@ -317,7 +360,9 @@ def _markdown(data) -> str:
                 else "They differ by less than 1 % in every variable at every t_m studied."
             )
             + " By t_m: the largest relative difference "
-            + ", ".join(f"{r['t_m']:g} s: {100 * r['largest_relative_difference']:.2g} %" for r in rows)
+            + ", ".join(
+                f"{r['t_m']:g} s: {100 * r['largest_relative_difference']:.2g} %" for r in rows
+            )
             + "; cost of ignoring the orbit "
             + ", ".join(f"{100 * r['cost_of_ignoring_orbit_rel']:.2g} %" for r in rows)
             + "."
@@ -343,17 +388,32 @@ def _markdown(data) -> str:
         )
     if data["comparisons"]:
         shortest = min(data["slew_times"])
-        scatter = max(r["largest_relative_difference"] for r in data["comparisons"] if r["t_m"] == shortest)
+        scatter = max(
+            r["largest_relative_difference"] for r in data["comparisons"] if r["t_m"] == shortest
+        )
         lines.append(
             f"- Resolution at gtol {data['gtol']:g}: at t_m = {shortest:g} s, where the orbit matters least, the two "
             f"independently optimized designs agree to {100 * scatter:.2g} % in every variable; this bounds the "
             "optimizer's own scatter, "
-            + ("so differences of 1 % are resolved." if scatter < 0.25 * THRESHOLD else "which is NOT well below 1 %.")
+            + (
+                "so differences of 1 % are resolved."
+                if scatter < 0.25 * THRESHOLD
+                else "which is NOT well below 1 %."
+            )
         )
     mismatch = max((r["own_J_mismatch_rel"] for r in data["comparisons"]), default=float("nan"))
-    lines.append(f"- Each optimum flown again in its own world gives its optimizer's J back to {mismatch:.1g} relative.")
-    lines += ["", "Optimizations (J0 at the uniform start, the optimum's J, iterations, stop, projected-gradient norm, wall time):", ""]
-    lines += ["| run | J0 | J | beam mass (kg) | iterations | stop | pg norm | wall (s) |", "|---|---|---|---|---|---|---|---|"]
+    lines.append(
+        f"- Each optimum flown again in its own world gives its optimizer's J back to {mismatch:.1g} relative."
+    )
+    lines += [
+        "",
+        "Optimizations (J0 at the uniform start, the optimum's J, iterations, stop, projected-gradient norm, wall time):",
+        "",
+    ]
+    lines += [
+        "| run | J0 | J | beam mass (kg) | iterations | stop | pg norm | wall (s) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for k in data.get("run_keys", list(data["runs"])):
         r = data["runs"].get(k)
         if r is None:

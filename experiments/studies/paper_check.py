@@ -50,24 +50,46 @@ def published_points() -> list[dict]:
         for cid in which:
             index = cases[cid]["index"]
             points.append(
-                {"label": f"Table 2 {start} (case {cid} J0)", "gamma": design, "a": MASS_WEIGHT[index],
-                 "J": results[cid]["J0"], "integrals": True}
+                {
+                    "label": f"Table 2 {start} (case {cid} J0)",
+                    "gamma": design,
+                    "a": MASS_WEIGHT[index],
+                    "J": results[cid]["J0"],
+                    "integrals": True,
+                }
             )
     case5_start = results["5"]["xi"] + table2["uniform"]["G"]
-    points.append({"label": "case 11 start (case 5 areas, Table 2 gains)", "gamma": case5_start,
-                   "a": MASS_WEIGHT["full"], "J": results["11"]["J0"], "integrals": True})
+    points.append(
+        {
+            "label": "case 11 start (case 5 areas, Table 2 gains)",
+            "gamma": case5_start,
+            "a": MASS_WEIGHT["full"],
+            "J": results["11"]["J0"],
+            "integrals": True,
+        }
+    )
     for cid in [str(c) for c in range(1, 12)]:
         index = cases[cid]["index"]
         points.append(
-            {"label": f"case {cid} final", "gamma": results[cid]["xi"] + results[cid]["G"], "a": MASS_WEIGHT[index],
-             "J": results[cid]["Jf"], "integrals": index != "mass_only", "unconverged": cid in ("3", "4", "5", "6")}
+            {
+                "label": f"case {cid} final",
+                "gamma": results[cid]["xi"] + results[cid]["G"],
+                "a": MASS_WEIGHT[index],
+                "J": results[cid]["Jf"],
+                "integrals": index != "mass_only",
+                "unconverged": cid in ("3", "4", "5", "6"),
+            }
         )
     return points
 
 
 def _model_J(point: dict, value: dict, weights) -> float:
     """a M_B + 1/2 w.(Q, R, S); the mass alone for the mass-only index (case 9)."""
-    integral = 0.5 * float(np.dot(weights, [value["Q"], value["R"], value["S"]])) if point["integrals"] else 0.0
+    integral = (
+        0.5 * float(np.dot(weights, [value["Q"], value["R"], value["S"]]))
+        if point["integrals"]
+        else 0.0
+    )
     return point["a"] * value["beam_mass"] + integral
 
 
@@ -87,20 +109,30 @@ def fit_weights(points: list[dict], values: list[dict]) -> dict:
     model = [_model_J(p, v, weights) for p, v in zip(points, values)]
     residuals = [(m - p["J"]) / p["J"] for m, p in zip(model, points)]
     return {
-        "w_q": float(weights[0]), "w_r": float(weights[1]), "w_s": float(weights[2]),
-        "fitted_points": used, "model_J": model, "relative_residuals": residuals,
+        "w_q": float(weights[0]),
+        "w_r": float(weights[1]),
+        "w_s": float(weights[2]),
+        "fitted_points": used,
+        "model_J": model,
+        "relative_residuals": residuals,
         "rms_relative_residual": float(np.sqrt(np.mean([residuals[i] ** 2 for i in used]))),
     }
 
 
-def ordering_conflicts(points: list[dict], values: dict[str, list[dict]], margin: float = 0.05) -> list[tuple[int, int]]:
+def ordering_conflicts(
+    points: list[dict], values: dict[str, list[dict]], margin: float = 0.05
+) -> list[tuple[int, int]]:
     """Pairs (i, j) that no non-negative weights can order as published, in either
     reading: the published J_i exceeds J_j by more than `margin`, yet every term of i
     (a M_B, Q, R, S) is at most j's, so J_i <= J_j for every choice of weights."""
     conflicts = []
     for i, pi in enumerate(points):
         for j, pj in enumerate(points):
-            if i == j or not (pi["integrals"] and pj["integrals"]) or pi["J"] <= (1 + margin) * pj["J"]:
+            if (
+                i == j
+                or not (pi["integrals"] and pj["integrals"])
+                or pi["J"] <= (1 + margin) * pj["J"]
+            ):
                 continue
             if all(
                 pi["a"] * values[r][i]["beam_mass"] <= pj["a"] * values[r][j]["beam_mass"]
@@ -121,11 +153,16 @@ def run(client, settings: StudySettings, plan: Plan) -> list[Path]:
         for p in points
     ]
     flown = compute(client, settings, evaluate, specs)
-    values = {reading: flown[i * len(points) : (i + 1) * len(points)] for i, reading in enumerate(READINGS)}
+    values = {
+        reading: flown[i * len(points) : (i + 1) * len(points)]
+        for i, reading in enumerate(READINGS)
+    }
     for reading in READINGS:
         for p, v in zip(points, values[reading]):
             if not v["succeeded"]:
-                settings.failures.append(f"paper-check: {p['label']} ({reading} reading): the simulation failed")
+                settings.failures.append(
+                    f"paper-check: {p['label']} ({reading} reading): the simulation failed"
+                )
     nominal = np.array([float(base.w_q), float(base.w_r), float(base.w_s)])
     for reading in READINGS:
         for p, v in zip(points, values[reading]):
@@ -142,7 +179,12 @@ def run(client, settings: StudySettings, plan: Plan) -> list[Path]:
         "overrides": dict(plan.overrides),
     }
     figure = _figure(points, values, fits, settings)
-    return [*write_outputs(settings, "paper_check", data, _markdown(points, values, fits, base, conflicts)), figure]
+    return [
+        *write_outputs(
+            settings, "paper_check", data, _markdown(points, values, fits, base, conflicts)
+        ),
+        figure,
+    ]
 
 
 def _figure(points, values, fits, settings):
@@ -153,11 +195,22 @@ def _figure(points, values, fits, settings):
     for ax, reading in zip(axes, READINGS):
         nominal = np.array([v["J_nominal_weights"] for v in values[reading]])
         fitted = np.array(fits[reading]["model_J"])
-        ax.loglog(published, nominal, "o", mfc="none", label="nominal weights (calibrated at case 1's start)")
+        ax.loglog(
+            published,
+            nominal,
+            "o",
+            mfc="none",
+            label="nominal weights (calibrated at case 1's start)",
+        )
         ax.loglog(published, fitted, "x", label="weights fitted to the table (NNLS)")
-        low, high = min(published.min(), nominal.min(), fitted.min()) * 0.7, max(published.max(), nominal.max()) * 1.4
+        low, high = (
+            min(published.min(), nominal.min(), fitted.min()) * 0.7,
+            max(published.max(), nominal.max()) * 1.4,
+        )
         ax.plot([low, high], [low, high], "k-", lw=0.8)
-        ax.set_title(f"R term on {'T - T_rb (default)' if reading == 'feedback' else 'T (paper-literal)'}")
+        ax.set_title(
+            f"R term on {'T - T_rb (default)' if reading == 'feedback' else 'T (paper-literal)'}"
+        )
         ax.set_xlabel("published J")
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("J of the published design in this model")
@@ -217,14 +270,23 @@ def _worst(points, fit) -> str:
 def _verdict(points, fits) -> str:
     tolerance = 0.05  # a published J "reproduced" within 5 %
     best = min(READINGS, key=lambda r: (fits[r]["rms_relative_residual"], r != "feedback"))
-    same = all(abs(fits["feedback"][w] - fits["total"][w]) <= 1e-9 * (1 + abs(fits["feedback"][w])) for w in ("w_q", "w_r", "w_s"))
-    note = " Both readings give the same fit: it sets w_R = 0, dropping the control term." if same and fits[best]["w_r"] == 0 else ""
+    same = all(
+        abs(fits["feedback"][w] - fits["total"][w]) <= 1e-9 * (1 + abs(fits["feedback"][w]))
+        for w in ("w_q", "w_r", "w_s")
+    )
+    note = (
+        " Both readings give the same fit: it sets w_R = 0, dropping the control term."
+        if same and fits[best]["w_r"] == 0
+        else ""
+    )
     unreachable = [
         points[i]["label"]
         for i in fits[best]["fitted_points"]
         if all(abs(fits[r]["relative_residuals"][i]) > tolerance for r in READINGS)
     ]
-    reproduced = all(abs(fits[best]["relative_residuals"][i]) <= tolerance for i in fits[best]["fitted_points"])
+    reproduced = all(
+        abs(fits[best]["relative_residuals"][i]) <= tolerance for i in fits[best]["fitted_points"]
+    )
     if reproduced:
         return f"**Verdict:** the {best} reading with the fitted weights reproduces every published J within 5 %.{note}"
     return (
@@ -235,4 +297,3 @@ def _verdict(points, fits) -> str:
         + "."
         + note
     )
-

@@ -51,7 +51,9 @@ class Plan:
 
 
 PLANS = {
-    "full": Plan("full", tuple(float(f"{v:.6g}") for v in np.logspace(2, -2, 9))),  # 100, 31.6, ..., 0.01
+    "full": Plan(
+        "full", tuple(float(f"{v:.6g}") for v in np.logspace(2, -2, 9))
+    ),  # 100, 31.6, ..., 0.01
     "quick": Plan("quick", (100.0, 1.0, 0.01), max_iter=60),
 }
 
@@ -133,7 +135,9 @@ def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
             "J": f["Jf"],
             "xi": f["xi"],
             "gains": f["gains"],
-            "at_floor": int(np.sum(xi <= FLOOR * (1 + 1e-9))) if constraints == "UU" else int(np.sum(xi <= 0.5 + 1e-9)),
+            "at_floor": int(np.sum(xi <= FLOOR * (1 + 1e-9)))
+            if constraints == "UU"
+            else int(np.sum(xi <= 0.5 + 1e-9)),
             "at_ceiling": 0 if constraints == "UU" else int(np.sum(xi >= 1.5 - 1e-9)),
             "iterations": f["iterations"],
             "reason": f["reason"],
@@ -184,11 +188,16 @@ def _analysis(fronts: dict, n: int) -> dict:
             for i in range(len(masses) - 1)
             if masses[i + 1] < masses[i] * (1 - 1e-3)
         ]
-        monotone[c] = {"non_increasing_in_a": None if len(front) < 2 else not drops, "violations": drops}
+        monotone[c] = {
+            "non_increasing_in_a": None if len(front) < 2 else not drops,
+            "violations": drops,
+        }
     interior = [p for p in fronts.get("UU", []) if p["at_floor"] < n and converged(p)]
     small = [p for p in interior if p["a"] <= 1.0]
     return {
-        "unconverged": {c: [p["a"] for p in front if not converged(p)] for c, front in fronts.items()},
+        "unconverged": {
+            c: [p["a"] for p in front if not converged(p)] for c, front in fronts.items()
+        },
         "monotone": monotone,
         "uu_power_law": power_law([p["a"] for p in interior], [p["beam_mass"] for p in interior]),
         "uu_power_law_small_a": power_law([p["a"] for p in small], [p["beam_mass"] for p in small]),
@@ -202,13 +211,23 @@ def _plot_front(ax, c, marker, pts, x, y, label):
     done = [p for p in pts if converged(p)]
     other = [p for p in pts if not converged(p)]
     if done:
-        ax.loglog([x(p) for p in done], [y(p) for p in done], marker, color=line.get_color(), label=label)
+        ax.loglog(
+            [x(p) for p in done], [y(p) for p in done], marker, color=line.get_color(), label=label
+        )
     else:
         line.set_label(label)
     if other:
         reasons = ", ".join(sorted({p["reason"] for p in other}))
-        ax.loglog([x(p) for p in other], [y(p) for p in other], marker, color=line.get_color(), mfc="none", ms=8,
-                  mew=1.5, label=f"{c}, a > 0: not converged ({reasons})")
+        ax.loglog(
+            [x(p) for p in other],
+            [y(p) for p in other],
+            marker,
+            color=line.get_color(),
+            mfc="none",
+            ms=8,
+            mew=1.5,
+            label=f"{c}, a > 0: not converged ({reasons})",
+        )
 
 
 def _zero_label(c: str, p: dict) -> tuple[str, bool]:
@@ -231,21 +250,35 @@ def _figures(settings, data):
         pts = data["fronts"][c]
         if not pts:
             continue
-        _plot_front(ax, c, marker, pts, lambda p: p["beam_mass"], lambda p: p["integral"], f"{c}, a > 0")
+        _plot_front(
+            ax, c, marker, pts, lambda p: p["beam_mass"], lambda p: p["integral"], f"{c}, a > 0"
+        )
         labelled = None
         for p in pts:
             # Label a point unless it sits on the last labelled one (CU's small-a end).
             if labelled is not None and abs(p["beam_mass"] / labelled - 1) < 0.05:
                 continue
             labelled = p["beam_mass"]
-            ax.annotate(f"a={p['a']:.3g}", (p["beam_mass"], p["integral"]), fontsize=7,
-                        textcoords="offset points", xytext=(4, 4 if c == "CU" else -10))
+            ax.annotate(
+                f"a={p['a']:.3g}",
+                (p["beam_mass"], p["integral"]),
+                fontsize=7,
+                textcoords="offset points",
+                xytext=(4, 4 if c == "CU" else -10),
+            )
     for c, marker in (("CU", "D"), ("UU", "X")):
         p = data["a_zero"][c]
         if p is None:
             continue
         label, solid = _zero_label(c, p)
-        ax.loglog([p["beam_mass"]], [p["integral"]], marker, ms=9, label=label, **({} if solid else {"mfc": "none"}))
+        ax.loglog(
+            [p["beam_mass"]],
+            [p["integral"]],
+            marker,
+            ms=9,
+            label=label,
+            **({} if solid else {"mfc": "none"}),
+        )
     ax.set_xlabel("beam mass M_B (kg)")
     ax.set_ylabel("integral index J - a M_B")
     ax.set_title("mass-performance front")
@@ -257,20 +290,32 @@ def _figures(settings, data):
     for c, marker in (("CU", "o"), ("UU", "s")):
         pts = data["fronts"][c]
         if pts:
-            _plot_front(ax, c, marker, pts, lambda p: p["a"], lambda p: p["beam_mass"], f"{c}: M_B*(a)")
+            _plot_front(
+                ax, c, marker, pts, lambda p: p["a"], lambda p: p["beam_mass"], f"{c}: M_B*(a)"
+            )
     for name, style in (("uu_power_law", "k:"), ("uu_power_law_small_a", "k--")):
         fit = data.get(name)
         if fit is None:
             continue
         a = np.logspace(math.log10(fit["a_range"][0]), math.log10(fit["a_range"][1]), 50)
-        ax.loglog(a, fit["coefficient"] * a ** fit["exponent"], style, lw=1,
-                  label=f"UU fit, a {fit['a_range'][0]:.3g}-{fit['a_range'][1]:.3g}: "
-                  f"{fit['coefficient']:.3g} a^{fit['exponent']:.3f}")
+        ax.loglog(
+            a,
+            fit["coefficient"] * a ** fit["exponent"],
+            style,
+            lw=1,
+            label=f"UU fit, a {fit['a_range'][0]:.3g}-{fit['a_range'][1]:.3g}: "
+            f"{fit['coefficient']:.3g} a^{fit['exponent']:.3f}",
+        )
     p = data["a_zero"]["UU"]
     if p is not None:
         label, solid = _zero_label("UU", p)
-        ax.axhline(p["beam_mass"], color="C3", ls="--" if solid else ":", lw=1,
-                   label=f"{label}: {p['beam_mass']:.3g} kg when stopped")
+        ax.axhline(
+            p["beam_mass"],
+            color="C3",
+            ls="--" if solid else ":",
+            lw=1,
+            label=f"{label}: {p['beam_mass']:.3g} kg when stopped",
+        )
     ax.set_xlabel("mass weight a (per kg)")
     ax.set_ylabel("optimal beam mass M_B* (kg)")
     ax.grid(True, which="both", alpha=0.3)
@@ -297,9 +342,16 @@ def _findings(data, settings) -> list[str]:
         if other:
             lines.append(
                 f"- **{c} did not converge** at a = "
-                + ", ".join(f"{p['a']:.3g} ('{p['reason']}' after {p['iterations']} iterations)" for p in other)
+                + ", ".join(
+                    f"{p['a']:.3g} ('{p['reason']}' after {p['iterations']} iterations)"
+                    for p in other
+                )
                 + ": those points are no optima (open markers in the figures), and no finding below rests on them"
-                + (f"; the full version allows {FULL_MAX_ITER} iterations." if data["mode"] != "full" else ".")
+                + (
+                    f"; the full version allows {FULL_MAX_ITER} iterations."
+                    if data["mode"] != "full"
+                    else "."
+                )
             )
     uu, cu = done["UU"], done["CU"]
     if uu and len(uu) == len(fronts["UU"]):
@@ -320,7 +372,11 @@ def _findings(data, settings) -> list[str]:
     interior = [p for p in uu if p["at_floor"] < n]
     for label, fit, points in (
         ("over every a", data["uu_power_law"], interior),
-        ("at the small-a end, a <= 1", data.get("uu_power_law_small_a"), [p for p in interior if p["a"] <= 1.0]),
+        (
+            "at the small-a end, a <= 1",
+            data.get("uu_power_law_small_a"),
+            [p for p in interior if p["a"] <= 1.0],
+        ),
     ):
         if fit is None:
             lines.append(
@@ -343,7 +399,11 @@ def _findings(data, settings) -> list[str]:
             "the exponent is smaller in size because more sections sit on the floor (column 'UU areas at floor')."
         )
     if len(cu) >= 2:
-        against = f", against UU's {uu[0]['integral']:.4g} to {uu[-1]['integral']:.4g}" if len(uu) >= 2 else ""
+        against = (
+            f", against UU's {uu[0]['integral']:.4g} to {uu[-1]['integral']:.4g}"
+            if len(uu) >= 2
+            else ""
+        )
         lines.append(
             f"- CU's box caps the mass: M_B* from {cu[0]['beam_mass']:.3g} kg (a = {cu[0]['a']:.3g}) to "
             f"{cu[-1]['beam_mass']:.3g} kg (a = {cu[-1]['a']:.3g}; box limits {0.5 * uniform:.3g}-{1.5 * uniform:.3g} kg); "
@@ -352,13 +412,20 @@ def _findings(data, settings) -> list[str]:
     for c in SETS:
         m = data["monotone"][c]
         if m["non_increasing_in_a"] is None:
-            lines.append(f"- {c}: whether M_B* is monotone in a is not judged: fewer than 2 converged points.")
+            lines.append(
+                f"- {c}: whether M_B* is monotone in a is not judged: fewer than 2 converged points."
+            )
         elif m["non_increasing_in_a"]:
-            lines.append(f"- {c}: M_B* is non-increasing in a along the converged front (to 0.1 %).")
+            lines.append(
+                f"- {c}: M_B* is non-increasing in a along the converged front (to 0.1 %)."
+            )
         else:
             lines.append(
                 f"- {c}: M_B* is NOT monotone in a: "
-                + "; ".join(f"from a = {x:.3g} to {y:.3g} it falls by {d:.3g} kg" for x, y, d in m["violations"])
+                + "; ".join(
+                    f"from a = {x:.3g} to {y:.3g} it falls by {d:.3g} kg"
+                    for x, y, d in m["violations"]
+                )
             )
     if zero["UU"] is not None:
         p = zero["UU"]
@@ -369,12 +436,14 @@ def _findings(data, settings) -> list[str]:
         if p["reason"] == cj.StopReason.NO_FINITE_MINIMIZER:
             every = uu and len(uu) == len(fronts["UU"])
             lines.append(
-                head + ", where J still falls as the areas are scaled up: without a mass term it has no finite minimizer"
+                head
+                + ", where J still falls as the areas are scaled up: without a mass term it has no finite minimizer"
                 + (", while every a > 0 above converged to one." if every else ".")
             )
         else:
             lines.append(
-                head + ": the mass-ray stop did not fire, so this run does not show whether J has a finite minimizer "
+                head
+                + ": the mass-ray stop did not fire, so this run does not show whether J has a finite minimizer "
                 "without a mass term."
             )
     if zero["CU"] is not None:

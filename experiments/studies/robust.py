@@ -108,11 +108,17 @@ def check(settings: StudySettings, plan: Plan) -> None:
         return  # the paper's: its samples are flown in the documented runs
     paper = cj.paper_uncertainty()
     uncertainty = cj.load_uncertainty(settings.scenario_path, default=paper)
-    table = "[uncertain]" if uncertainty is not paper else "the paper's uncertainty (it has no [uncertain] table)"
+    table = (
+        "[uncertain]"
+        if uncertainty is not paper
+        else "the paper's uncertainty (it has no [uncertain] table)"
+    )
     options = _options(settings, plan)
     try:
         for case in plan.cases:
-            scenario = cj.scenario_from_mapping(case_run(case, options).scenario, f"robust case {case}")
+            scenario = cj.scenario_from_mapping(
+                case_run(case, options).scenario, f"robust case {case}"
+            )
             for n in _sizes(plan, case):
                 uncertainty.sample(scenario, n, method=OPTIMIZATION_SAMPLING, seed=plan.seed)
             uncertainty.sample(scenario, plan.n_fresh, method=FRESH_SAMPLING, seed=plan.fresh_seed)
@@ -131,10 +137,14 @@ def fresh_flights(spec: dict) -> dict:
     scenario = cj.scenario_from_mapping(spec["scenario"], "robust evaluation")
     uncertainty = cj.uncertainty_from_mapping(spec["uncertainty"], "robust evaluation")
     samples = uncertainty.sample(scenario, spec["n"], method=FRESH_SAMPLING, seed=spec["seed"])
-    batch = cj.ScenarioSamples(samples.values[spec["start"] : spec["stop"]], samples.names, FRESH_SAMPLING, spec["seed"])
+    batch = cj.ScenarioSamples(
+        samples.values[spec["start"] : spec["stop"]], samples.names, FRESH_SAMPLING, spec["seed"]
+    )
     gamma = jnp.asarray(spec["gamma"], dtype=jnp.float64)
     values, _ = eqx.filter_jit(cj.sampled_costs)(gamma, scenario, batch)
-    peaks = eqx.filter_jit(cj.sampled_peaks)(gamma, scenario, batch, "tip_deflection", spec["points"])
+    peaks = eqx.filter_jit(cj.sampled_peaks)(
+        gamma, scenario, batch, "tip_deflection", spec["points"]
+    )
 
     def plain(x):
         return [float(v) if math.isfinite(v) else None for v in np.asarray(x)]
@@ -149,8 +159,13 @@ def nominal_flight(spec: dict) -> dict:
     scenario = cj.scenario_from_mapping(spec["scenario"], "robust nominal flight")
     gamma = jnp.asarray(spec["gamma"], dtype=jnp.float64)
     tr = cj.simulate(gamma, scenario, jnp.linspace(0.0, 1.0, spec["points"]) * scenario.t_final)
-    tip = np.reshape(np.asarray(tr.tip_deflection), (spec["points"], -1))  # (v, w) in 3-D: its length
-    return {"J": float(cj.performance_index(gamma, scenario)), "peak": float(np.max(np.linalg.norm(tip, axis=1)))}
+    tip = np.reshape(
+        np.asarray(tr.tip_deflection), (spec["points"], -1)
+    )  # (v, w) in 3-D: its length
+    return {
+        "J": float(cj.performance_index(gamma, scenario)),
+        "peak": float(np.max(np.linalg.norm(tip, axis=1))),
+    }
 
 
 def _robust(uncertainty: cj.Uncertainty, statistic: dict | None, n: int, seed: int) -> dict | None:
@@ -168,7 +183,9 @@ def _robust(uncertainty: cj.Uncertainty, statistic: dict | None, n: int, seed: i
 def _stats(values: list, peaks: list, bound: float) -> dict:
     J = np.array([np.nan if v is None else v for v in values])
     peak = np.array([np.nan if v is None else v for v in peaks])
-    ok = np.isfinite(J) & np.isfinite(peak)  # a failed flight counts in `failed`, not as within the bound
+    ok = np.isfinite(J) & np.isfinite(
+        peak
+    )  # a failed flight counts in `failed`, not as within the bound
     j = J[ok]
     rate = float(np.mean(peak[ok] > bound))
     return {
@@ -198,7 +215,11 @@ def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
     start = time.perf_counter()
     uncertainty = _uncertainty(settings)
     # Your own spacecraft starts from its starting gains, as the sweep's --scenario does.
-    gains = None if settings.scenario_path is None else tuple(float(g) for g in cj.starting_gains(settings.scenario))
+    gains = (
+        None
+        if settings.scenario_path is None
+        else tuple(float(g) for g in cj.starting_gains(settings.scenario))
+    )
     options = _options(settings, plan, gains)
     runs, what = [], {}
     for case in plan.cases:
@@ -216,7 +237,12 @@ def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
     # Every design on the nominal spacecraft (J, peak), then on the fresh samples.
     scenarios = {r.key: r.scenario for r in runs}
     nominal_specs = [
-        {"kind": "robust-nominal", "scenario": scenarios[k], "gamma": d.gamma, "points": plan.points}
+        {
+            "kind": "robust-nominal",
+            "scenario": scenarios[k],
+            "gamma": d.gamma,
+            "points": plan.points,
+        }
         for k, d in designs.items()
     ]
     nominal = dict(zip(designs, compute(client, settings, nominal_flight, nominal_specs)))
@@ -242,7 +268,10 @@ def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
     fresh = {}
     for k, specs in fresh_specs.items():
         parts = [next(flown) for _ in specs]
-        fresh[k] = {"J": [v for p in parts for v in p["J"]], "peak": [v for p in parts for v in p["peak"]]}
+        fresh[k] = {
+            "J": [v for p in parts for v in p["J"]],
+            "peak": [v for p in parts for v in p["peak"]],
+        }
 
     cases = {}
     for case in plan.cases:
@@ -271,7 +300,9 @@ def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
             }
             failed = entries[key]["fresh"]["failed"]
             if failed:
-                settings.failures.append(f"{NAME}: {key}: {failed} of {plan.n_fresh} fresh samples failed")
+                settings.failures.append(
+                    f"{NAME}: {key}: {failed} of {plan.n_fresh} fresh samples failed"
+                )
         base_entry = entries[nominal_key]
         for entry in entries.values():
             entry["price_nominal_J"] = entry["J_nominal"] - base_entry["J_nominal"]
@@ -279,13 +310,18 @@ def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
             entry["gain_mean"] = base_entry["fresh"]["J_mean"] - entry["fresh"]["J_mean"]
         independent = np.array_equal(uncertainty.correlation, np.eye(len(uncertainty.names)))
         fields = uncertainty.sample(
-            cj.scenario_from_mapping(scenarios[nominal_key]), plan.n_fresh, method=FRESH_SAMPLING, seed=plan.fresh_seed
+            cj.scenario_from_mapping(scenarios[nominal_key]),
+            plan.n_fresh,
+            method=FRESH_SAMPLING,
+            seed=plan.fresh_seed,
         )
         cases[case] = {
             "bound_m": bound,
             "designs": entries,
             # The shares of a linear fit add up for independent fields only.
-            "variance_shares": _variance_shares(np.asarray(fields.values), fresh[nominal_key]["J"], fields.names)
+            "variance_shares": _variance_shares(
+                np.asarray(fields.values), fresh[nominal_key]["J"], fields.names
+            )
             if independent
             else None,
         }
@@ -360,12 +396,22 @@ def _figures(settings: StudySettings, data: dict) -> list[Path]:
 
     paths = []
     for case, entry in data["cases"].items():
-        main = {k: e for k, e in entry["designs"].items() if e["n_samples"] in (0, data["plan"]["n_samples"])}
+        main = {
+            k: e
+            for k, e in entry["designs"].items()
+            if e["n_samples"] in (0, data["plan"]["n_samples"])
+        }
         fig, ax = plt.subplots(figsize=(6, 3.6))
         values = [np.array([v for v in data["fresh_J"][k] if v is not None]) for k in main]
         bins = np.histogram_bin_edges(np.concatenate(values), bins=40)
         for (k, e), v in zip(main.items(), values):
-            ax.hist(v, bins=bins, histtype="step", lw=1.5, label=f"{e['objective']} (p95 {e['fresh']['J_p95']:.3g})")
+            ax.hist(
+                v,
+                bins=bins,
+                histtype="step",
+                lw=1.5,
+                label=f"{e['objective']} (p95 {e['fresh']['J_p95']:.3g})",
+            )
         ax.set_xlabel("J on a sampled spacecraft")
         ax.set_ylabel("samples")
         ax.set_title(f"case {case}: {data['plan']['n_fresh']} fresh samples")
@@ -373,7 +419,11 @@ def _figures(settings: StudySettings, data: dict) -> list[Path]:
         ax.grid(alpha=0.3)
         paths.append(save_figure(fig, settings, f"{NAME}_hist_case{case}.png"))
         designs = {e["objective"]: e["xi"] for e in main.values()}
-        paths.append(areas_figure(settings, designs, f"{NAME}_areas_case{case}.png", f"case {case}: the designs"))
+        paths.append(
+            areas_figure(
+                settings, designs, f"{NAME}_areas_case{case}.png", f"case {case}: the designs"
+            )
+        )
     return paths
 
 
@@ -412,7 +462,10 @@ def _markdown(data: dict, figures: list[Path]) -> str:
         lines.append("")
         designs = entry["designs"]
         base = designs[f"case{case}-nominal"]
-        for key, stat in ((f"case{case}-mean-N{plan['n_samples']}", "J_mean"), (f"case{case}-mean-2std-N{plan['n_samples']}", "J_mean_plus_2std")):
+        for key, stat in (
+            (f"case{case}-mean-N{plan['n_samples']}", "J_mean"),
+            (f"case{case}-mean-2std-N{plan['n_samples']}", "J_mean_plus_2std"),
+        ):
             if key not in designs:
                 continue
             e = designs[key]
@@ -430,7 +483,9 @@ def _markdown(data: dict, figures: list[Path]) -> str:
             ranked = sorted(spread["shares"].items(), key=lambda kv: -kv[1])
             lines += [
                 "Where the nominal optimum's spread of J comes from (a linear fit of J on the independent sampled "
-                f"fields, R^2 = {spread['r2']:.3f}): " + ", ".join(f"{k} {100 * v:.1f} %" for k, v in ranked) + ".",
+                f"fields, R^2 = {spread['r2']:.3f}): "
+                + ", ".join(f"{k} {100 * v:.1f} %" for k, v in ranked)
+                + ".",
                 "",
             ]
         lines += ["| design | xi (root .. tip) | G1, G2, G3, G4 |", "|---|---|---|"]
@@ -451,4 +506,3 @@ def _markdown(data: dict, figures: list[Path]) -> str:
     if data["failures"]:
         lines += ["", "Failures: " + "; ".join(data["failures"])]
     return "\n".join(lines) + "\n"
-

@@ -230,7 +230,9 @@ def _reopt_key(case: str, parameter: str, sign: str, step: float = STEP) -> str:
 
 
 def run(client, settings: StudySettings, plan: Plan) -> list[Path]:
-    base = cj.scenario_from_mapping({**mapping(settings.scenario), **plan.overrides}, "sensitivity plan")
+    base = cj.scenario_from_mapping(
+        {**mapping(settings.scenario), **plan.overrides}, "sensitivity plan"
+    )
     layout = base.design
     n = layout.n_sections
     lower, upper = (float(b) for b in cj.ConstraintSet("CU", area_sum=float(n)).bounds())
@@ -241,7 +243,8 @@ def run(client, settings: StudySettings, plan: Plan) -> list[Path]:
     skipped = [p for p in plan.parameters if p not in parameters]
     case_maps = {c: mapping(base, mass_weight=CASES[c]) for c in plan.cases}
     optima_runs = [
-        Run(_case_key(c), case_maps[c], "CU", gamma0, gtol=plan.gtol, max_iter=plan.max_iter) for c in plan.cases
+        Run(_case_key(c), case_maps[c], "CU", gamma0, gtol=plan.gtol, max_iter=plan.max_iter)
+        for c in plan.cases
     ]
     # 1. The optima.
     optima = optimize(client, settings, optima_runs, f"{NAME}: optimization")
@@ -253,7 +256,9 @@ def run(client, settings: StudySettings, plan: Plan) -> list[Path]:
         z = layout.to_scaled(np.asarray(optima[_case_key(c)].gamma))
         # The free set by the bounds; the derivative task returns the gradient, with which
         # the analysis checks it (strict complementarity).
-        bounds_free = [i for i in range(len(z)) if i >= n or lower + BOUND_TOL < z[i] < upper - BOUND_TOL]
+        bounds_free = [
+            i for i in range(len(z)) if i >= n or lower + BOUND_TOL < z[i] < upper - BOUND_TOL
+        ]
         hessian_specs[c] = {
             "kind": "hessian",
             "scenario": case_maps[c],
@@ -265,7 +270,9 @@ def run(client, settings: StudySettings, plan: Plan) -> list[Path]:
     hessians = {}
     for c, value in zip(hessian_specs, derived):
         if isinstance(value, Exception):  # reported, the other case goes on
-            settings.failures.append(f"{NAME}: derivatives of case {c}: {type(value).__name__}: {value}")
+            settings.failures.append(
+                f"{NAME}: derivatives of case {c}: {type(value).__name__}: {value}"
+            )
         else:
             hessians[c] = value
     pairs = [(c, p) for c in found for p in parameters]
@@ -300,7 +307,16 @@ def run(client, settings: StudySettings, plan: Plan) -> list[Path]:
         small = _reoptimize(client, settings, plan, optima_runs, case_maps, retry, SMALL_STEP)
         for c, p in retry:
             cases_out[c]["parameters"][p]["check_small"] = _check(
-                cases_out[c], ifts[c], hessian_specs[c], p, small, c, SMALL_STEP, layout, lower, upper
+                cases_out[c],
+                ifts[c],
+                hessian_specs[c],
+                p,
+                small,
+                c,
+                SMALL_STEP,
+                layout,
+                lower,
+                upper,
             )
     for c, case in cases_out.items():
         for p, entry in case["parameters"].items():
@@ -354,10 +370,17 @@ def _reoptimize(client, settings, plan, optima_runs, case_maps, pairs, step) -> 
         for sign, factor in (("plus", 1.0), ("minus", -1.0))
     ]
     wanted = {r.after for r in runs}
-    return optimize(client, settings, [r for r in optima_runs if r.key in wanted] + runs, f"{NAME}: re-optimization")
+    return optimize(
+        client,
+        settings,
+        [r for r in optima_runs if r.key in wanted] + runs,
+        f"{NAME}: re-optimization",
+    )
 
 
-def _analyse(case, opt, hess, spec, parameters, layout, lower, upper, settings) -> tuple[dict, dict]:
+def _analyse(
+    case, opt, hess, spec, parameters, layout, lower, upper, settings
+) -> tuple[dict, dict]:
     """The free set, the IFT derivatives and their predicted active set at one optimum.
     **Returns:** `(case summary, the IFT arrays)`."""
     n, labels = layout.n_sections, _labels(layout)
@@ -449,7 +472,11 @@ def _check(summary, ift, spec, p, reopts, case, step, layout, lower, upper) -> d
     for sign, result in (("plus", plus), ("minus", minus)):
         xi = result.final["xi"]
         act = [i for i in range(n) if xi[i] <= lower + BOUND_TOL or xi[i] >= upper - BOUND_TOL]
-        sets[sign] = {"active": act, "same": act == active, **{k: result.final[k] for k in ("pg_norm", "reason", "iterations")}}
+        sets[sign] = {
+            "active": act,
+            "same": act == active,
+            **{k: result.final[k] for k in ("pg_norm", "reason", "iterations")},
+        }
     compared = [r for r in rows if r["verdict"] in ("agree", "DISAGREE")]
     scale = np.maximum(np.abs(entry["dgamma_dp"]), np.abs(fd))
     resolved = scale >= floor

@@ -90,21 +90,43 @@ def flight(spec: dict) -> dict:
 def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
     start = time.perf_counter()
     gamma0 = tuple(float(v) for v in np.asarray(cj.initial_design("uniform")))
-    planar = cj.scenario_to_mapping(settings.scenario) if not isinstance(settings.scenario, cj.SpatialScenario) else None
+    planar = (
+        cj.scenario_to_mapping(settings.scenario)
+        if not isinstance(settings.scenario, cj.SpatialScenario)
+        else None
+    )
     base = spatial_base(settings.scenario)
-    worlds = {name: mapping(cj.scenario_from_mapping(base), **MANOEUVRES[name]) for name in plan.manoeuvres}
+    worlds = {
+        name: mapping(cj.scenario_from_mapping(base), **MANOEUVRES[name])
+        for name in plan.manoeuvres
+    }
     runs = [
-        Run(f"case1-{name}", world, "CU", gamma0, gtol=plan.gtol, max_iter=plan.max_iter, labels={"manoeuvre": name})
+        Run(
+            f"case1-{name}",
+            world,
+            "CU",
+            gamma0,
+            gtol=plan.gtol,
+            max_iter=plan.max_iter,
+            labels={"manoeuvre": name},
+        )
         for name, world in worlds.items()
     ]
     if planar is not None:
-        runs.append(Run(f"case1-{PLANAR}", planar, "CU", gamma0, gtol=plan.gtol, max_iter=plan.max_iter))
+        runs.append(
+            Run(f"case1-{PLANAR}", planar, "CU", gamma0, gtol=plan.gtol, max_iter=plan.max_iter)
+        )
     results = optimize(client, settings, runs, f"{NAME}: optimization")
     designs = {r.key.removeprefix("case1-"): results[r.key] for r in runs if r.key in results}
 
     # Every optimum flown on every manoeuvre; the trajectory of each on its own.
     specs = [
-        {"kind": "flight", "scenario": worlds[m], "gamma": designs[d].gamma, "points": plan.points if d == m else 0}
+        {
+            "kind": "flight",
+            "scenario": worlds[m],
+            "gamma": designs[d].gamma,
+            "points": plan.points if d == m else 0,
+        }
         for d in designs
         for m in worlds
     ]
@@ -113,7 +135,9 @@ def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
     for d, row in flights.items():
         for m, f in row.items():
             if not f["succeeded"]:
-                settings.failures.append(f"{NAME}: the {d} optimum flown on the {m} manoeuvre failed")
+                settings.failures.append(
+                    f"{NAME}: the {d} optimum flown on the {m} manoeuvre failed"
+                )
 
     def final(d):
         return designs[d].final
@@ -126,11 +150,22 @@ def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
         "max_iter": plan.max_iter,
         "scenario_source": settings.scenario_source,
         "designs": {
-            d: {k: final(d)[k] for k in ("xi", "gains", "J0", "Jf", "iterations", "reason", "beam_mass")}
+            d: {
+                k: final(d)[k]
+                for k in ("xi", "gains", "J0", "Jf", "iterations", "reason", "beam_mass")
+            }
             for d in designs
         },
-        "flights": {d: {m: {k: v for k, v in f.items() if k not in ("t", "v", "w", "phi")} for m, f in row.items()} for d, row in flights.items()},
-        "trajectories": {m: {k: flights[m][m][k] for k in ("t", "v", "w", "phi")} for m in worlds if m in flights},
+        "flights": {
+            d: {
+                m: {k: v for k, v in f.items() if k not in ("t", "v", "w", "phi")}
+                for m, f in row.items()
+            }
+            for d, row in flights.items()
+        },
+        "trajectories": {
+            m: {k: flights[m][m][k] for k in ("t", "v", "w", "phi")} for m in worlds if m in flights
+        },
     }
     if PLANAR in designs and "in-plane" in designs:
         a, b = final(PLANAR), final("in-plane")
@@ -139,7 +174,9 @@ def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
             "Jf_in_plane_3d": b["Jf"],
             "Jf_rel_diff": abs(b["Jf"] - a["Jf"]) / abs(a["Jf"]),
             "max_dxi": float(np.max(np.abs(np.subtract(a["xi"], b["xi"])))),
-            "max_dG_rel": float(np.max(np.abs(np.subtract(a["gains"], b["gains"])) / np.abs(a["gains"]))),
+            "max_dG_rel": float(
+                np.max(np.abs(np.subtract(a["gains"], b["gains"])) / np.abs(a["gains"]))
+            ),
         }
     if PLANAR in flights:
         data["planar_design_penalty"] = {
@@ -162,7 +199,13 @@ def _figures(settings: StudySettings, data: dict) -> list[Path]:
     import matplotlib.pyplot as plt
 
     paths = []
-    paths.append(areas_figure(settings, {d: design["xi"] for d, design in data["designs"].items()}, f"{NAME}_areas.png"))
+    paths.append(
+        areas_figure(
+            settings,
+            {d: design["xi"] for d, design in data["designs"].items()},
+            f"{NAME}_areas.png",
+        )
+    )
     for m, tr in data["trajectories"].items():
         fig, ax = plt.subplots(figsize=(6, 3.4))
         ax.plot(tr["t"], np.asarray(tr["v"]) * 100, label="v(L), in the orbit plane")
@@ -193,7 +236,13 @@ def _markdown(data: dict, figures: list[Path]) -> str:
         lines.append(
             f"| {d} | {design['J0']:.4f} | {design['Jf']:.4f} | {design['iterations']} | {design['reason']} | {xi} | {gains} |"
         )
-    lines += ["", "J's terms of each optimum on its own manoeuvre (a M_B + Q + R + S):", "", "| manoeuvre | J | Q | R | S |", "|---|---|---|---|---|"]
+    lines += [
+        "",
+        "J's terms of each optimum on its own manoeuvre (a M_B + Q + R + S):",
+        "",
+        "| manoeuvre | J | Q | R | S |",
+        "|---|---|---|---|---|",
+    ]
     for m in data["manoeuvres"]:
         f = data["flights"].get(m, {}).get(m)
         if f is not None and f["J"] is not None:
@@ -208,7 +257,13 @@ def _markdown(data: dict, figures: list[Path]) -> str:
         ]
     penalty = data.get("planar_design_penalty")
     if penalty:
-        lines += ["", "What the planar optimum costs when flown on each manoeuvre:", "", "| manoeuvre | J of the planar optimum | J of its own optimum | penalty (relative) |", "|---|---|---|---|"]
+        lines += [
+            "",
+            "What the planar optimum costs when flown on each manoeuvre:",
+            "",
+            "| manoeuvre | J of the planar optimum | J of its own optimum | penalty (relative) |",
+            "|---|---|---|---|",
+        ]
         for m, p in penalty.items():
             own = "-" if p["J_own_optimum"] is None else f"{p['J_own_optimum']:.4f}"
             pen = "-" if p["penalty_rel"] is None else f"{p['penalty_rel']:+.1e}"
