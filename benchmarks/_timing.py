@@ -111,14 +111,14 @@ def apply_runtime(args) -> dict:
 def count(low: int = 1):
     """An argparse type: an integer at least `low` (`--max-iter -1` is refused at once,
     not after a run)."""
-    from experiments.cli import number
+    from experiments.engine.arguments import number
 
     return number(int, low)
 
 
 def real(low: float = 0.0, above: bool = False):
     """An argparse type: a finite number at least `low` (above it, with `above`)."""
-    from experiments.cli import number
+    from experiments.engine.arguments import number
 
     return number(float, low, above)
 
@@ -128,14 +128,14 @@ def write_json(path, data, indent: int = 1) -> None:
     one, never a truncated or empty one (a full disk, say)."""
     import json
 
-    from experiments.results import write_text_atomic
+    from experiments.engine.results import write_text_atomic
 
     write_text_atomic(path, json.dumps(data, indent=indent))
 
 
 def check_json_argument(parser, path) -> None:
     """Fail at once, before any measuring, if `--json PATH` could not be written."""
-    from experiments.results import ResultsError, check_json_target
+    from experiments.engine.results import ResultsError, check_json_target
 
     try:
         check_json_target(path)
@@ -145,7 +145,7 @@ def check_json_argument(parser, path) -> None:
 
 def check_cases_argument(parser, cases: str) -> None:
     """Fail at once on a `--cases` list with an unknown case id."""
-    from experiments.cases import get_case
+    from experiments.paper import get_case
 
     for case_id in cases.split(","):
         try:

@@ -35,6 +35,7 @@ import numpy as np
 
 import csid_jax as cj
 
+from ._programs import case_problem
 from ._timing import (
     add_output_arguments,
     apply_runtime,
@@ -48,7 +49,6 @@ from ._timing import (
     real,
     write_json,
 )
-from .optimizers import case_problem
 from .peers import parameters
 from .peers.casadi_ipopt import CsidObjective, ipopt
 from .peers.casadi_model import CasadiPeer
@@ -140,7 +140,7 @@ def optimize_case(
 ) -> dict:
     """The three optimizations of one case, each final design measured by csid_jax
     (J and the projected-gradient norm |P(z - g) - z|_inf, the common yardstick)."""
-    from experiments.cases import get_case
+    from experiments.paper import get_case
 
     case = get_case(case_id)
     methods = methods or METHODS

@@ -27,6 +27,7 @@ import numpy as np
 
 import csid_jax as cj
 
+from ._programs import grad, grad_checkpoint
 from ._timing import (
     add_output_arguments,
     apply_runtime,
@@ -38,7 +39,6 @@ from ._timing import (
 )
 from .peers import parameters
 from .peers.numpy_peer import peer_cost, peer_fd_gradient
-from .simulation import grad, grad_checkpoint
 
 _J = eqx.filter_jit(cj.performance_index)
 _jacfwd = eqx.filter_jit(

@@ -28,8 +28,8 @@ import numpy as np
 import scipy.optimize
 
 import csid_jax as cj
-from experiments.cases import get_case
 
+from ._programs import case_problem
 from ._timing import (
     add_output_arguments,
     apply_runtime,
@@ -43,17 +43,6 @@ from ._timing import (
 )
 
 _SCIPY = {"slsqp": "SLSQP", "trust-constr": "trust-constr"}
-
-
-def case_problem(case_id: str, max_steps: int, scenario: dict | None = None):
-    """`(problem, z0)`: the `csid_jax.Problem` of study case `case_id` (its scenario with
-    the solver's step limit `max_steps` and the Scenario fields `scenario` on top, e.g. a
-    shorter manoeuvre) and its scaled start z0 = [xi, log G]."""
-    case = get_case(case_id)
-    scenario = case.scenario(max_steps=max_steps, **(scenario or {}))
-    gamma0 = np.asarray(case.initial_design({}))
-    constraint = case.constraint(gamma0)
-    return cj.Problem(scenario, constraint), scenario.design.to_scaled(gamma0)
 
 
 def run_csid(name: str, case_id: str, max_iter: int, gtol: float, max_steps: int) -> dict:

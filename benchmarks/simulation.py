@@ -28,6 +28,7 @@ import jax.numpy as jnp
 
 import csid_jax as cj
 
+from ._programs import grad, grad_checkpoint
 from ._timing import (
     add_output_arguments,
     apply_runtime,
@@ -39,18 +40,6 @@ from ._timing import (
     parse_arguments,
     write_json,
 )
-
-
-def _checkpoint_J(gamma, scenario):
-    return cj.performance_index(
-        gamma, scenario, adjoint=cj.checkpoint_adjoint(scenario, diffrax.SaveAt(t1=True))
-    )
-
-
-grad = eqx.filter_jit(jax.grad(cj.performance_index))
-"""J's gradient by its default, the discrete adjoint."""
-grad_checkpoint = eqx.filter_jit(jax.grad(_checkpoint_J))
-"""J's gradient by diffrax's reverse mode (`csid_jax.checkpoint_adjoint`)."""
 
 
 def _decay(k, t, y, args):
@@ -308,7 +297,7 @@ def measure_cluster(
     """J per second of each batch size split into `workers` parts (`numpy.array_split`;
     fewer where the batch is smaller), each part vmapped on its own worker of a
     `distributed.LocalCluster(n_workers=workers, threads_per_worker=1)`, made and pinned
-    (one worker per core of `cores`) by `experiments.cluster.connect`. Each size is run
+    (one worker per core of `cores`) by `experiments.engine.cluster.connect`. Each size is run
     once to compile on every worker, then the best of `repeats` round trips from submit
     to gathered results (Dask's own cost included) is timed.
 
@@ -318,7 +307,7 @@ def measure_cluster(
     import numpy as np
     from distributed import wait
 
-    from experiments.cluster import connect
+    from experiments.engine.cluster import connect
 
     part = importlib.import_module(
         "benchmarks.simulation"

@@ -47,60 +47,30 @@ scenario's fields and the flags go into every case file, so --resume refuses a c
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import time
 from pathlib import Path
 
 import csid_jax as cj
 
-from .cases import (
+from .cases import RunOptions, case_run, read_folder, run_order, store
+from .engine.arguments import number
+from .engine.results import ResultsError, check_writable, lock_folder
+from .engine.tasks import RunResult, mapping
+from .paper import (
     ALL_IDS,
     HEADLINE_IDS,
     LAYOUT,
+    PAPER_MAX_STEPS,
     WELL_POSED_UU_IDS,
-    RunOptions,
-    case_run,
     gains_text,
     get_case,
-    read_folder,
-    run_order,
-    store,
 )
-from .results import ResultsError, check_writable, lock_folder
-from .tasks import RunResult, mapping
 
-# The paper's spacecraft: a failing line-search trial (absurd gains, say) runs to the
-# step limit; this one, well above what its designs need, keeps that cheap. Its J values
-# were computed so.
-PAPER_MAX_STEPS = 20_000
 REFERENCES = {
     "nominal": "the paper's reference torque, the same for every design",
     "design": "from each design's own rigid inertia, so the reference performs the commanded slew",
 }
-
-
-def number(kind=float, low: float | None = None, above: bool = False):
-    """An argparse type: a finite `kind` (int or float) at least `low` (above it, with
-    `above`); a bad value gives argparse's one-line error naming the flag."""
-
-    def parse(text: str):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"must be {'an integer' if kind is int else 'a number'}, got {text!r}"
-            ) from None
-        if not math.isfinite(value):
-            raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
-        if low is not None and (value <= low if above else value < low):
-            raise argparse.ArgumentTypeError(
-                f"must be {'>' if above else '>='} {low:g}, got {text!r}"
-            )
-        return value
-
-    parse.__name__ = kind.__name__  # argparse names the type in some messages
-    return parse
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -458,10 +428,10 @@ def main(argv=None) -> int:
 
 def _sweep(args, out: Path, options, runs: list, saved: dict) -> int:
     """The cases, the evaluations, the figures and the report, in the locked `out`."""
-    from .cluster import compute, connect, run_all
+    from .engine.cluster import compute, connect, run_all
+    from .engine.results import Values
+    from .engine.tasks import evaluate
     from .evaluations import FILE, needed
-    from .results import Values
-    from .tasks import evaluate
 
     start = time.perf_counter()
     try:

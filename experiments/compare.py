@@ -16,9 +16,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from .cases import case_order, get_case, read_folder
-from .results import ResultsError, write_text_atomic
-from .tasks import RunResult
+from .cases import case_order, read_folder
+from .engine.results import ResultsError, write_text_atomic
+from .engine.tasks import RunResult
+from .paper import get_case
 
 
 def _case_key(row: dict):

@@ -1,10 +1,10 @@
 """The simulations the sweep's findings and figures need beyond the optimizations.
 
 [`needed`][] lists them from the finished cases, as specs of
-[`experiments.tasks.evaluate`][] (each design flown in a case's own scenario, read from
+[`experiments.engine.tasks.evaluate`][] (each design flown in a case's own scenario, read from
 its case file), each with a `kind` that names it; the sweep runs them as Dask tasks and
 saves their values beside the case files in `evaluations.json`
-([`experiments.results.Values`][]), which the report reads without simulating anything.
+([`experiments.engine.results.Values`][]), which the report reads without simulating anything.
 
 Kinds: `"mass_ray"` (a UU case's final design with its three root areas scaled by k,
 gains unchanged: J and where the rigid reference ends), `"cross"` (one case's design in
@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .cases import LAYOUT
-from .tasks import RunResult
+from .engine.tasks import RunResult
+from .paper import LAYOUT
 
 MASS_RAY_FACTORS = (1.0, 4.0, 16.0, 64.0, 256.0, 1024.0, 4096.0)
 ROOT_SECTIONS = 3  # the mass ray scales the three root areas

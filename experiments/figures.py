@@ -8,10 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .cases import LAYOUT, PAPER, WELL_POSED_UU_IDS
+from .engine.results import Values, write_bytes_atomic
+from .engine.tasks import RunResult
 from .findings import paper_spacecraft
-from .results import Values, write_bytes_atomic
-from .tasks import RunResult
+from .paper import LAYOUT, PAPER, WELL_POSED_UU_IDS
 
 
 def draw(results: dict[str, RunResult], evaluations: Values, out: Path) -> list[tuple[str, str]]:

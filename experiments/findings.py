@@ -2,7 +2,7 @@
 
 Each returns a [`Finding`][] (the claim, whether it holds, its numbers and a sentence
 that gives them) or None when the cases it needs are not in the results. They read the
-case results and the saved evaluations ([`Values`][experiments.results.Values]); none
+case results and the saved evaluations ([`Values`][experiments.engine.results.Values]); none
 of them simulates.
 """
 
@@ -13,10 +13,10 @@ import json
 
 import numpy as np
 
-from .cases import LAYOUT, WELL_POSED_UU_IDS
+from .engine.results import Values
+from .engine.tasks import RunResult, mapping
 from .evaluations import MASS_RAY_FACTORS, design
-from .results import Values
-from .tasks import RunResult, mapping
+from .paper import LAYOUT, WELL_POSED_UU_IDS
 
 
 def paper_spacecraft(results: dict[str, RunResult]) -> bool:

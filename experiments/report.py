@@ -13,10 +13,10 @@ import numpy as np
 
 import csid_jax as cj
 
-from .cases import LAYOUT, PAPER, WELL_POSED_UU_IDS, gains_text
+from .engine.results import write_text_atomic
+from .engine.tasks import RunResult
 from .findings import Finding, own_reference, paper_spacecraft
-from .results import write_text_atomic
-from .tasks import RunResult
+from .paper import LAYOUT, PAPER, WELL_POSED_UU_IDS, gains_text
 
 AREAS = [f"xi{i + 1}" for i in range(LAYOUT.n_sections)]
 
@@ -528,7 +528,7 @@ def _sweep_settings(results: dict[str, RunResult]) -> tuple[dict, bool, bool]:
 def main(argv=None) -> int:
     """`python -m experiments.report DIR`; **returns** the exit status (0: report written,
     2: no usable case files in DIR, a sweep running there, or a write that failed)."""
-    from .results import ResultsError, lock_folder
+    from .engine.results import ResultsError, lock_folder
 
     args = make_parser().parse_args(argv)
     out = args.folder
@@ -548,10 +548,10 @@ def main(argv=None) -> int:
 def _rebuild(out: Path, args) -> int:
     """The report (and figures) of the case files in `out`; **raises** `ResultsError`."""
     from .cases import read_folder
+    from .engine.results import ResultsError, Values
     from .evaluations import FILE, needed
     from .figures import draw
     from .findings import all_findings
-    from .results import ResultsError, Values
 
     every = read_folder(out)
     if not every:

@@ -180,3 +180,51 @@ def test_a_planted_violation_of_a_family_rule_is_found():
     found = _violations(planted)
     assert "the optimizers know no simulation: _problem._problem reaches _solve._simulate" in found
     assert all(line.startswith("the optimizers know no simulation") for line in found)
+
+
+def _script_violations(graph: dict[str, set[str]]) -> list[str]:
+    """Outside the library: the task engine knows no paper case nor the sweep, and no
+    benchmark script imports another script (shared pieces live in `benchmarks._*`)."""
+    wrong = []
+    for module, names in sorted(graph.items()):
+        if module.startswith("experiments.engine"):
+            wrong += [f"{module} imports {n} (the engine knows no case)" for n in sorted(names)
+                      if n.startswith("experiments.") and not n.startswith("experiments.engine")]  # fmt: skip
+        if (
+            module.startswith("benchmarks.")
+            and module.count(".") == 1
+            and not module.startswith("benchmarks._")
+        ):
+            scripts = {n for n in names if n.count(".") == 1 and n.startswith("benchmarks.")}
+            wrong += [f"{module} imports the script {n}" for n in sorted(scripts)
+                      if not n.startswith("benchmarks._") and n != "benchmarks.peers"]  # fmt: skip
+            wrong += [
+                f"{module} imports the sweep's {n}" for n in sorted(names) if n == "experiments.cli"
+            ]
+    return wrong
+
+
+def _script_graph() -> dict[str, set[str]]:
+    """Module -> the experiments/benchmarks modules it imports (names resolved to modules)."""
+    modules = {**_modules("experiments"), **_modules("benchmarks")}
+    return {m: {n for n in _imports(m, p) if n in modules} for m, p in modules.items()}
+
+
+def test_the_engine_knows_no_case_and_no_benchmark_imports_another_script():
+    graph = _script_graph()
+    assert "experiments.engine.tasks" in graph and "benchmarks.gradients" in graph
+    assert not _script_violations(graph), "\n".join(_script_violations(graph))
+    planted = {
+        **graph,
+        "benchmarks.gradients": graph["benchmarks.gradients"] | {"benchmarks.simulation"},
+    }
+    assert _script_violations(planted) == [
+        "benchmarks.gradients imports the script benchmarks.simulation"
+    ]
+    planted = {
+        **graph,
+        "experiments.engine.tasks": graph["experiments.engine.tasks"] | {"experiments.paper"},
+    }
+    assert _script_violations(planted) == [
+        "experiments.engine.tasks imports experiments.paper (the engine knows no case)"
+    ]

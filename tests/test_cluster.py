@@ -189,8 +189,8 @@ def test_ctrl_c_cancels_the_sweep_and_leaves_no_process(tmp_path):
 
 
 def test_the_scheduler_probe_knows_a_scheduler_from_a_worker(scheduler):
-    from experiments.cluster import check_scheduler
-    from experiments.results import ResultsError
+    from experiments.engine.cluster import check_scheduler
+    from experiments.engine.results import ResultsError
 
     check_scheduler(scheduler)  # answers as a scheduler
     with Client(scheduler) as client:

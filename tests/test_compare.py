@@ -3,7 +3,7 @@ one too), and bad input (an unknown or absent case, a folder twice) refused with
 
 from experiments import compare
 from experiments.cases import RunOptions, case_run, store
-from experiments.tasks import RunResult
+from experiments.engine.tasks import RunResult
 
 from .test_report import case
 

@@ -24,8 +24,8 @@ from hypothesis import strategies as st
 
 import csid_jax as cj
 from experiments import cli
-from experiments.results import ResultsError
-from experiments.tasks import Run
+from experiments.engine.results import ResultsError
+from experiments.engine.tasks import Run
 
 LABELS = ("CU", "UC", "CC", "UU")
 N = 10  # areas, as the paper's beam

@@ -12,12 +12,13 @@ import pytest
 
 import csid_jax as cj
 from experiments import report
-from experiments.cases import LAYOUT, RunOptions, case_run, store
+from experiments.cases import RunOptions, case_run, store
+from experiments.engine.results import Values, lock_folder, spec_key
+from experiments.engine.tasks import RunResult, mapping
 from experiments.evaluations import FILE, needed
 from experiments.figures import draw
 from experiments.findings import all_findings, paper_spacecraft
-from experiments.results import Values, lock_folder, spec_key
-from experiments.tasks import RunResult, mapping
+from experiments.paper import LAYOUT
 
 OWN = mapping(cj.Scenario(hub_mass=500.0, hub_inertia=800.0))
 

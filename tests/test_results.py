@@ -10,9 +10,10 @@ import stat
 import pytest
 
 from experiments import cli
-from experiments.cases import LAYOUT, RunOptions, case_run, read_folder, store
-from experiments.results import ResultsError, check_json_target
-from experiments.tasks import RunResult
+from experiments.cases import RunOptions, case_run, read_folder, store
+from experiments.engine.results import ResultsError, check_json_target
+from experiments.engine.tasks import RunResult
+from experiments.paper import LAYOUT
 
 OPTIONS = RunOptions(
     max_iter=5, overrides={"max_steps": 20_000, "t_final": 20.0, "slew_time": 20.0 / 3}
@@ -230,7 +231,7 @@ def test_resume_names_a_corrupt_case_file_before_computing(tmp_path, capsys):
 
 
 def test_the_progress_output_shows_each_failed_trial_once(tmp_path, capsys):
-    from experiments.cluster import _Progress
+    from experiments.engine.cluster import _Progress
 
     run = case_run("1", OPTIONS)
     failure = {"iteration": 2, "why": "step budget: the solve needed more than 3140 steps"}

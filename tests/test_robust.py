@@ -679,7 +679,7 @@ def test_mean_std_of_equal_values_has_zero_variance_and_curvature():
 
 
 def test_a_run_refuses_a_bad_robust_table_where_it_is_made():
-    from experiments.tasks import Run
+    from experiments.engine.tasks import Run
 
     table = {
         "uncertainty": cj.paper_uncertainty().to_mapping(),

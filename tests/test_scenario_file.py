@@ -191,7 +191,7 @@ def test_a_planar_file_refuses_3d_fields_and_an_unknown_model():
 def test_a_sweep_case_on_a_3d_scenario_file_flies_the_3d_model():
     """The sweep's cases build the model their base mapping names: a 3-D file's case 10
     is a SpatialScenario with the file's axis and the case's own mass weight and mu."""
-    from experiments.cases import get_case
+    from experiments.paper import get_case
 
     mapping = tomllib.loads(SPATIAL_EXAMPLE.read_text())
     mapping["calibrate_weights"] = False

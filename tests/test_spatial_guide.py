@@ -23,10 +23,10 @@ import numpy as np
 import pytest
 
 import csid_jax as cj
+from experiments.engine.results import Values, spec_key
+from experiments.engine.tasks import mapping
 from experiments.evaluations import needed
 from experiments.figures import draw
-from experiments.results import Values, spec_key
-from experiments.tasks import mapping
 
 from .test_report import case, written
 
@@ -140,7 +140,7 @@ def _evaluations(results, trajectory):
 
 
 def _saved(tr) -> dict:
-    """A trajectory as `experiments.tasks.evaluate` saves it (plain lists), the 3-D
+    """A trajectory as `experiments.engine.tasks.evaluate` saves it (plain lists), the 3-D
     attitude fields included."""
     return {
         "t": tr.t.tolist(),

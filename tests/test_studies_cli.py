@@ -78,7 +78,7 @@ def _one_line(err: str) -> str:
 
 
 def test_a_second_study_into_the_same_folder_is_refused(tmp_path, capsys, no_cluster):
-    from experiments.results import lock_folder
+    from experiments.engine.results import lock_folder
 
     (tmp_path / "orbit").mkdir()
     with lock_folder(tmp_path / "orbit", what="study"):
@@ -130,9 +130,9 @@ def test_ctrl_c_says_what_is_kept_and_the_command_that_continues(tmp_path, capsy
     import contextlib
 
     from experiments import cluster
-    from experiments.results import Values
+    from experiments.engine.results import Values
+    from experiments.engine.tasks import Run, RunResult, Store
     from experiments.studies import slew3d
-    from experiments.tasks import Run, RunResult, Store
 
     record = {
         "iteration": 1,

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import csid_jax as cj
+from experiments.engine.tasks import Store
 from experiments.studies import orbit
-from experiments.tasks import Store
 
 from .helpers import run_study
 

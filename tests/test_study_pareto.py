@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import csid_jax as cj
+from experiments.engine.tasks import Store
 from experiments.studies import pareto
 from experiments.studies._common import StudySettings
-from experiments.tasks import Store
 
 from .helpers import run_study
 

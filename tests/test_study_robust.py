@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import csid_jax as cj
+from experiments.engine.tasks import Store, robust_objective
 from experiments.studies import robust
-from experiments.tasks import Store, robust_objective
 
 from .helpers import run_study
 

@@ -6,8 +6,8 @@ import json
 import numpy as np
 import pytest
 
+from experiments.engine.tasks import Store
 from experiments.studies import slew3d
-from experiments.tasks import Store
 
 from .helpers import run_study
 

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from experiments import compare, sweep
-from experiments.cases import LAYOUT, RunOptions, case_run, get_case, store
-from experiments.tasks import RunResult, run
+from experiments.cases import RunOptions, case_run, store
+from experiments.engine.tasks import RunResult, run
+from experiments.paper import LAYOUT, get_case
 
 pytestmark = pytest.mark.slow  # the sweep's command end to end (subprocesses, a Dask cluster)
 
@@ -210,7 +211,7 @@ def test_scenario_file_reaches_the_case_files_and_resume_refuses_another(tmp_pat
 
 
 def test_a_case_is_what_it_computes_whatever_names_its_spacecraft():
-    from experiments.tasks import mapping
+    from experiments.engine.tasks import mapping
 
     plain = RunResult.from_json(RunResult(case_run("1", RunOptions(max_iter=1))).to_json()).run
     assert plain.labels["base_scenario"] is None  # the nominal spacecraft, no --scenario

@@ -15,9 +15,10 @@ import time
 import pytest
 
 from experiments import cli, cluster, results, tasks
-from experiments.cases import ALL_IDS, LAYOUT, RunOptions, case_run, store
-from experiments.results import ResultsError, lock_folder, write_text_atomic
-from experiments.tasks import RunResult, summary
+from experiments.cases import RunOptions, case_run, store
+from experiments.engine.results import ResultsError, lock_folder, write_text_atomic
+from experiments.engine.tasks import RunResult, summary
+from experiments.paper import ALL_IDS, LAYOUT
 
 SHORT_OPTIONS = RunOptions(
     max_iter=5, overrides={"max_steps": 20_000, "t_final": 20.0, "slew_time": 20.0 / 3}
@@ -265,7 +266,7 @@ def test_a_checkpoint_that_cannot_be_written_stops_the_writes_without_a_tracebac
 def _holder(tmp_path, seconds=60):
     """A process that holds the lock of `tmp_path` (it prints `held` once it does)."""
     code = (
-        "import sys, time; from experiments.results import lock_folder\n"
+        "import sys, time; from experiments.engine.results import lock_folder\n"
         f"with lock_folder({str(tmp_path)!r}):\n    print('held', flush=True); time.sleep({seconds})\n"
     )
     process = subprocess.Popen(

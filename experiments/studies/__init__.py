@@ -16,7 +16,7 @@
 
 Each writes `<out>/<name>/`: `<name>.json`, its figures (`*.png`) and `<name>.md`, a
 markdown section for the README. The optimizations run as Dask tasks (the sweep's own,
-`experiments.tasks` and `experiments.cluster`) on an embedded cluster or on `--scheduler`;
+`experiments.engine.tasks` and `experiments.engine.cluster`) on an embedded cluster or on `--scheduler`;
 each study's `PLANS` holds its full and its `--quick` version.
 """
 

@@ -2,7 +2,7 @@
 
 A study's plan (each study's `Plan`: its grid, budgets and cases) is given to its `run`;
 each study defines `PLANS["full"]` and `PLANS["quick"]` (`--quick`), and the tests build
-smaller ones. Its optimizations are [`experiments.tasks.Run`][]s, run by
+smaller ones. Its optimizations are [`experiments.engine.tasks.Run`][]s, run by
 [`optimize`][] with their files in `<folder>/runs/`, and its simulations go through
 [`compute`][] with their values in `<folder>/values.json`: a rerun with the same
 settings reuses both, so an interrupted study continues where it stopped.
@@ -16,9 +16,9 @@ from pathlib import Path
 
 import csid_jax as cj
 
-from .. import cluster
-from ..results import ResultsError, Values, write_text_atomic
-from ..tasks import Run, RunResult, Store
+from ..engine import cluster
+from ..engine.results import ResultsError, Values, write_text_atomic
+from ..engine.tasks import Run, RunResult, Store
 
 
 @dataclasses.dataclass

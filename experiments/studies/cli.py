@@ -95,8 +95,8 @@ def main(argv=None) -> int:
 
 
 def _run(args, folder: Path) -> int:
-    from ..cluster import connect
-    from ..results import ResultsError, check_writable, lock_folder
+    from ..engine.cluster import connect
+    from ..engine.results import ResultsError, check_writable, lock_folder
 
     study = importlib.import_module(f".{args.name.replace('-', '_')}", __package__)
     plan = study.PLANS["quick" if args.quick else "full"]
@@ -144,7 +144,7 @@ def _settings(args, folder: Path) -> StudySettings:
     **raises** `ValueError` (or `OSError`) naming the file and the field at fault."""
     import csid_jax as cj
 
-    from ..cases import LAYOUT
+    from ..paper import LAYOUT
 
     progress = not args.no_progress
     if args.scenario is None:

@@ -23,8 +23,8 @@ from distributed import Client
 
 import csid_jax as cj
 
-from ..cases import LAYOUT, MASS_WEIGHT
-from ..tasks import Run, evaluate, mapping
+from ..engine.tasks import Run, evaluate, mapping
+from ..paper import LAYOUT, MASS_WEIGHT
 from ._common import StudySettings, compute, optimize, save_figure, write_outputs
 
 NAME = "orbit"

@@ -20,8 +20,8 @@ import numpy as np
 
 import csid_jax as cj
 
-from ..cases import MASS_WEIGHT, PAPER
-from ..tasks import evaluate, mapping
+from ..engine.tasks import evaluate, mapping
+from ..paper import MASS_WEIGHT, PAPER
 from ._common import StudySettings, compute, save_figure, write_outputs
 
 READINGS = ("feedback", "total")

@@ -25,8 +25,8 @@ from distributed import Client
 
 import csid_jax as cj
 
-from ..cases import DEFAULT_OPTIMIZER
-from ..tasks import Run, mapping
+from ..engine.tasks import Run, mapping
+from ..paper import DEFAULT_OPTIMIZER
 from ._common import StudySettings, optimize, save_figure, write_outputs
 
 NAME = "pareto"

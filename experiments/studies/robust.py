@@ -26,7 +26,7 @@ from distributed import Client
 import csid_jax as cj
 
 from ..cases import RunOptions, case_run
-from ..cli import PAPER_MAX_STEPS
+from ..paper import PAPER_MAX_STEPS
 from ._common import StudySettings, areas_figure, compute, optimize, save_figure, write_outputs
 
 NAME = "robust"

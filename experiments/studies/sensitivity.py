@@ -46,7 +46,7 @@ import numpy as np
 
 import csid_jax as cj
 
-from ..tasks import Run, mapping
+from ..engine.tasks import Run, mapping
 from ._common import StudySettings, compute, optimize, save_figure, write_outputs
 
 NAME = "sensitivity"

@@ -26,7 +26,7 @@ from distributed import Client
 
 import csid_jax as cj
 
-from ..tasks import Run, mapping
+from ..engine.tasks import Run, mapping
 from ._common import StudySettings, areas_figure, compute, optimize, save_figure, write_outputs
 
 NAME = "slew3d"

@@ -1,7 +1,7 @@
 """Running tasks on Dask: an embedded `LocalCluster` by default, or any existing scheduler
 (`dask scheduler` / `dask worker`, dask-jobqueue on SLURM or PBS).
 
-[`run_all`][] runs [`Run`][experiments.tasks.Run]s, the sweep's cases and the studies'
+[`run_all`][] runs [`Run`][experiments.engine.tasks.Run]s, the sweep's cases and the studies'
 optimizations alike: each is one task; a run that starts from another's result (the
 sweep's 9 and 11 from 5, a study's warm starts) takes that task's future as its argument,
 so Dask orders them. Workers report every iteration as a Dask event; the client writes it
@@ -12,7 +12,7 @@ line, the files keeping their last good iteration. A worker that dies has its ta
 on another worker by the scheduler (up to `distributed.scheduler.allowed-failures`
 times), which is said in a line; the run then starts from where this command started it,
 so its result is the same. [`compute`][] runs plain tasks (simulations) beside them,
-keeping their values in a [`Values`][experiments.results.Values] table.
+keeping their values in a [`Values`][experiments.engine.results.Values] table.
 
 An existing scheduler (`--scheduler`) is first asked who it is, within
 [`CONNECT_TIMEOUT`][] seconds: an address that does not answer, or answers as something

@@ -4,7 +4,7 @@ Every file is written by [`write_text_atomic`][] (a reader sees the old or the n
 never half of one; permissions 0644). [`read_json`][] names a file that cannot be read or
 is not JSON. [`Values`][] is a table of task values by spec in one such file (the sweep's
 `evaluations.json`, a study's `values.json`); the run files themselves are
-`experiments.tasks.Store`'s.
+`experiments.engine.tasks.Store`'s.
 
 The folder: [`check_writable`][] (a real 1 MiB probe, and at least [`MIN_FREE_BYTES`][]
 free) before any computing, and [`lock_folder`][] so that two sweeps (or studies) never
