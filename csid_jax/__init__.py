@@ -119,6 +119,7 @@ from ._scenario._scenario_file import load_scenario as load_scenario
 from ._scenario._scenario_file import scenario_file_defaults as scenario_file_defaults
 from ._scenario._scenario_file import scenario_from_mapping as scenario_from_mapping
 from ._scenario._scenario_file import scenario_to_mapping as scenario_to_mapping
+from ._shared import PointKinematics as PointKinematics
 from ._shared import reference_torque as reference_torque
 from ._shared import relative_gravity as relative_gravity
 from ._solve._discrete_adjoint import DiscreteAdjoint as DiscreteAdjoint
@@ -130,7 +131,6 @@ from ._solve._slew import SlewCheck as SlewCheck
 from ._spatial._closed_loop import SpatialClosedLoop as SpatialClosedLoop
 from ._spatial._closed_loop import SpatialStateLayout as SpatialStateLayout
 from ._spatial._closed_loop import spatial_spacecraft as spatial_spacecraft
-from ._spatial._dynamics import PointKinematics as PointKinematics
 from ._spatial._dynamics import SpatialBeam as SpatialBeam
 from ._spatial._dynamics import SpatialSpacecraft as SpatialSpacecraft
 from ._spatial._scenario import SpatialScenario as SpatialScenario

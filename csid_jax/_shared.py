@@ -1,9 +1,10 @@
-"""Pieces both models use: the bang-bang reference profile and its switch times, the
+"""Pieces both models use: the beam points' kinematics, the bang-bang reference profile and its switch times, the
 tidal gravity difference g(r + rho) - g(r), and the attitude inertia about a3 that bounds
 the hub gains' rate."""
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -59,3 +60,17 @@ def nominal_rigid_inertia(scenario) -> Float[Array, ""]:
     first = beam * (s.hub_radius + 0.5 * s.beam_length)
     second = beam * (s.hub_radius**2 + s.hub_radius * s.beam_length + s.beam_length**2 / 3)
     return s.hub_inertia + second - first**2 / (s.hub_mass + beam)
+
+
+class PointKinematics(eqx.Module):
+    """Beam points relative to A*, in hub axes, of either model (d = 2 in the orbit plane,
+    3 in space): positions `rho` `(points, d)`, relative velocities `rho_dot` (d rho/dt
+    in the hub frame), the partial velocities `partial` `(points, d, dof)` of their
+    inertial velocity w.r.t. the generalized speeds (planar: v_A, dpsi, deta; 3-D: u_A,
+    omega, deta), and `bias` `(points, d)`, the part of their inertial acceleration that
+    does not depend on the generalized accelerations."""
+
+    rho: Float[Array, "points d"]
+    rho_dot: Float[Array, "points d"]
+    partial: Float[Array, "points d dof"]
+    bias: Float[Array, "points d"]

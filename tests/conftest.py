@@ -1,13 +1,39 @@
-"""Shared test setup: float64, hypothesis' profiles, two session scenarios, and the order in
-which the pytest-xdist workers take the test files."""
+"""Shared test setup: one compilation cache for the whole run, float64, hypothesis'
+profiles, two session scenarios, and the order in which the pytest-xdist workers take the
+test files."""
 
 import os
+from pathlib import Path
 
-import jax
-import pytest
-from hypothesis import HealthCheck, settings
+# Compile once, not once per test: most of the suite's time is XLA compiling the same
+# solves (J, its gradient, a trajectory) in every test, worker and subprocess. JAX's
+# persistent cache shares them, but it skips a program with a host callback, and
+# equinox's runtime checks (`eqx.error_if`: the design checks, diffrax's step limit) are
+# one unless EQX_ON_ERROR=nan (diffrax issue #664). So the suite runs with the checks
+# turning a bad value into NaN, which every test of a good input would still catch, and
+# the tests of the checks themselves carry `@pytest.mark.raises_in_jit`, which restores
+# equinox's raise for them (the `_checks_raise` fixture below). Both settings are
+# environment variables, so the sweeps and studies that tests start in subprocesses share
+# them. Set EQX_ON_ERROR=raise to run everything with the checks raising.
+os.environ.setdefault("EQX_ON_ERROR", "nan")
+os.environ.setdefault(
+    "JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".jax_cache")
+)
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
 
-import csid_jax as cj
+import equinox  # noqa: E402
+import jax  # noqa: E402
+import pytest  # noqa: E402
+from hypothesis import HealthCheck, settings  # noqa: E402
+
+import csid_jax as cj  # noqa: E402
+
+# equinox reads EQX_ON_ERROR once, when imported; the fixture below changes the value its
+# error_if reads at trace time.
+assert equinox._errors.EQX_ON_ERROR == os.environ["EQX_ON_ERROR"], (
+    "equinox was imported before the conftest"
+)
 
 jax.config.update("jax_enable_x64", True)
 
@@ -40,3 +66,24 @@ def nominal():
 def short():
     """A 40 s horizon (covers both torque switches at t_m = 30 s) with tight tolerances."""
     return cj.Scenario(t_final=40.0, slew_time=30.0, rtol=1e-10, atol=1e-10)
+
+
+@pytest.fixture(autouse=True)
+def _checks_raise(request):
+    """For a test marked `raises_in_jit`: equinox's runtime checks raise, on programs traced
+    afresh (JAX's in-memory caches are cleared before and after, so no program traced with
+    the checks as NaN is reused here, nor one with raising checks later)."""
+    if (
+        request.node.get_closest_marker("raises_in_jit") is None
+        or equinox._errors.EQX_ON_ERROR == "raise"
+    ):
+        yield
+        return
+    before = equinox._errors.EQX_ON_ERROR
+    jax.clear_caches()
+    equinox._errors.EQX_ON_ERROR = os.environ["EQX_ON_ERROR"] = "raise"  # and its subprocesses
+    try:
+        yield
+    finally:
+        equinox._errors.EQX_ON_ERROR = os.environ["EQX_ON_ERROR"] = before
+        jax.clear_caches()

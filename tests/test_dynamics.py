@@ -37,7 +37,7 @@ def test_mass_matrix_symmetric_positive_definite(nominal):
     field = cj.closed_loop(gamma, nominal)
     sc = field.flexible
     eta = jnp.array([0.05, -0.01, 0.003])
-    kin = planar_dynamics.body_kinematics(
+    kin = planar_dynamics.point_kinematics(
         sc.hub_radius,
         sc.beam.point_x,
         sc.beam.point_shape,
@@ -71,7 +71,7 @@ def _point_sums(sc, q, u):
     """Kane's mass matrix and beam forces summed over the mass points (the definition)."""
     eta, eta_dot, w = q[3:], u[3:], u[1] + u[2]
     b = sc.beam
-    kin = planar_dynamics.body_kinematics(
+    kin = planar_dynamics.point_kinematics(
         sc.hub_radius, b.point_x, b.point_shape, b.point_stiffening, eta, eta_dot, w
     )
     hub = jnp.concatenate([jnp.stack([sc.hub_mass, sc.hub_mass, sc.hub_inertia]), jnp.zeros(3)])
@@ -207,7 +207,6 @@ def test_rigid_reference_conserves_energy_and_momentum():
     """The rigid reference (closed-form 3x3 solve) checked on its own invariants."""
     import diffrax
 
-    from csid_jax._planar._trajectory import mechanical_energy_and_momentum
     from csid_jax._solve._simulate import solve
 
     sc = cj.Scenario(slew_angle=0.0, t_final=60.0, theta_rate0=0.01, rtol=1e-11, atol=1e-11)
@@ -215,7 +214,7 @@ def test_rigid_reference_conserves_energy_and_momentum():
     sol = solve(field, sc, diffrax.SaveAt(ts=jnp.linspace(0.0, 60.0, 31)))
     _, _, q_ref, u_ref, _ = field.layout.split(sol.ys)
     pad = jnp.zeros((31, 3))
-    e, h = jax.vmap(lambda q, u: mechanical_energy_and_momentum(field.flexible, q, u))(
+    e, h = jax.vmap(lambda q, u: field.flexible.energy_and_momentum(q, u))(
         jnp.concatenate([q_ref, pad], -1), jnp.concatenate([u_ref, pad], -1)
     )
     assert np.ptp(np.asarray(q_ref[:, 2])) > 0.1  # it librates under gravity gradient

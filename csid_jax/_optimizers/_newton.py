@@ -31,9 +31,9 @@ class ProjectedNewton(ProjectedGaussNewton):
     for the simulated J) instead of the Gauss-Newton matrix, made positive definite by
     `positive_definite`. No secant correction: the Hessian is exact at every iterate.
 
-    Each iteration costs one exact Hessian (about 11 gradients at the paper's spacecraft,
-    docs/performance.md) where Gauss-Newton's costs one forward-sensitivity solve (about
-    one gradient). The state holds the metric as `"newton_matrix"`.
+    Each iteration costs one exact Hessian (several gradients; docs/performance.md gives
+    the measured cost) where Gauss-Newton's costs one forward-sensitivity solve. The state
+    holds the metric as `"newton_matrix"`.
     """
 
     matrix_key: ClassVar[str] = "newton_matrix"

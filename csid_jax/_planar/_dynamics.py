@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .._shared import relative_gravity
+from .._shared import PointKinematics, relative_gravity
 from .._structure._fea import BeamModel
 from ._integrals import ModalIntegrals
 
@@ -86,20 +86,7 @@ def _block_spd_solve_jvp(primals, tangents):
     return x, _block_apply(factor, d_rhs - d_matrix @ x)
 
 
-class BodyKinematics(eqx.Module):
-    """Positions and velocities of the beam points relative to A*, in hub axes (a1, a2).
-
-    Also the partial velocities P (`(points, 2, 3 + modes)`): d(velocity)/d(v_A, dpsi,
-    deta), and the velocity-dependent part `bias` of each point's relative acceleration.
-    """
-
-    rho: Float[Array, "points 2"]
-    rho_dot: Float[Array, "points 2"]
-    partial: Float[Array, "points 2 dof"]
-    bias: Float[Array, "points 2"]
-
-
-def body_kinematics(
+def point_kinematics(
     hub_radius: Float[Array, ""],
     x: Float[Array, " points"],
     shape: Float[Array, "points modes"],
@@ -107,7 +94,7 @@ def body_kinematics(
     eta: Float[Array, " modes"],
     eta_dot: Float[Array, " modes"],
     psi_dot: Float[Array, ""],
-) -> BodyKinematics:
+) -> PointKinematics:
     """Kinematics of points with undeformed root distances `x` (m); see the module doc."""
     g_eta = stiffening @ eta  # (points, modes)
     s = 0.5 * g_eta @ eta
@@ -130,7 +117,7 @@ def body_kinematics(
         ],
         -1,
     )
-    return BodyKinematics(rho=rho, rho_dot=rho_dot, partial=partial, bias=bias)
+    return PointKinematics(rho=rho, rho_dot=rho_dot, partial=partial, bias=bias)
 
 
 def _tidal_tensor(mu, big_r, theta):
@@ -176,20 +163,54 @@ class FlexibleSpacecraft(eqx.Module):
         """Number of retained beam modes nu."""
         return self.beam.omega.shape[0]
 
-    def beam_kinematics(self, eta, eta_dot, psi_dot) -> BodyKinematics:
+    def energy_and_momentum(self, q, u):
+        """`(energy J, angular momentum about the Earth's centre kg m^2/s)` of one state: `q`
+        = (R, phi, theta, eta), `u` their rates (m, rad, m/s, rad/s)."""
+        b = self.beam
+        big_r, theta = q[0], q[2]
+        r_dot, phi_dot, theta_dot = u[0], u[1], u[2]
+        eta, eta_dot = q[3:], u[3:]
+        psi_dot = phi_dot + theta_dot
+        kin = self.kinematics(eta, eta_dot, psi_dot)
+        cos_t, sin_t = jnp.cos(theta), jnp.sin(theta)
+        r_body = big_r * jnp.stack([cos_t, -sin_t])
+        v_hub = r_dot * jnp.stack([cos_t, -sin_t]) + big_r * phi_dot * jnp.stack([sin_t, cos_t])
+        v_points = v_hub + kin.rho_dot
+        p_points = r_body + kin.rho
+        kinetic = 0.5 * (
+            self.hub_mass * v_hub @ v_hub
+            + self.hub_inertia * psi_dot**2
+            + jnp.sum(b.point_mass * jnp.sum(v_points**2, -1))
+        )
+        elastic = 0.5 * jnp.sum((b.omega * eta) ** 2)
+        gravity = -self.mu * (
+            self.hub_mass / big_r + jnp.sum(b.point_mass / jnp.linalg.norm(p_points, axis=-1))
+        )
+
+        def cross(a, c):
+            return a[..., 0] * c[..., 1] - a[..., 1] * c[..., 0]
+
+        momentum = (
+            self.hub_mass * cross(r_body, v_hub)
+            + self.hub_inertia * psi_dot
+            + jnp.sum(b.point_mass * cross(p_points, v_points))
+        )
+        return kinetic + elastic + gravity, momentum
+
+    def kinematics(self, eta, eta_dot, psi_dot) -> PointKinematics:
         """The kinematics of the beam's mass points for modal state (eta, deta) and
-        inertial attitude rate dpsi (rad/s): a `BodyKinematics` (an internal module) with
+        inertial attitude rate dpsi (rad/s): a `PointKinematics` (an internal module) with
         `rho`, `rho_dot` (positions and velocities relative to A*, in hub axes), the
         partial velocities `partial` and the velocity-dependent accelerations `bias`."""
         b = self.beam
-        return body_kinematics(
+        return point_kinematics(
             self.hub_radius, b.point_x, b.point_shape, b.point_stiffening, eta, eta_dot, psi_dot
         )
 
     def tip_point(self, eta, eta_dot, psi_dot):
-        """Tip kinematics: `(BodyKinematics of the tip, slope dw/dx at the tip (rad))`."""
+        """Tip kinematics: `(PointKinematics of the tip, slope dw/dx at the tip (rad))`."""
         b = self.beam
-        kin = body_kinematics(
+        kin = point_kinematics(
             self.hub_radius,
             self.beam_length[None],
             b.tip_shape[None],
@@ -274,7 +295,7 @@ class FlexibleSpacecraft(eqx.Module):
         )
 
         if self.gravity == "exact":
-            kin = self.beam_kinematics(eta, eta_dot, w)
+            kin = self.kinematics(eta, eta_dot, w)
             r_body = big_r * jnp.stack([jnp.cos(theta), -jnp.sin(theta)])
             tidal_points = relative_gravity(self.mu, r_body, kin.rho)
             tidal = jnp.einsum("p,pai,pa->i", self.beam.point_mass, kin.partial, tidal_points)

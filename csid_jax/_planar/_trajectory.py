@@ -5,12 +5,10 @@ from __future__ import annotations
 
 import equinox as eqx
 import jax
-import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from .._solve._simulate import readable_summary
-from ._dynamics import FlexibleSpacecraft
 
 
 class Trajectory(eqx.Module):
@@ -63,47 +61,11 @@ def _trajectory_lines(tr) -> list[str]:
     ]
 
 
-def mechanical_energy_and_momentum(sc: FlexibleSpacecraft, q, u):
-    """`(energy J, angular momentum about the Earth's centre kg m^2/s)` of one state."""
-    b = sc.beam
-    big_r, theta = q[0], q[2]
-    r_dot, phi_dot, theta_dot = u[0], u[1], u[2]
-    eta, eta_dot = q[3:], u[3:]
-    psi_dot = phi_dot + theta_dot
-    kin = sc.beam_kinematics(eta, eta_dot, psi_dot)
-    cos_t, sin_t = jnp.cos(theta), jnp.sin(theta)
-    r_body = big_r * jnp.stack([cos_t, -sin_t])
-    v_hub = r_dot * jnp.stack([cos_t, -sin_t]) + big_r * phi_dot * jnp.stack([sin_t, cos_t])
-    v_points = v_hub + kin.rho_dot
-    p_points = r_body + kin.rho
-    kinetic = 0.5 * (
-        sc.hub_mass * v_hub @ v_hub
-        + sc.hub_inertia * psi_dot**2
-        + jnp.sum(b.point_mass * jnp.sum(v_points**2, -1))
-    )
-    elastic = 0.5 * jnp.sum((b.omega * eta) ** 2)
-    gravity = -sc.mu * (
-        sc.hub_mass / big_r + jnp.sum(b.point_mass / jnp.linalg.norm(p_points, axis=-1))
-    )
-
-    def cross(a, c):
-        return a[..., 0] * c[..., 1] - a[..., 1] * c[..., 0]
-
-    momentum = (
-        sc.hub_mass * cross(r_body, v_hub)
-        + sc.hub_inertia * psi_dot
-        + jnp.sum(b.point_mass * cross(p_points, v_points))
-    )
-    return kinetic + elastic + gravity, momentum
-
-
 def planar_trajectory(field, ts, ys, sol, succeeded) -> Trajectory:
     """The planar model's [`csid_jax.Trajectory`][] of a solved [`csid_jax.ClosedLoop`][]."""
     q, u, q_ref, u_ref, costs = field.layout.split(ys)
     torque, t_rb, force = jax.vmap(field.controls)(ts, ys)
-    energy, momentum = jax.vmap(lambda a, b: mechanical_energy_and_momentum(field.flexible, a, b))(
-        q, u
-    )
+    energy, momentum = jax.vmap(lambda a, b: field.flexible.energy_and_momentum(a, b))(q, u)
     return Trajectory(
         t=ts,
         R=q[:, 0],

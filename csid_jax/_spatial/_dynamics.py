@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 from jaxtyping import Array, Float
 
-from .._shared import relative_gravity
+from .._shared import PointKinematics, relative_gravity
 from .._structure._fea import BeamModel
 from ._rotation import skew
 
@@ -200,19 +200,6 @@ def _with_axial_torsion(bending: SpatialBeam, extra: AxialTorsionModes) -> Spati
         n_torsion=nt,
         polar=nt > 0,
     )
-
-
-class PointKinematics(eqx.Module):
-    """Beam points relative to A*, in hub axes: positions `rho` `(points, 3)`, relative
-    velocities `rho_dot` (d rho/dt in the hub frame), the partial velocities `partial`
-    `(points, 3, 6 + modes)` of their inertial velocity w.r.t. (u_A, omega, deta), and
-    `bias` `(points, 3)`, the part of their inertial acceleration that does not depend
-    on (a_A, domega, d2eta)."""
-
-    rho: Float[Array, "points 3"]
-    rho_dot: Float[Array, "points 3"]
-    partial: Float[Array, "points 3 dof"]
-    bias: Float[Array, "points 3"]
 
 
 def point_kinematics(

@@ -60,11 +60,10 @@ class SpatialScenario(Scenario):
         torsion modes kept, from the frame elements (`csid_jax.frame_modes`): axial
         stiffness E A0 xi, torsion constant 2 I0 xi with G = E / (2 (1 + nu)), polar
         inertia rho 2 I0 xi. With 0 (the default) the model is the bending-only one, bit
-        for bit. Their first modes, 393 and 241 rad/s, lie far above the 0.6-11 rad/s
-        bending band: measured on the slew3d manoeuvres, 1 + 1 modes change J by at most
-        1.04e-7 of it, at 16 times Dopri8's steps (47 with 2 + 2; docs/model.md,
-        `benchmarks/stiffness_trap.py`). Their initial modal state is zero; eta holds them
-        after the bending modes, axial first.
+        for bit. Their modes lie far above the bending band and stiffen the solve (docs/
+        model.md gives their frequencies, their effect on J and the step counts they cost).
+        Their initial modal state is zero; eta holds them after the bending modes, axial
+        first.
     - `poisson_ratio`: nu in (-1, 0.5], the shear modulus of the torsion modes (0.33).
     """
 
