@@ -234,3 +234,88 @@ def test_the_discrete_adjoint_serves_the_third_model_exactly():
         np.asarray(reverse(GAMMA)),
         rtol=1e-9,
     )
+
+
+# --- The protocol's battery, on every model the registry serves (jax-md's manner): a toy
+# spacecraft of each model (3 sections, 2 modes a plane, an 8 s manoeuvre), and the third
+# model above. A model registered later gets the battery by adding its toy here.
+TOYS = {
+    "planar": cj.Scenario(
+        n_sections=3, elements_per_section=1, n_modes=2, t_final=8.0, slew_time=6.0
+    ),
+    "spatial": cj.SpatialScenario(
+        n_sections=3,
+        elements_per_section=1,
+        n_modes=2,
+        n_modes_out=2,
+        t_final=8.0,
+        slew_time=6.0,
+        slew_axis=(0.2, 0.3, 1.0),
+    ),  # fmt: skip
+    "rigid": SCENARIO,
+}
+
+
+def _toy_design(scenario) -> jnp.ndarray:
+    layout = scenario.design
+    gains = jnp.asarray([1.5, 15.0, 2.0, 3.0][: layout.n_gains])
+    return jnp.asarray(layout.join(jnp.array([1.2, 1.0, 0.8]), gains))
+
+
+@pytest.fixture(params=sorted(TOYS))
+def toy(request):
+    return TOYS[request.param]
+
+
+def test_every_model_is_registered_under_its_own_name(toy):
+    model = cj.model_of(toy)
+    assert isinstance(model, cj.Model) and model.name in {"planar", "spatial", "rigid hub (tests)"}
+    assert cj.model_of(type(toy)()) is model  # by the scenario's type, not its values
+
+
+def test_the_closed_loop_and_its_state_agree_on_the_layout(toy):
+    gamma = _toy_design(toy)
+    field = cj.closed_loop(gamma, toy)
+    assert isinstance(field, cj.AbstractClosedLoop)
+    assert isinstance(field.layout, cj.AbstractStateLayout)
+    y0 = cj.initial_state(toy)
+    assert y0.shape == (field.layout.size,) == cj.state_scales(toy).shape
+    dy = field(0.0, y0, None)
+    assert dy.shape == y0.shape and bool(jnp.all(jnp.isfinite(dy)))
+    # The costs are the last integrands (Q, R, S); they start at zero and do not decrease.
+    assert field.layout.costs.stop - field.layout.costs.start == 3
+    np.testing.assert_array_equal(np.asarray(y0[field.layout.costs]), 0.0)
+    assert bool(jnp.all(dy[field.layout.costs] >= 0))
+    # The structural mass is the beam's, rho A0 (L / n) sum(xi), whatever the model.
+    n = toy.n_sections
+    expected = toy.density * toy.area_ref * toy.beam_length / n * float(jnp.sum(gamma[:n]))
+    np.testing.assert_allclose(float(field.structural_mass()), expected, rtol=1e-12)
+    assert float(field.fastest_mode()) >= 0.0
+    controls = field.controls(0.0, y0)
+    assert all(bool(jnp.all(jnp.isfinite(jnp.asarray(c)))) for c in controls)
+
+
+def test_the_design_layout_names_the_gains_the_field_reads(toy):
+    layout = toy.design
+    assert layout.size == toy.n_sections + layout.n_gains and layout.n_gains == len(
+        layout.gain_names
+    )
+    gamma = _toy_design(toy)
+    with pytest.raises((ValueError, TypeError), match="gamma"):
+        cj.closed_loop(gamma[:-1], toy)  # one gain short
+    # Changing any gain changes the field, off the equilibrium: the closed loop reads each.
+    scales = cj.state_scales(toy)
+    y = cj.initial_state(toy) + 1e-3 * scales * jnp.arange(1, scales.shape[0] + 1) / scales.shape[0]
+    base = np.asarray(cj.closed_loop(gamma, toy)(0.0, y, None))
+    for i in range(toy.n_sections, layout.size):
+        other = np.asarray(cj.closed_loop(gamma.at[i].multiply(2.0), toy)(0.0, y, None))
+        assert not np.array_equal(base, other), layout.gain_names[i - toy.n_sections]
+
+
+def test_the_jump_times_are_the_reference_switches(toy):
+    """The bang-bang reference switches at t_m / 2 and t_m (the solver steps onto them)."""
+    from csid_jax._model import jump_times
+
+    np.testing.assert_allclose(
+        np.asarray(jump_times(toy)), [0.5 * float(toy.slew_time), float(toy.slew_time)], rtol=1e-15
+    )
