@@ -116,21 +116,22 @@ def test_the_scenario_page_lists_every_field_with_its_default(site):
         assert f"<code>{default}</code>" in html or default in html, default
 
 
-def _figures_tool():
+def _tool(name: str = "figures"):
+    """The script tools/NAME.py as a module."""
     import importlib.util
 
-    spec = importlib.util.spec_from_file_location("figures_tool", ROOT / "tools" / "figures.py")
+    spec = importlib.util.spec_from_file_location(f"{name}_tool", ROOT / "tools" / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
 
 
 def test_the_pages_quote_the_figures_of_docs_figures_toml():
-    assert _figures_tool().problems() == []
+    assert _tool().problems() == []
 
 
 def test_a_figure_that_drifts_is_caught_and_filled(tmp_path):
-    figures = _figures_tool()
+    figures = _tool()
     (tmp_path / "docs").mkdir()
     (tmp_path / "docs" / "figures.toml").write_text(
         '[figures.wall]\ntext = "12 s"\nsource = "bench.txt"\nfile = "docs/bench.txt"\npattern = "took (\\\\d+) s"\nunit = "s"\n'
@@ -189,3 +190,22 @@ def test_help_csid_jax_warns_of_float64_and_names_real_entry_points():
         "slew_check",
     ):
         assert f"{name}" in doc and hasattr(csid_jax, name), name
+
+
+def test_the_durations_tool_sums_each_file_and_names_every_outcome(tmp_path):
+    durations = _tool("durations")
+    report = tmp_path / "junit.xml"
+    report.write_text(
+        '<testsuites><testsuite name="pytest">'
+        '<testcase classname="tests.test_a" name="test_one" time="1.5"/>'
+        '<testcase classname="tests.test_a" name="test_two" time="2.0"><failure message="x"/></testcase>'
+        '<testcase classname="tests.test_b" name="test_three[p]" time="0.25"><skipped/></testcase>'
+        "</testsuite></testsuites>"
+    )
+    text = durations.table(durations.read(str(report)), "here")
+    assert "3 tests (1 failed, 1 passed, 1 skipped); 4 test-seconds in all" in text
+    assert "| `tests/test_a.py` | 2 | 3.5 |" in text and "| `tests/test_b.py` | 1 | 0.2 |" in text
+    lines = text.splitlines()
+    assert lines.index("| `tests/test_a.py::test_two` | 2.0 | failed |") < lines.index(
+        "| `tests/test_a.py::test_one` | 1.5 | passed |"
+    )  # slowest first
