@@ -144,7 +144,7 @@ OLD_CASE_FILE = {
 
 
 def test_resume_of_a_folder_in_the_old_format_is_refused_saying_so(tmp_path, capsys, monkeypatch):
-    from experiments import cluster
+    from experiments.engine import cluster
 
     def refuse(*args, **kwargs):
         raise AssertionError("the sweep started computing")

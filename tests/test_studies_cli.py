@@ -64,7 +64,7 @@ def test_a_bad_uncertain_table_is_refused_before_any_cluster(tmp_path, capsys):
 @pytest.fixture
 def no_cluster(monkeypatch):
     """`connect` fails the test: what is refused is refused before any cluster starts."""
-    from experiments import cluster
+    from experiments.engine import cluster
 
     def connect(*args, **kwargs):
         raise AssertionError("a cluster was started")
@@ -129,7 +129,7 @@ def test_robust_refuses_samples_that_break_a_bound_before_any_cluster(
 def test_ctrl_c_says_what_is_kept_and_the_command_that_continues(tmp_path, capsys, monkeypatch):
     import contextlib
 
-    from experiments import cluster
+    from experiments.engine import cluster
     from experiments.engine.results import Values
     from experiments.engine.tasks import Run, RunResult, Store
     from experiments.studies import slew3d

@@ -14,8 +14,9 @@ import time
 
 import pytest
 
-from experiments import cli, cluster, results, tasks
+from experiments import cli
 from experiments.cases import RunOptions, case_run, store
+from experiments.engine import cluster, results, tasks
 from experiments.engine.results import ResultsError, lock_folder, write_text_atomic
 from experiments.engine.tasks import RunResult, summary
 from experiments.paper import ALL_IDS, LAYOUT
