@@ -357,6 +357,7 @@ def test_non_finite_designs_are_told_apart(nominal):
     assert "a gain exp(log G) overflows" in problem.last_failure and problem.n_failures == 3
 
 
+@pytest.mark.raises_in_jit
 def test_a_step_limit_too_small_is_told_from_a_design_too_stiff():
     gamma = cj.initial_design("uniform")
     starved = cj.Scenario(t_final=40.0, slew_time=30.0, max_steps=1)

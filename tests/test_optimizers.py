@@ -76,6 +76,7 @@ RECKLESS = {
 }
 
 
+@pytest.mark.raises_in_jit
 @pytest.mark.parametrize("mode", ["overflow", "raises"])
 @pytest.mark.parametrize("name", ["bfgs", "spg", "paper", "adam"])
 def test_a_failed_trial_is_rejected_and_the_run_goes_on(name, mode):
@@ -108,6 +109,7 @@ def test_bounded_steps_propose_no_failing_design(name):
     assert np.max(np.abs(LAYOUT.gains(steps))) <= optimizer.max_step + 1e-12
 
 
+@pytest.mark.raises_in_jit
 def test_a_failed_initial_design_raises_with_the_reason():
     problem = problems.failing("raises")
     start = LAYOUT.join(LAYOUT.areas(Z0), [200.0, 0.0, 0.0, 0.0])
@@ -326,6 +328,7 @@ def test_failed_trials_are_listed_with_their_iteration():
     assert record.xi[0] <= 1.2 + 1e-12
 
 
+@pytest.mark.raises_in_jit
 def test_the_real_problem_turns_a_refused_design_into_a_failed_trial():
     # Sweep case 8's crash: exp(log G) overflowed and closed_loop's check raised out of
     # the optimizer. Both a non-finite design and a raising check are now failed trials.
