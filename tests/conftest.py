@@ -7,15 +7,14 @@ from pathlib import Path
 
 # Compile once, not once per test: most of the suite's time is XLA compiling the same
 # solves (J, its gradient, a trajectory) in every test, worker and subprocess. JAX's
-# persistent cache shares them, but it skips a program with a host callback, and
-# equinox's runtime checks (`eqx.error_if`: the design checks, diffrax's step limit) are
-# one unless EQX_ON_ERROR=nan (diffrax issue #664). So the suite runs with the checks
-# turning a bad value into NaN, which every test of a good input would still catch, and
-# the tests of the checks themselves carry `@pytest.mark.raises_in_jit`, which restores
-# equinox's raise for them (the `_checks_raise` fixture below). Both settings are
-# environment variables, so the sweeps and studies that tests start in subprocesses share
-# them. Set EQX_ON_ERROR=raise to run everything with the checks raising.
-os.environ.setdefault("EQX_ON_ERROR", "nan")
+# persistent cache (here `.jax_cache/`, shared by the workers and by the sweeps and studies
+# that tests start in subprocesses) keeps every program without a host callback. The
+# solves have one, equinox's runtime checks (`eqx.error_if`: the design checks, diffrax's
+# step limit), unless EQX_ON_ERROR=nan (diffrax issue #664), which turns a failed check
+# into NaN. So the default keeps the checks raising; `EQX_ON_ERROR=nan python -m pytest`
+# caches the solves too, and the tests of the checks themselves carry
+# `@pytest.mark.raises_in_jit`, which restores the raise for them (`_checks_raise` below).
+os.environ.setdefault("EQX_ON_ERROR", "raise")
 os.environ.setdefault(
     "JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".jax_cache")
 )

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.loop  # the development loop (docs/tests.md)
+
 ROOT = Path(__file__).resolve().parents[1]
 # Each package and what it may import of the repository's own packages.
 LAYERS = {

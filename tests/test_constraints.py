@@ -5,6 +5,8 @@ import pytest
 
 import csid_jax as cj
 
+pytestmark = pytest.mark.loop  # the development loop (docs/tests.md)
+
 
 def kkt_residual(y, p, cs):
     """Check the KKT conditions of min |p - y|^2 over the set; returns the worst violation."""

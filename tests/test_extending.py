@@ -12,6 +12,8 @@ import pytest
 
 import csid_jax
 
+pytestmark = pytest.mark.loop  # the development loop (docs/tests.md)
+
 PAGE = Path(__file__).resolve().parents[1] / "docs" / "extending.md"
 
 

@@ -5,6 +5,8 @@ import pytest
 
 import csid_jax as cj
 
+pytestmark = pytest.mark.loop  # the development loop (docs/tests.md)
+
 BETA_L = np.array([1.875104068711961, 4.694091132974175, 7.854757438237613])
 
 

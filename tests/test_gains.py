@@ -4,8 +4,11 @@ import math
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import csid_jax as cj
+
+pytestmark = pytest.mark.loop  # the development loop (docs/tests.md)
 
 
 def _invariants(gains, scenario):

@@ -191,6 +191,7 @@ def test_a_third_model_is_optimized_by_minimize():
     )
 
 
+@pytest.mark.loop
 def test_a_scenario_subclass_that_registers_nothing_is_refused():
     """It would otherwise run its parent's model silently."""
 
@@ -210,6 +211,7 @@ def test_a_scenario_subclass_that_registers_nothing_is_refused():
             call()
 
 
+@pytest.mark.loop
 def test_the_registry_refuses_what_it_cannot_serve():
     model = cj.model_of(cj.Scenario())
     with pytest.raises(ValueError, match="has a model already"):
@@ -267,12 +269,14 @@ def toy(request):
     return TOYS[request.param]
 
 
+@pytest.mark.loop
 def test_every_model_is_registered_under_its_own_name(toy):
     model = cj.model_of(toy)
     assert isinstance(model, cj.Model) and model.name in {"planar", "spatial", "rigid hub (tests)"}
     assert cj.model_of(type(toy)()) is model  # by the scenario's type, not its values
 
 
+@pytest.mark.loop
 def test_the_closed_loop_and_its_state_agree_on_the_layout(toy):
     gamma = _toy_design(toy)
     field = cj.closed_loop(gamma, toy)
@@ -295,6 +299,7 @@ def test_the_closed_loop_and_its_state_agree_on_the_layout(toy):
     assert all(bool(jnp.all(jnp.isfinite(jnp.asarray(c)))) for c in controls)
 
 
+@pytest.mark.loop
 def test_the_design_layout_names_the_gains_the_field_reads(toy):
     layout = toy.design
     assert layout.size == toy.n_sections + layout.n_gains and layout.n_gains == len(
@@ -312,6 +317,7 @@ def test_the_design_layout_names_the_gains_the_field_reads(toy):
         assert not np.array_equal(base, other), layout.gain_names[i - toy.n_sections]
 
 
+@pytest.mark.loop
 def test_the_jump_times_are_the_reference_switches(toy):
     """The bang-bang reference switches at t_m / 2 and t_m (the solver steps onto them)."""
     from csid_jax._model import jump_times

@@ -15,6 +15,8 @@ from experiments.engine.results import ResultsError, check_json_target
 from experiments.engine.tasks import RunResult
 from experiments.paper import LAYOUT
 
+pytestmark = pytest.mark.loop  # the development loop (docs/tests.md)
+
 OPTIONS = RunOptions(
     max_iter=5, overrides={"max_steps": 20_000, "t_final": 20.0, "slew_time": 20.0 / 3}
 )

@@ -3,9 +3,12 @@ minimum over rounds that call every function in turn, so a slow phase of the mac
 falls on all of a ratio's figures, not on one."""
 
 import jax.numpy as jnp
+import pytest
 
 from benchmarks import _timing
 from benchmarks._timing import best_times
+
+pytestmark = pytest.mark.loop  # the development loop (docs/tests.md)
 
 
 def test_rounds_interleave_the_calls_and_keep_each_minimum(monkeypatch):
