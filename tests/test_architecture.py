@@ -115,7 +115,7 @@ def _library_graph() -> dict[str, set[str]]:
     modules = _modules("csid_jax")
     strip = len("csid_jax.")
     return {
-        m[strip:]: {n[strip:] for n in _imports(m, p) if n[strip:] in {k[strip:] for k in modules}}
+        m[strip:]: {n[strip:] for n in _imports(m, p) if n in modules}
         for m, p in modules.items()
         if m != "csid_jax"
     }
