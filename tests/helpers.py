@@ -18,16 +18,22 @@ def central_difference(f, x, i, rel_step=1e-5):
     return (f(x.at[i].add(h)) - f(x.at[i].add(-h))) / (2 * h)
 
 
-def run_study(study, folder, plan):
+# The paper's spacecraft on a short manoeuvre (two modes a plane, 30 s slew, 40 s in all)
+# for the studies' wiring tests: every code path of a study at a fifth of its cost.
+SHORT_MANOEUVRE = dict(n_modes=2, t_final=40.0, slew_time=30.0)
+
+
+def run_study(study, folder, plan, scenario=None):
     """Run `study` (`experiments.studies.<name>`) under `plan` (the tests' reduced
-    `study.Plan`) on an in-process one-worker Dask cluster. **Returns:** `(settings,
-    written paths)`."""
+    `study.Plan`) on an in-process one-worker Dask cluster, for `scenario` (default the
+    paper's spacecraft). **Returns:** `(settings, written paths)`."""
     from distributed import Client, LocalCluster
 
     import csid_jax as cj
     from experiments.studies._common import StudySettings
 
-    settings = StudySettings(folder=folder, scenario=cj.Scenario(), progress=False)
+    scenario = cj.Scenario() if scenario is None else scenario
+    settings = StudySettings(folder=folder, scenario=scenario, progress=False)
     with LocalCluster(
         n_workers=1, processes=False, threads_per_worker=1, dashboard_address=":0"
     ) as cluster:

@@ -325,3 +325,33 @@ def test_the_jump_times_are_the_reference_switches(toy):
     np.testing.assert_allclose(
         np.asarray(jump_times(toy)), [0.5 * float(toy.slew_time), float(toy.slew_time)], rtol=1e-15
     )
+
+
+def test_minimize_compiles_nothing_after_its_first_iteration(toy):
+    """Every program an iteration needs (J, the sensitivities, the line search's trials)
+    is traced in the first iteration; later ones reuse them. Counted by JAX's own
+    monitoring events: one per traced program (a jit cache miss), cached or not."""
+    traced = []
+
+    def listener(event, duration, **kwargs):
+        if event == "/jax/core/compile/jaxpr_trace_duration":
+            traced.append(duration)
+
+    after = []  # programs traced by the end of each iteration, before the final slew check
+    problem = cj.Problem(toy, cj.ConstraintSet("CU"))
+    jax.clear_caches()  # an earlier test in this process may have traced the same programs
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        record = cj.minimize(
+            problem,
+            cj.ProjectedGaussNewton(),
+            toy.design.to_scaled(_toy_design(toy)),
+            max_iter=4,
+            gtol=0.0,
+            callback=lambda r: after.append(len(traced)) if r["reason"] is None else None,
+        )
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listener)
+    assert record["iteration"] == 4 and len(after) == 4  # the start and iterations 1-3
+    assert after[0] > 0  # the first evaluation traced its programs
+    assert after[1] == after[3], f"programs traced in iterations 2-3: {after[3] - after[1]}"

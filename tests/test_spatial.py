@@ -285,3 +285,36 @@ def test_mirror_symmetry_of_the_two_bending_planes():
         )
     )
     assert abs(lighter - about_a3) > 1e-4 * about_a3
+
+
+def test_the_mass_matrix_solve_differentiates_as_jaxs_own_solve():
+    """`spd_solve`'s rule (dx = M^-1 (db - dM x), the factor reused) gives the JVP and
+    VJP that JAX's rule through LAPACK gives, to round-off, on Kane's mass matrix of a
+    deflected spinning beam; and `jax.hessian` still goes through it."""
+    from csid_jax._spatial._dynamics import spd_solve
+
+    sc = cj.spatial_spacecraft(jnp.ones(10), cj.SpatialScenario())
+    keys = jax.random.split(jax.random.PRNGKey(7), 5)
+    nu = sc.beam.n_modes
+    kin = sc.kinematics(
+        0.05 * jax.random.normal(keys[0], (nu,)),
+        0.1 * jax.random.normal(keys[1], (nu,)),
+        jnp.array([0.01, -0.02, 0.03]),
+    )
+    m = jnp.einsum("p,pai,paj->ij", sc.beam.point_mass, kin.partial, kin.partial)
+    m = m.at[jnp.arange(6), jnp.arange(6)].add(jnp.array([300.0] * 3 + [150.0, 220.0, 260.0]))
+    b = jax.random.normal(keys[2], (6 + nu,))
+    dm = jax.random.normal(keys[3], m.shape)
+    dm, db = dm + dm.T, jax.random.normal(keys[4], b.shape)
+    x, tangent = jax.jvp(spd_solve, (m, b), (dm, db))
+    x_lu, expected = jax.jvp(jnp.linalg.solve, (m, b), (dm, db))
+    scale = float(jnp.abs(expected).max())
+    np.testing.assert_allclose(x, x_lu, rtol=1e-10, atol=1e-13 * float(jnp.abs(x).max()))
+    np.testing.assert_allclose(tangent, expected, rtol=1e-9, atol=1e-12 * scale)
+    cotangent = jax.grad(lambda m, b: spd_solve(m, b) @ db, argnums=(0, 1))(m, b)
+    reference = jax.grad(lambda m, b: jnp.linalg.solve(m, b) @ db, argnums=(0, 1))(m, b)
+    for got, want in zip(cotangent, reference):
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12 * float(jnp.abs(want).max()))
+    hess = jax.hessian(lambda b: spd_solve(m * (1 + 1e-3 * (b @ b)), b) @ db)(b)
+    hess_lu = jax.hessian(lambda b: jnp.linalg.solve(m * (1 + 1e-3 * (b @ b)), b) @ db)(b)
+    np.testing.assert_allclose(hess, hess_lu, rtol=1e-8, atol=1e-11 * float(jnp.abs(hess_lu).max()))

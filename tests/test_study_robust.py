@@ -11,7 +11,7 @@ import csid_jax as cj
 from experiments.engine.tasks import Store, robust_objective
 from experiments.studies import robust
 
-from .helpers import run_study
+from .helpers import SHORT_MANOEUVRE, run_study
 
 pytestmark = pytest.mark.slow  # the study on a Dask client
 
@@ -22,7 +22,7 @@ PLAN = robust.Plan("test", cases=("1",), n_samples=2, n_fresh=6, batch=3, max_it
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     folder = tmp_path_factory.mktemp("robust")
-    settings, written = run_study(robust, folder, PLAN)
+    settings, written = run_study(robust, folder, PLAN, cj.Scenario(**SHORT_MANOEUVRE))
     return settings, written, json.loads((folder / "robust.json").read_text())
 
 

@@ -6,10 +6,11 @@ import json
 import numpy as np
 import pytest
 
+import csid_jax as cj
 from experiments.engine.tasks import Store
 from experiments.studies import slew3d
 
-from .helpers import run_study
+from .helpers import SHORT_MANOEUVRE, run_study
 
 pytestmark = pytest.mark.slow  # the study on a Dask client
 
@@ -20,7 +21,7 @@ PLAN = slew3d.Plan("test", manoeuvres=("in-plane", "out-of-plane"), max_iter=1, 
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     folder = tmp_path_factory.mktemp("slew3d")
-    settings, written = run_study(slew3d, folder, PLAN)
+    settings, written = run_study(slew3d, folder, PLAN, cj.Scenario(**SHORT_MANOEUVRE))
     return settings, written, json.loads((folder / "slew3d.json").read_text())
 
 

@@ -201,3 +201,11 @@ def test_minimize_verbose_hands_progress_print_for_the_run_only(capsys):
     record = cj.minimize(problem, cj.ProjectedGaussNewton(), z0, max_iter=1, verbose=True)
     assert record.iterations == 1 and problem.objective.progress is None
     assert "iter" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("name", [cj.Scenario(), 1, None])
+def test_initial_design_names_its_choices_for_anything_but_their_names(name):
+    """A scenario passed where the design's name goes gave equinox's unhashable-array
+    TypeError; every non-name now gets the ValueError that lists the names."""
+    with pytest.raises(ValueError, match=r"one of \['tailored', 'uniform'\]"):
+        cj.initial_design(name)

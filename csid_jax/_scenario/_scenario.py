@@ -374,7 +374,7 @@ PAPER_GAINS = (1.50, 15.0, 0.035, 0.35)
 
 def paper_areas(name: Literal["uniform", "tailored"]) -> tuple[float, ...]:
     """The area ratios of the paper's Table 2 initial design `name`, root first."""
-    if name not in _PAPER_AREAS:
+    if not isinstance(name, str) or name not in _PAPER_AREAS:
         raise ValueError(
             f"initial_design name must be one of {sorted(_PAPER_AREAS)}, got {name!r}."
         )

@@ -31,6 +31,7 @@ shapes' and the linear axial and torsion shapes').
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 from jaxtyping import Array, Float
@@ -38,6 +39,27 @@ from jaxtyping import Array, Float
 from .._shared import PointKinematics, relative_gravity
 from .._structure._fea import BeamModel
 from ._rotation import skew
+
+
+@jax.custom_jvp
+def spd_solve(matrix: Float[Array, "n n"], rhs: Float[Array, " n"]) -> Float[Array, " n"]:
+    """M^-1 b for Kane's symmetric positive definite mass matrix M, by Cholesky.
+
+    The derivative reuses the factor, dx = M^-1 (db - dM x): a tangent (and, transposed,
+    a cotangent: b_bar = M^-1 x_bar, M_bar = -b_bar x^T) costs two triangular solves,
+    where JAX's own rule differentiates the factorisation itself (seven times the cost
+    here, over the 14 design directions of the sensitivities).
+    """
+    return jsl.cho_solve(jsl.cho_factor(matrix), rhs)
+
+
+@spd_solve.defjvp
+def _spd_solve_jvp(primals, tangents):
+    matrix, rhs = primals
+    d_matrix, d_rhs = tangents
+    factor = jsl.cho_factor(matrix)
+    x = jsl.cho_solve(factor, rhs)
+    return x, jsl.cho_solve(factor, d_rhs - d_matrix @ x)
 
 
 class SpatialBeam(eqx.Module):
@@ -366,8 +388,7 @@ class SpatialSpacecraft(eqx.Module):
             jnp.concatenate([jnp.zeros(3), hub_torque, -(b.omega**2) * eta])
             + tip.partial[0].T @ force
         )
-        # M is symmetric positive definite: Cholesky, half the cost of a pivoted LU here.
-        z = jsl.cho_solve(jsl.cho_factor(mass_matrix), inertial + active)
+        z = spd_solve(mass_matrix, inertial + active)
         return z[:3], z[3:6], z[6:]
 
     def rigid_accelerations(
@@ -408,7 +429,7 @@ class SpatialSpacecraft(eqx.Module):
                 [coupling, jnp.diag(self.hub_inertia) + inertia_beam],
             ]
         )
-        z = jsl.cho_solve(jsl.cho_factor(mass_matrix), jnp.concatenate([force, moment]))
+        z = spd_solve(mass_matrix, jnp.concatenate([force, moment]))
         return z[:3], z[3:]
 
     def energy_and_momentum(self, r_a, v_a, rotation, omega, eta, eta_dot):
