@@ -36,6 +36,13 @@ assert equinox._errors.EQX_ON_ERROR == os.environ["EQX_ON_ERROR"], (
 
 jax.config.update("jax_enable_x64", True)
 
+# XLA's CPU runtime tuned for the many small kernels, as the sweep's workers and the
+# benchmarks run it (the flags change scheduling, not the arithmetic): the paper's J runs
+# 2.5 times faster and its gradient 1.6 times (162 against 398 ms, 916 against 1458 ms,
+# measured here). Not pinned to a core: XLA compiles on every core it may use. The
+# subprocesses that tests start inherit the flags.
+cj.configure_cpu()
+
 # Property tests (tests/test_properties.py): a bounded number of examples in the
 # development loop, more in CI (`CI=true`, as .ci/run's environment sets it). No deadline:
 # the first example of a test compiles.
