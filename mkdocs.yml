@@ -91,6 +91,7 @@ exclude_docs: |
 
 not_in_nav: |
   /sweep_report_baseline.md
+  /data/test_durations.md
 
 nav:
   - Home: index.md

@@ -164,6 +164,7 @@ def measure_spatial(gamma, planar_J_s: float, repeats: int) -> dict:
     out = {"compile_J_s": compile_time(J, gamma, in_plane)}
     out["num_steps"] = int(steps(gamma, in_plane))
     out["compile_grad_s"] = compile_time(grad, gamma, in_plane)
+    out["compile_sensitivities_s"] = compile_time(eqx.filter_jit(cj.sensitivities), gamma, in_plane)
     out["three_axis_num_steps"] = int(steps(gamma, three_axis))
     calls = {
         "J_s": (J, (gamma, in_plane)),
@@ -555,6 +556,12 @@ def _nominal_section(result: dict, gamma, nominal: cj.Scenario, repeats: int) ->
     }
     result["longer"]["steps_over_nominal"] = result["longer"]["num_steps"] / n["num_steps"]
     result["spatial"] = measure_spatial(gamma, n["J_s"], repeats)
+    # First-call seconds (trace, compile, one run) of each model's J, gradient and
+    # sensitivities: `compile.<model>.<program>_s`.
+    result["compile"] = {
+        model: {name: part[f"compile_{name}"] for name in ("J_s", "grad_s", "sensitivities_s")}
+        for model, part in (("planar", n), ("spatial", result["spatial"]))
+    }
     print(f"nominal: {n['num_steps']} steps ({nominal.solver}, rtol={float(nominal.rtol):g})")
     print(
         f"  J {n['J_s'] * 1e3:.1f} ms, floor {n['floor_s'] * 1e3:.1f} ms, J/floor {n['J_over_floor']:.2f}"
@@ -593,6 +600,13 @@ def _nominal_section(result: dict, gamma, nominal: cj.Scenario, repeats: int) ->
         f"3-D model, the in-plane slew: J {sp['J_s'] * 1e3:.1f} ms ({sp['num_steps']} steps), "
         f"{sp['J_over_planar_J']:.2f} planar J; grad {sp['grad_s'] * 1e3:.1f} ms, grad/J {sp['grad_over_J']:.2f}; "
         f"3-axis slew: J {sp['three_axis_J_s'] * 1e3:.1f} ms ({sp['three_axis_num_steps']} steps)"
+    )
+    print(
+        "  compile (first call, s): "
+        + "; ".join(
+            f"{model} " + ", ".join(f"{k.removesuffix('_s')} {v:.1f}" for k, v in part.items())
+            for model, part in result["compile"].items()
+        )
     )
 
 

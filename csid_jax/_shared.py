@@ -29,7 +29,7 @@ def relative_gravity(
     Written so that no term of size |g| is subtracted from another: accurate to machine
     precision *relative to the difference* even for |rho| / |r| ~ 1e-6.
     """
-    d = r + rho
+    d = r[None] + rho
     r2 = jnp.dot(r, r)
     d2 = jnp.sum(d * d, axis=-1)
     r1, d1 = jnp.sqrt(r2), jnp.sqrt(d2)

@@ -355,3 +355,18 @@ def test_minimize_compiles_nothing_after_its_first_iteration(toy):
     assert record["iteration"] == 4 and len(after) == 4  # the start and iterations 1-3
     assert after[0] > 0  # the first evaluation traced its programs
     assert after[1] == after[3], f"programs traced in iterations 2-3: {after[3] - after[1]}"
+
+
+def test_every_model_broadcasts_explicitly(toy):
+    """With rank promotion raising, as diffrax's tests run, J, its gradient, the
+    sensitivities, a trajectory and the slew check trace on every registered model: the
+    library never lets `(n, 2) + (2,)` broadcast silently (issue 31; before it, the first
+    failure was the finite elements' assembly)."""
+    gamma = _toy_design(toy)
+    jax.clear_caches()  # rank promotion is checked at trace time: trace afresh
+    with jax.numpy_rank_promotion("raise"):
+        for function in (cj.performance_index, jax.grad(cj.performance_index), cj.sensitivities):
+            jax.block_until_ready(function(gamma, toy))
+        trajectory = cj.simulate(gamma, toy, jnp.linspace(0.0, float(toy.t_final), 5))
+        assert bool(trajectory.succeeded)
+        cj.slew_check(gamma, toy)

@@ -175,8 +175,8 @@ class FlexibleSpacecraft(eqx.Module):
         cos_t, sin_t = jnp.cos(theta), jnp.sin(theta)
         r_body = big_r * jnp.stack([cos_t, -sin_t])
         v_hub = r_dot * jnp.stack([cos_t, -sin_t]) + big_r * phi_dot * jnp.stack([sin_t, cos_t])
-        v_points = v_hub + kin.rho_dot
-        p_points = r_body + kin.rho
+        v_points = v_hub[None] + kin.rho_dot
+        p_points = r_body[None] + kin.rho
         kinetic = 0.5 * (
             self.hub_mass * v_hub @ v_hub
             + self.hub_inertia * psi_dot**2

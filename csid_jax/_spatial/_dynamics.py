@@ -248,7 +248,7 @@ def point_kinematics(
     bias = (
         jnp.cross(omega_b, jnp.cross(omega_b, rho))
         + 2 * jnp.cross(omega_b, rho_dot)
-        - quad[:, None] * jnp.array([1.0, 0.0, 0.0])
+        - quad[:, None] * jnp.array([[1.0, 0.0, 0.0]])
     )
     return PointKinematics(rho=rho, rho_dot=rho_dot, partial=partial, bias=bias)
 
@@ -439,8 +439,10 @@ class SpatialSpacecraft(eqx.Module):
         b = self.beam
         kin = self.kinematics(eta, eta_dot, omega)
         u_a = rotation.T @ v_a
-        v_points = u_a + jnp.cross(jnp.broadcast_to(omega, kin.rho.shape), kin.rho) + kin.rho_dot
-        p_points = rotation.T @ r_a + kin.rho  # body axes
+        v_points = (
+            u_a[None] + jnp.cross(jnp.broadcast_to(omega, kin.rho.shape), kin.rho) + kin.rho_dot
+        )
+        p_points = (rotation.T @ r_a)[None] + kin.rho  # body axes
         kinetic = 0.5 * (
             self.hub_mass * v_a @ v_a
             + omega @ (self.hub_inertia * omega)

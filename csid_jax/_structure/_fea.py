@@ -31,7 +31,10 @@ def _hermite(s: np.ndarray, h: float | Array):
     )
     scale_n = jnp.stack([1.0, h, 1.0, h])  # slope DOFs carry a length
     scale_dn = jnp.stack([1.0 / h, 1.0, 1.0 / h, 1.0])
-    return jnp.asarray(n) * scale_n, jnp.asarray(dn) * scale_dn
+    lead = (1,) * (n.ndim - 1)  # explicit broadcasting over the points (s's shape)
+    return jnp.asarray(n) * scale_n.reshape(lead + (4,)), jnp.asarray(dn) * scale_dn.reshape(
+        lead + (4,)
+    )
 
 
 def _element_matrices(h):
@@ -78,8 +81,8 @@ def assemble(
     section = np.arange(n_el) // scenario.elements_per_section
     ke, me = _element_matrices(h)
     xi_el = xi[section]
-    k_all = (rigidity * xi_el)[:, None, None] * ke
-    m_all = (scenario.mass_per_length_ref * xi_el)[:, None, None] * me
+    k_all = (rigidity * xi_el)[:, None, None] * ke[None]
+    m_all = (scenario.mass_per_length_ref * xi_el)[:, None, None] * me[None]
     dofs = _element_dofs(n_el)
     size = 2 * (n_el + 1)
     rows, cols = dofs[:, :, None], dofs[:, None, :]
@@ -142,8 +145,8 @@ def _modes(xi, scenario: Scenario, n_modes=None, flexural_rigidity=None):
     compliance, vectors = jnp.linalg.eigh(flexibility)
     nu = scenario.n_modes if n_modes is None else n_modes
     compliance, vectors = compliance[::-1][:nu], vectors[:, ::-1][:, :nu]
-    shapes = jsl.solve_triangular(chol.T, vectors, lower=False) / jnp.sqrt(compliance)
-    shapes = shapes * jnp.sign(shapes[-2])  # tip deflection of each mode positive
+    shapes = jsl.solve_triangular(chol.T, vectors, lower=False) / jnp.sqrt(compliance)[None]
+    shapes = shapes * jnp.sign(shapes[-2])[None]  # tip deflection of each mode positive
     return 1.0 / jnp.sqrt(compliance), shapes
 
 
