@@ -47,8 +47,8 @@ def spd_solve(matrix: Float[Array, "n n"], rhs: Float[Array, " n"]) -> Float[Arr
 
     The derivative reuses the factor, dx = M^-1 (db - dM x): a tangent (and, transposed,
     a cotangent: b_bar = M^-1 x_bar, M_bar = -b_bar x^T) costs two triangular solves,
-    where JAX's own rule differentiates the factorisation itself (seven times the cost
-    here, over the 14 design directions of the sensitivities).
+    where JAX's own rule differentiates the factorisation itself (docs/performance.md,
+    "The 3-D sensitivities"). The planar model's `block_spd_solve` has the same rule.
     """
     return jsl.cho_solve(jsl.cho_factor(matrix), rhs)
 

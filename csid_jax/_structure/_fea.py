@@ -31,10 +31,7 @@ def _hermite(s: np.ndarray, h: float | Array):
     )
     scale_n = jnp.stack([1.0, h, 1.0, h])  # slope DOFs carry a length
     scale_dn = jnp.stack([1.0 / h, 1.0, 1.0 / h, 1.0])
-    lead = (1,) * (n.ndim - 1)  # explicit broadcasting over the points (s's shape)
-    return jnp.asarray(n) * scale_n.reshape(lead + (4,)), jnp.asarray(dn) * scale_dn.reshape(
-        lead + (4,)
-    )
+    return n * jnp.broadcast_to(scale_n, n.shape), dn * jnp.broadcast_to(scale_dn, dn.shape)
 
 
 def _element_matrices(h):
