@@ -25,19 +25,29 @@ SHORT_MANOEUVRE = dict(n_modes=2, t_final=40.0, slew_time=30.0)
 
 def run_study(study, folder, plan, scenario=None):
     """Run `study` (`experiments.studies.<name>`) under `plan` (the tests' reduced
-    `study.Plan`) on an in-process one-worker Dask cluster, for `scenario` (default the
-    paper's spacecraft). **Returns:** `(settings, written paths)`."""
+    `study.Plan`) for `scenario` (default the paper's spacecraft) on a one-worker Dask
+    cluster of its own, as the studies run: a worker process (not a thread of the test
+    process), set up by the sweep's `WorkerSetup` (unpinned: the test workers share the
+    cores). **Returns:** `(settings, written paths)`."""
+    import logging
+
     from distributed import Client, LocalCluster
 
     import csid_jax as cj
+    from experiments.engine.cluster import WorkerSetup
     from experiments.studies._common import StudySettings
 
     scenario = cj.Scenario() if scenario is None else scenario
     settings = StudySettings(folder=folder, scenario=scenario, progress=False)
     with LocalCluster(
-        n_workers=1, processes=False, threads_per_worker=1, dashboard_address=":0"
+        n_workers=1,
+        processes=True,
+        threads_per_worker=1,
+        dashboard_address=":0",
+        silence_logs=logging.ERROR,
     ) as cluster:
         with Client(cluster) as client:
+            client.register_plugin(WorkerSetup())
             written = study.run(client, settings, plan)
     return settings, written
 

@@ -58,6 +58,23 @@ def test_the_triangle_inequality_is_checked_under_jit():
         jax.block_until_ready(inertias(300.0))
 
 
+@pytest.mark.parametrize("model", [cj.Scenario, cj.SpatialScenario])
+def test_j_runs_inside_a_users_jit_that_closes_over_the_scenario(model):
+    """`jax.jit(lambda g: cj.performance_index(g, scenario))`, the scenario a constant
+    of the user's program: its checks run on the known values (the 3-D hub's triangle
+    inequality once called numpy on a traced stack there), and J is the one of the plain
+    call, whose program it is."""
+    from .helpers import SHORT_MANOEUVRE
+
+    extra = HUB if model is cj.SpatialScenario else {}
+    scenario = model(**SHORT_MANOEUVRE, **extra)
+    gamma = cj.initial_design("uniform")
+    inside = jax.jit(lambda g: cj.performance_index(g, scenario))(gamma)
+    np.testing.assert_allclose(
+        float(inside), float(cj.performance_index(gamma, scenario)), rtol=1e-12
+    )
+
+
 @pytest.mark.parametrize("scale", [1e-300, 1.0, 1e300])
 def test_a_tiny_or_huge_slew_axis_is_normalised_safely(scale):
     """Any nonzero axis has a direction: (0.3, -0.5, 1) at 1e-300 (its square underflows)

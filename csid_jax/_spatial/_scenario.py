@@ -198,11 +198,12 @@ def _check_triangle(j1, j2, j3):
     J3 (kg m^2) is at most the sum of the other two (J1 = int(y^2 + z^2) dm <= J2 + J3 =
     int(x^2 + y^2 + x^2 + z^2) dm, and cyclically), equality being a flat body. A hub
     that breaks it cannot exist (a typo such as 1300 for 130, say)."""
-    inertias = jnp.stack([j1, j2, j3])
-    # Relative slack of a few ulps, so that a flat body's J1 = J2 + J3 given in decimals passes.
-    excess = inertias - (jnp.sum(inertias) - inertias) * (1 + 1e-12)
     if all(_is_concrete(j) for j in (j1, j2, j3)):
-        if np.any(np.asarray(excess) > 0):
+        # In numpy: the values are known even where a jit closes over the scenario, whose
+        # jnp operations would give tracers.
+        inertias = np.array([float(j) for j in (j1, j2, j3)])
+        # Relative slack of a few ulps, so that a flat body's J1 = J2 + J3 given in decimals passes.
+        if np.any(inertias - (np.sum(inertias) - inertias) * (1 + 1e-12) > 0):
             values = ", ".join(f"{n} = {float(j):g}" for n, j in zip(("J1", "J2", "J3"), inertias))
             raise ValueError(
                 f"SpatialScenario: the hub's principal inertias {values} kg m^2 (hub_inertia_1, hub_inertia_2, "
@@ -210,6 +211,8 @@ def _check_triangle(j1, j2, j3):
                 "them. Check for a typo."
             )
         return j1
+    inertias = jnp.stack([j1, j2, j3])
+    excess = inertias - (jnp.sum(inertias) - inertias) * (1 + 1e-12)
     message = (
         "SpatialScenario: hub_inertia_1, hub_inertia_2, hub_inertia break the triangle inequality."
     )
