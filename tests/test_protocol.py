@@ -50,7 +50,7 @@ class RigidLayout(cj.AbstractStateLayout):
 
 def _inertia(xi, s, xp):
     """J3 + the rigid boom's inertia about the hub centre, kg m^2 (sections of equal length)."""
-    ends = s.hub_radius + s.beam_length * xp.arange(xi.shape[0] + 1) / xi.shape[0]
+    ends = s.hub_radius + s.beam_length * xp.arange(xi.shape[0] + 1, dtype=float) / xi.shape[0]
     return s.hub_inertia + s.density * s.area_ref * xi @ ((ends[1:] ** 3 - ends[:-1] ** 3) / 3)
 
 
@@ -357,16 +357,18 @@ def test_minimize_compiles_nothing_after_its_first_iteration(toy):
     assert after[1] == after[3], f"programs traced in iterations 2-3: {after[3] - after[1]}"
 
 
-def test_every_model_broadcasts_explicitly(toy):
-    """With rank promotion raising, as diffrax's tests run, J, its gradient, the
-    sensitivities, a trajectory and the slew check trace on every registered model: the
-    library never lets `(n, 2) + (2,)` broadcast silently (issue 31; before it, the first
-    failure was the finite elements' assembly)."""
+def test_every_model_broadcasts_and_promotes_explicitly(toy):
+    """With rank promotion raising and dtype promotion strict, as diffrax's tests run, J,
+    its gradient, the sensitivities, a trajectory and the slew check trace on every
+    registered model: the library never lets `(n, 2) + (2,)` broadcast, nor an int array
+    meet a float array, silently (issue 31; before it, the first failure was the finite
+    elements' assembly). Both are checked when a program is traced, so J, the gradient
+    and the sensitivities are traced only (`jax.eval_shape`), not compiled."""
     gamma = _toy_design(toy)
-    jax.clear_caches()  # rank promotion is checked at trace time: trace afresh
-    with jax.numpy_rank_promotion("raise"):
+    jax.clear_caches()  # the promotions are checked at trace time: trace afresh
+    with jax.numpy_rank_promotion("raise"), jax.numpy_dtype_promotion("strict"):
         for function in (cj.performance_index, jax.grad(cj.performance_index), cj.sensitivities):
-            jax.block_until_ready(function(gamma, toy))
+            jax.eval_shape(function, gamma, toy)
         trajectory = cj.simulate(gamma, toy, jnp.linspace(0.0, float(toy.t_final), 5))
         assert bool(trajectory.succeeded)
         cj.slew_check(gamma, toy)

@@ -318,3 +318,70 @@ def test_the_mass_matrix_solve_differentiates_as_jaxs_own_solve():
     hess = jax.hessian(lambda b: spd_solve(m * (1 + 1e-3 * (b @ b)), b) @ db)(b)
     hess_lu = jax.hessian(lambda b: jnp.linalg.solve(m * (1 + 1e-3 * (b @ b)), b) @ db)(b)
     np.testing.assert_allclose(hess, hess_lu, rtol=1e-8, atol=1e-11 * float(jnp.abs(hess_lu).max()))
+
+
+@pytest.mark.parametrize("families", [(0, 0), (2, 2)], ids=["bending", "axial+torsion"])
+def test_the_modal_integrals_give_the_point_sums(families):
+    """Kane's mass matrix and generalized forces from the modal integrals (the default,
+    computed once per design) equal the sums over the beam's mass points (the reference),
+    to round-off, on random deflected, vibrating, tumbling states of a tapered beam with
+    unequal bending planes, in orbit (the tidal force); and so do their derivatives in
+    the state and in the beam's data (forward and reverse mode), through which the
+    areas act."""
+    import functools
+
+    import equinox as eqx
+
+    from csid_jax._spatial._integrals import spatial_integrals
+
+    n_axial, n_torsion = families
+    scenario = cj.SpatialScenario(
+        n_modes_axial=n_axial, n_modes_torsion=n_torsion, bending_inertia_ratio=0.6
+    )
+    sc = cj.spatial_spacecraft(jnp.linspace(1.4, 0.6, 10), scenario)
+    assert sc.integrals is not None  # the default carries them
+    nu = sc.beam.n_modes
+
+    @functools.partial(jax.jit, static_argnums=2)
+    def terms(beam, state, reference):
+        integrals = None if reference else spatial_integrals(beam, sc.hub_radius)
+        body = eqx.tree_at(
+            lambda s: (s.beam, s.integrals), sc, (beam, integrals), is_leaf=lambda x: x is None
+        )
+        return body.beam_terms(*state)
+
+    @functools.partial(jax.jit, static_argnums=3)
+    def derivatives(beam, state, directions, reference):
+        d_shape, d_eta, weights = directions
+
+        def forces(shape, eta):
+            beam_ = eqx.tree_at(lambda b: b.point_shape, beam, shape)
+            return terms(beam_, (state[0], state[1], eta, state[3]), reference)[1]
+
+        _, tangent = jax.jvp(forces, (beam.point_shape, state[2]), (d_shape, d_eta))
+        gradient = jax.grad(
+            lambda g: (
+                terms(eqx.tree_at(lambda b: b.point_stiffening, beam, g), state, reference)[1]
+                @ weights
+            )
+        )(beam.point_stiffening)
+        return tangent, gradient
+
+    for seed in range(3):
+        keys = jax.random.split(jax.random.PRNGKey(seed), 6)
+        state = (
+            jnp.array([6.9e6, 0.0, 0.0]) + 1e5 * jax.random.normal(keys[0], (3,)),
+            0.05 * jax.random.normal(keys[1], (3,)),
+            0.3 * jax.random.normal(keys[2], (nu,)),
+            0.2 * jax.random.normal(keys[3], (nu,)),
+        )
+        directions = (
+            jax.random.normal(keys[4], sc.beam.point_shape.shape),
+            jnp.ones(nu) / nu,
+            jax.random.normal(keys[5], (6 + nu,)),
+        )
+        for got, want in zip(
+            terms(sc.beam, state, False) + derivatives(sc.beam, state, directions, False),
+            terms(sc.beam, state, True) + derivatives(sc.beam, state, directions, True),
+        ):
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-11 * float(jnp.abs(want).max()))

@@ -24,6 +24,7 @@ from .._shared import reference_torque, relative_gravity
 from .._structure._fea import beam_model
 from .._structure._frame import FrameBeam, frame_modes
 from ._dynamics import AxialTorsionModes, SpatialSpacecraft, spatial_beam
+from ._integrals import spatial_integrals
 from ._rotation import (
     quat_conjugate,
     quat_from_euler321,
@@ -327,13 +328,15 @@ def spatial_spacecraft(xi, scenario) -> SpatialSpacecraft:
     extra = None
     if scenario.n_modes_axial + scenario.n_modes_torsion > 0:
         extra = axial_torsion_modes(jnp.asarray(xi, dtype=jnp.float64), scenario)
+    beam = spatial_beam(in_plane, out_of_plane, extra)
     return SpatialSpacecraft(
-        beam=spatial_beam(in_plane, out_of_plane, extra),
+        beam=beam,
         mu=scenario.mu,
         hub_mass=scenario.hub_mass,
         hub_inertia=scenario.hub_inertias,
         hub_radius=scenario.hub_radius,
         beam_length=scenario.beam_length,
+        integrals=spatial_integrals(beam, scenario.hub_radius),
     )
 
 
@@ -373,7 +376,10 @@ def spatial_closed_loop(gamma, scenario) -> SpatialClosedLoop:
     xi, gains = scenario.design.split(gamma)
     gains = eqx.error_if(gains, ~jnp.all(jnp.isfinite(gains)), "gamma: gains must be finite.")
     sc = spatial_spacecraft(xi, scenario)
-    rigid = eqx.tree_at(lambda s: s.beam, sc, sc.beam.rigid())
+    # The reference flies rigid, in closed form (`rigid_accelerations`): no modal integrals.
+    rigid = eqx.tree_at(
+        lambda s: (s.beam, s.integrals), sc, (sc.beam.rigid(), None), is_leaf=lambda x: x is None
+    )
     return SpatialClosedLoop(
         flexible=sc,
         rigid=rigid,

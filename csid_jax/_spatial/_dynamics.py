@@ -38,6 +38,7 @@ from jaxtyping import Array, Float
 
 from .._shared import PointKinematics, relative_gravity
 from .._structure._fea import BeamModel
+from ._integrals import SpatialIntegrals, beam_sums, point_shapes
 from ._rotation import skew
 
 
@@ -278,6 +279,7 @@ class SpatialSpacecraft(eqx.Module):
     hub_inertia: Float[Array, " 3"]
     hub_radius: Float[Array, ""]
     beam_length: Float[Array, ""]
+    integrals: SpatialIntegrals | None = None
 
     def kinematics(self, eta, eta_dot, omega) -> PointKinematics:
         """[`PointKinematics`][csid_jax.PointKinematics] of the beam's mass points."""
@@ -322,6 +324,71 @@ class SpatialSpacecraft(eqx.Module):
         a1 = jnp.array([1.0, 0.0, 0.0])
         return 3 * self.mu / big_r**3 * jnp.sum(self.beam.point_polar) * e[0] * jnp.cross(e, a1)
 
+    def _polar_twist(self) -> Float[Array, " modes"]:
+        """sum J_p Psi_theta, kg^(1/2): the torsion modes' share of the sections' spin."""
+        if self.integrals is not None:
+            return self.integrals.polar_twist
+        return self.beam.point_polar @ self.beam.point_twist
+
+    def beam_terms(
+        self,
+        r_body: Float[Array, " 3"],
+        omega: Float[Array, " 3"],
+        eta: Float[Array, " modes"],
+        eta_dot: Float[Array, " modes"],
+    ) -> tuple[Float[Array, "dof dof"], Float[Array, " dof"]]:
+        """The beam's share of Kane's equations in the speeds (u_A, omega, deta), dof =
+        6 + modes: its mass matrix (the sections' polar inertia included) and its
+        generalized velocity-dependent and tidal forces, -sum m P^T (bias - (g(p) - g(A*))).
+
+        From the modal integrals where the spacecraft has them (`integrals`), else summed
+        over the mass points (`point_terms`, the reference); the tidal force is the exact
+        inverse-square field at the points either way."""
+        if self.integrals is None:
+            return self.point_terms(r_body, omega, eta, eta_dot)
+        b = self.beam
+        ig = self.integrals
+        matrix, inertial = beam_sums(ig, eta, eta_dot, omega)
+        # The tidal force at the points, rho_p = (a_p - s_p) a1 + Phi_p eta, projected on
+        # the partial velocities (I, -[rho]x, Phi - a1 (G eta)^T).
+        m = b.point_mass
+        g_eta = b.point_stiffening @ eta
+        phi = point_shapes(b)
+        arm = self.hub_radius + b.point_x - 0.5 * g_eta @ eta
+        rho = phi @ eta + arm[:, None] * jnp.array([[1.0, 0.0, 0.0]])
+        tidal = m[:, None] * relative_gravity(self.mu, r_body, rho)
+        on_modes = jnp.einsum("pak,pa->k", phi, tidal) - tidal[:, 0] @ g_eta
+        forces = jnp.concatenate([jnp.sum(tidal, 0), jnp.sum(jnp.cross(rho, tidal), 0), on_modes])
+        return matrix + ig.polar_matrix, inertial + forces
+
+    def point_terms(self, r_body, omega, eta, eta_dot):
+        """`beam_terms` summed over the beam's mass points at every call: the reference
+        the modal integrals are tested against."""
+        b = self.beam
+        kin = self.kinematics(eta, eta_dot, omega)
+        tidal = relative_gravity(self.mu, r_body, kin.rho)
+        m = b.point_mass
+        matrix = jnp.einsum("p,pai,paj->ij", m, kin.partial, kin.partial)
+        forces = -jnp.einsum("p,pai,pa->i", m, kin.partial, kin.bias - tidal)
+        if b.polar:
+            # The sections' polar inertia: the partial angular velocity about a1 of
+            # (omega, deta) is c_k = (0 0 0, 1 0 0, Psi_theta,k); d/dt of J_p omega_s a1
+            # projected on c_k leaves this mass term (and the gyroscopic one, in
+            # `accelerations`).
+            polar = b.point_polar
+            points = polar.shape[0]
+            c = jnp.concatenate(
+                [
+                    jnp.zeros((points, 3)),
+                    jnp.ones((points, 1)),
+                    jnp.zeros((points, 2)),
+                    b.point_twist,
+                ],
+                -1,
+            )
+            matrix = matrix + jnp.einsum("p,pi,pj->ij", polar, c, c)
+        return matrix, forces
+
     def accelerations(
         self,
         r_body: Float[Array, " 3"],
@@ -340,20 +407,16 @@ class SpatialSpacecraft(eqx.Module):
         deformed tip section's transverse axes (`tip_normals`).
         """
         b = self.beam
-        kin = self.kinematics(eta, eta_dot, omega)
-        tidal = relative_gravity(self.mu, r_body, kin.rho)
-        m = b.point_mass
-        inertia = jnp.diag(self.hub_inertia)
         nu = b.n_modes
+        beam_matrix, beam_forces = self.beam_terms(r_body, omega, eta, eta_dot)
         hub = (
             jnp.zeros((6 + nu, 6 + nu))
             .at[:3, :3]
             .set(self.hub_mass * jnp.eye(3))
             .at[3:6, 3:6]
-            .set(inertia)
+            .set(jnp.diag(self.hub_inertia))
         )
-        mass_matrix = hub + jnp.einsum("p,pai,paj->ij", m, kin.partial, kin.partial)
-        inertial = -jnp.einsum("p,pai,pa->i", m, kin.partial, kin.bias - tidal)
+        mass_matrix = hub + beam_matrix
         # The hub's own gravity-gradient torque, 3 mu / R^3 e x (I e).
         big_r = jnp.sqrt(r_body @ r_body)
         e = r_body / big_r
@@ -364,23 +427,11 @@ class SpatialSpacecraft(eqx.Module):
         )
         tip = self.tip(eta, eta_dot, omega)
         force = tip_force @ tip_normals(b.tip_slope @ eta)
+        inertial = beam_forces
         if b.polar:
-            # The sections' polar inertia: partial angular velocity about a1 of (omega, deta)
-            # is c_k = (0 0 0, 1 0 0, Psi_theta,k); d/dt of J_p omega_s a1 (inertial) is
-            # J_p (domega_s a1 + omega_s omega x a1), whose projection on c_k leaves the
-            # mass term and, on the omega rows, the gyroscopic J_p omega_s (omega x a1).
-            polar = b.point_polar
-            c = jnp.concatenate(
-                [
-                    jnp.zeros((polar.shape[0], 3)),
-                    jnp.ones((polar.shape[0], 1)),
-                    jnp.zeros((polar.shape[0], 2)),
-                    b.point_twist,
-                ],
-                -1,
-            )
-            mass_matrix = mass_matrix + jnp.einsum("p,pi,pj->ij", polar, c, c)
-            spin = polar @ self.section_spin(omega, eta_dot)
+            # The sections' spin J_p omega_s a1: on the omega rows, the gyroscopic
+            # J_p omega_s (omega x a1) (its mass term is in `beam_terms`).
+            spin = jnp.sum(b.point_polar) * omega[0] + self._polar_twist() @ eta_dot
             gyro = spin * jnp.cross(omega, jnp.array([1.0, 0.0, 0.0]))
             inertial = inertial - jnp.concatenate([jnp.zeros(3), gyro, jnp.zeros(nu)])
             hub_torque = hub_torque + self._polar_gravity_gradient(r_body)

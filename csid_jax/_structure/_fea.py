@@ -201,7 +201,7 @@ def beam_model(
     section = np.arange(n_el) // scenario.elements_per_section
     rho_a = scenario.mass_per_length_ref * xi[section]
     point_mass = (rho_a[:, None] * h * weights[None, :]).reshape(-1)
-    x_start = h * jnp.arange(n_el)
+    x_start = h * jnp.arange(n_el, dtype=jnp.result_type(h))
     point_x = (x_start[:, None] + h * gauss[None, :]).reshape(-1)
 
     if scenario.geometric_stiffening:
