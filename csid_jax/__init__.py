@@ -133,6 +133,7 @@ from ._spatial._closed_loop import SpatialStateLayout as SpatialStateLayout
 from ._spatial._closed_loop import spatial_spacecraft as spatial_spacecraft
 from ._spatial._dynamics import SpatialBeam as SpatialBeam
 from ._spatial._dynamics import SpatialSpacecraft as SpatialSpacecraft
+from ._spatial._integrals import SpatialIntegrals as SpatialIntegrals
 from ._spatial._scenario import SpatialScenario as SpatialScenario
 from ._spatial._slew import spatial_slew_check as spatial_slew_check
 from ._spatial._trajectory import SpatialTrajectory as SpatialTrajectory

@@ -25,7 +25,9 @@ acceleration relative to its own free fall, a_A - g(A*), so only the tidal diffe
 g(p) - g(A*) of the beam's points enters the linear solve; it is the exact inverse-square
 field summed over the beam's mass points (`relative_gravity`). The point sums run over
 the same Gauss points that integrate the consistent mass exactly (the cubic bending
-shapes' and the linear axial and torsion shapes').
+shapes' and the linear axial and torsion shapes'); the mass matrix and the velocity-
+dependent forces come from the beam's modal integrals (`_integrals.py`), the point sums
+staying as their reference (`SpatialSpacecraft.point_terms`).
 """
 
 from __future__ import annotations
@@ -270,7 +272,9 @@ class SpatialSpacecraft(eqx.Module):
     The hub is a rigid body of mass `hub_mass` (kg) and principal inertias `hub_inertia`
     `(3,)` (kg m^2) about A*, along (a1, a2, a3); the beam root is at `hub_radius` (m)
     along a1. `accelerations` returns the speeds' rates for a given hub torque and tip
-    force; the closed loop is [`csid_jax.SpatialClosedLoop`][].
+    force; the closed loop is [`csid_jax.SpatialClosedLoop`][]. `integrals`: the beam's
+    [`csid_jax.SpatialIntegrals`][] (`csid_jax.spatial_spacecraft` computes them), or
+    None to sum Kane's terms over the mass points at every call (the reference).
     """
 
     beam: SpatialBeam
