@@ -40,7 +40,7 @@ from jaxtyping import Array, Float
 
 from .._shared import PointKinematics, relative_gravity
 from .._structure._fea import BeamModel
-from ._integrals import SpatialIntegrals, beam_sums, point_shapes
+from ._integrals import SpatialIntegrals, beam_sums, point_shapes, polar_mass_matrix
 from ._rotation import skew
 
 
@@ -379,18 +379,7 @@ class SpatialSpacecraft(eqx.Module):
             # (omega, deta) is c_k = (0 0 0, 1 0 0, Psi_theta,k); d/dt of J_p omega_s a1
             # projected on c_k leaves this mass term (and the gyroscopic one, in
             # `accelerations`).
-            polar = b.point_polar
-            points = polar.shape[0]
-            c = jnp.concatenate(
-                [
-                    jnp.zeros((points, 3)),
-                    jnp.ones((points, 1)),
-                    jnp.zeros((points, 2)),
-                    b.point_twist,
-                ],
-                -1,
-            )
-            matrix = matrix + jnp.einsum("p,pi,pj->ij", polar, c, c)
+            matrix = matrix + polar_mass_matrix(b)
         return matrix, forces
 
     def accelerations(

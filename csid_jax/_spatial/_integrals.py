@@ -34,6 +34,8 @@ class SpatialIntegrals(eqx.Module):
     - `polar_matrix` `(6 + modes, 6 + modes)`: the sections' polar inertia in Kane's mass
       matrix, sum J_p c c^T with c = (0 0 0, 1 0 0, Psi_theta); `polar_twist` = sum J_p
       Psi_theta `(modes,)`, kg^(1/2) (zero-size data without torsion).
+    - `stacked`: `g_g`, `g_phi`, `phi_phi`, `g`, `a_g`, `phi`, `a_phi` as one matrix, each
+      with the index that meets eta first last (`_stacked`), for the vector field.
     """
 
     mass: Float[Array, ""]
@@ -49,12 +51,25 @@ class SpatialIntegrals(eqx.Module):
     phi_phi_trace: Float[Array, "modes modes"]
     polar_matrix: Float[Array, "dof dof"]
     polar_twist: Float[Array, " modes"]
+    stacked: Float[Array, "rows modes"]
 
 
 def point_shapes(beam) -> Float[Array, "points 3 modes"]:
     """Phi_p: the rows (Psi_u, Psi_v, Psi_w) of each mass point's mode shapes, kg^(-1/2)."""
     axial = beam.point_axial if beam.n_axial else jnp.zeros_like(beam.point_axial)
     return jnp.concatenate([axial[:, None, :], beam.point_shape], 1)
+
+
+def polar_mass_matrix(beam) -> Float[Array, "dof dof"]:
+    """sum J_p c c^T `(6 + modes, 6 + modes)`, kg m^2: the sections' polar inertia in
+    Kane's mass matrix, c = (0 0 0, 1 0 0, Psi_theta) their partial angular velocity
+    about a1 in the speeds (u_A, omega, deta)."""
+    points = beam.point_polar.shape[0]
+    c = jnp.concatenate(
+        [jnp.zeros((points, 3)), jnp.ones((points, 1)), jnp.zeros((points, 2)), beam.point_twist],
+        -1,
+    )
+    return jnp.einsum("p,pi,pj->ij", beam.point_polar, c, c)
 
 
 def spatial_integrals(beam, hub_radius: Float[Array, ""]) -> SpatialIntegrals:
@@ -65,21 +80,12 @@ def spatial_integrals(beam, hub_radius: Float[Array, ""]) -> SpatialIntegrals:
     phi = point_shapes(beam)
     nu = beam.n_modes
     if beam.polar:
-        c = jnp.concatenate(
-            [
-                jnp.zeros((m.shape[0], 3)),
-                jnp.ones((m.shape[0], 1)),
-                jnp.zeros((m.shape[0], 2)),
-                beam.point_twist,
-            ],
-            -1,
-        )
-        polar_matrix = jnp.einsum("p,pi,pj->ij", beam.point_polar, c, c)
+        polar_matrix = polar_mass_matrix(beam)
         polar_twist = beam.point_polar @ beam.point_twist
     else:
         polar_matrix = jnp.zeros((6 + nu, 6 + nu))
         polar_twist = jnp.zeros(nu)
-    return SpatialIntegrals(
+    moments = dict(
         mass=jnp.sum(m),
         first=m @ a,
         second=m @ a**2,
@@ -94,6 +100,7 @@ def spatial_integrals(beam, hub_radius: Float[Array, ""]) -> SpatialIntegrals:
         polar_matrix=polar_matrix,
         polar_twist=polar_twist,
     )
+    return SpatialIntegrals(**moments, stacked=_stacked(moments, nu))
 
 
 def skew_rows(v: Float[Array, " 3"]) -> Float[Array, "3 3"]:
@@ -114,19 +121,19 @@ _LEVI_CIVITA[0, 1, 2] = _LEVI_CIVITA[1, 2, 0] = _LEVI_CIVITA[2, 0, 1] = 1.0
 _LEVI_CIVITA = _LEVI_CIVITA - _LEVI_CIVITA.transpose(0, 2, 1)
 
 
-def _stacked(ig: SpatialIntegrals, nu: int) -> Float[Array, "rows modes"]:
+def _stacked(moments: dict, nu: int) -> Float[Array, "rows modes"]:
     """The moments that meet eta first, each with the index that does last, stacked into
     one matrix: one product with [eta, deta] makes every first contraction (each small
     product compiled alone would cost a kernel launch of its own)."""
     return jnp.concatenate(
         [
-            ig.g_g.reshape(nu**3, nu),  # [i, j, k | l]
-            ig.g_phi.transpose(0, 2, 3, 1).reshape(3 * nu * nu, nu),  # [i, c, k | j]
-            ig.phi_phi.reshape(9 * nu, nu),  # [a, k, c | l]
-            ig.g,
-            ig.a_g,
-            ig.phi,
-            ig.a_phi,
+            moments["g_g"].reshape(nu**3, nu),  # [i, j, k | l]
+            moments["g_phi"].transpose(0, 2, 3, 1).reshape(3 * nu * nu, nu),  # [i, c, k | j]
+            moments["phi_phi"].reshape(9 * nu, nu),  # [a, k, c | l]
+            moments["g"],
+            moments["a_g"],
+            moments["phi"],
+            moments["a_phi"],
         ]
     )
 
@@ -137,7 +144,7 @@ def beam_sums(ig: SpatialIntegrals, eta, eta_dot, omega):
     -sum m P^T (omega x (omega x rho) + 2 omega x rho_dot + rho_ddot at deta-dot fixed)
     (no tidal force), which `SpatialSpacecraft.point_terms` sums over the points.
 
-    The polynomial is evaluated in three stacked products with [eta, deta] (`_stacked`);
+    The polynomial is evaluated in three stacked products with [eta, deta] (`stacked`);
     s = 1/2 eta^T G eta and q = deta^T G deta are the foreshortening and its second rate,
     h = G eta."""
     nu = eta.shape[0]
@@ -149,7 +156,7 @@ def beam_sums(ig: SpatialIntegrals, eta, eta_dot, omega):
 
     # First contractions: sum m (...) with one eta (column 0) or deta (column 1).
     gg1, gp1, pp1, g1, ag1, ph1, aph1 = split(
-        _stacked(ig, nu) @ x, (nu**3, 3 * nu * nu, 9 * nu, nu, nu, 3, 3)
+        ig.stacked @ x, (nu**3, 3 * nu * nu, 9 * nu, nu, nu, 3, 3)
     )
     gg_e = gg1[:, 0].reshape(nu, nu, nu)  # [i, j, k]: sum m G_ij h_k
     gg_d = gg1[:, 1].reshape(nu, nu, nu)  # [i, j, k]: sum m G_ij (G deta)_k
