@@ -129,5 +129,6 @@ nav:
       - Benchmarks: benchmarks.md
       - Where the time goes: performance.md
       - CasADi peer: casadi_peer.md
+      - Basilisk peer: basilisk_peer.md
   - Extending: extending.md
   - Tests: tests.md

@@ -19,3 +19,22 @@ def test_scipy_driver_lowers_j_and_reports_the_common_measures():
     assert row["iterations"] <= 2 and row["gradients"] >= 2
     assert np.isfinite(row["J0"]) and row["Jf"] < row["J0"]  # SLSQP descends from the case's start
     assert np.isfinite(row["pg_norm"]) and row["pg_norm"] > 0
+
+
+def test_accuracy_settings_change_only_the_solver_and_tighten_with_the_tolerance():
+    """`benchmarks.accuracy.with_solver` keeps the scenario but for its solver settings, and
+    J converges as the tolerance tightens: an error-controlled Dopri5 solve's global error
+    shrinks with rtol (about in proportion), so four decades of rtol cut J's error against
+    the Dopri8 rtol 1e-12 reference by far more than one decade."""
+    import csid_jax as cj
+    from benchmarks.accuracy import _relative, _value_and_steps, with_solver
+
+    scenario = cj.Scenario(t_final=40.0, slew_time=30.0, w_q=2.0)
+    gamma = cj.initial_design("uniform")
+    loose, tight = (with_solver(scenario, "dopri5", rtol) for rtol in (1e-5, 1e-9))
+    assert loose.solver == "dopri5" and float(loose.atol) == 1e-5 and float(loose.w_q) == 2.0
+    reference = with_solver(scenario, "dopri8", 1e-12, max_steps=200_000)
+    J_ref, _ = _value_and_steps(gamma, reference)
+    (J_loose, n_loose), (J_tight, n_tight) = (_value_and_steps(gamma, s) for s in (loose, tight))
+    assert int(n_tight) > int(n_loose)
+    assert _relative(J_tight, J_ref) < 0.1 * _relative(J_loose, J_ref)

@@ -26,6 +26,8 @@ COMMANDS = [
     "benchmarks.gradients",
     "benchmarks.optimizers",
     "benchmarks.casadi_peer",
+    "benchmarks.basilisk_peer",
+    "benchmarks.accuracy",
 ]
 
 
