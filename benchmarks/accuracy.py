@@ -118,7 +118,7 @@ def measure_model(model: str, solvers, rtols, repeats: int) -> dict:
             J, steps = _value_and_steps(gamma, s)
             g = _grad(gamma, s)
             jax.block_until_ready(_J(gamma, s))  # compiled (once per solver) before timing
-            key = f"{solver}.{rtol:g}"
+            key = f"{solver}@{rtol:g}"
             out["settings"][key] = {
                 "solver": solver,
                 "rtol": rtol,
@@ -133,7 +133,7 @@ def measure_model(model: str, solvers, rtols, repeats: int) -> dict:
         for (key, what), seconds in best_times(calls, repeats).items():
             out["settings"][key][what] = seconds
         print_model(model, out, solver)
-    default = f"{scenario.solver}.{float(scenario.rtol):g}"
+    default = f"{scenario.solver}@{float(scenario.rtol):g}"
     if default in out["settings"]:
         base = out["settings"][default]
         for entry in out["settings"].values():
