@@ -22,8 +22,8 @@ def torque_switch_times(slew_time) -> Float[Array, " 2"]:
 
 
 def relative_gravity(
-    mu: Float[Array, ""], r: Float[Array, " 2"], rho: Float[Array, "points 2"]
-) -> Float[Array, "points 2"]:
+    mu: Float[Array, ""], r: Float[Array, " dim"], rho: Float[Array, "points dim"]
+) -> Float[Array, "points dim"]:
     """g(r + rho) - g(r) for inverse-square gravity g(p) = -mu p / |p|^3, m/s^2.
 
     Written so that no term of size |g| is subtracted from another: accurate to machine

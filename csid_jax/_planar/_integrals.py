@@ -114,8 +114,8 @@ class ModalIntegrals(eqx.Module):
     a_g: Float[Array, "modes modes"]
     psi_g: Float[Array, "modes modes modes"]
     g_g: Float[Array, "modes modes modes modes"]
-    linear: Float[Array, "rows modes"]
-    quadratic: Float[Array, "rows modes2"]
+    linear: Float[Array, "linear_rows modes"]
+    quadratic: Float[Array, "quadratic_rows modes2"]
     layout: IntegralLayout
 
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, Protocol, runtime_checkable
 
 import equinox as eqx
 import jax
@@ -11,6 +11,18 @@ import numpy as np
 from jaxtyping import Array, Float
 
 _LABELS = ("CU", "UC", "CC", "UU")
+
+
+@runtime_checkable
+class Constraint(Protocol):
+    """What [`csid_jax.Problem`][] reads of a feasible set of the areas: a
+    [`csid_jax.ConstraintSet`][], or a user's own (docs' "Extending")."""
+
+    mass_fixed: bool
+
+    def project(self, xi): ...
+
+    def bounds(self): ...
 
 
 class ConstraintSet(eqx.Module):

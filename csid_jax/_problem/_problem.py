@@ -19,7 +19,7 @@ import numpy as np
 from .._arguments import describe_error, kind
 from .._scenario._design import DesignLayout
 from .._scenario._scenario import Scenario
-from ._constraints import ConstraintSet
+from ._constraints import Constraint, ConstraintSet
 from ._objective import AbstractObjective, EvaluationFailed, scenario_objective
 
 
@@ -63,9 +63,7 @@ class Problem:
         designs (see [`csid_jax.PerformanceObjective`][]); an objective carries its own.
     """
 
-    def __init__(
-        self, objective, constraint: ConstraintSet, *, trial_step_factor: float | None = 2.0
-    ):
+    def __init__(self, objective, constraint: Constraint, *, trial_step_factor: float | None = 2.0):
         if not isinstance(objective, Scenario | AbstractObjective):
             raise TypeError(
                 "Problem: objective must be a csid_jax.Scenario (cj.Scenario(...), or cj.load_scenario(path) "
