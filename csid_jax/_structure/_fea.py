@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 from .._scenario._scenario import Scenario
 
@@ -233,7 +233,7 @@ def beam_model(
     )
 
 
-def beam_mass(xi: Float[Array, " sections"], scenario: Scenario) -> Float[Array, ""]:
+def beam_mass(xi: Float[ArrayLike, " sections"], scenario: Scenario) -> Float[Array, ""]:
     """M_B = rho A0 L sum(xi) / n_sections, kg. The areas must be finite and positive and
     the scenario's fields valid (checked here, as in every helper)."""
     scenario = scenario.checked()
