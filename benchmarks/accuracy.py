@@ -19,7 +19,6 @@ solver and model). `--quick` measures the planar model at two tolerances (a smok
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import equinox as eqx
 import jax
@@ -28,6 +27,7 @@ import numpy as np
 
 import csid_jax as cj
 
+from ._programs import guide_scenario
 from ._timing import (
     add_output_arguments,
     apply_runtime,
@@ -53,23 +53,7 @@ def spacecraft(model: str) -> tuple[cj.Scenario, jax.Array]:
     """`(scenario, gamma)` of `model` at the scenario's default solver settings."""
     if model == "planar":
         return cj.Scenario(), cj.initial_design("uniform")
-    scenario = cj.SpatialScenario.at_altitude(
-        500e3,
-        hub_mass=300.0,
-        hub_inertia_1=150.0,
-        hub_inertia_2=220.0,
-        hub_inertia=260.0,
-        beam_length=15.0,
-        theta0=math.radians(40.0),
-        pitch0=math.radians(-5.0),
-        roll0=math.radians(10.0),
-        slew_axis=(0.4, 0.4, 1.0),
-        slew_angle=math.radians(-30.0),
-        slew_time=60.0,
-        t_final=120.0,
-        reference="design",
-    )
-    return cj.starting_point(scenario)
+    return cj.starting_point(guide_scenario())
 
 
 def with_solver(scenario: cj.Scenario, solver: str, rtol: float, max_steps: int | None = None):
@@ -80,9 +64,12 @@ def with_solver(scenario: cj.Scenario, solver: str, rtol: float, max_steps: int 
     return dataclasses.replace(scenario, **values)
 
 
-_value_and_steps = eqx.filter_jit(
-    lambda gamma, scenario: (lambda c: (c.total, c.num_steps))(cj.cost_breakdown(gamma, scenario))
-)
+@eqx.filter_jit
+def _value_and_steps(gamma, scenario):
+    costs = cj.cost_breakdown(gamma, scenario)
+    return costs.total, costs.num_steps
+
+
 _J = eqx.filter_jit(cj.performance_index)
 _grad = eqx.filter_jit(jax.grad(cj.performance_index))
 

@@ -48,6 +48,7 @@ import numpy as np
 
 import csid_jax as cj
 
+from ._programs import guide_scenario
 from ._timing import (
     add_output_arguments,
     apply_runtime,
@@ -70,30 +71,6 @@ FD_RELATIVE_STEP = 1e-4
 REFERENCE_TOLERANCE = 1e-12
 """rtol = atol of the reference solves: tight, so the step control's choices do not
 leak into the finite differences (the reference moves with the areas)."""
-
-
-def guide_scenario(quick: bool = False, **changes) -> cj.SpatialScenario:
-    """The 3-D guide's spacecraft (examples/spatial_spacecraft.py; `quick`: its --quick
-    one), with the `SpatialScenario` fields `changes` on top."""
-    size = dict(n_modes=1, n_modes_out=1, n_sections=3) if quick else {}
-    slew_time, t_final = (10.0, 15.0) if quick else (60.0, 120.0)
-    fields = dict(
-        hub_mass=300.0,
-        hub_inertia_1=150.0,
-        hub_inertia_2=220.0,
-        hub_inertia=260.0,
-        beam_length=15.0,
-        theta0=math.radians(40.0),
-        pitch0=math.radians(-5.0),
-        roll0=math.radians(10.0),
-        slew_axis=(0.4, 0.4, 1.0),
-        slew_angle=math.radians(-30.0),
-        slew_time=slew_time,
-        t_final=t_final,
-        reference="design",
-        **size,
-    )
-    return cj.SpatialScenario.at_altitude(500e3, **{**fields, **changes})
 
 
 def panel_parameters(gamma, scenario: cj.SpatialScenario) -> dict:
