@@ -7,14 +7,15 @@ from pathlib import Path
 
 # Compile once, not once per test: most of the suite's time is XLA compiling the same
 # solves (J, its gradient, a trajectory) in every test, worker and subprocess. JAX's
-# persistent cache (here `.jax_cache/`, shared by the workers and by the sweeps and studies
-# that tests start in subprocesses) keeps every program without a host callback. The
-# solves have one, equinox's runtime checks (`eqx.error_if`: the design checks, diffrax's
-# step limit), unless EQX_ON_ERROR=nan (diffrax issue #664), which turns a failed check
-# into NaN. So the default keeps the checks raising; `EQX_ON_ERROR=nan python -m pytest`
-# caches the solves too, and the tests of the checks themselves carry
+# persistent cache (here `.jax_cache/`, shared by the workers, by the sweeps and studies
+# that tests start in subprocesses, and by their Dask workers) keeps every program without
+# a host callback. Equinox's runtime checks (`eqx.error_if`: the design checks, diffrax's
+# step limit) are one when they raise, so the tests run them as NaN (EQX_ON_ERROR=nan,
+# diffrax issue #664): a failed check inside jit gives NaN instead of an error, and the
+# solves are cached. The tests of those checks themselves carry
 # `@pytest.mark.raises_in_jit`, which restores the raise for them (`_checks_raise` below).
-os.environ.setdefault("EQX_ON_ERROR", "raise")
+# `EQX_ON_ERROR=raise python -m pytest` runs everything raising (no solve cached).
+os.environ.setdefault("EQX_ON_ERROR", "nan")
 os.environ.setdefault(
     "JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".jax_cache")
 )

@@ -41,6 +41,7 @@ def test_fea_helpers_check_fields_set_by_tree_at(nominal):
                 helper(jnp.ones(nominal.n_sections), bad)
 
 
+@pytest.mark.raises_in_jit
 def test_traced_bad_areas_raise_at_run_time(nominal):
     modes = jax.jit(lambda xi: cj.beam_modes(xi, nominal)[0])
     assert np.all(np.isfinite(np.asarray(modes(jnp.ones(nominal.n_sections)))))
@@ -398,6 +399,7 @@ def test_a_step_limit_too_small_is_told_from_a_design_too_stiff():
         jax.jit(cj.performance_index)(gamma, starved)
 
 
+@pytest.mark.raises_in_jit
 def test_bad_save_times_and_tolerances_are_refused(short):
     gamma = cj.initial_design("uniform")
     with pytest.raises(ValueError, match="ts must be finite times in s, got 1 NaN or inf of 2"):

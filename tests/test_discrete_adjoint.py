@@ -132,20 +132,25 @@ def test_time_derivatives(short):
     np.testing.assert_allclose(float(grad.slew_time), fd, rtol=1e-5)
 
 
+@pytest.fixture(scope="module")
+def hessian_reference():
+    """At the tailored design of the 40 s manoeuvre: J's Hessian in gamma by
+    forward-over-forward through diffrax (`ForwardMode`, no adjoint involved), compiled
+    once for the Hessian tests below."""
+    sc = _loose()
+    gamma = cj.initial_design("tailored")
+    reference = jax.jit(
+        jax.jacfwd(jax.jacfwd(lambda x: cj.performance_index(x, sc, adjoint=diffrax.ForwardMode())))
+    )(gamma)
+    return sc, gamma, np.asarray(reference)
+
+
 @pytest.mark.slow
-def test_hessian_and_hessian_vector_product():
+def test_hessian_and_hessian_vector_product(hessian_reference):
     """Forward over the discrete adjoint's reverse pass: `jax.hessian` and jvp-of-grad
     against forward-over-forward through diffrax (`ForwardMode`), symmetric."""
-    short = _loose()
-    gamma = cj.initial_design("tailored")
+    short, gamma, reference = hessian_reference
     hessian = np.asarray(jax.jit(jax.hessian(lambda x: cj.performance_index(x, short)))(gamma))
-    reference = np.asarray(
-        jax.jit(
-            jax.jacfwd(
-                jax.jacfwd(lambda x: cj.performance_index(x, short, adjoint=diffrax.ForwardMode()))
-            )
-        )(gamma)
-    )
     assert np.linalg.norm(hessian - reference) / np.linalg.norm(reference) < 1e-9
     assert np.linalg.norm(hessian - hessian.T) / np.linalg.norm(hessian) < 1e-9
     v = jnp.linspace(-1.0, 1.0, short.n_design)
@@ -169,24 +174,24 @@ def test_changing_the_design_changes_the_gradient():
 
 
 @pytest.mark.slow
-def test_objective_exact_hessian_in_scaled_variables():
+def test_objective_exact_hessian_in_scaled_variables(hessian_reference):
     """`PerformanceObjective.value_grad_exact_hessian` (what `ProjectedNewton` uses): J,
-    its gradient and its Hessian in z = [xi, log G], against `jax.hessian` through
-    `from_scaled`."""
-    sc = _loose()
-    z = jnp.asarray(sc.design.to_scaled(cj.initial_design("tailored")))
+    its gradient and its Hessian in z = [xi, log G] against the chain rule through
+    gamma = [xi, exp(log G)]: dJ/dz = D dJ/dgamma and
+    d^2J/dz^2 = D H D + diag(dJ/dgamma * d^2gamma/dz^2), where D = d gamma/dz is 1 on the
+    areas and G on the gains, and so is d^2gamma/dz^2 on the gains (0 on the areas); H is
+    the forward-over-forward Hessian in gamma."""
+    sc, gamma, hessian = hessian_reference
+    z = jnp.asarray(sc.design.to_scaled(gamma))
     f, g, h = cj.PerformanceObjective(sc).value_grad_exact_hessian(z)
-
-    def j_of_z(z):
-        return cj.performance_index(sc.design.from_scaled(z), sc)
-
+    gradient = np.asarray(_gradient(cj.DiscreteAdjoint(), sc)(gamma))
+    is_gain = np.arange(sc.n_design) >= sc.n_sections
+    d = np.where(is_gain, np.asarray(gamma), 1.0)
+    expected_h = d[:, None] * hessian * d[None, :] + np.diag(np.where(is_gain, gradient * d, 0.0))
     # J and its gradient come out of 14 batched jvps, whose kernels round differently.
-    np.testing.assert_allclose(float(f), float(j_of_z(z)), rtol=1e-9)
-    np.testing.assert_allclose(
-        g, jax.grad(j_of_z)(z), rtol=1e-9, atol=1e-12 * float(jnp.abs(g).max())
-    )
-    reference = np.asarray(jax.hessian(j_of_z)(z))
-    assert np.linalg.norm(np.asarray(h) - reference) / np.linalg.norm(reference) < 1e-9
+    np.testing.assert_allclose(float(f), float(cj.performance_index(gamma, sc)), rtol=1e-9)
+    np.testing.assert_allclose(g, d * gradient, rtol=1e-9, atol=1e-12 * float(np.abs(g).max()))
+    assert np.linalg.norm(np.asarray(h) - expected_h) / np.linalg.norm(expected_h) < 1e-9
 
 
 def _decay(k, t, y, args):

@@ -309,6 +309,7 @@ def test_zero_modes_of_a_family_give_empty_arrays(beam):
     assert modes.omega_bending_z.shape == (3,)
 
 
+@pytest.mark.raises_in_jit
 def test_bad_inputs_raise_value_errors(beam):
     good = jnp.ones(beam.n_sections)
     with pytest.raises(ValueError, match=r"xi must have shape \(10,\)"):

@@ -91,6 +91,7 @@ def test_gradient_with_respect_to_scenario_fields(short):
     assert float(jnp.abs(g.youngs_modulus)) > 0
 
 
+@pytest.mark.raises_in_jit
 def test_bad_input_raises_clearly(short):
     with pytest.raises(ValueError, match="gamma must have shape"):
         cj.performance_index(jnp.ones(13), short)
@@ -112,6 +113,7 @@ def test_failed_solve_is_reported(short):
     assert np.isnan(float(terms.total))
 
 
+@pytest.mark.raises_in_jit
 def test_values_set_by_tree_at_are_checked_where_they_are_used(short):
     gamma = cj.initial_design("uniform")
     negative = eqx.tree_at(lambda s: s.density, short, jnp.asarray(-2800.0))
@@ -128,6 +130,7 @@ def test_values_set_by_tree_at_are_checked_where_they_are_used(short):
         J(gamma.at[4].set(jnp.inf), short)
 
 
+@pytest.mark.raises_in_jit
 def test_infeasible_mass_equality_raises_under_jit():
     project = jax.jit(lambda c, xi: c.project(xi))
     with pytest.raises(Exception, match="mass equality sum"):

@@ -92,6 +92,7 @@ def test_gauss_newton_is_the_integral_of_the_residual_sensitivities(short):
     )
 
 
+@pytest.mark.raises_in_jit
 def test_bad_directions_and_failed_solves(short):
     gamma = cj.initial_design("uniform")
     with pytest.raises(ValueError, match="directions must have shape"):

@@ -46,6 +46,7 @@ def test_a_flat_hub_on_the_triangle_inequality_is_accepted():
     np.testing.assert_array_equal(np.asarray(scenario.hub_inertias), [100.0, 160.0, 260.0])
 
 
+@pytest.mark.raises_in_jit
 def test_the_triangle_inequality_is_checked_under_jit():
     """A traced inertia is checked at run time (equinox's error), naming the fields."""
 

@@ -78,10 +78,13 @@ class WorkerSetup(WorkerPlugin):
 def use_compilation_cache(folder) -> None:
     """Share compiled J and gradients between cases (and workers): the cases differ in
     array values (weights, mu, bounds) but mostly not in program, and loading a compiled
-    program is far cheaper than compiling it again."""
+    program is far cheaper than compiling it again. The cache is `folder/.xla-cache`,
+    unless the environment names one (`JAX_COMPILATION_CACHE_DIR`), which wins: a user's
+    cache shared by every run, as the tests share theirs."""
     import jax
 
-    jax.config.update("jax_compilation_cache_dir", str(Path(folder) / ".xla-cache"))
+    if not os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        jax.config.update("jax_compilation_cache_dir", str(Path(folder) / ".xla-cache"))
 
 
 def _task(spec: dict, saved: dict | None, after: dict | None) -> dict:
