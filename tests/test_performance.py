@@ -103,6 +103,7 @@ def test_bad_input_raises_clearly(short):
         cj.simulate(cj.initial_design("uniform"), short, jnp.array([0.0, 100.0]))
 
 
+@pytest.mark.raises_in_jit  # the user's default: diffrax's step limit raising inside jit
 def test_failed_solve_is_reported(short):
     starved = cj.Scenario(t_final=40.0, slew_time=30.0, max_steps=20)
     gamma = cj.initial_design("uniform")
