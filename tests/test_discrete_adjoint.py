@@ -185,9 +185,10 @@ def test_objective_exact_hessian_in_scaled_variables(hessian_reference):
     z = jnp.asarray(sc.design.to_scaled(gamma))
     f, g, h = cj.PerformanceObjective(sc).value_grad_exact_hessian(z)
     gradient = np.asarray(_gradient(cj.DiscreteAdjoint(), sc)(gamma))
-    is_gain = np.arange(sc.n_design) >= sc.n_sections
-    d = np.where(is_gain, np.asarray(gamma), 1.0)
-    expected_h = d[:, None] * hessian * d[None, :] + np.diag(np.where(is_gain, gradient * d, 0.0))
+    layout, gains = sc.design, np.asarray(sc.design.gains(gamma))
+    d = layout.join(np.ones(layout.n_sections), gains)  # d gamma / dz
+    curvature = layout.join(np.zeros(layout.n_sections), gains)  # d^2 gamma / dz^2
+    expected_h = d[:, None] * hessian * d[None, :] + np.diag(gradient * curvature)
     # J and its gradient come out of 14 batched jvps, whose kernels round differently.
     np.testing.assert_allclose(float(f), float(cj.performance_index(gamma, sc)), rtol=1e-9)
     np.testing.assert_allclose(g, d * gradient, rtol=1e-9, atol=1e-12 * float(np.abs(g).max()))
