@@ -37,6 +37,8 @@ Where to start:
 - SpatialScenario: the paper's general 3-D system (quaternion attitude, bending in and out
   of the orbit plane, 3-axis slews); performance_index, its gradient and the optimizers
   take it like a Scenario.
+- AppendageScenario, Appendage: a 3-D hub carrying several flexible appendages, each
+  clamped at its own point and pointing its own way.
 
 The study of the paper: `python -m experiments.sweep` from a checkout. Documentation:
 README.md and the docs site (`mkdocs serve`).
@@ -46,6 +48,11 @@ import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
+from ._appendages._appendage import Appendage as Appendage
+from ._appendages._closed_loop import appendage_spacecraft as appendage_spacecraft
+from ._appendages._dynamics import AppendageSpacecraft as AppendageSpacecraft
+from ._appendages._scenario import AppendageScenario as AppendageScenario
+from ._appendages._trajectory import AppendageTrajectory as AppendageTrajectory
 from ._model import AbstractClosedLoop as AbstractClosedLoop
 from ._model import AbstractStateLayout as AbstractStateLayout
 from ._model import Model as Model
@@ -150,4 +157,4 @@ from ._structure._frame import frame_modes as frame_modes
 __version__ = "0.2.0"
 
 # Each model registers itself with the protocol (csid_jax._model) when imported.
-from . import _planar, _spatial  # noqa: E402, F401, I001 (each registers its model)
+from . import _planar, _spatial, _appendages  # noqa: E402, F401, I001 (each registers its model)

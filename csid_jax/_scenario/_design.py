@@ -22,6 +22,8 @@ PLANAR_GAIN_UNITS = ("N m/rad", "N m s/rad", "N/m", "N s/m")
 class DesignLayout:
     """The layout of a design gamma `(size,)`: `n_sections` area ratios xi_i = A_i / A0
     (root first, dimensionless), then the feedback gains in `gain_names` order.
+    `area_names` (default `xi_1` .. `xi_n`) labels the areas (a spacecraft of several
+    appendages names each one's).
 
     The optimizers work in scaled variables z = [xi, log G] (gains are positive and span
     decades); [`to_scaled`][csid_jax.DesignLayout.to_scaled] and
@@ -31,6 +33,7 @@ class DesignLayout:
     n_sections: int
     gain_names: tuple[str, ...] = PLANAR_GAINS
     gain_units: tuple[str, ...] = PLANAR_GAIN_UNITS
+    area_names: tuple[str, ...] | None = None
 
     def __post_init__(self):
         if isinstance(self.n_sections, bool) or not isinstance(self.n_sections, int | np.integer):
@@ -42,6 +45,10 @@ class DesignLayout:
                 f"DesignLayout: {len(self.gain_names)} gain names but {len(self.gain_units)} units."
             )
         object.__setattr__(self, "n_sections", int(self.n_sections))
+        if self.area_names is not None and len(self.area_names) != self.n_sections:
+            raise ValueError(
+                f"DesignLayout: {len(self.area_names)} area names for {self.n_sections} sections."
+            )
 
     @property
     def n_gains(self) -> int:
@@ -55,7 +62,9 @@ class DesignLayout:
 
     @property
     def names(self) -> tuple[str, ...]:
-        """One label per entry: `xi_1` .. `xi_n`, then the gain names."""
+        """One label per entry: the `area_names` (`xi_1` .. `xi_n`), then the gain names."""
+        if self.area_names is not None:
+            return tuple(self.area_names) + self.gain_names
         return tuple(f"xi_{i + 1}" for i in range(self.n_sections)) + self.gain_names
 
     def areas(self, gamma):

@@ -198,11 +198,11 @@ class SpatialClosedLoop(AbstractClosedLoop):
 
     def structural_mass(self) -> Float[Array, ""]:
         """The beam's mass M_B, kg."""
-        return self.flexible.beam.mass
+        return self.flexible.structural_mass
 
     def fastest_mode(self) -> Float[Array, ""]:
         """The highest kept natural frequency, rad/s (the families are concatenated, not sorted)."""
-        return jnp.max(self.flexible.beam.omega)
+        return jnp.max(self.flexible.modal_frequencies)
 
     def controls(self, t, y, errors=None):
         """`(T (3,), T_rb (3,), F (2,))`: hub torque and reference torque in hub axes
@@ -212,7 +212,7 @@ class SpatialClosedLoop(AbstractClosedLoop):
         t_rb = self.reference_torque(t)
         phi, rate_error = self.errors(t, y) if errors is None else errors
         torque = t_rb - g1 * phi - g2 * rate_error
-        tip = self.flexible.beam.tip_shape
+        tip = self.flexible.tip_sensor
         force = -g3 * (tip @ eta) - g4 * (tip @ eta_dot)
         return torque, t_rb, force
 
@@ -224,7 +224,7 @@ class SpatialClosedLoop(AbstractClosedLoop):
         torque, t_rb, force = self.controls(t, y, errors) if controls is None else controls
         t_cost = torque - t_rb if self.control_cost == "feedback" else torque
         return (
-            jnp.concatenate([eta_dot, self.flexible.beam.omega * eta]),
+            jnp.concatenate([eta_dot, self.flexible.modal_frequencies * eta]),
             jnp.concatenate([t_cost, self.lever_arm * force]),
             jnp.concatenate(errors),
         )
@@ -237,7 +237,7 @@ class SpatialClosedLoop(AbstractClosedLoop):
         r_c, _ = circular_orbit(body.mu, self.orbit_radius, t)
         c_nb = rotation_matrix(q)
         r_body = c_nb.T @ (r_c + delta)
-        if body.beam.n_modes == 0:
+        if body.n_modes == 0:
             z_a, omega_dot = body.rigid_accelerations(r_body, omega, torque)
             eta_ddot = eta
         else:
@@ -395,15 +395,24 @@ def spatial_closed_loop(gamma, scenario) -> SpatialClosedLoop:
     )
 
 
-def spatial_initial_state(scenario: SpatialScenario) -> Float[Array, " state"]:
-    """The 3-D state at t = 0: A* on the circular orbit (delta = 0), attitude (roll0,
-    pitch0, theta0) relative to the orbital frame (3-2-1), body rates relative to it
-    (roll_rate0, pitch_rate0, theta_rate0) plus the frame's own rate."""
+def initial_attitude(scenario: SpatialScenario) -> tuple[Float[Array, " 4"], Float[Array, " 3"]]:
+    """`(q_NB, omega)` at t = 0: attitude (roll0, pitch0, theta0) relative to the orbital
+    frame (3-2-1), body rates relative to it (roll_rate0, pitch_rate0, theta_rate0) plus
+    the frame's own rate (hub axes, rad/s)."""
     s = scenario
     q = quat_from_euler321(s.roll0, s.pitch0, s.theta0)  # E(0) = N
     _, v_c = circular_orbit(s.mu, s.orbit_radius, jnp.zeros(()))
     _, w_e = orbital_frame_rate(jnp.stack([s.orbit_radius, 0.0, 0.0]), v_c)
     omega = rotation_matrix(q).T @ w_e + jnp.stack([s.roll_rate0, s.pitch_rate0, s.theta_rate0])
+    return q, omega
+
+
+def spatial_initial_state(scenario: SpatialScenario) -> Float[Array, " state"]:
+    """The 3-D state at t = 0: A* on the circular orbit (delta = 0), attitude (roll0,
+    pitch0, theta0) relative to the orbital frame (3-2-1), body rates relative to it
+    (roll_rate0, pitch_rate0, theta_rate0) plus the frame's own rate."""
+    s = scenario
+    q, omega = initial_attitude(s)
     zero = jnp.zeros(3)
     eta = jnp.concatenate([s.eta0, s.eta0_out])
     eta_dot = jnp.concatenate([s.eta_rate0, s.eta_rate0_out])
@@ -418,8 +427,12 @@ def spatial_state_scales(scenario: SpatialScenario) -> Float[Array, " state"]:
     """Characteristic size of each 3-D state component (`atol * scales` is its absolute
     tolerance): delta 1 m, q 1, eta 1e-3, ddelta 1e-3 m/s, omega 1e-2 rad/s; the cost
     integrals by 1/weight (tolerance in units of J)."""
+    return state_scales_for(scenario, _n_modes(scenario))
+
+
+def state_scales_for(scenario, nu: int) -> Float[Array, " state"]:
+    """`spatial_state_scales` of a 3-D state with `nu` modes."""
     s = scenario
-    nu = _n_modes(s)
     weights = jnp.stack([s.w_q, s.w_r, s.w_s])
     positive = weights > 0
     cost = jnp.where(positive, 1.0 / jnp.where(positive, weights, 1.0), 1e30)

@@ -266,6 +266,56 @@ def tip_normals(tip_slope: Float[Array, " 2"]) -> Float[Array, "2 3"]:
     return jnp.stack([n2, n3])
 
 
+def rigid_body_accelerations(
+    mu,
+    hub_mass,
+    hub_inertia,
+    total_mass,
+    point_mass,
+    rho,
+    r_body,
+    omega,
+    torque,
+    extra_inertia=None,
+    extra_moment=None,
+) -> tuple[Float[Array, " 3"], Float[Array, " 3"]]:
+    """`(a_A - g(A*), domega/dt)` (hub axes) of a rigid hub (mass `hub_mass` kg, principal
+    inertias `hub_inertia` `(3,)` kg m^2 about A*) carrying rigid mass points `point_mass`
+    `(points,)` at `rho` `(points, 3)` m from A*: Kane's equations with the points' sums in
+    closed form, their first moment S and inertia I_b about A* (sum m rho x (w x (w x
+    rho)) = w x I_b w), the tidal force summed exactly over the points. `total_mass` is
+    the hub's and the points', kg; `extra_inertia` `(3, 3)` and `extra_moment` `(3,)`
+    (the 3-D beam's sections' polar inertia and its gravity-gradient torque) are added
+    where given."""
+    m = point_mass
+    first = m @ rho
+    second = jnp.einsum("p,pa,pb->ab", m, rho, rho)
+    inertia_beam = jnp.trace(second) * jnp.eye(3) - second
+    tidal = relative_gravity(mu, r_body, rho)
+    big_r = jnp.sqrt(r_body @ r_body)
+    e = r_body / big_r
+    if extra_inertia is not None:
+        inertia_beam = inertia_beam + extra_inertia
+    force = m @ tidal - jnp.cross(omega, jnp.cross(omega, first))
+    moment = (
+        torque
+        + jnp.sum(m[:, None] * jnp.cross(rho, tidal), 0)
+        - jnp.cross(omega, hub_inertia * omega + inertia_beam @ omega)
+        + 3 * mu / big_r**3 * jnp.cross(e, hub_inertia * e)
+    )
+    if extra_moment is not None:
+        moment = moment + extra_moment
+    coupling = skew(first)
+    mass_matrix = jnp.block(
+        [
+            [total_mass * jnp.eye(3), -coupling],
+            [coupling, jnp.diag(hub_inertia) + inertia_beam],
+        ]
+    )
+    z = spd_solve(mass_matrix, jnp.concatenate([force, moment]))
+    return z[:3], z[3:]
+
+
 class SpatialSpacecraft(eqx.Module):
     """The hub + two-plane bending beam in 3-D: masses, stiffness and gravity.
 
@@ -284,6 +334,31 @@ class SpatialSpacecraft(eqx.Module):
     hub_radius: Float[Array, ""]
     beam_length: Float[Array, ""]
     integrals: SpatialIntegrals | None = None
+
+    @property
+    def n_modes(self) -> int:
+        """Modes of the modal vector eta (every family)."""
+        return self.beam.n_modes
+
+    @property
+    def modal_frequencies(self) -> Float[Array, " modes"]:
+        """The natural frequencies of eta's modes, rad/s `(modes,)`."""
+        return self.beam.omega
+
+    @property
+    def structural_mass(self) -> Float[Array, ""]:
+        """The beam's mass, kg."""
+        return self.beam.mass
+
+    @property
+    def tip_sensor(self) -> Float[Array, "2 modes"]:
+        """The tip's (v(L), w(L)) per unit of each mode `(2, modes)`: what the tip
+        feedback measures."""
+        return self.beam.tip_shape
+
+    def tip_deflection(self, eta: Float[Array, "... modes"]) -> Float[Array, "... 2"]:
+        """(v(L), w(L)) of modal states `eta` `(..., modes)`, m."""
+        return eta @ self.beam.tip_shape.T
 
     def kinematics(self, eta, eta_dot, omega) -> PointKinematics:
         """[`PointKinematics`][csid_jax.PointKinematics] of the beam's mass points."""
@@ -439,42 +514,28 @@ class SpatialSpacecraft(eqx.Module):
         self, r_body: Float[Array, " 3"], omega: Float[Array, " 3"], torque: Float[Array, " 3"]
     ) -> tuple[Float[Array, " 3"], Float[Array, " 3"]]:
         """`(a_A - g(A*), domega/dt)` of the same spacecraft flown rigid (eta = 0), in hub
-        axes: `accelerations` with the beam's point sums in closed form, its first moment
-        S and inertia I_b about A* (sum m rho x (w x (w x rho)) = w x I_b w), the tidal
-        force still summed exactly over the points."""
+        axes (`rigid_body_accelerations` of the beam's points on the a1 axis)."""
         b = self.beam
-        m = b.point_mass
         rho = jnp.stack(
             [self.hub_radius + b.point_x, jnp.zeros_like(b.point_x), jnp.zeros_like(b.point_x)], -1
         )
-        first = m @ rho
-        second = jnp.einsum("p,pa,pb->ab", m, rho, rho)
-        inertia_beam = jnp.trace(second) * jnp.eye(3) - second
-        tidal = relative_gravity(self.mu, r_body, rho)
-        big_r = jnp.sqrt(r_body @ r_body)
-        e = r_body / big_r
+        polar_inertia = polar_moment = None
         if b.polar:  # the sections' polar inertia, a rigid J_p a1 a1^T
-            inertia_beam = inertia_beam + jnp.sum(b.point_polar) * jnp.diag(
-                jnp.array([1.0, 0.0, 0.0])
-            )
-        force = m @ tidal - jnp.cross(omega, jnp.cross(omega, first))
-        moment = (
-            torque
-            + jnp.sum(m[:, None] * jnp.cross(rho, tidal), 0)
-            - jnp.cross(omega, self.hub_inertia * omega + inertia_beam @ omega)
-            + 3 * self.mu / big_r**3 * jnp.cross(e, self.hub_inertia * e)
+            polar_inertia = jnp.sum(b.point_polar) * jnp.diag(jnp.array([1.0, 0.0, 0.0]))
+            polar_moment = self._polar_gravity_gradient(r_body)
+        return rigid_body_accelerations(
+            self.mu,
+            self.hub_mass,
+            self.hub_inertia,
+            self.hub_mass + b.mass,
+            b.point_mass,
+            rho,
+            r_body,
+            omega,
+            torque,
+            polar_inertia,
+            polar_moment,
         )
-        if b.polar:
-            moment = moment + self._polar_gravity_gradient(r_body)
-        coupling = skew(first)
-        mass_matrix = jnp.block(
-            [
-                [(self.hub_mass + b.mass) * jnp.eye(3), -coupling],
-                [coupling, jnp.diag(self.hub_inertia) + inertia_beam],
-            ]
-        )
-        z = spd_solve(mass_matrix, jnp.concatenate([force, moment]))
-        return z[:3], z[3:]
 
     def energy_and_momentum(self, r_a, v_a, rotation, omega, eta, eta_dot):
         """`(energy J, angular momentum (3,) kg m^2/s about the Earth's centre, inertial

@@ -86,8 +86,12 @@ def _attitude_in_orbit_frame(t, delta, q, field: SpatialClosedLoop):
     return euler321(quat_from_matrix(c_eb))
 
 
-def spatial_trajectory(field: SpatialClosedLoop, ts, ys, sol, succeeded) -> SpatialTrajectory:
-    """The 3-D model's [`csid_jax.SpatialTrajectory`][] of a solved [`csid_jax.SpatialClosedLoop`][]."""
+def spatial_trajectory(
+    field: SpatialClosedLoop, ts, ys, sol, succeeded, kind: type = SpatialTrajectory
+) -> SpatialTrajectory:
+    """The 3-D model's [`csid_jax.SpatialTrajectory`][] of a solved
+    [`csid_jax.SpatialClosedLoop`][] (or `kind`, a subclass with its spacecraft's
+    shapes)."""
     (delta, q, eta, delta_dot, omega, eta_dot), (d_ref, q_ref, _, _), costs = jax.vmap(
         field.layout.split
     )(ys)
@@ -101,7 +105,7 @@ def spatial_trajectory(field: SpatialClosedLoop, ts, ys, sol, succeeded) -> Spat
 
     energy, momentum = jax.vmap(invariants)(ts, delta, q, delta_dot, omega, eta, eta_dot)
     attitude = jax.vmap(lambda t, d, qq: _attitude_in_orbit_frame(t, d, qq, field))
-    return SpatialTrajectory(
+    return kind(
         t=ts,
         attitude=attitude(ts, delta, q),
         attitude_ref=attitude(ts, d_ref, q_ref),
@@ -109,7 +113,7 @@ def spatial_trajectory(field: SpatialClosedLoop, ts, ys, sol, succeeded) -> Spat
         rate_error=errors[1],
         eta=eta,
         eta_rate=eta_dot,
-        tip_deflection=eta @ sc.beam.tip_shape.T,
+        tip_deflection=sc.tip_deflection(eta),
         torque=torque,
         reference_torque=t_rb,
         force=force,

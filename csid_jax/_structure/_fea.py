@@ -234,8 +234,11 @@ def beam_model(
 
 
 def beam_mass(xi: Float[ArrayLike, " sections"], scenario: Scenario) -> Float[Array, ""]:
-    """M_B = rho A0 L sum(xi) / n_sections, kg. The areas must be finite and positive and
-    the scenario's fields valid (checked here, as in every helper)."""
+    """M_B = rho A0 L sum(xi) / n_sections, kg (a scenario with `section_masses`, such as
+    several appendages', sums its own per-area masses). The areas must be finite and
+    positive and the scenario's fields valid (checked here, as in every helper)."""
     scenario = scenario.checked()
-    xi = _check_areas(xi, scenario)
+    xi = _check_areas(xi, scenario.design)
+    if hasattr(scenario, "section_masses"):
+        return scenario.section_masses() @ xi
     return scenario.mass_per_length_ref * scenario.beam_length * jnp.sum(xi) / scenario.n_sections
