@@ -98,6 +98,7 @@ nav:
   - Getting started: getting-started.md
   - Your own spacecraft: own-spacecraft.md
   - Your own spacecraft in 3-D: own-spacecraft-3d.md
+  - Several appendages: appendages.md
   - The model: model.md
   - Robust design: robust.md
   - API reference:
@@ -106,6 +107,7 @@ nav:
       - Dynamics: api/dynamics.md
       - Simulation: api/simulation.md
       - The 3-D model: api/spatial.md
+      - Several appendages: api/appendages.md
       - Robust design: api/robust.md
       - Performance index: api/performance.md
       - Optimization: api/optimization.md

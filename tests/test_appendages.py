@@ -7,8 +7,10 @@ covariance of one appendage turned about the hub, and central differences of J.
 
 from __future__ import annotations
 
+import functools
 import math
 
+import diffrax
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -137,7 +139,7 @@ def _free_flight_modes(scenario):
     def forces(eta):
         return sc.mass_matrix_and_forces(
             r_body, zero3, eta, zeros, zero3, jnp.zeros(2 * sum(sc.actuated))
-        )
+        )[1]
 
     matrix, _ = sc.mass_matrix_and_forces(
         r_body, zero3, zeros, zeros, zero3, jnp.zeros(2 * sum(sc.actuated))
@@ -266,7 +268,10 @@ def test_free_flight_conserves_energy_and_angular_momentum():
     assert np.max(np.abs(np.diff(np.asarray(trajectory.eta), axis=0))) > 1e-3  # it moves
     np.testing.assert_allclose(energy, energy[0], rtol=1e-9)
     np.testing.assert_allclose(
-        momentum, momentum[0], rtol=0, atol=1e-9 * np.linalg.norm(momentum[0])
+        momentum,
+        np.broadcast_to(momentum[0], momentum.shape),
+        rtol=0,
+        atol=1e-9 * np.linalg.norm(momentum[0]),
     )
 
 
@@ -300,7 +305,8 @@ def test_gradient_matches_central_differences_and_forward_mode():
     gamma = _design(scenario)
     j = jax.jit(cj.performance_index)
     reverse = np.asarray(jax.jit(jax.grad(cj.performance_index))(gamma, scenario))
-    forward = np.asarray(jax.jit(jax.jacfwd(cj.performance_index))(gamma, scenario))
+    forward_j = functools.partial(cj.performance_index, adjoint=diffrax.ForwardMode())
+    forward = np.asarray(jax.jit(jax.jacfwd(forward_j))(gamma, scenario))
     np.testing.assert_allclose(forward, reverse, rtol=0, atol=1e-9 * np.linalg.norm(reverse))
     differences = np.array(
         [
@@ -381,6 +387,20 @@ def test_scenario_level_refusals():
         cj.AppendageScenario((beam,), n_modes_torsion=1)
     with pytest.raises(TypeError, match="tuple of csid_jax.Appendage"):
         cj.AppendageScenario(beam)
+    # A mass equality on sum(xi) where the areas carry unequal masses is no mass target.
+    two = cj.AppendageScenario(
+        (beam, cj.Appendage("b", mount=(0.0, 1.0, 0.0), axis=(0.0, 1.0, 0.0), beam_length=5.0))
+    )
+    with pytest.raises(ValueError, match="unequal masses"):
+        cj.Problem(two, cj.ConstraintSet("CC", area_sum=20.0))
+    cj.Problem(two, cj.ConstraintSet("CU"))  # the box acts on every area
+    mirrored = cj.AppendageScenario(
+        tuple(
+            cj.Appendage(n, mount=(0.0, y, 0.0), axis=(0.0, y, 0.0), areas="w")
+            for n, y in (("p", 1.0), ("m", -1.0))
+        )
+    )
+    cj.Problem(mirrored, cj.ConstraintSet("UC"))  # one set of equal masses: sum(xi) is the mass
 
     # A subclass registers nothing and is refused, as every scenario type.
     class Mine(cj.AppendageScenario):
@@ -388,3 +408,41 @@ def test_scenario_level_refusals():
 
     with pytest.raises(TypeError, match="No model is registered for Mine"):
         cj.closed_loop(jnp.ones(7), Mine((beam,)))
+
+
+@pytest.mark.loop
+def test_the_example_scenario_file_reads_its_appendages_and_round_trips():
+    import tomllib
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples/scenarios/two_wings_and_boom.toml"
+    table = tomllib.loads(path.read_text())
+    scenario = cj.scenario_from_mapping(table)  # no calibration: the file's table as it is
+    assert isinstance(scenario, cj.AppendageScenario)
+    assert [a.name for a in scenario.appendages] == ["wing+", "wing-", "boom"]
+    assert scenario.area_sets == (("wings", 5), ("boom", 4))
+    assert scenario.design.size == 5 + 4 + 4
+    boom = scenario.appendages[2]
+    assert float(boom.density) == 1600.0 and float(boom.beam_length) == 12.0
+    assert boom.n_modes == 3 and boom.tip_actuator is False  # the scenario's default, its own
+    np.testing.assert_allclose(np.asarray(scenario.appendages[1].mount), [0.0, -1.0, 0.0])
+    again = cj.scenario_from_mapping(cj.scenario_to_mapping(scenario))
+    assert again.appendage_tables() == scenario.appendage_tables()
+    assert cj.scenario_to_mapping(again) == cj.scenario_to_mapping(scenario)
+
+
+@pytest.mark.loop
+@pytest.mark.parametrize(
+    "table, match",
+    [
+        ({"appendage": [{"name": "a", "mount": [1.0, 0, 0], "axis": [1.0, 0, 0]}]}, 'need model = "appendages"'),
+        ({"model": "appendages", "appendage": [{"name": "a", "mount": [1.0, 0, 0]}]}, r"\[\[appendage\]\] 1: axis is required"),
+        ({"model": "appendages", "appendage": [{"name": "a", "mount": [1.0, 0], "axis": [1.0, 0, 0]}]}, "mount must have 3 numbers"),
+        ({"model": "appendages", "appendage": [{"name": "a", "mount": [1.0, 0, 0], "axis": [1.0, 0, 0], "lenght": 3.0}]}, "unknown key"),
+        ({"model": "appendages", "appendage": [{"name": "a", "mount": [1.0, 0, 0], "axis": [1.0, 0, 0], "n_sections": 2.0}]}, "n_sections must be an integer"),
+        ({"model": "appendages", "appendage": [{"name": "a", "mount": [0.2, 0, 0], "axis": [1.0, 0, 0]}]}, "inside the hub"),
+    ],
+)  # fmt: skip
+def test_bad_appendage_tables_are_refused_naming_the_table_and_the_key(table, match):
+    with pytest.raises(ValueError, match=match):
+        cj.scenario_from_mapping(table, source="file.toml")

@@ -255,6 +255,19 @@ TOYS = {
         slew_axis=(0.2, 0.3, 1.0),
     ),  # fmt: skip
     "rigid": SCENARIO,
+    "appendages": cj.AppendageScenario(
+        (
+            cj.Appendage("wing+", mount=(0.0, 1.0, 0.0), axis=(0.0, 1.0, 0.0), areas="wings"),
+            cj.Appendage("wing-", mount=(0.0, -1.0, 0.0), axis=(0.0, -1.0, 0.0), areas="wings"),
+        ),
+        n_sections=3,
+        elements_per_section=1,
+        n_modes=2,
+        n_modes_out=2,
+        t_final=8.0,
+        slew_time=6.0,
+        slew_axis=(0.2, 0.3, 1.0),
+    ),  # fmt: skip (two mirrored wings sharing one set of 3 areas)
 }
 
 
@@ -272,7 +285,8 @@ def toy(request):
 @pytest.mark.loop
 def test_every_model_is_registered_under_its_own_name(toy):
     model = cj.model_of(toy)
-    assert isinstance(model, cj.Model) and model.name in {"planar", "spatial", "rigid hub (tests)"}
+    names = {"planar", "spatial", "rigid hub (tests)", "appendages"}
+    assert isinstance(model, cj.Model) and model.name in names
     assert cj.model_of(type(toy)()) is model  # by the scenario's type, not its values
 
 
@@ -290,9 +304,11 @@ def test_the_closed_loop_and_its_state_agree_on_the_layout(toy):
     assert field.layout.costs.stop - field.layout.costs.start == 3
     np.testing.assert_array_equal(np.asarray(y0[field.layout.costs]), 0.0)
     assert bool(jnp.all(dy[field.layout.costs] >= 0))
-    # The structural mass is the beam's, rho A0 (L / n) sum(xi), whatever the model.
-    n = toy.n_sections
-    expected = toy.density * toy.area_ref * toy.beam_length / n * float(jnp.sum(gamma[:n]))
+    # The structural mass is the beam's, rho A0 (L / n) sum(xi), whatever the model (the
+    # appendages' toy: two such beams sharing the areas).
+    n = toy.design.n_sections
+    copies = len(toy.appendages) if isinstance(toy, cj.AppendageScenario) else 1
+    expected = copies * toy.density * toy.area_ref * toy.beam_length / n * float(jnp.sum(gamma[:n]))
     np.testing.assert_allclose(float(field.structural_mass()), expected, rtol=1e-12)
     assert float(field.fastest_mode()) >= 0.0
     controls = field.controls(0.0, y0)

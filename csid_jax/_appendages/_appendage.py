@@ -190,3 +190,72 @@ def _checked(who, name, value, shape, positive=False):
     if positive:
         bad = bad | ~jnp.all(array > 0)
     return eqx.error_if(array, bad, f"{who}: {name} is invalid (NaN or out of range).")
+
+
+# A scenario file's [[appendage]] table: key -> kind ("vector": 3 numbers, "modes": a list
+# of numbers, "float", "int", "str", "bool").
+FILE_KEYS = {
+    "name": "str",
+    "mount": "vector",
+    "axis": "vector",
+    "bending": "vector",
+    "areas": "str",
+    "tip_actuator": "bool",
+    **{name: "float" for name in BEAM_FLOATS},
+    **{name: "int" for name in BEAM_COUNTS},
+    "eta0": "modes",
+    "eta_rate0": "modes",
+}
+
+
+def appendage_from_table(table, where: str) -> Appendage:
+    """The [`csid_jax.Appendage`][] of one `[[appendage]]` table of a scenario file
+    (`where` names it in errors): its `FILE_KEYS`, SI units. **Raises:** `ValueError`
+    naming the table and the key."""
+    if not isinstance(table, dict):
+        raise ValueError(f"{where} must be a table ([[appendage]]), got {type(table).__name__}.")
+    unknown = [k for k in table if k not in FILE_KEYS]
+    if unknown:
+        raise ValueError(f"{where}: unknown key(s) {unknown}; its keys are {list(FILE_KEYS)}.")
+    for key in ("name", "mount", "axis"):
+        if key not in table:
+            raise ValueError(f"{where}: {key} is required.")
+    values = {}
+    for key, value in table.items():
+        kind = FILE_KEYS[key]
+        if kind in ("vector", "modes"):
+            if not isinstance(value, list) or not all(
+                isinstance(v, int | float) and not isinstance(v, bool) for v in value
+            ):
+                raise ValueError(f"{where}: {key} must be a list of numbers, got {value!r}.")
+            if kind == "vector" and len(value) != 3:
+                raise ValueError(f"{where}: {key} must have 3 numbers (hub axes), got {value!r}.")
+            value = [float(v) for v in value]
+        elif kind == "float":
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ValueError(f"{where}: {key} must be a number (SI units), got {value!r}.")
+            value = float(value)
+        elif kind == "int":
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ValueError(f"{where}: {key} must be an integer, got {value!r}.")
+        elif kind == "bool" and not isinstance(value, bool):
+            raise ValueError(f"{where}: {key} must be true or false, got {value!r}.")
+        elif kind == "str" and not isinstance(value, str):
+            raise ValueError(f"{where}: {key} must be a string, got {value!r}.")
+        values[key] = value
+    return Appendage(**values)
+
+
+def appendage_to_table(appendage: Appendage) -> dict:
+    """A resolved appendage as a scenario file's `[[appendage]]` table (plain values)."""
+    table = {}
+    for key, kind in FILE_KEYS.items():
+        value = getattr(appendage, key)
+        if value is None:
+            continue
+        if kind in ("vector", "modes"):
+            value = [float(v) for v in np.asarray(value)]
+        elif kind == "float":
+            value = float(value)
+        table[key] = value
+    return table

@@ -12,7 +12,7 @@ from jaxtyping import Array, Float
 
 from .._scenario._design import DesignLayout
 from .._spatial._scenario import SpatialScenario
-from ._appendage import Appendage
+from ._appendage import Appendage, appendage_from_table, appendage_to_table
 
 
 def default_appendages(scenario) -> tuple[Appendage, ...]:
@@ -106,6 +106,21 @@ class AppendageScenario(SpatialScenario):
             if p.name != "self"
         ]
     )
+
+    @classmethod
+    def appendages_from_tables(cls, tables, source: str) -> tuple[Appendage, ...]:
+        """The appendages of a scenario file's `[[appendage]]` tables (`source` names the
+        file in errors)."""
+        if not isinstance(tables, list):
+            raise ValueError(f"{source}: appendage must be [[appendage]] tables, got {tables!r}.")
+        return tuple(
+            appendage_from_table(t, f"{source}: [[appendage]] {i + 1}")
+            for i, t in enumerate(tables)
+        )
+
+    def appendage_tables(self) -> list[dict]:
+        """The appendages as a scenario file's `[[appendage]]` tables."""
+        return [appendage_to_table(a) for a in self.appendages]
 
     @property
     def area_sets(self) -> tuple[tuple[str, int], ...]:

@@ -39,6 +39,22 @@ def from_scaled(z, design: int | DesignLayout):
     return _layout(design).from_scaled(z)
 
 
+def _check_mass_equality(scenario: Scenario, constraint) -> None:
+    """Refuse a mass equality sum(xi) = const where the areas carry unequal masses (several
+    appendages of different beams): there sum(xi) is not the structural mass."""
+    masses = getattr(scenario, "section_masses", None)
+    if masses is None or not getattr(constraint, "mass_fixed", False):
+        return
+    masses = np.asarray(masses(), dtype=np.float64)
+    if not np.allclose(masses, masses[0], rtol=1e-12, atol=0):
+        raise ValueError(
+            "Problem: the mass-equality constraint fixes sum(xi), but this scenario's areas carry "
+            f"unequal masses ({', '.join(f'{m:.4g}' for m in np.unique(masses))} kg per unit xi: "
+            "appendages of different beams), so sum(xi) is not the structural mass. Use a box set "
+            "(CU, UU); a mass target per appendage is not built yet."
+        )
+
+
 _project = eqx.filter_jit(lambda constraint, xi: constraint.project(xi))
 
 # Largest finite log of a float64: a gain exp(z) past it overflows to inf.
@@ -80,6 +96,7 @@ class Problem:
                 f"project(xi), bounds() and mass_fixed; got {kind(constraint)}."
             )
         if isinstance(objective, Scenario):
+            _check_mass_equality(objective, constraint)
             objective = scenario_objective(objective, trial_step_factor=trial_step_factor)
         elif trial_step_factor != 2.0:
             raise TypeError(

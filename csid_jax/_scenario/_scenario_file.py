@@ -21,7 +21,15 @@ _DEGREES = {
     "roll0_deg": "roll0",
     "pitch0_deg": "pitch0",
 }
-_EXTRAS = ("model", "altitude", "calibrate_weights", "uncertain", "angles_beyond_turn", *_DEGREES)
+_EXTRAS = (
+    "model",
+    "altitude",
+    "calibrate_weights",
+    "uncertain",
+    "angles_beyond_turn",
+    "appendage",
+    *_DEGREES,
+)
 
 
 def _models() -> dict:
@@ -70,6 +78,11 @@ def load_scenario(path, verbose: bool = True) -> Scenario:
 
     An `[uncertain]` table declares uncertain fields for robust design; `load_scenario`
     skips it and [`load_uncertainty`][csid_jax.load_uncertainty] reads it.
+
+    With `model = "appendages"` ([`AppendageScenario`][csid_jax.AppendageScenario]) each
+    `[[appendage]]` table is one [`Appendage`][csid_jax.Appendage]: `name`, `mount` and
+    `axis` (3 numbers, hub axes, m), optionally `bending`, `areas`, `tip_actuator`, its
+    beam's fields and `eta0`, `eta_rate0`; no table means the one-beam spacecraft.
 
     A file describes your own spacecraft, so it follows the own-spacecraft recipe unless
     it says otherwise ([`scenario_file_defaults`][csid_jax.scenario_file_defaults]):
@@ -195,6 +208,14 @@ def scenario_from_mapping(
         raise ValueError(
             f"{source}: calibrate_weights = true sets w_q, w_r and w_s; it also gives {', '.join(given)}."
         )
+    if "appendage" in mapping:
+        # [[appendage]] tables: the model's own reader (a model without one takes none).
+        reader = getattr(cls, "appendages_from_tables", None)
+        if reader is None:
+            raise ValueError(
+                f'{source}: [[appendage]] tables need model = "appendages" (this file\'s model is {model!r}).'
+            )
+        values["appendages"] = reader(mapping["appendage"], source)
     try:
         scenario = cls(**values) if altitude is None else cls.at_altitude(altitude, **values)
     except (ValueError, TypeError) as error:
@@ -216,6 +237,9 @@ def scenario_to_mapping(scenario: Scenario) -> dict:
         out[name] = [float(v) for v in value] if rule in _LISTS else float(value)
     for name in statics:
         out[name] = getattr(scenario, name)
+    tables = getattr(scenario, "appendage_tables", None)
+    if tables is not None:
+        out["appendage"] = tables()
     if any(abs(out[field]) > 2 * math.pi for field in _DEGREES.values() if field in out):
         out["angles_beyond_turn"] = True  # they are meant: the mapping must give them back
     return out
