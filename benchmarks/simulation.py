@@ -1,7 +1,7 @@
 """Cost of one J evaluation against the integrator floor, compile times, scaling, and the
 throughput of sampled J's (robust design) by `jax.vmap` against a Python loop.
 
-    python -m benchmarks.simulation [--quick] [--sections nominal scaling batch]
+    python -m benchmarks.simulation [--quick] [--sections nominal scaling batch appendages]
         [--batch-sizes 1 8 32 128] [--batch-workers 2] [--repeats R] [--json PATH] [--plot PATH]
 
 The floor is the same diffrax solver taking the same number of steps (constant step
@@ -154,6 +154,53 @@ def measure(scenario: cj.Scenario, gamma, repeats: int, with_grad: bool = True) 
     return out
 
 
+APPENDAGE_AXES = ((1.0, 0.0, 0.0), (-1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
+"""The appendages of `measure_appendages`: the paper's beam on a1, then the same beam on
+-a1, then on a2, each clamped at the hub radius."""
+APPENDAGES_TARGET = 3.0
+"""Target: J with three appendages <= this many times J with one (linear growth)."""
+
+
+def appendage_scenario(count: int) -> cj.AppendageScenario:
+    """The paper's spacecraft in 3-D with `count` copies of its beam (`APPENDAGE_AXES`),
+    one set of areas for all, slewing about (0.3, -0.5, 1)."""
+    appendages = tuple(
+        cj.Appendage(f"beam{k}", mount=axis, axis=axis, areas="beam")
+        for k, axis in enumerate(APPENDAGE_AXES[:count])
+    )
+    return cj.AppendageScenario(appendages, slew_axis=jnp.array([0.3, -0.5, 1.0]))
+
+
+def measure_appendages(gamma, repeats: int, counts=(1, 2, 3)) -> dict:
+    """J and its gradient with 1, 2, 3 appendages (`appendage_scenario`), timed in the
+    same interleaved rounds: `<N>.J_over_one`, `<N>.grad_over_one`, and the cost per step
+    over one appendage's (`<N>.step_over_one`: the vector field's growth, without the
+    change in step count)."""
+    J = eqx.filter_jit(cj.performance_index)
+    steps = eqx.filter_jit(lambda g, s: cj.cost_breakdown(g, s).num_steps)
+    scenarios = {n: appendage_scenario(n) for n in counts}
+    out: dict = {str(n): {} for n in counts}
+    calls = {}
+    for n, scenario in scenarios.items():
+        part = out[str(n)]
+        part["compile_J_s"] = compile_time(J, gamma, scenario)
+        part["compile_grad_s"] = compile_time(grad, gamma, scenario)
+        part["num_steps"] = int(steps(gamma, scenario))
+        part["n_modes"] = int(cj.closed_loop(gamma, scenario).flexible.n_modes)
+        calls[f"{n}.J_s"] = (J, (gamma, scenario))
+        calls[f"{n}.grad_s"] = (grad, (gamma, scenario))
+    for name, seconds in best_times(calls, repeats).items():
+        n, key = name.split(".")
+        out[n][key] = seconds
+    one = out[str(counts[0])]
+    for n in counts:
+        part = out[str(n)]
+        part["J_over_one"] = part["J_s"] / one["J_s"]
+        part["grad_over_one"] = part["grad_s"] / one["grad_s"]
+        part["step_over_one"] = (part["J_s"] / part["num_steps"]) / (one["J_s"] / one["num_steps"])
+    return out
+
+
 def measure_spatial(gamma, planar_J_s: float, repeats: int) -> dict:
     """The 3-D model's J and gradient for the paper's in-plane slew (the same tolerances as
     the planar `nominal`, whose J took `planar_J_s`), and J of a 3-axis slew."""
@@ -177,7 +224,7 @@ def measure_spatial(gamma, planar_J_s: float, repeats: int) -> dict:
     return out
 
 
-SECTIONS = ("nominal", "scaling", "batch")
+SECTIONS = ("nominal", "scaling", "batch", "appendages")
 """`--sections`: what `main` measures (all by default; `--quick`: nominal)."""
 BATCH_SIZES = (1, 8, 32, 128)
 """The batch section's numbers of samples (`--batch-sizes`)."""
@@ -473,7 +520,8 @@ def make_parser() -> argparse.ArgumentParser:
         default=None,
         help="the sections to measure: nominal (J, gradient, Hessian, the longer horizon, the 3-D model), "
         "scaling (modes, mesh, t_f, vmap over designs), batch (sampled J: vmap against a loop, and on a Dask "
-        "cluster) (default: every section; nominal only with --quick)",
+        "cluster), appendages (J and gradient with 1, 2, 3 appendages) (default: every section; nominal "
+        "only with --quick)",
     )
     parser.add_argument(
         "--batch-sizes",
@@ -535,6 +583,20 @@ def main(argv=None):
             gamma, nominal, args.batch_sizes, args.batch_workers, repeats, cores
         )
         print_batch(result["batch"], result["batch_setup"], result["batch_targets"])
+    if "appendages" in sections:
+        result["appendages"] = measure_appendages(gamma, repeats)
+        for n, part in result["appendages"].items():
+            print(
+                f"{n} appendage(s), {part['n_modes']} modes: J {part['J_s'] * 1e3:.0f} ms "
+                f"({part['num_steps']} steps), {part['J_over_one']:.2f} of one appendage's "
+                f"(per step {part['step_over_one']:.2f}); gradient {part['grad_s'] * 1e3:.0f} ms, "
+                f"{part['grad_over_one']:.2f} of one's"
+            )
+        three = result["appendages"]["3"]["J_over_one"]
+        print(
+            f"  target appendages.3.J_over_one <= {APPENDAGES_TARGET:g}: {three:.2f} "
+            f"({'met' if three <= APPENDAGES_TARGET else 'MISSED'})"
+        )
     if args.json:
         write_json(args.json, result, indent=2)
     return result

@@ -300,14 +300,19 @@ def test_one_appendage_turned_about_the_hub_is_the_same_spacecraft():
 def test_gradient_matches_central_differences_and_forward_mode():
     """Appendages of different lengths and materials, a non-principal slew axis, in
     orbit: dJ/dgamma by reverse mode against central differences (1e-5 of its norm) and
-    against forward mode (1e-9)."""
+    against forward mode along a random direction (1e-9)."""
     scenario = _three_appendages(**SMALL, rtol=1e-10, atol=1e-10)
     gamma = _design(scenario)
     j = jax.jit(cj.performance_index)
     reverse = np.asarray(jax.jit(jax.grad(cj.performance_index))(gamma, scenario))
+    # Forward mode along one direction that mixes every entry (one tangent, not twelve).
+    direction = jnp.asarray(np.random.default_rng(3).normal(size=gamma.shape[0]))
     forward_j = functools.partial(cj.performance_index, adjoint=diffrax.ForwardMode())
-    forward = np.asarray(jax.jit(jax.jacfwd(forward_j))(gamma, scenario))
-    np.testing.assert_allclose(forward, reverse, rtol=0, atol=1e-9 * np.linalg.norm(reverse))
+    _, forward = jax.jit(lambda g, v: jax.jvp(lambda x: forward_j(x, scenario), (g,), (v,)))(
+        gamma, direction
+    )
+    scale = np.linalg.norm(reverse) * float(jnp.linalg.norm(direction))
+    assert abs(float(forward) - reverse @ np.asarray(direction)) <= 1e-9 * scale
     differences = np.array(
         [
             central_difference(lambda g: float(j(g, scenario)), gamma, i)
@@ -393,6 +398,7 @@ def test_scenario_level_refusals():
     )
     with pytest.raises(ValueError, match="unequal masses"):
         cj.Problem(two, cj.ConstraintSet("CC", area_sum=20.0))
+    cj.Problem(two, cj.ConstraintSet.mass_target(two, 4.0))  # a mass target in kg
     cj.Problem(two, cj.ConstraintSet("CU"))  # the box acts on every area
     mirrored = cj.AppendageScenario(
         tuple(
@@ -446,3 +452,61 @@ def test_the_example_scenario_file_reads_its_appendages_and_round_trips():
 def test_bad_appendage_tables_are_refused_naming_the_table_and_the_key(table, match):
     with pytest.raises(ValueError, match=match):
         cj.scenario_from_mapping(table, source="file.toml")
+
+
+def test_two_spinning_appendages_each_match_the_rotating_cantilever():
+    """A hub too heavy to turn (1e12 kg m^2) spins at Omega about a3, normal to two unit
+    beams (L1 = 1, L2 = sqrt 2, rho A = EI = 1) pointing 120 degrees apart: each one's
+    first two flapwise and lagwise frequencies match Wright et al. (1982) at its own
+    lambda = Omega L^2 (lambda = 0..6 and 0..12), within 0.1 %, as the one-beam test
+    does (tests/test_spatial_reference.py; omega_lag^2 = omega_flap^2 - lambda^2)."""
+    from .test_spatial_reference import (
+        FLAP_1,
+        FLAP_2,
+        ROTATING_ELEMENTS_PER_SECTION,
+        ROTATING_MODES,
+    )
+
+    modes = ROTATING_MODES  # per plane: 0.03 % on the first lagwise mode at lambda = 12
+    big = 1e12
+    lengths = (1.0, math.sqrt(2.0))
+    angles = (0.0, 2 * math.pi / 3)
+    scenario = cj.AppendageScenario(
+        tuple(
+            cj.Appendage(f"beam{k}", mount=(0.0, 0.0, 0.0), axis=(math.cos(a), math.sin(a), 0.0),
+                         beam_length=length)
+            for k, (a, length) in enumerate(zip(angles, lengths))
+        ),
+        mu=0.0, orbit_radius=1.0, hub_mass=big, hub_inertia=big, hub_inertia_1=big,
+        hub_inertia_2=big, hub_radius=0.0, area_ref=1.0, density=1.0, youngs_modulus=1.0,
+        inertia_ref=1.0, n_modes=modes, n_modes_out=modes,
+        elements_per_section=ROTATING_ELEMENTS_PER_SECTION,
+    )  # fmt: skip
+    sc = cj.appendage_spacecraft(jnp.ones(scenario.design.n_sections), scenario)
+    zero = jnp.zeros(sc.n_modes)
+    r_body = jnp.array([0.0, 0.0, 1.0])
+
+    @jax.jit
+    def stiffness(spin):
+        omega = jnp.stack([0.0, 0.0, spin])
+
+        def eta_ddot(eta):
+            return sc.accelerations(r_body, omega, eta, zero, jnp.zeros(3), jnp.zeros(4))[2]
+
+        return -jax.jacfwd(eta_ddot)(zero)
+
+    def frequencies(block):
+        return np.sqrt(np.sort(np.linalg.eigvals(block).real))
+
+    for spin in range(7):
+        k = np.asarray(stiffness(float(spin)))
+        for i, length in enumerate(lengths):
+            lam = round(spin * length**2)
+            unit = 1.0 / length**2  # sqrt(EI / (rho A L^4))
+            lag = slice(2 * modes * i, 2 * modes * i + modes)
+            flap = slice(2 * modes * i + modes, 2 * modes * (i + 1))
+            got_flap = frequencies(k[flap, flap]) / unit
+            got_lag = frequencies(k[lag, lag]) / unit
+            np.testing.assert_allclose(got_flap[:2], [FLAP_1[lam], FLAP_2[lam]], rtol=1e-3)
+            expected_lag = np.sqrt(np.array([FLAP_1[lam], FLAP_2[lam]]) ** 2 - lam**2)
+            np.testing.assert_allclose(got_lag[:2], expected_lag, rtol=1e-3)

@@ -56,3 +56,52 @@ def test_bad_constraint_sets_raise():
         cj.ConstraintSet("XX")
     with pytest.raises(ValueError, match="infeasible"):
         cj.ConstraintSet("CC", area_sum=16.0).project(jnp.ones(10))
+
+
+def weighted_kkt_residual(y, p, cs):
+    """The KKT conditions of min |p - y|^2 over l <= p <= u, w . p = area_sum: feasible,
+    and y - p = lam w + the active bounds' multipliers (pushing outward); the worst
+    violation."""
+    lower, upper = (float(b) for b in cs.bounds())
+    w = np.asarray(cs.weights)
+    tol = 1e-10
+    viol = [max(0.0, lower - p.min()), max(0.0, p.max() - upper), abs(w @ p - float(cs.area_sum))]
+    r = y - p
+    free = (p > lower + tol) & (p < upper - tol)
+    assert free.any()
+    lam = (r[free] @ w[free]) / (w[free] @ w[free])
+    viol.append(np.abs(r[free] - lam * w[free]).max())
+    at_low, at_up = np.abs(p - lower) <= tol, np.abs(p - upper) <= tol
+    viol.append(max(0.0, (r[at_low] - lam * w[at_low]).max()) if at_low.any() else 0.0)
+    viol.append(max(0.0, (lam * w[at_up] - r[at_up]).max()) if at_up.any() else 0.0)
+    return max(viol)
+
+
+@pytest.mark.parametrize("label", ["UC", "CC"])
+def test_a_weighted_mass_target_is_an_exact_projection(label):
+    """Areas of unequal mass (two appendages' sections): the projection onto the box and
+    sum(w xi) = target satisfies the KKT conditions to 1e-10 on random points."""
+    rng = np.random.default_rng(7)
+    weights = np.concatenate([np.full(5, 0.4), np.full(3, 1.3)])  # kg per unit xi
+    for _ in range(25):
+        y = rng.normal(1.0, 0.8, 8)
+        target = rng.uniform(0.7, 1.3) * weights.sum()
+        cs = cj.ConstraintSet(label, area_sum=target, weights=weights)
+        p = np.asarray(cs.project(jnp.asarray(y)))
+        assert weighted_kkt_residual(y, p, cs) < 1e-10
+
+
+def test_a_mass_target_in_kg_on_several_appendages():
+    beam = cj.Appendage("boom", mount=(1.0, 0.0, 0.0), axis=(1.0, 0.0, 0.0), n_sections=2)
+    wing = cj.Appendage("wing", mount=(0.0, 1.0, 0.0), axis=(0.0, 1.0, 0.0), beam_length=5.0)
+    scenario = cj.AppendageScenario((beam, wing), n_sections=3)
+    cs = cj.ConstraintSet.mass_target(scenario, 4.0)
+    xi = np.asarray(cs.project(jnp.full(5, 1.4)))
+    np.testing.assert_allclose(float(cj.beam_mass(xi, scenario)), 4.0, rtol=1e-13)
+    assert np.all((xi >= 0.5) & (xi <= 1.5))
+    with pytest.raises(ValueError, match="infeasible"):
+        cj.ConstraintSet.mass_target(scenario, 100.0).project(jnp.ones(5))
+    with pytest.raises(ValueError, match="weights must be finite and positive"):
+        cj.ConstraintSet("CC", weights=[1.0, -1.0])
+    with pytest.raises(ValueError, match="'CC' or 'UC'"):
+        cj.ConstraintSet.mass_target(scenario, 4.0, label="CU")

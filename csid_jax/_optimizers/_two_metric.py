@@ -50,6 +50,12 @@ def identity_scale(g, first_step: float) -> float:
     return max(float(np.max(np.abs(g))), 1e-300) / first_step
 
 
+def _mass_normal(problem: Problem, n: int) -> np.ndarray:
+    """The mass equality's normal on the areas: its weights, or all ones."""
+    weights = getattr(problem.constraint, "weights", None)
+    return np.ones(n) if weights is None else np.asarray(weights, dtype=np.float64)
+
+
 def free_basis(problem: Problem, z, g, settings: TwoMetricSettings):
     """`(basis, active, pushed)`: an orthonormal basis of the free subspace, the
     epsilon-active areas, and the areas' gradient that judged them."""
@@ -63,14 +69,20 @@ def free_basis(problem: Problem, z, g, settings: TwoMetricSettings):
         # over the areas away from the bounds); the raw gradient would mark areas
         # active that the equality holds off their bound, and the step would fail.
         interior = (xi > lower + eps) & (xi < upper - eps)
-        if interior.any():
+        weights = getattr(problem.constraint, "weights", None)
+        if interior.any() and weights is None:
             gx = gx - gx[interior].mean()
+        elif interior.any():  # along the weights: the least-squares multiplier
+            w = np.asarray(weights, dtype=np.float64)
+            gx = gx - (gx[interior] @ w[interior] / (w[interior] @ w[interior])) * w
     active = ((xi <= lower + eps) & (gx > 0)) | ((xi >= upper - eps) & (gx < 0))
     free = np.concatenate([~active, np.ones(layout.n_gains, dtype=bool)])
     basis = np.eye(len(z))[:, free]
     if problem.constraint.mass_fixed:
-        # Remove the direction that changes sum(xi) over the free areas.
-        normal = np.concatenate([~active, np.zeros(layout.n_gains, dtype=bool)]).astype(float)
+        # Remove the direction that changes sum(w xi) over the free areas.
+        normal = np.concatenate(
+            [np.where(active, 0.0, _mass_normal(problem, xi.shape[0])), np.zeros(layout.n_gains)]
+        )
         if normal.sum() > 0:
             normal /= np.linalg.norm(normal)
             basis = basis - np.outer(normal, normal @ basis)

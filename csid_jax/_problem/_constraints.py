@@ -34,6 +34,9 @@ class ConstraintSet(eqx.Module):
     - `xi_floor`: lower bound for "free" areas, since a beam cannot have zero area.
     - `area_sum`: sum(xi) fixed by the mass equality (M_B is proportional to sum(xi)
         for equal-length sections); ignored by CU and UU.
+    - `weights` `(n,)` (default None: all 1): the equality is then sum(weights xi) =
+        `area_sum`; with each area's mass per unit xi (kg) it is a mass target in kg
+        (`ConstraintSet.mass_target`, for areas of unequal mass: several appendages).
     """
 
     label: Literal["CU", "UC", "CC", "UU"] = eqx.field(static=True)
@@ -41,8 +44,9 @@ class ConstraintSet(eqx.Module):
     xi_max: Float[Array, ""]
     xi_floor: Float[Array, ""]
     area_sum: Float[Array, ""]
+    weights: Float[Array, " n"] | None = None
 
-    def __init__(self, label, area_sum=10.0, xi_min=0.5, xi_max=1.5, xi_floor=0.05):
+    def __init__(self, label, area_sum=10.0, xi_min=0.5, xi_max=1.5, xi_floor=0.05, weights=None):
         if label not in _LABELS:
             raise ValueError(f"ConstraintSet label must be one of {_LABELS}, got {label!r}.")
         values = {"area_sum": area_sum, "xi_min": xi_min, "xi_max": xi_max, "xi_floor": xi_floor}
@@ -70,6 +74,40 @@ class ConstraintSet(eqx.Module):
         self.xi_max = jnp.asarray(xi_max, dtype=jnp.float64)
         self.xi_floor = jnp.asarray(xi_floor, dtype=jnp.float64)
         self.area_sum = jnp.asarray(area_sum, dtype=jnp.float64)
+        if weights is not None:
+            weights = jnp.asarray(weights, dtype=jnp.float64)
+            if weights.ndim != 1 or weights.shape[0] < 1:
+                raise ValueError(
+                    f"ConstraintSet.weights must be a vector, got shape {weights.shape}."
+                )
+            if not isinstance(weights, jax.core.Tracer) and not np.all(
+                np.isfinite(np.asarray(weights)) & (np.asarray(weights) > 0)
+            ):
+                raise ValueError(
+                    f"ConstraintSet.weights must be finite and positive, got {np.asarray(weights)}."
+                )
+        self.weights = weights
+
+    @classmethod
+    def mass_target(
+        cls, scenario, mass, label="CC", xi_min=0.5, xi_max=1.5, xi_floor=0.05
+    ) -> ConstraintSet:
+        """The mass equality M = `mass` (kg) on `scenario`'s areas, whatever mass each
+        carries (`scenario.section_masses()`, kg per unit xi; rho A0 L / n for a one-beam
+        scenario), with the box of `label` ("CC" or "UC")."""
+        if label not in ("CC", "UC"):
+            raise ValueError(
+                f"ConstraintSet.mass_target: label must be 'CC' or 'UC', got {label!r}."
+            )
+        masses = getattr(scenario, "section_masses", None)
+        if masses is None:
+            n = scenario.design.n_sections
+            weights = np.full(n, float(scenario.mass_per_length_ref * scenario.beam_length) / n)
+        else:
+            weights = np.asarray(masses(), dtype=np.float64)
+        return cls(
+            label, area_sum=mass, xi_min=xi_min, xi_max=xi_max, xi_floor=xi_floor, weights=weights
+        )
 
     @property
     def boxed(self) -> bool:
@@ -97,6 +135,8 @@ class ConstraintSet(eqx.Module):
         lower, upper = self.bounds()
         if not self.mass_fixed:
             return jnp.clip(xi, lower, upper)
+        if self.weights is not None:
+            return self._project_weighted(xi, lower, upper)
         n = xi.shape[0]
         target = self.area_sum
         if not any(isinstance(v, jax.core.Tracer) for v in (lower, upper, target)):
@@ -132,3 +172,42 @@ class ConstraintSet(eqx.Module):
         free = (projected > lower) & (projected < upper)
         n_free = jnp.maximum(jnp.sum(free), 1)
         return projected + free * (target - jnp.sum(projected)) / n_free
+
+    def _project_weighted(self, xi, lower, upper):
+        """The projection onto l <= xi <= u, w . xi = area_sum: clip(xi - lam w, l, u),
+        whose w-weighted sum falls monotonically in lam, found by bisection (200 halvings)."""
+        w, target = self.weights, self.area_sum
+        if w.shape != xi.shape:
+            raise ValueError(f"ConstraintSet.weights has shape {w.shape}, the areas {xi.shape}.")
+        if not any(isinstance(v, jax.core.Tracer) for v in (lower, upper, target, w)):
+            low, up, tot = (float(v) for v in (lower, upper, target))
+            least, most = low * float(jnp.sum(w)), up * float(jnp.sum(w))
+            if not least <= tot <= most:
+                raise ValueError(
+                    f"Mass equality sum(w xi) = {tot:g} is infeasible with bounds [{low:g}, {up:g}]: "
+                    f"the boxes allow {least:g} to {most:g}."
+                )
+        else:
+            infeasible = (target < lower * jnp.sum(w)) | (target > upper * jnp.sum(w))
+            xi = eqx.error_if(
+                xi,
+                infeasible,
+                "ConstraintSet: the mass equality sum(w xi) = area_sum is infeasible with the bounds.",
+            )
+        ratio = xi / w
+        span = jnp.abs(target) / jnp.min(w) + jnp.sum(jnp.abs(ratio)) + 1.0
+        lam_lo = jnp.min(ratio) - span
+        lam_hi = jnp.max(ratio) - lower / jnp.max(w)
+
+        def halve(_, bracket):
+            lo, hi = bracket
+            mid = 0.5 * (lo + hi)
+            too_big = w @ jnp.clip(xi - mid * w, lower, upper) > target
+            return jnp.where(too_big, mid, lo), jnp.where(too_big, hi, mid)
+
+        lo, hi = jax.lax.fori_loop(0, 200, halve, (lam_lo, lam_hi))
+        projected = jnp.clip(xi - 0.5 * (lo + hi) * w, lower, upper)
+        # Remove the last rounding of the sum along w on the free components.
+        free = (projected > lower) & (projected < upper)
+        share = jnp.where(free, w, 0.0)
+        return projected + share * (target - w @ projected) / jnp.maximum(share @ share, 1e-300)

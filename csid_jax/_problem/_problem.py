@@ -45,13 +45,15 @@ def _check_mass_equality(scenario: Scenario, constraint) -> None:
     masses = getattr(scenario, "section_masses", None)
     if masses is None or not getattr(constraint, "mass_fixed", False):
         return
+    if getattr(constraint, "weights", None) is not None:
+        return  # a weighted equality: the user's mass target
     masses = np.asarray(masses(), dtype=np.float64)
     if not np.allclose(masses, masses[0], rtol=1e-12, atol=0):
         raise ValueError(
             "Problem: the mass-equality constraint fixes sum(xi), but this scenario's areas carry "
             f"unequal masses ({', '.join(f'{m:.4g}' for m in np.unique(masses))} kg per unit xi: "
-            "appendages of different beams), so sum(xi) is not the structural mass. Use a box set "
-            "(CU, UU); a mass target per appendage is not built yet."
+            "appendages of different beams), so sum(xi) is not the structural mass. Give the mass target in kg, "
+            "cj.ConstraintSet.mass_target(scenario, mass), or use a box set (CU, UU)."
         )
 
 
@@ -126,6 +128,8 @@ class Problem:
                 k: float(getattr(constraint, k))
                 for k in ("xi_min", "xi_max", "xi_floor", "area_sum")
             }
+            if constraint.weights is not None:
+                values["weights"] = [float(w) for w in np.asarray(constraint.weights)]
             described = {"type": "ConstraintSet", "label": constraint.label, **values}
         else:
             numbers = (int, float, np.ndarray, np.generic, jax.Array)
