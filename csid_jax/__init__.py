@@ -92,7 +92,9 @@ from ._planar._integrals import IntegralLayout as IntegralLayout
 from ._planar._integrals import ModalIntegrals as ModalIntegrals
 from ._planar._integrals import modal_integrals as modal_integrals
 from ._planar._trajectory import Trajectory as Trajectory
+from ._problem._constraints import BlockConstraint as BlockConstraint
 from ._problem._constraints import ConstraintSet as ConstraintSet
+from ._problem._constraints import mass_targets as mass_targets
 from ._problem._objective import AbstractObjective as AbstractObjective
 from ._problem._problem import Problem as Problem
 from ._problem._problem import from_scaled as from_scaled

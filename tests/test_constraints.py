@@ -105,3 +105,60 @@ def test_a_mass_target_in_kg_on_several_appendages():
         cj.ConstraintSet("CC", weights=[1.0, -1.0])
     with pytest.raises(ValueError, match="'CC' or 'UC'"):
         cj.ConstraintSet.mass_target(scenario, 4.0, label="CU")
+
+
+def test_a_mass_target_per_block_is_met_by_the_optimizers():
+    """Two blocks of areas with their own weighted mass targets (a mass target per
+    appendage): the projection meets each block's target, and the two-metric optimizer
+    (Gauss-Newton) finds the minimum of |xi - c|^2 over it, which is that projection of c
+    (the objective is isotropic in xi)."""
+    from .problems import JaxObjective
+
+    weights = (np.full(3, 0.4), np.full(2, 1.3))
+    blocks = cj.BlockConstraint(
+        [
+            cj.ConstraintSet("CC", area_sum=1.1, weights=weights[0]),
+            cj.ConstraintSet("CC", area_sum=3.0, weights=weights[1]),
+        ],
+        (3, 2),
+    )
+    center = jnp.array([1.4, 0.6, 1.2, 0.7, 1.45])
+    expected = np.asarray(blocks.project(center))
+    assert (
+        abs(weights[0] @ expected[:3] - 1.1) < 1e-12
+        and abs(weights[1] @ expected[3:] - 3.0) < 1e-12
+    )
+    layout = cj.DesignLayout(5, gain_names=("G",), gain_units=("-",))
+    objective = JaxObjective(
+        lambda z: jnp.sum((z[:5] - center) ** 2) + (z[5] - 0.3) ** 2, layout, "block quadratic"
+    )
+    problem = cj.Problem(objective, blocks)
+    record = cj.minimize(
+        problem, cj.ProjectedGaussNewton(), np.concatenate([np.ones(5), [0.0]]), gtol=1e-10
+    )
+    xi = record.xi
+    np.testing.assert_allclose(xi, expected, atol=1e-8)
+    assert abs(weights[0] @ xi[:3] - 1.1) < 1e-10 and abs(weights[1] @ xi[3:] - 3.0) < 1e-10
+    with pytest.raises(ValueError, match="same box"):
+        cj.BlockConstraint([cj.ConstraintSet("CC"), cj.ConstraintSet("UC")], (3, 2))
+
+
+def test_mass_targets_of_an_appendage_scenario():
+    wing = dict(mount=(0.0, 1.0, 0.0), axis=(0.0, 1.0, 0.0), areas="wings", beam_length=5.0)
+    scenario = cj.AppendageScenario(
+        (
+            cj.Appendage("w+", **wing),
+            cj.Appendage("w-", **{**wing, "mount": (0.0, -1.0, 0.0), "axis": (0.0, -1.0, 0.0)}),
+            cj.Appendage("boom", mount=(1.0, 0.0, 0.0), axis=(1.0, 0.0, 0.0), n_sections=2),
+        ),
+        n_sections=3,
+    )
+    constraint = cj.mass_targets(scenario, {"wings": 2.2, "boom": 3.5})
+    xi = np.asarray(constraint.project(jnp.full(5, 1.2)))
+    rho_a = 2800.0 * 7.143e-5
+    np.testing.assert_allclose(2 * rho_a * 5.0 / 3 * xi[:3].sum(), 2.2, rtol=1e-12)
+    np.testing.assert_allclose(rho_a * 20.0 / 2 * xi[3:].sum(), 3.5, rtol=1e-12)
+    free_boom = cj.mass_targets(scenario, {"wings": 2.2})
+    np.testing.assert_allclose(np.asarray(free_boom.project(jnp.full(5, 1.2)))[3:], 1.2)
+    with pytest.raises(ValueError, match="unknown area set"):
+        cj.mass_targets(scenario, {"wing": 1.0})

@@ -132,7 +132,7 @@ class _Beam:
     """One appendage's numbers and beam: its frame, its two bending families' FEA (the
     second absent without modes), eigensolve callbacks and mass points."""
 
-    def __init__(self, p: dict, a: dict):
+    def __init__(self, p: dict, a: dict, index: int):
         self.name, self.area_set, self.actuated = a["name"], a["areas"], a["tip_actuator"]
         self.mount = np.asarray(a["mount"], dtype=float)
         self.frame = appendage_frame(a["axis"], a["bending"])
@@ -147,7 +147,7 @@ class _Beam:
         fea = [BeamFEA(beam)] + ([BeamFEA({**beam, **out})] if a["n_modes_out"] else [])
         self.sizes = [f.n_modes for f in fea] + [0] * (2 - len(fea))  # (nv, nw)
         self.n_modes = sum(self.sizes)
-        self.modes = [Modes(f, f"{self.name}_modes_{'vw'[j]}") for j, f in enumerate(fea)]
+        self.modes = [Modes(f, f"modes{index}_{'vw'[j]}") for j, f in enumerate(fea)]
         data = [point_data(beam, f) for f in fea]
         self.points = [d[0] for d in data]
         self.x = data[0][1]
@@ -418,7 +418,7 @@ class CasadiAppendagePeer:
                 "The CasADi peer models geometric stiffening; use numbers that keep it."
             )
         self.p = p
-        self.beams = [_Beam(p, a) for a in p["appendages"]]
+        self.beams = [_Beam(p, a, i) for i, a in enumerate(p["appendages"])]
         self.area_sets: dict[str, tuple[int, int]] = {}  # name -> (start, n_sections)
         for b in self.beams:
             if b.area_set not in self.area_sets:

@@ -50,10 +50,20 @@ def identity_scale(g, first_step: float) -> float:
     return max(float(np.max(np.abs(g))), 1e-300) / first_step
 
 
-def _mass_normal(problem: Problem, n: int) -> np.ndarray:
-    """The mass equality's normal on the areas: its weights, or all ones."""
-    weights = getattr(problem.constraint, "weights", None)
-    return np.ones(n) if weights is None else np.asarray(weights, dtype=np.float64)
+def _mass_normals(problem: Problem, n: int) -> np.ndarray:
+    """`(equalities, n)`: the mass equalities' normals on the areas (a constraint's own
+    `normals()`, its weights, or all ones)."""
+    constraint = problem.constraint
+    if callable(getattr(constraint, "normals", None)):
+        return np.asarray(constraint.normals(), dtype=np.float64)
+    weights = getattr(constraint, "weights", None)
+    return (np.ones(n) if weights is None else np.asarray(weights, dtype=np.float64))[None]
+
+
+def _plain(problem: Problem) -> bool:
+    """Whether the equality is sum(xi) = const (the paper's), taken the original way."""
+    c = problem.constraint
+    return getattr(c, "weights", None) is None and not callable(getattr(c, "normals", None))
 
 
 def free_basis(problem: Problem, z, g, settings: TwoMetricSettings):
@@ -69,23 +79,31 @@ def free_basis(problem: Problem, z, g, settings: TwoMetricSettings):
         # over the areas away from the bounds); the raw gradient would mark areas
         # active that the equality holds off their bound, and the step would fail.
         interior = (xi > lower + eps) & (xi < upper - eps)
-        weights = getattr(problem.constraint, "weights", None)
-        if interior.any() and weights is None:
+        if interior.any() and _plain(problem):
             gx = gx - gx[interior].mean()
-        elif interior.any():  # along the weights: the least-squares multiplier
-            w = np.asarray(weights, dtype=np.float64)
-            gx = gx - (gx[interior] @ w[interior] / (w[interior] @ w[interior])) * w
+        elif interior.any():  # along the normals: the least-squares multipliers
+            normals = _mass_normals(problem, xi.shape[0])
+            lam = np.linalg.lstsq(normals[:, interior].T, gx[interior], rcond=None)[0]
+            gx = gx - normals.T @ lam
     active = ((xi <= lower + eps) & (gx > 0)) | ((xi >= upper - eps) & (gx < 0))
     free = np.concatenate([~active, np.ones(layout.n_gains, dtype=bool)])
     basis = np.eye(len(z))[:, free]
-    if problem.constraint.mass_fixed:
-        # Remove the direction that changes sum(w xi) over the free areas.
-        normal = np.concatenate(
-            [np.where(active, 0.0, _mass_normal(problem, xi.shape[0])), np.zeros(layout.n_gains)]
-        )
+    if problem.constraint.mass_fixed and _plain(problem):
+        # Remove the direction that changes sum(xi) over the free areas.
+        normal = np.concatenate([~active, np.zeros(layout.n_gains, dtype=bool)]).astype(float)
         if normal.sum() > 0:
             normal /= np.linalg.norm(normal)
             basis = basis - np.outer(normal, normal @ basis)
+            u, sv, _ = np.linalg.svd(basis, full_matrices=False)
+            basis = u[:, sv > 1e-10]
+    elif problem.constraint.mass_fixed:
+        # Remove the directions that change each equality's sum(w xi) over the free areas.
+        normals = np.where(active[None], 0.0, _mass_normals(problem, xi.shape[0]))
+        normals = np.concatenate([normals, np.zeros((normals.shape[0], layout.n_gains))], 1)
+        normals = normals[np.linalg.norm(normals, axis=1) > 0]
+        if normals.size:
+            q, _ = np.linalg.qr(normals.T)
+            basis = basis - q @ (q.T @ basis)
             u, sv, _ = np.linalg.svd(basis, full_matrices=False)
             basis = u[:, sv > 1e-10]
     return basis, active, gx

@@ -211,3 +211,95 @@ class ConstraintSet(eqx.Module):
         free = (projected > lower) & (projected < upper)
         share = jnp.where(free, w, 0.0)
         return projected + share * (target - w @ projected) / jnp.maximum(share @ share, 1e-300)
+
+
+class BlockConstraint(eqx.Module):
+    """Constraint sets on consecutive blocks of the areas, each projected on its own: a
+    mass target per appendage ([`csid_jax.mass_targets`][]). Every block has the same
+    box (`bounds`); `mass_fixed` if any block fixes its mass.
+
+    - `blocks`: one [`csid_jax.ConstraintSet`][] per block; `sizes` (static): each
+      block's number of areas, in the design's order.
+    """
+
+    blocks: tuple[ConstraintSet, ...]
+    sizes: tuple[int, ...] = eqx.field(static=True)
+
+    def __init__(self, blocks, sizes):
+        blocks, sizes = tuple(blocks), tuple(int(n) for n in sizes)
+        if not blocks or len(blocks) != len(sizes) or min(sizes) < 1:
+            raise ValueError(
+                f"BlockConstraint needs one ConstraintSet per block of >= 1 areas, got "
+                f"{len(blocks)} sets and sizes {sizes}."
+            )
+        first = blocks[0]
+        for block in blocks:
+            if not isinstance(block, ConstraintSet):
+                raise TypeError(
+                    f"BlockConstraint: a block is a {type(block).__name__}, not a ConstraintSet."
+                )
+            same = block.label[0] == first.label[0] and all(
+                float(getattr(block, k)) == float(getattr(first, k))
+                for k in ("xi_min", "xi_max", "xi_floor")
+            )
+            if not same:
+                raise ValueError(
+                    "BlockConstraint: every block must have the same box (label, xi_min, xi_max, xi_floor)."
+                )
+            if block.weights is not None and block.weights.shape[0] != sizes[blocks.index(block)]:
+                raise ValueError("BlockConstraint: a block's weights do not match its size.")
+        self.blocks, self.sizes = blocks, sizes
+
+    @property
+    def mass_fixed(self) -> bool:
+        return any(block.mass_fixed for block in self.blocks)
+
+    def bounds(self):
+        """`(lower, upper)` on each xi, every block's."""
+        return self.blocks[0].bounds()
+
+    def project(self, xi: Float[Array, " n"]) -> Float[Array, " n"]:
+        """Each block's nearest feasible areas (the blocks' sets are independent, so this
+        is the Euclidean projection onto their product)."""
+        if xi.shape[0] != sum(self.sizes):
+            raise ValueError(f"BlockConstraint: {xi.shape[0]} areas for blocks of {self.sizes}.")
+        parts = jnp.split(xi, np.cumsum(self.sizes)[:-1])
+        return jnp.concatenate([b.project(p) for b, p in zip(self.blocks, parts, strict=True)])
+
+    def normals(self) -> np.ndarray:
+        """`(equalities, n)`: each mass-fixed block's equality normal (its weights, or
+        ones) on its own areas."""
+        rows, start = [], 0
+        for block, n in zip(self.blocks, self.sizes, strict=True):
+            if block.mass_fixed:
+                row = np.zeros(sum(self.sizes))
+                row[start : start + n] = 1.0 if block.weights is None else np.asarray(block.weights)
+                rows.append(row)
+            start += n
+        return np.asarray(rows).reshape(len(rows), sum(self.sizes))
+
+
+def mass_targets(scenario, masses: dict, label="CC", xi_min=0.5, xi_max=1.5, xi_floor=0.05):
+    """A mass target per area set of a several-appendage scenario
+    ([`csid_jax.AppendageScenario`][]): `masses` = {set name: kg} (a set left out keeps its
+    mass free within the box), each projected on its own. **Returns:** a
+    [`csid_jax.BlockConstraint`][]."""
+    sets = dict(getattr(scenario, "area_sets", ()))
+    if not sets:
+        raise TypeError(
+            "mass_targets: the scenario has no area sets (a csid_jax.AppendageScenario has)."
+        )
+    unknown = sorted(set(masses) - set(sets))
+    if unknown:
+        raise ValueError(f"mass_targets: unknown area set(s) {unknown}; the sets are {list(sets)}.")
+    per_area = np.asarray(scenario.section_masses(), dtype=np.float64)
+    blocks, start = [], 0
+    box = dict(xi_min=xi_min, xi_max=xi_max, xi_floor=xi_floor)
+    for name, n in sets.items():
+        weights = per_area[start : start + n]
+        if name in masses:
+            blocks.append(ConstraintSet(label, area_sum=masses[name], weights=weights, **box))
+        else:
+            blocks.append(ConstraintSet(label[0] + "U", **box))
+        start += n
+    return BlockConstraint(blocks, tuple(sets.values()))

@@ -45,8 +45,8 @@ def _check_mass_equality(scenario: Scenario, constraint) -> None:
     masses = getattr(scenario, "section_masses", None)
     if masses is None or not getattr(constraint, "mass_fixed", False):
         return
-    if getattr(constraint, "weights", None) is not None:
-        return  # a weighted equality: the user's mass target
+    if getattr(constraint, "weights", None) is not None or hasattr(constraint, "blocks"):
+        return  # a weighted equality, or one per block: the user's mass targets
     masses = np.asarray(masses(), dtype=np.float64)
     if not np.allclose(masses, masses[0], rtol=1e-12, atol=0):
         raise ValueError(
