@@ -261,8 +261,9 @@ def test_two_appendage_slew_j_agrees(two_appendage_j_and_gradient):
 @pytest.mark.slow
 def test_two_appendage_slew_adjoint_gradient_agrees(two_appendage_j_and_gradient):
     """dJ/dgamma (both area sets and the four gains): the peer's CVODES adjoint against
-    csid_jax's reverse mode, to 1e-5 of its norm (measured 1.2e-11); every entry is
-    nonzero, so each area set and gain is checked."""
+    csid_jax's reverse mode, to 1e-5 of its norm (the issue's bound; measured 1.2e-11),
+    and each entry to 1e-6 of itself (measured <= 7e-11), so the small entries (the
+    gains', 1e-3 of the norm) are checked too."""
     (_, ours), (_, theirs) = two_appendage_j_and_gradient
-    assert np.all(np.abs(ours) > 1e-3 * np.linalg.norm(ours))
     assert _rel(theirs, ours) <= 1e-5, (theirs, ours)
+    np.testing.assert_allclose(theirs, ours, rtol=1e-6, atol=0)

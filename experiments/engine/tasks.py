@@ -56,7 +56,9 @@ class Run:
     - `after`: the key of the run whose final design this one starts from; `warm`
       "design" takes all of it (then no `gamma0`), "areas" only its areas, with
       `gamma0`'s gains (the sweep's cases 9 and 11, from case 5's areas).
-    - `area_sum`: sum(xi) the mass equality fixes (UC, CC); None: the start's.
+    - `area_sum`: sum(xi) the mass equality fixes (UC, CC); None: the start's. Where the
+      areas carry unequal masses (several appendages) the equality is a mass target in
+      kg (`csid_jax.ConstraintSet.mass_target`): `beam_mass` kg, None the start's.
     - `optimizer` (a `csid_jax.OPTIMIZERS` name), `gtol`, `max_iter`: as `csid_jax.minimize`.
     - `mass_ray_stop`: stop with `csid_jax.MassRayStop` (UU without a mass term).
     - `robust`: None (the nominal J), or a robust objective as plain values
@@ -75,6 +77,7 @@ class Run:
     after: str | None = None
     warm: str = "design"
     area_sum: float | None = None
+    beam_mass: float | None = None
     optimizer: str = "gauss-newton"
     gtol: float = 1e-3
     max_iter: int = 200
@@ -372,6 +375,23 @@ def summary(record: cj.OptimizationRecord, scenario: cj.Scenario) -> dict:
     return out
 
 
+def constraint_of(spec: Run, scenario, gamma0) -> cj.ConstraintSet:
+    """The run's constraint set: its label, with sum(xi) = `area_sum` (the start's by
+    default) or, where the areas carry unequal masses and the label fixes the mass, the
+    mass target `beam_mass` kg (the start's by default)."""
+    layout = scenario.design
+    masses = getattr(scenario, "section_masses", None)
+    if spec.constraints[1] == "C" and masses is not None:
+        per_area = np.asarray(masses(), dtype=np.float64)
+        if not np.allclose(per_area, per_area[0], rtol=1e-12, atol=0):
+            mass = spec.beam_mass
+            if mass is None:
+                mass = float(per_area @ np.asarray(layout.areas(gamma0)))
+            return cj.ConstraintSet.mass_target(scenario, mass, label=spec.constraints)
+    area_sum = float(np.sum(layout.areas(gamma0))) if spec.area_sum is None else spec.area_sum
+    return cj.ConstraintSet(spec.constraints, area_sum=area_sum)
+
+
 def run(
     spec: Run,
     saved: dict | None = None,
@@ -387,9 +407,8 @@ def run(
     scenario = cj.scenario_from_mapping(spec.scenario, f"run {spec.key}")
     layout = scenario.design
     gamma0 = spec.start(layout, after)
-    area_sum = float(np.sum(layout.areas(gamma0))) if spec.area_sum is None else spec.area_sum
     objective = scenario if spec.robust is None else robust_objective(scenario, spec.robust)
-    problem = cj.Problem(objective, cj.ConstraintSet(spec.constraints, area_sum=area_sum))
+    problem = cj.Problem(objective, constraint_of(spec, scenario, gamma0))
     record = cj.minimize(
         problem,
         cj.OPTIMIZERS[spec.optimizer](),

@@ -13,6 +13,8 @@
 - `robust`: cases 1 and 10 optimized for the nominal spacecraft, the mean of J over
   sampled spacecraft (material, hub, orbit, slew time) and mean + 2 std, flown on 1,000
   fresh samples: the price of robustness against the tail it avoids.
+- `appendages`: a hub with two mirrored wings and a boom co-designed for a 3-axis slew,
+  how the optimum shares the beam mass between them, against one beam of the same mass.
 
 Each writes `<out>/<name>/`: `<name>.json`, its figures (`*.png`) and `<name>.md`, a
 markdown section for the README. The optimizations run as Dask tasks (the sweep's own,
@@ -20,4 +22,4 @@ markdown section for the README. The optimizations run as Dask tasks (the sweep'
 each study's `PLANS` holds its full and its `--quick` version.
 """
 
-STUDIES = ("orbit", "pareto", "sensitivity", "paper-check", "slew3d", "robust")
+STUDIES = ("orbit", "pareto", "sensitivity", "paper-check", "slew3d", "robust", "appendages")

@@ -3,7 +3,7 @@
     python -m experiments.studies NAME [--quick] [--out DIR] [--scheduler ADDRESS | --jobs N]
         [--scenario FILE] [--no-progress]
 
-NAME is orbit, pareto, sensitivity, paper-check, slew3d or robust (see experiments/studies/__init__.py or
+NAME is orbit, pareto, sensitivity, paper-check, slew3d, robust or appendages (see experiments/studies/__init__.py or
 the README's "Beyond the paper"). Writes DIR/NAME/: NAME.json, figures NAME_*.png and
 NAME.md (a markdown section with the findings in numbers). Optimizations run as Dask tasks,
 on an embedded cluster of --jobs worker processes or on an existing --scheduler; results of
@@ -110,7 +110,7 @@ def _run(args, folder: Path) -> int:
         return _refuse(error)
     import csid_jax as cj
 
-    spatial = isinstance(settings.scenario, cj.SpatialScenario)
+    spatial = isinstance(settings.scenario, cj.SpatialScenario) or getattr(study, "THREE_D", False)
     print(
         f"experiments.studies: {args.name} ({'quick' if args.quick else 'full'} plan, "
         f"{'3-D' if spatial else 'planar'} spacecraft) into {folder}. The first tasks compile J and its "
