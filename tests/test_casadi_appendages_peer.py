@@ -7,10 +7,10 @@ speed transforms), the exact inverse-square tidal field at every point, CVODES w
 adjoint sensitivities for the gradient; only the scenario's numbers are shared.
 
 Tolerances: the state rates, attitude errors and controls at one state to 1e-10 of each
-block's size (the two formulations round differently; measured <= 3e-13), the hub's
+block's size (the two formulations round differently; measured <= 1e-13), the hub's
 rates relative to the circular orbit with a floor of 1e-14 of the orbit's speed and
-acceleration (the peer integrates the inertial r and v, ~1e-16 of them lost to the
-subtraction). J to 1e-6 and dJ/dgamma to 1e-5 of its norm, the issue's bounds, with
+acceleration (the peer integrates the inertial r and v, and loses <= 5e-16 of them to
+the subtraction). J to 1e-6 and dJ/dgamma to 1e-5 of its norm, the issue's bounds, with
 csid_jax at rtol = atol = 1e-10 and the peer's CVODES (Adams) at 1e-11, which converge
 both far below them (measured 6e-13 in J and 1.2e-11 in the gradient)."""
 
@@ -239,31 +239,35 @@ def test_state_rates_errors_and_controls_agree_at_one_state(build):
             assert error <= 1e-10 * np.max(np.abs(value)), (t, name, error)
 
 
-@pytest.fixture(scope="module")
-def two_appendage_j_and_gradient():
-    """`(csid_jax's (J, dJ/dgamma), the peer's)` of the two-appendage slew."""
-    scenario = two_appendages(**CSID_TOL)
+@pytest.fixture(scope="module", params=[two_appendages, three_appendages])
+def j_and_gradient(request):
+    """`(csid_jax's (J, dJ/dgamma), the peer's)` of one spacecraft's slew."""
+    build = request.param
+    scenario = build(**CSID_TOL)
     gamma = _design(scenario)
     value_and_grad = eqx.filter_jit(jax.value_and_grad(cj.performance_index))
     j, g = value_and_grad(jnp.asarray(gamma), scenario)
-    peer = CasadiAppendagePeer(appendage_numbers_of(two_appendages(**PEER_TOL)))
+    peer = CasadiAppendagePeer(appendage_numbers_of(build(**PEER_TOL)))
     pj, pg = peer.value_and_grad(gamma)
     return (float(j), np.asarray(g)), (float(pj), np.asarray(pg).ravel())
 
 
 @pytest.mark.slow
-def test_two_appendage_slew_j_agrees(two_appendage_j_and_gradient):
-    """J over the 8 s slew of the wing and the boom, to 1e-6 (measured 6e-13)."""
-    (ours, _), (theirs, _) = two_appendage_j_and_gradient
+def test_slew_j_agrees(j_and_gradient):
+    """J over the 8 s slew, to 1e-6 (measured 6e-13 with two appendages, 2e-13 with
+    three)."""
+    (ours, _), (theirs, _) = j_and_gradient
     assert abs(theirs - ours) <= 1e-6 * abs(ours), (theirs, ours)
 
 
 @pytest.mark.slow
-def test_two_appendage_slew_adjoint_gradient_agrees(two_appendage_j_and_gradient):
-    """dJ/dgamma (both area sets and the four gains): the peer's CVODES adjoint against
-    csid_jax's reverse mode, to 1e-5 of its norm (the issue's bound; measured 1.2e-11),
-    and each entry to 1e-6 of itself (measured <= 7e-11), so the small entries (the
-    gains', 1e-3 of the norm) are checked too."""
-    (_, ours), (_, theirs) = two_appendage_j_and_gradient
+def test_slew_adjoint_gradient_agrees(j_and_gradient):
+    """dJ/dgamma (every area set and the four gains): the peer's CVODES adjoint against
+    csid_jax's reverse mode, to 1e-5 of its norm (the issue's bound; measured 1.2e-11 and
+    2.5e-11), and each entry to 1e-6 of itself (measured <= 1.1e-10), so the small
+    entries (the gains', 1e-3 of the norm) are checked too. With three appendages one
+    area set is shared by two wings and the reference inertia is the design's, so the
+    gradient also runs through both wings' modes and through I*(xi)."""
+    (_, ours), (_, theirs) = j_and_gradient
     assert _rel(theirs, ours) <= 1e-5, (theirs, ours)
     np.testing.assert_allclose(theirs, ours, rtol=1e-6, atol=0)
