@@ -196,7 +196,9 @@ def kane(p: dict, beams: list, families, masses):
     c_nb = quaternion_matrix(q)
     n_dof = 6 + nu
 
-    offsets, tips, at = [], [], 0  # p_k - r in inertial axes; (appendage, tip offset)
+    # p_k - r of every point in inertial axes; each actuated tip's (position from A* in
+    # hub axes, C_i, tip slopes (v'(L), w'(L))).
+    offsets, tips, at = [], [], 0
     for i, b in enumerate(beams):
         nv, nw = sizes[i]
         etas = [eta[at : at + nv], eta[at + nv : at + nv + nw]]
@@ -211,7 +213,7 @@ def kane(p: dict, beams: list, families, masses):
             tip = _local(fam, etas)
             tip = ca.vertcat(tip[0] + b.length, tip[1], tip[2])
             slopes = [ca.dot(s.slope_tip, e) if s is not None else 0 for s, e in zip(fam, etas)]
-            tips.append((c_nb, mount + ca.mtimes(frame, tip), frame, slopes))
+            tips.append((mount + ca.mtimes(frame, tip), frame, slopes))
 
     n_points = len(offsets)
     positions = ca.repmat(r, n_points, 1) + ca.vertcat(*offsets)
@@ -238,10 +240,11 @@ def kane(p: dict, beams: list, families, masses):
     if nu:
         omegas = ca.vertcat(*[s.omega for fam in families for s in fam if s is not None])
         forces[6:] += -(omegas**2) * eta
-    for k, (c, tip_hub, frame, slopes) in enumerate(tips):
-        tip_velocity = ca.jtimes(r + ca.mtimes(c, tip_hub), coords, coords_dot)
+    for k, (tip_hub, frame, slopes) in enumerate(tips):
+        tip_velocity = ca.jtimes(r + ca.mtimes(c_nb, tip_hub), coords, coords_dot)
         n2, n3 = _tip_normals(*slopes)
-        force = ca.mtimes(c, ca.mtimes(frame, tip_force[2 * k] * n2 + tip_force[2 * k + 1] * n3))
+        local = tip_force[2 * k] * n2 + tip_force[2 * k + 1] * n3  # appendage axes
+        force = ca.mtimes(c_nb, ca.mtimes(frame, local))
         forces += ca.mtimes(ca.jacobian(tip_velocity, speeds).T, force)
     return [r, q, eta, v, omega, eta_dot, torque, tip_force], ca.solve(mass_matrix, forces)
 
