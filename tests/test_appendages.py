@@ -362,6 +362,7 @@ def test_the_design_layout_names_each_area_set_and_the_mass_sums_them():
         ),
         ((cj.Appendage("a", mount=(1.0, 0.0, 0.0), axis=(0.0, 0.0, 0.0)),), "'a'.*axis"),
         ((cj.Appendage("a", mount=(1.0, 0.0, 0.0), axis=(1.0, 0.0, 0.0), n_sections=0),), "'a'.*n_sections"),
+        ((cj.Appendage("a", mount=(1.0, 0.0, 0.0), axis=(1.0, 0.0, 0.0), n_modes_out=0),), "'a'.*n_modes_out must be an int >= 1"),
         (
             (
                 cj.Appendage("a", mount=(0.0, 1.0, 0.0), axis=(0.0, 1.0, 0.0), areas="w"),

@@ -61,7 +61,7 @@ def _wing(**changes):
 
 def _boom(**changes):
     """An 8 m boom of another material and 2 sections, tilted out of every hub plane
-    from a root off its own axis (r_i . a_i = 0.91 m, |r_i| = 1.04 m), first bending
+    from a root off its own axis (r_i . a_i = 0.93 m, |r_i| = 1.04 m), first bending
     direction a1 made normal to its axis."""
     values = dict(mount=(0.6, -0.6, 0.6), axis=(0.5, -0.3, 1.0), bending=(1.0, 0.0, 0.0))
     values |= dict(beam_length=8.0, density=1600.0, youngs_modulus=120e9, n_sections=2)
@@ -76,8 +76,8 @@ def two_appendages(**changes):
 def three_appendages(**changes):
     """The wing, the boom without a tip actuator, and a mirrored wing sharing the wing's
     areas, with 3 first-family modes and 1 of the second; the design's own reference
-    inertia. (csid_jax accepts an appendage with n_modes_out = 0 but its closed loop then
-    fails: the one-beam SpatialScenario it builds refuses it.)"""
+    inertia. (An appendage keeps at least one mode of each family: csid_jax refuses
+    n_modes_out = 0, as the one-beam 3-D model does.)"""
     mirrored = cj.Appendage(
         "wing-",
         mount=(0.0, -1.0, -0.1),

@@ -108,7 +108,7 @@ class Appendage(eqx.Module):
             count = getattr(scenario, name) if count is None else count
             if isinstance(count, np.integer):
                 count = int(count)
-            least = 0 if name == "n_modes_out" else 1
+            least = 1
             if not isinstance(count, int) or isinstance(count, bool) or count < least:
                 raise ValueError(f"{who}: {name} must be an int >= {least}, got {count!r}.")
             values[name] = count

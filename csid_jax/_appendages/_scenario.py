@@ -161,6 +161,23 @@ class AppendageScenario(SpatialScenario):
         """The appendages' mass for areas `xi` `(n_sections,)`, kg."""
         return self.section_masses() @ jnp.asarray(xi, dtype=jnp.float64)
 
+    def gain_scales(self) -> Float[Array, " 4"]:
+        """What `csid_jax.starting_gains` measures each gain against on this spacecraft:
+        I* / t_m^2 and I* / t_m, I* = k^T I* k the nominal rigid inertia about the slew
+        axis k; omega_1^2 / Psi_1(L)^2 and omega_1 / Psi_1(L)^2 of the first actuated
+        appendage's uniform beam (the first appendage's if none is actuated)."""
+        from .._structure._fea import beam_model
+        from ._closed_loop import _one_beam_scenario, nominal_inertia
+
+        k = self.slew_unit_axis
+        inertia = k @ nominal_inertia(self) @ k
+        actuated = [a for a in self.appendages if a.tip_actuator] or list(self.appendages)
+        first = actuated[0]
+        beam = beam_model(jnp.ones(first.n_sections), _one_beam_scenario(first, self))
+        omega, tip = beam.omega[0], beam.tip_shape[0]
+        t_m = self.slew_time
+        return jnp.stack([inertia / t_m**2, inertia / t_m, omega**2 / tip**2, omega / tip**2])
+
     @property
     def lever_arm(self) -> Float[Array, " forces"]:
         """l = |mount| + L of each actuated appendage, repeated for its two force axes, m:

@@ -13,7 +13,11 @@ from .._structure._fea import beam_model
 
 def _gain_scales(scenario: Scenario) -> Float[Array, " n_gains"]:
     """What each gain is measured against: I* / t_m^2, I* / t_m, omega_1^2 / Psi_1(L)^2,
-    omega_1 / Psi_1(L)^2 of the uniform design."""
+    omega_1 / Psi_1(L)^2 of the uniform design (a scenario with `gain_scales`, such as
+    several appendages', gives its own)."""
+    own = getattr(scenario, "gain_scales", None)
+    if own is not None:
+        return own()
     inertia = nominal_rigid_inertia(scenario)
     beam = beam_model(jnp.ones(scenario.n_sections), scenario)
     omega, tip = beam.omega[0], beam.tip_shape[0]

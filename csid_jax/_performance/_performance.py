@@ -186,7 +186,7 @@ def calibrate_weights(
             "give w_q, w_r and w_s yourself (or a slew, or an initial motion to calibrate on)."
         )
     if gamma is None:
-        gamma = scenario.design.join(jnp.ones(scenario.n_sections), jnp.asarray(PAPER_GAINS))
+        gamma = scenario.design.join(jnp.ones(scenario.design.n_sections), jnp.asarray(PAPER_GAINS))
     terms = cost_breakdown(gamma, scenario)
     share = target / 3.0
     weights = [

@@ -33,13 +33,13 @@ def starting_point(
     G3 (N/m), G4 (N s/m).
     """
     if initial == "uniform":
-        areas = jnp.ones(scenario.n_sections)
+        areas = jnp.ones(scenario.design.n_sections)
     elif initial == "tailored":
         tailored = paper_areas("tailored")
-        if len(tailored) != scenario.n_sections:
+        if len(tailored) != scenario.design.n_sections:
             raise ValueError(
                 f"starting_point: the tailored design has {len(tailored)} sections; this scenario has "
-                f"n_sections = {scenario.n_sections}. Use initial='uniform'."
+                f"{scenario.design.n_sections} areas. Use initial='uniform'."
             )
         areas = jnp.asarray(tailored, dtype=jnp.float64)
     else:
