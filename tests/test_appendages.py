@@ -19,6 +19,7 @@ import scipy.linalg
 import scipy.optimize
 
 import csid_jax as cj
+from csid_jax._scenario._scenario import PAPER_GAINS
 
 from .helpers import central_difference
 
@@ -511,3 +512,19 @@ def test_two_spinning_appendages_each_match_the_rotating_cantilever():
             np.testing.assert_allclose(got_flap[:2], [FLAP_1[lam], FLAP_2[lam]], rtol=1e-3)
             expected_lag = np.sqrt(np.array([FLAP_1[lam], FLAP_2[lam]]) ** 2 - lam**2)
             np.testing.assert_allclose(got_lag[:2], expected_lag, rtol=1e-3)
+
+
+@pytest.mark.loop
+def test_starting_gains_of_one_appendage_are_the_one_beam_spacecraft_s():
+    """The paper's spacecraft as one appendage gets the paper's Table 2 gains (what
+    `starting_gains` carries over: I* about the slew axis, the first mode of the actuated
+    beam); a second beam raises the attitude gains with I* and keeps the tip gains."""
+    np.testing.assert_allclose(
+        np.asarray(cj.starting_gains(cj.AppendageScenario())), PAPER_GAINS, rtol=1e-12
+    )
+    wings = _mirrored_wings()
+    gains = np.asarray(cj.starting_gains(wings))
+    np.testing.assert_allclose(gains[2:], PAPER_GAINS[2:], rtol=1e-12)  # the same beam
+    assert np.all(gains[:2] > np.asarray(PAPER_GAINS[:2]))  # two beams: a larger I*
+    scenario, gamma0 = cj.starting_point(wings, calibrate=False)
+    assert gamma0.shape == (wings.design.size,)
