@@ -15,30 +15,9 @@ from .._spatial._closed_loop import (
     spatial_spacecraft,
     state_scales_for,
 )
-from .._spatial._scenario import SpatialScenario
+from ._beams import nominal_inertia, one_beam_scenario
 from ._dynamics import AppendageSpacecraft
 from ._scenario import AppendageScenario
-
-
-def _one_beam_scenario(appendage, scenario: AppendageScenario) -> SpatialScenario:
-    """The one-beam 3-D scenario of `appendage`'s beam, its root at d = mount . axis along
-    its own axis: what builds its modes and modal integrals."""
-    a = appendage
-    return SpatialScenario(
-        hub_radius=a.mount @ a.frame()[:, 0],
-        beam_length=a.beam_length,
-        area_ref=a.area_ref,
-        density=a.density,
-        youngs_modulus=a.youngs_modulus,
-        inertia_ref=a.inertia_ref,
-        bending_inertia_ratio=a.bending_inertia_ratio,
-        n_sections=a.n_sections,
-        elements_per_section=a.elements_per_section,
-        n_modes=a.n_modes,
-        n_modes_out=a.n_modes_out,
-        quadrature_points=scenario.quadrature_points,
-        geometric_stiffening=scenario.geometric_stiffening,
-    )
 
 
 def appendage_spacecraft(xi, scenario: AppendageScenario) -> AppendageSpacecraft:
@@ -46,7 +25,7 @@ def appendage_spacecraft(xi, scenario: AppendageScenario) -> AppendageSpacecraft
     (every area set's, `scenario.design`) in an [`csid_jax.AppendageScenario`][]."""
     beams, integrals = [], []
     for a, areas in zip(scenario.appendages, scenario.appendage_areas(xi), strict=True):
-        one = spatial_spacecraft(areas, _one_beam_scenario(a, scenario))
+        one = spatial_spacecraft(areas, one_beam_scenario(a, scenario))
         beams.append(one.beam)
         integrals.append(one.integrals)
     return AppendageSpacecraft(
@@ -75,29 +54,6 @@ def _about_centre(hub_inertia, hub_mass, masses, rho):
     total = hub_mass + jnp.sum(masses)
     centre = first / total
     about_a = jnp.diag(hub_inertia) + jnp.trace(second) * jnp.eye(3) - second
-    return about_a - total * ((centre @ centre) * jnp.eye(3) - jnp.outer(centre, centre))
-
-
-def nominal_inertia(scenario: AppendageScenario) -> Float[Array, "3 3"]:
-    """I* `(3, 3)`, kg m^2: the rigid spacecraft with uniform beams (xi = 1) about its
-    mass centre. A uniform beam of mass m = rho A0 L from root r along unit a has the
-    moments m (r + a L/2) and m (r r^T + (r a^T + a r^T) L/2 + a a^T L^2/3) about A*."""
-    hub = scenario.hub_inertias
-    first, second, beams = jnp.zeros(3), jnp.zeros((3, 3)), 0.0
-    for a in scenario.appendages:
-        m = a.density * a.area_ref * a.beam_length
-        unit = a.frame()[:, 0]
-        r, length = a.mount, a.beam_length
-        first = first + m * (r + 0.5 * length * unit)
-        second = second + m * (
-            jnp.outer(r, r)
-            + 0.5 * length * (jnp.outer(r, unit) + jnp.outer(unit, r))
-            + length**2 / 3 * jnp.outer(unit, unit)
-        )
-        beams = beams + m
-    total = scenario.hub_mass + beams
-    centre = first / total
-    about_a = jnp.diag(hub) + jnp.trace(second) * jnp.eye(3) - second
     return about_a - total * ((centre @ centre) * jnp.eye(3) - jnp.outer(centre, centre))
 
 

@@ -12,7 +12,9 @@ from jaxtyping import Array, Float
 
 from .._scenario._design import DesignLayout
 from .._spatial._scenario import SpatialScenario
+from .._structure._fea import beam_model
 from ._appendage import Appendage, appendage_from_table, appendage_to_table
+from ._beams import nominal_inertia, one_beam_scenario
 
 
 def default_appendages(scenario) -> tuple[Appendage, ...]:
@@ -166,14 +168,11 @@ class AppendageScenario(SpatialScenario):
         I* / t_m^2 and I* / t_m, I* = k^T I* k the nominal rigid inertia about the slew
         axis k; omega_1^2 / Psi_1(L)^2 and omega_1 / Psi_1(L)^2 of the first actuated
         appendage's uniform beam (the first appendage's if none is actuated)."""
-        from .._structure._fea import beam_model
-        from ._closed_loop import _one_beam_scenario, nominal_inertia
-
         k = self.slew_unit_axis
         inertia = k @ nominal_inertia(self) @ k
         actuated = [a for a in self.appendages if a.tip_actuator] or list(self.appendages)
         first = actuated[0]
-        beam = beam_model(jnp.ones(first.n_sections), _one_beam_scenario(first, self))
+        beam = beam_model(jnp.ones(first.n_sections), one_beam_scenario(first, self))
         omega, tip = beam.omega[0], beam.tip_shape[0]
         t_m = self.slew_time
         return jnp.stack([inertia / t_m**2, inertia / t_m, omega**2 / tip**2, omega / tip**2])
