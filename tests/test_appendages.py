@@ -528,3 +528,30 @@ def test_starting_gains_of_one_appendage_are_the_one_beam_spacecraft_s():
     assert np.all(gains[:2] > np.asarray(PAPER_GAINS[:2]))  # two beams: a larger I*
     scenario, gamma0 = cj.starting_point(wings, calibrate=False)
     assert gamma0.shape == (wings.design.size,)
+
+
+@pytest.mark.loop
+def test_an_appendage_follows_the_scenario_fields_it_leaves_out():
+    """A beam float an appendage leaves out is the scenario's at every use: changing the
+    scenario's density (eqx.tree_at, as uncertainty and jax.grad do) changes the mass of
+    the appendages that leave it out, and not of the one that gives its own."""
+    import equinox as eqx
+
+    scenario = _three_appendages(**SMALL)  # the panel gives its density, 1600 kg/m^3
+    assert scenario.appendages[0].density is None and scenario.beams[0].density is not None
+    xi = jnp.ones(scenario.design.n_sections)
+    denser = eqx.tree_at(lambda s: s.density, scenario, 2.0 * scenario.density)
+    masses = np.asarray(scenario.section_masses())
+    changed = np.asarray(denser.section_masses()) / masses
+    np.testing.assert_allclose(changed[[0, 1, 2, 5, 6, 7]], 2.0, rtol=1e-15)  # wing, boom
+    np.testing.assert_allclose(changed[3:5], 1.0, rtol=0)  # the panel's own density
+    sensitivity = jax.grad(
+        lambda rho: cj.beam_mass(xi, eqx.tree_at(lambda s: s.density, scenario, rho))
+    )(scenario.density)
+    np.testing.assert_allclose(
+        float(sensitivity), (masses[[0, 1, 2, 5, 6, 7]] / 2800.0).sum(), rtol=1e-12
+    )
+    field = cj.closed_loop(_design(denser), denser)
+    np.testing.assert_allclose(
+        float(field.structural_mass()), float(cj.beam_mass(_design(denser)[:8], denser)), rtol=1e-12
+    )

@@ -19,7 +19,7 @@ def appendage_attitude_inertia(xi, scenario: AppendageScenario) -> float:
     the hub centre A* along the slew axis k, section by section in closed form."""
     xi = np.asarray(xi, dtype=np.float64)
     inertia = np.diag(np.asarray(scenario.hub_inertias, dtype=np.float64))
-    for a, areas in zip(scenario.appendages, scenario.appendage_areas(xi), strict=True):
+    for a, areas in zip(scenario.beams, scenario.appendage_areas(xi), strict=True):
         r = np.asarray(a.mount, dtype=np.float64)
         unit = np.asarray(a.frame()[:, 0], dtype=np.float64)
         ends = float(a.beam_length) * np.arange(a.n_sections + 1) / a.n_sections

@@ -38,7 +38,9 @@ class Appendage(eqx.Module):
       Default: `a3 x axis` (for the beam along a1, a2: the planar model's bending),
       which an axis along a3 does not define, so such an appendage must give it.
 
-    **Beam** (None takes the scenario's field of the same name): `beam_length` L (m),
+    **Beam** (None: the scenario's field of the same name, wherever it is read, so that
+    changing the scenario's field changes every appendage that leaves it out):
+    `beam_length` L (m),
     `area_ref` A0 (m^2), `density` (kg/m^3), `youngs_modulus` E (Pa), `inertia_ref` I0
     (m^4), `bending_inertia_ratio` (the second family's I over I0); static
     `n_sections`, `elements_per_section`, `n_modes` (first family), `n_modes_out`
@@ -120,9 +122,10 @@ class Appendage(eqx.Module):
                     "of its mesh."
                 )
         for name in BEAM_FLOATS:
+            # Left out: None, the scenario's field at every use (`filled`), so that
+            # changing it (eqx.tree_at, uncertainty, jax.grad) changes this appendage too.
             value = getattr(self, name)
-            value = getattr(scenario, name) if value is None else value
-            values[name] = _checked(who, name, value, (), positive=True)
+            values[name] = None if value is None else _checked(who, name, value, (), positive=True)
         mount = _checked(who, "mount", self.mount, (3,))
         axis = _checked(who, "axis", self.axis, (3,))
         if self.bending is None:
@@ -166,6 +169,20 @@ class Appendage(eqx.Module):
             **values,
             **modal,
         )
+
+
+def filled(appendage: Appendage, scenario) -> Appendage:
+    """`appendage` with each beam float it leaves out (None) taken from `scenario`'s field
+    of the same name (what the dynamics, masses and inertias read)."""
+    missing = [name for name in BEAM_FLOATS if getattr(appendage, name) is None]
+    if not missing:
+        return appendage
+    return eqx.tree_at(
+        lambda a: tuple(getattr(a, name) for name in missing),
+        appendage,
+        tuple(getattr(scenario, name) for name in missing),
+        is_leaf=lambda x: x is None,
+    )
 
 
 def _flag(who, value) -> bool:

@@ -37,7 +37,7 @@ def nominal_inertia(scenario) -> Float[Array, "3 3"]:
     moments m (r + a L/2) and m (r r^T + (r a^T + a r^T) L/2 + a a^T L^2/3) about A*."""
     hub = scenario.hub_inertias
     first, second, beams = jnp.zeros(3), jnp.zeros((3, 3)), 0.0
-    for a in scenario.appendages:
+    for a in scenario.beams:
         m = a.density * a.area_ref * a.beam_length
         unit = a.frame()[:, 0]
         r, length = a.mount, a.beam_length

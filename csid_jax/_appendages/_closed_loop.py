@@ -24,7 +24,7 @@ def appendage_spacecraft(xi, scenario: AppendageScenario) -> AppendageSpacecraft
     """The [`csid_jax.AppendageSpacecraft`][] of the design's areas `xi` `(n_sections,)`
     (every area set's, `scenario.design`) in an [`csid_jax.AppendageScenario`][]."""
     beams, integrals = [], []
-    for a, areas in zip(scenario.appendages, scenario.appendage_areas(xi), strict=True):
+    for a, areas in zip(scenario.beams, scenario.appendage_areas(xi), strict=True):
         one = spatial_spacecraft(areas, one_beam_scenario(a, scenario))
         beams.append(one.beam)
         integrals.append(one.integrals)
@@ -33,7 +33,7 @@ def appendage_spacecraft(xi, scenario: AppendageScenario) -> AppendageSpacecraft
         integrals=tuple(integrals),
         mounts=jnp.stack([a.mount for a in scenario.appendages]),
         frames=jnp.stack([a.frame() for a in scenario.appendages]),
-        lengths=jnp.stack([a.beam_length for a in scenario.appendages]),
+        lengths=jnp.stack([a.beam_length for a in scenario.beams]),
         radii=jnp.stack([a.mount @ a.frame()[:, 0] for a in scenario.appendages]),
         mu=scenario.mu,
         hub_mass=scenario.hub_mass,

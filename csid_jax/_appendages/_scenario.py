@@ -13,7 +13,7 @@ from jaxtyping import Array, Float
 from .._scenario._design import DesignLayout
 from .._spatial._scenario import SpatialScenario
 from .._structure._fea import beam_model
-from ._appendage import Appendage, appendage_from_table, appendage_to_table
+from ._appendage import Appendage, appendage_from_table, appendage_to_table, filled
 from ._beams import nominal_inertia, one_beam_scenario
 
 
@@ -95,7 +95,7 @@ class AppendageScenario(SpatialScenario):
                     f"AppendageScenario.appendages holds a {type(a).__name__}, not a csid_jax.Appendage."
                 )
         self.appendages = tuple(a.resolved(self) for a in appendages)
-        _check_together(self.appendages, self.hub_radius)
+        _check_together(self.beams, self.hub_radius)
 
     __init__.__signature__ = inspect.Signature(
         [
@@ -123,6 +123,12 @@ class AppendageScenario(SpatialScenario):
     def appendage_tables(self) -> list[dict]:
         """The appendages as a scenario file's `[[appendage]]` tables."""
         return [appendage_to_table(a) for a in self.appendages]
+
+    @property
+    def beams(self) -> tuple[Appendage, ...]:
+        """The appendages with every beam float they leave out taken from this scenario
+        (what the model reads)."""
+        return tuple(filled(a, self) for a in self.appendages)
 
     @property
     def area_sets(self) -> tuple[tuple[str, int], ...]:
@@ -153,7 +159,7 @@ class AppendageScenario(SpatialScenario):
         """d M / d xi of each design area, kg: rho A0 L / n of its appendage, summed over
         the appendages that share it."""
         masses = {name: 0.0 for name, _ in self.area_sets}
-        for a in self.appendages:
+        for a in self.beams:
             masses[a.area_set] = masses[a.area_set] + a.density * a.area_ref * a.beam_length / (
                 a.n_sections
             )
@@ -170,7 +176,7 @@ class AppendageScenario(SpatialScenario):
         appendage's uniform beam (the first appendage's if none is actuated)."""
         k = self.slew_unit_axis
         inertia = k @ nominal_inertia(self) @ k
-        actuated = [a for a in self.appendages if a.tip_actuator] or list(self.appendages)
+        actuated = [a for a in self.beams if a.tip_actuator] or list(self.beams)
         first = actuated[0]
         beam = beam_model(jnp.ones(first.n_sections), one_beam_scenario(first, self))
         omega, tip = beam.omega[0], beam.tip_shape[0]
@@ -181,9 +187,7 @@ class AppendageScenario(SpatialScenario):
     def lever_arm(self) -> Float[Array, " forces"]:
         """l = |mount| + L of each actuated appendage, repeated for its two force axes, m:
         weights the tip forces in the control-energy term (the one-beam model's r_h + L)."""
-        arms = [
-            jnp.sqrt(a.mount @ a.mount) + a.beam_length for a in self.appendages if a.tip_actuator
-        ]
+        arms = [jnp.sqrt(a.mount @ a.mount) + a.beam_length for a in self.beams if a.tip_actuator]
         return jnp.repeat(jnp.stack(arms), 2) if arms else jnp.zeros(0)
 
 
