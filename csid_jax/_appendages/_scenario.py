@@ -43,7 +43,8 @@ class AppendageScenario(SpatialScenario):
     The other fields keep their 3-D meaning. The beam fields (`beam_length`, `area_ref`,
     `density`, `youngs_modulus`, `inertia_ref`, `bending_inertia_ratio`, `n_sections`,
     `elements_per_section`, `n_modes`, `n_modes_out`) are the defaults of an appendage
-    that leaves its own out; they are resolved when the scenario is built. Without
+    that leaves its own out: the counts are resolved when the scenario is built, the
+    floats read wherever they are used (`beams`). Without
     `appendages` the spacecraft is the one-beam 3-D model's, its beam on a1 at
     `hub_radius` with `eta0`, `eta0_out` (and rates) as its initial modal state.
 
