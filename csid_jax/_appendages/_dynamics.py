@@ -1,17 +1,19 @@
 """Kane's equations of a rigid hub carrying several flexible appendages.
 
 Appendage i is clamped at r_i (hub axes, from A*) with its axes C_i = [axis, bending,
-axis x bending] (`Appendage.frame`); its points sit at rho = r_i + C_i rho_i, rho_i =
-(x + u - s, v, w) in its own axes from its root, as the one-beam model's beam sits from
-its root. Its share of Kane's equations is the one-beam model's in the root's own
-speeds, u_i = C_i^T (u_A + omega x r_i) and omega_i = C_i^T omega: its modal integrals
-(`csid_jax.SpatialIntegrals`, with the root at the origin) give its mass matrix M_i and
-velocity-dependent forces F_i there, to which the root's centripetal acceleration
-omega x (omega x r_i) adds -M_i[:, :3] C_i^T (omega x (omega x r_i)). The map
-(u_A, omega, deta) -> (u_i, omega_i, deta_i) is linear and constant, T_i, so the hub's
-equations gather T_i^T M_i T_i and T_i^T F_i over the appendages; the hub couples them,
-and each appendage's modes are its own cantilever modes. The tidal force is the exact
-inverse-square field at every appendage's mass points, as in the one-beam model.
+axis x bending] (`Appendage.frame`). Split its root as r_i = d_i a_i + o_i, d_i = r_i . a_i
+along its own axis and o_i normal to it (zero for a radial root): its points sit at
+rho = o_i + C_i rho_i, rho_i = (d_i + x + u - s, v, w), exactly the one-beam model's point
+with hub radius d_i. Its share of Kane's equations is then the one-beam model's in its own
+speeds, u_i = C_i^T (u_A + omega x o_i) (the foot point o_i's velocity) and
+omega_i = C_i^T omega: its modal integrals (`csid_jax.SpatialIntegrals`, radius d_i) give
+its mass matrix M_i and velocity-dependent forces F_i there, to which the foot point's
+centripetal acceleration omega x (omega x o_i) adds -M_i[:, :3] C_i^T (omega x (omega x
+o_i)). The map (u_A, omega, deta) -> (u_i, omega_i, deta_i) is linear and constant, T_i,
+so the hub's equations gather T_i^T M_i T_i and T_i^T F_i over the appendages; the hub
+couples them, and each appendage's modes are its own cantilever modes. The tidal force
+is the exact inverse-square field at every appendage's mass points, as in the one-beam
+model.
 """
 
 from __future__ import annotations
