@@ -39,7 +39,7 @@ def starting_point(
         if len(tailored) != scenario.design.n_sections:
             raise ValueError(
                 f"starting_point: the tailored design has {len(tailored)} sections; this scenario has "
-                f"{scenario.design.n_sections} areas. Use initial='uniform'."
+                f"n_sections = {scenario.design.n_sections}. Use initial='uniform'."
             )
         areas = jnp.asarray(tailored, dtype=jnp.float64)
     else:
