@@ -1,53 +1,53 @@
-"""The appendages study on a tiny plan (one mode a plane, one element a section, a tenth of
-the manoeuvre, one iteration), run as the studies run: both spacecraft optimized under
-their mass targets, flown, and reported, whatever its tiny numbers."""
-
-import json
+"""The appendages study's pieces, without its optimizations (their end-to-end run costs CI
+five minutes; `python -m experiments.studies appendages --quick` runs it): its two
+spacecraft carry the same beam mass, its mass shares sum to it, it states a finding only
+from converged runs, and it refuses a scenario file."""
 
 import numpy as np
 import pytest
 
+import csid_jax as cj
 from experiments.studies import appendages
 
-from .helpers import run_study
-
-pytestmark = pytest.mark.slow  # the study on a Dask client
+pytestmark = pytest.mark.loop
 
 PLAN = appendages.Plan(
     "test", max_iter=1, points=11, scale=0.1, modes=(1, 1), elements_per_section=1
 )
 
 
-@pytest.fixture(scope="module")
-def study(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("appendages")
-    settings, written = run_study(appendages, folder, PLAN)
-    return settings, written, json.loads((folder / "appendages.json").read_text())
+def test_both_spacecraft_carry_the_same_beam_mass():
+    craft = appendages.spacecraft(PLAN)
+    assert isinstance(craft["appendages"], cj.AppendageScenario)
+    assert [a.name for a in craft["appendages"].appendages] == ["wing+", "wing-", "boom"]
+    # 2 x 8 m + 12 m, and one 28 m beam, of the paper's section (rho A0 = 0.2 kg/m).
+    expected = 2800.0 * 7.143e-5 * 28.0
+    for name, scenario in craft.items():
+        shares = appendages.mass_shares(scenario, np.ones(scenario.design.n_sections))
+        np.testing.assert_allclose(sum(shares.values()), expected, rtol=1e-12)
+    shares = appendages.mass_shares(craft["appendages"], np.ones(9))
+    np.testing.assert_allclose(shares["wings"] / shares["boom"], 16.0 / 12.0, rtol=1e-12)
 
 
-def test_both_spacecraft_are_optimized_at_the_same_beam_mass_and_reported(study):
-    settings, written, data = study
-    assert settings.failures == [] and data["failures"] == []
-    names = {p.name for p in written}
-    assert {"appendages.json", "appendages.md", "appendages_tips.png"} <= names
-    assert set(data["designs"]) == {"appendages", "one-beam"}
-    target = data["beam_mass_target"]
-    # 2 x 8 m + 12 m of the paper's section (rho A0 = 0.2 kg/m) at the uniform design.
-    np.testing.assert_allclose(target, 2800.0 * 7.143e-5 * 28.0, rtol=1e-12)
-    for design in data["designs"].values():
-        np.testing.assert_allclose(sum(design["mass"].values()), target, rtol=1e-9)
-        np.testing.assert_allclose(design["beam_mass"], target, rtol=1e-9)
-    assert set(data["designs"]["appendages"]["mass"]) == {"wings", "boom"}
-    # One iteration converges nothing: the study states no finding.
-    assert data["finding"] is None
-    assert "No finding" in (settings.folder / "appendages.md").read_text()
-    tips = data["trajectories"]["appendages"]["tip"]
-    assert len(tips) == 3 and len(tips[0]) == PLAN.points
-    assert min(max(t) for t in tips) > 0  # every appendage's tip moves
+def test_a_finding_only_from_converged_runs():
+    design = {
+        "Jf": 2.0,
+        "mass": {"wings": 3.0, "boom": 2.6},
+        "mass_uniform": {"wings": 3.2, "boom": 2.4},
+    }
+    data = {
+        "designs": {
+            "appendages": {**design, "converged": True},
+            "one-beam": {"Jf": 2.5, "mass": {"beam": 5.6}, "converged": False},
+        }
+    }
+    assert appendages._finding(data) is None
+    data["designs"]["one-beam"]["converged"] = True
+    finding = appendages._finding(data)
+    assert "53.6 %" in finding and "-20.0%" in finding
 
 
 def test_the_study_refuses_a_scenario_file(tmp_path):
-    import csid_jax as cj
     from experiments.studies._common import StudySettings
 
     settings = StudySettings(
