@@ -101,11 +101,11 @@ def appendage_numbers(appendages, **changes) -> dict:
 
 def appendage_numbers_of(scenario) -> dict:
     """The numbers of `appendage_numbers()` read off `scenario`'s attributes (a
-    `csid_jax.AppendageScenario`, its appendages resolved; nothing is imported from
-    csid_jax)."""
+    `csid_jax.AppendageScenario`, its appendages with the scenario's beam fields filled in,
+    `scenario.beams`; nothing is imported from csid_jax)."""
     p = spatial_numbers_of(scenario)
     tables = []
-    for a in scenario.appendages:
+    for a in scenario.beams:
         t = {"name": a.name, "areas": a.area_set, "tip_actuator": bool(a.tip_actuator)}
         for name in ("mount", "axis", "bending", "eta0", "eta_rate0"):
             t[name] = np.asarray(getattr(a, name), dtype=float)
