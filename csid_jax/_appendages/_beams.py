@@ -48,7 +48,13 @@ def nominal_inertia(scenario) -> Float[Array, "3 3"]:
             + length**2 / 3 * jnp.outer(unit, unit)
         )
         beams = beams + m
-    total = scenario.hub_mass + beams
-    centre = first / total
-    about_a = jnp.diag(hub) + jnp.trace(second) * jnp.eye(3) - second
-    return about_a - total * ((centre @ centre) * jnp.eye(3) - jnp.outer(centre, centre))
+    return inertia_about_centre(hub, scenario.hub_mass + beams, first, second)
+
+
+def inertia_about_centre(hub_inertia, total_mass, first, second) -> Float[Array, "3 3"]:
+    """The inertia tensor about the mass centre, kg m^2, of a hub (principal inertias
+    `hub_inertia` `(3,)` about A*) carrying mass of first and second moments `first` `(3,)`
+    and `second` `(3, 3)` about A*; `total_mass` is the whole spacecraft's, kg."""
+    centre = first / total_mass
+    about_a = jnp.diag(hub_inertia) + jnp.trace(second) * jnp.eye(3) - second
+    return about_a - total_mass * ((centre @ centre) * jnp.eye(3) - jnp.outer(centre, centre))

@@ -15,7 +15,7 @@ from .._spatial._closed_loop import (
     spatial_spacecraft,
     state_scales_for,
 )
-from ._beams import nominal_inertia, one_beam_scenario
+from ._beams import inertia_about_centre, nominal_inertia, one_beam_scenario
 from ._dynamics import AppendageSpacecraft
 from ._scenario import AppendageScenario
 
@@ -45,16 +45,9 @@ def appendage_spacecraft(xi, scenario: AppendageScenario) -> AppendageSpacecraft
 def rigid_inertia_about_centre(sc: AppendageSpacecraft) -> Float[Array, "3 3"]:
     """The undeformed spacecraft's inertia tensor about its mass centre, kg m^2, hub axes."""
     masses, rho = sc._rigid_points()
-    return _about_centre(sc.hub_inertia, sc.hub_mass, masses, rho)
-
-
-def _about_centre(hub_inertia, hub_mass, masses, rho):
     first = masses @ rho
     second = jnp.einsum("p,pa,pb->ab", masses, rho, rho)
-    total = hub_mass + jnp.sum(masses)
-    centre = first / total
-    about_a = jnp.diag(hub_inertia) + jnp.trace(second) * jnp.eye(3) - second
-    return about_a - total * ((centre @ centre) * jnp.eye(3) - jnp.outer(centre, centre))
+    return inertia_about_centre(sc.hub_inertia, sc.hub_mass + jnp.sum(masses), first, second)
 
 
 def appendage_closed_loop(gamma, scenario: AppendageScenario) -> SpatialClosedLoop:
