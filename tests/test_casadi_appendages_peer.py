@@ -24,6 +24,8 @@ import pytest
 
 import csid_jax as cj
 
+from .helpers import SMALL_3D
+
 pytest.importorskip("casadi")
 from benchmarks.peers.casadi_appendages import (  # noqa: E402
     CasadiAppendagePeer,
@@ -33,22 +35,8 @@ from benchmarks.peers.casadi_appendages import (  # noqa: E402
 
 CSID_TOL = dict(rtol=1e-10, atol=1e-10)
 PEER_TOL = dict(rtol=1e-11, atol=1e-11)
-# A small spacecraft (tests/test_appendages.py's): 1-element sections, 2 modes a plane, an
-# 8 s manoeuvre about a non-principal axis from a rolled, pitched attitude, a hub of
-# unequal inertias, in orbit.
-SMALL = dict(
-    n_sections=3,
-    elements_per_section=1,
-    n_modes=2,
-    n_modes_out=2,
-    t_final=8.0,
-    slew_time=6.0,
-    slew_axis=(0.2, 0.3, 1.0),
-    hub_inertia_1=110.0,
-    hub_inertia_2=120.0,
-    roll0=0.05,
-    pitch0=-0.03,
-)
+# The appendage tests' small spacecraft (tests/helpers.py), from a rolled, pitched attitude.
+SMALL = SMALL_3D | dict(roll0=0.05, pitch0=-0.03)
 GAINS = (1.5, 15.0, 2.0, 3.0)
 
 

@@ -32,25 +32,25 @@ with those attribute names (a `csid_jax.AppendageScenario`), importing nothing.
 
 from __future__ import annotations
 
-import math
-
 import casadi as ca
 import numpy as np
 
 from .casadi_beam import BeamFEA, Modes, point_data
-from .casadi_dynamics import _gravity, _tidal
+from .casadi_dynamics import _tidal
 from .casadi_spatial import (
     N_GAINS,
     _BeamSymbols,
     _tip_normals,
-    euler321_matrix,
-    orbital_frame_and_rate,
+    closed_loop_ode,
+    compile_peer,
+    cvodes_options,
+    flown_cost,
+    initial_state,
     quaternion_matrix,
-    quaternion_of_matrix,
     quaternion_rate,
-    rotation_log,
     spatial_numbers,
     spatial_numbers_of,
+    state_and_errors,
     state_scales,
 )
 
@@ -308,23 +308,8 @@ def vector_field(p: dict, beams: list):
 
     nu = sum(b.n_modes for b in beams)
     scales = state_scales(p, nu)
-    tau = ca.SX.sym("tau")
-    zs = ca.SX.sym("z", scales.size)
-    y = zs * ca.DM(scales)
-    cut = np.cumsum([0, 3, 4, nu, 3, 3, nu, 3, 4, 3, 3, 3])
-    (r, q, eta, v, omega, eta_dot, r_ref, q_ref, v_ref, w_ref, _) = (
-        y[cut[i] : cut[i + 1]] for i in range(len(cut) - 1)
-    )
-    # Errors: each body's attitude relative to its own orbital frame.
-    c_nb, c_nb_ref = quaternion_matrix(q), quaternion_matrix(q_ref)
-    frame = orbital_frame_and_rate()
-    c_ne, w_e = frame(r, v)
-    c_ne_ref, w_e_ref = frame(r_ref, v_ref)
-    c_err = ca.mtimes([c_nb_ref.T, c_ne_ref, c_ne.T, c_nb])  # B to Bref axes
-    phi = rotation_log(c_err)
-    rate_error = (omega - ca.mtimes(c_nb.T, w_e)) - ca.mtimes(
-        c_err.T, w_ref - ca.mtimes(c_nb_ref.T, w_e_ref)
-    )
+    tau, zs, parts, phi, rate_error = state_and_errors(scales, nu)
+    r, q, eta, v, omega, eta_dot, r_ref, q_ref, v_ref, w_ref = parts
     # The reference torque, the hub's feedback and each actuated tip's own loop.
     if p["reference"] == "design":
         inertia = design_inertia(p, beams, masses)
@@ -356,41 +341,10 @@ def vector_field(p: dict, beams: list):
     acc = flexible(r, q, eta, v, omega, eta_dot, torque, force, params)
     acc_ref = rigid(r_ref, q_ref, v_ref, w_ref, t_rb, params)
     omegas = ca.vertcat(*[s.omega for fam in families for s in fam if s is not None])
-    t_cost = torque - t_rb if p["control_cost"] == "feedback" else torque
     arm_force = ca.DM(levers) * force if sensor_rows else ca.SX(0, 1)
-    costs = ca.vertcat(
-        ca.dot(eta_dot, eta_dot) + ca.dot(omegas * eta, omegas * eta),
-        ca.dot(t_cost, t_cost) + ca.dot(arm_force, arm_force),
-        ca.dot(phi, phi) + ca.dot(rate_error, rate_error),
-    )
-    rates = ca.vertcat(
-        v,
-        quaternion_rate(q, omega),
-        eta_dot,
-        _gravity(p["mu"], r) + acc[0:3],
-        acc[3:6],
-        acc[6:],
-        v_ref,
-        quaternion_rate(q_ref, w_ref),
-        _gravity(p["mu"], r_ref) + acc_ref[0:3],
-        acc_ref[3:6],
-        costs,
-    )
-    dae = {"x": zs, "p": params, "t": tau, "ode": duration * rates / ca.DM(scales)}
-    diagnostics = ca.Function(
-        "diagnostics",
-        [zs, params, tau],
-        [rates, phi, rate_error, torque, t_rb, force, costs],
-        ["z", "p", "tau"],
-        ["rates", "phi", "rate_error", "T", "T_rb", "F", "integrands"],
-    )
-    return dae, scales, diagnostics
-
-
-_CVODES_METHODS = {
-    "adams": {"linear_multistep_method": "adams", "nonlinear_solver_iteration": "functional"},
-    "bdf": {"linear_multistep_method": "bdf", "nonlinear_solver_iteration": "newton"},
-}
+    controls = (torque, t_rb, force, ca.dot(arm_force, arm_force))
+    symbols, errors = (zs, params, tau, duration), (phi, rate_error)
+    return closed_loop_ode(p, symbols, scales, parts, errors, controls, (acc, acc_ref), omegas)
 
 
 class CasadiAppendagePeer:
@@ -414,12 +368,7 @@ class CasadiAppendagePeer:
         atol: float | None = None,
         max_num_steps: int = 200_000,
     ):
-        if method not in _CVODES_METHODS:
-            raise ValueError(f"method must be one of {list(_CVODES_METHODS)}, got {method!r}.")
-        if not p["geometric_stiffening"]:
-            raise ValueError(
-                "The CasADi peer models geometric stiffening; use numbers that keep it."
-            )
+        opts = cvodes_options(p, method, rtol, atol, max_num_steps)
         self.p = p
         self.beams = [_Beam(p, a, i) for i, a in enumerate(p["appendages"])]
         self.area_sets: dict[str, tuple[int, int]] = {}  # name -> (start, n_sections)
@@ -433,25 +382,7 @@ class CasadiAppendagePeer:
         self.n_design = self.n_sections + N_GAINS
         self.n_modes = sum(b.n_modes for b in self.beams)
         dae, self.scales, self.diagnostics = vector_field(p, self.beams)
-        t_m, t_f = p["slew_time"], p["t_final"]
-        a = 4 * p["slew_angle"] / t_m**2
-        half = 0.5 * t_m
-        # (duration, alpha, rate at the start, change of the rate over the piece)
-        self.pieces = [(half, a, 0.0, a * half), (half, -a, a * half, -a * half)]
-        if t_f > t_m:
-            self.pieces.append((t_f - t_m, 0.0, 0.0, 0.0))
-        opts = {
-            "abstol": p["atol"] if atol is None else atol,
-            "reltol": p["rtol"] if rtol is None else rtol,
-            "max_num_steps": max_num_steps,
-            **_CVODES_METHODS[method],
-        }
-        self._integrator = ca.integrator("cvodes", "cvodes", dae, 0.0, 1.0, opts)
-        gamma = ca.MX.sym("gamma", self.n_design)
-        j, zf = self.objective(gamma, final_state=True)
-        self.cost = ca.Function("J", [gamma], [j])
-        self.final_state = ca.Function("final_state", [gamma], [zf * ca.DM(self.scales)])
-        self.value_and_grad = ca.Function("J_grad", [gamma], [j, ca.gradient(j, gamma)])
+        compile_peer(self, dae, opts)
 
     def areas(self, gamma) -> list:
         """Each appendage's section areas in gamma."""
@@ -473,32 +404,15 @@ class CasadiAppendagePeer:
         """The scaled state at t = 0: A* on the circular orbit at R0 N1 (E(0) = N), attitude
         (roll0, pitch0, theta0) 3-2-1 relative to E, body rates relative to E plus E's own,
         each appendage's eta0, eta_rate0 in turn."""
-        p = self.p
-        r0 = p["orbit_radius"]
-        n0 = math.sqrt(p["mu"] / r0**3)
-        c_eb = euler321_matrix(p["roll0"], p["pitch0"], p["theta0"])
-        q0 = quaternion_of_matrix(c_eb)
-        omega0 = c_eb.T @ np.array([0.0, 0.0, n0]) + np.array(
-            [p["roll_rate0"], p["pitch_rate0"], p["theta_rate0"]]
-        )
-        r, v = [r0, 0.0, 0.0], [0.0, r0 * n0, 0.0]
         eta = [e for b in self.beams for e in b.eta0]
         eta_dot = [e for b in self.beams for e in b.eta_rate0]
-        body = [*r, *q0, *eta, *v, *omega0, *eta_dot]
-        reference = [*r, *q0, *v, *omega0]
-        return np.array(body + reference + [0.0, 0.0, 0.0]) / self.scales
+        return initial_state(self.p, eta, eta_dot, self.scales)
 
     def objective(self, gamma, final_state: bool = False):
         """J as a CasADi MX expression of `gamma` `(n_design,)` (and the scaled final state
         with `final_state`)."""
-        p = self.p
         beam, gains = self.beam_parameters(gamma), gamma[self.n_sections :]
-        z = ca.DM(self.initial_state())
-        for length, alpha, rate0, change in self.pieces:
-            piece = ca.vertcat(beam, gains, alpha, rate0, change, length)
-            z = self._integrator(x0=z, p=piece)["xf"]
-        integrals = z[-3:] * ca.DM(self.scales[-3:])
-        j = p["mass_weight"] * self.structural_mass(gamma) + 0.5 * (
-            p["w_q"] * integrals[0] + p["w_r"] * integrals[1] + p["w_s"] * integrals[2]
-        )
+        z0 = self.initial_state()
+        mass = self.structural_mass(gamma)
+        j, z = flown_cost(self.p, self._integrator, z0, self.scales, beam, gains, mass)
         return (j, z) if final_state else j

@@ -388,23 +388,8 @@ def vector_field(p: dict, nv: int, nw: int, x_points: np.ndarray):
 
     nu = nv + nw
     scales = state_scales(p, nu)
-    tau = ca.SX.sym("tau")
-    zs = ca.SX.sym("z", scales.size)
-    y = zs * ca.DM(scales)
-    cut = np.cumsum([0, 3, 4, nu, 3, 3, nu, 3, 4, 3, 3, 3])
-    (r, q, eta, v, omega, eta_dot, r_ref, q_ref, v_ref, w_ref, _) = (
-        y[cut[i] : cut[i + 1]] for i in range(len(cut) - 1)
-    )
-    # Errors: each body's attitude relative to its own orbital frame.
-    c_nb, c_nb_ref = quaternion_matrix(q), quaternion_matrix(q_ref)
-    frame = orbital_frame_and_rate()
-    c_ne, w_e = frame(r, v)
-    c_ne_ref, w_e_ref = frame(r_ref, v_ref)
-    c_err = ca.mtimes([c_nb_ref.T, c_ne_ref, c_ne.T, c_nb])  # C_EBref^T C_EB: B to Bref axes
-    phi = rotation_log(c_err)
-    rate_error = (omega - ca.mtimes(c_nb.T, w_e)) - ca.mtimes(
-        c_err.T, w_ref - ca.mtimes(c_nb_ref.T, w_e_ref)
-    )
+    tau, zs, parts, phi, rate_error = state_and_errors(scales, nu)
+    r, q, eta, v, omega, eta_dot, r_ref, q_ref, v_ref, w_ref = parts
     # The reference torque and the feedback.
     inertia = reference_inertia(p)
     k = np.asarray(p["slew_axis"], dtype=float)
@@ -421,11 +406,49 @@ def vector_field(p: dict, nv: int, nw: int, x_points: np.ndarray):
     acc = flexible(r, q, eta, v, omega, eta_dot, torque, force, params)
     acc_ref = rigid(r_ref, q_ref, v_ref, w_ref, t_rb, params)
     omegas = ca.vertcat(beam_v.omega, beam_w.omega)
-    t_cost = torque - t_rb if p["control_cost"] == "feedback" else torque
     lever = p["hub_radius"] + p["beam_length"]
+    controls = (torque, t_rb, force, lever**2 * ca.dot(force, force))
+    symbols, errors = (zs, params, tau, duration), (phi, rate_error)
+    return closed_loop_ode(p, symbols, scales, parts, errors, controls, (acc, acc_ref), omegas)
+
+
+def state_and_errors(scales: np.ndarray, nu: int):
+    """The scaled state's symbols and its parts, and the attitude errors of the body
+    relative to the rigid reference, each relative to its own orbital frame: `(tau, zs,
+    (r, q, eta, v, omega, eta_dot, r_ref, q_ref, v_ref, w_ref), phi, rate_error)`."""
+    tau = ca.SX.sym("tau")
+    zs = ca.SX.sym("z", scales.size)
+    y = zs * ca.DM(scales)
+    cut = np.cumsum([0, 3, 4, nu, 3, 3, nu, 3, 4, 3, 3, 3])
+    parts = tuple(y[cut[i] : cut[i + 1]] for i in range(len(cut) - 2))  # the integrals last
+    r, q, _, v, omega, _, r_ref, q_ref, v_ref, w_ref = parts
+    c_nb, c_nb_ref = quaternion_matrix(q), quaternion_matrix(q_ref)
+    frame = orbital_frame_and_rate()
+    c_ne, w_e = frame(r, v)
+    c_ne_ref, w_e_ref = frame(r_ref, v_ref)
+    c_err = ca.mtimes([c_nb_ref.T, c_ne_ref, c_ne.T, c_nb])  # C_EBref^T C_EB: B to Bref axes
+    phi = rotation_log(c_err)
+    rate_error = (omega - ca.mtimes(c_nb.T, w_e)) - ca.mtimes(
+        c_err.T, w_ref - ca.mtimes(c_nb_ref.T, w_e_ref)
+    )
+    return tau, zs, parts, phi, rate_error
+
+
+def closed_loop_ode(p, symbols, scales, parts, errors, controls, accelerations, omegas):
+    """`(dae, scales, diagnostics)` of the closed loop: the state rates of `parts` (as
+    `state_and_errors` splits them) with the hub and reference `accelerations` `(acc,
+    acc_ref)`, and the integrands of J's Q, R, S. `symbols`: `(zs, params, tau,
+    duration)`; `errors`: `(phi, rate_error)`; `controls`: `(T, T_rb, F, the tip forces'
+    share of R, that is sum (lever F)^2)`; `omegas`: the modes' frequencies, rad/s."""
+    zs, params, tau, duration = symbols
+    r, q, eta, v, omega, eta_dot, r_ref, q_ref, v_ref, w_ref = parts
+    phi, rate_error = errors
+    torque, t_rb, force, force_cost = controls
+    acc, acc_ref = accelerations
+    t_cost = torque - t_rb if p["control_cost"] == "feedback" else torque
     costs = ca.vertcat(
         ca.dot(eta_dot, eta_dot) + ca.dot(omegas * eta, omegas * eta),
-        ca.dot(t_cost, t_cost) + lever**2 * ca.dot(force, force),
+        ca.dot(t_cost, t_cost) + force_cost,
         ca.dot(phi, phi) + ca.dot(rate_error, rate_error),
     )
     rates = ca.vertcat(
@@ -452,10 +475,83 @@ def vector_field(p: dict, nv: int, nw: int, x_points: np.ndarray):
     return dae, scales, diagnostics
 
 
+def slew_pieces(p: dict) -> list[tuple[float, float, float, float]]:
+    """The bang-bang reference's pieces, each `(duration, alpha, rate at its start, change
+    of the rate over it)` (s, rad/s^2, rad/s, rad/s): accelerating, braking, coasting
+    (when t_final > slew_time)."""
+    t_m, t_f = p["slew_time"], p["t_final"]
+    a = 4 * p["slew_angle"] / t_m**2
+    half = 0.5 * t_m
+    pieces = [(half, a, 0.0, a * half), (half, -a, a * half, -a * half)]
+    if t_f > t_m:
+        pieces.append((t_f - t_m, 0.0, 0.0, 0.0))
+    return pieces
+
+
 _CVODES_METHODS = {
     "adams": {"linear_multistep_method": "adams", "nonlinear_solver_iteration": "functional"},
     "bdf": {"linear_multistep_method": "bdf", "nonlinear_solver_iteration": "newton"},
 }
+
+
+def cvodes_options(p: dict, method: str, rtol, atol, max_num_steps: int) -> dict:
+    """CVODES's options over one piece: `method` `"adams"` or `"bdf"`, the tolerances
+    `p`'s where `rtol`, `atol` are None. **Raises** `ValueError` for another method, or
+    for numbers `p` without geometric stiffening (the peers always model it)."""
+    if method not in _CVODES_METHODS:
+        raise ValueError(f"method must be one of {list(_CVODES_METHODS)}, got {method!r}.")
+    if not p["geometric_stiffening"]:
+        raise ValueError("The CasADi peer models geometric stiffening; use numbers that keep it.")
+    return {
+        "abstol": p["atol"] if atol is None else atol,
+        "reltol": p["rtol"] if rtol is None else rtol,
+        "max_num_steps": max_num_steps,
+        **_CVODES_METHODS[method],
+    }
+
+
+def compile_peer(peer, dae, opts: dict) -> None:
+    """Give `peer` (with `n_design`, `scales` and `objective`) its CVODES integrator over
+    one piece, `_integrator`, and its functions of gamma: `cost` (J), `final_state` (the
+    unscaled state at t_final) and `value_and_grad` (J and dJ/dgamma by CVODES's adjoint
+    sensitivities)."""
+    peer._integrator = ca.integrator("cvodes", "cvodes", dae, 0.0, 1.0, opts)
+    gamma = ca.MX.sym("gamma", peer.n_design)
+    j, zf = peer.objective(gamma, final_state=True)
+    peer.cost = ca.Function("J", [gamma], [j])
+    peer.final_state = ca.Function("final_state", [gamma], [zf * ca.DM(peer.scales)])
+    peer.value_and_grad = ca.Function("J_grad", [gamma], [j, ca.gradient(j, gamma)])
+
+
+def initial_state(p: dict, eta, eta_dot, scales: np.ndarray) -> np.ndarray:
+    """The scaled state at t = 0: A* on the circular orbit at R0 N1 (E(0) = N), attitude
+    (roll0, pitch0, theta0) 3-2-1 relative to E, body rates relative to E plus E's own,
+    the modes at `eta`, `eta_dot`."""
+    r0 = p["orbit_radius"]
+    n0 = math.sqrt(p["mu"] / r0**3)
+    c_eb = euler321_matrix(p["roll0"], p["pitch0"], p["theta0"])
+    q0 = quaternion_of_matrix(c_eb)
+    omega0 = c_eb.T @ np.array([0.0, 0.0, n0]) + np.array(
+        [p["roll_rate0"], p["pitch_rate0"], p["theta_rate0"]]
+    )
+    r, v = [r0, 0.0, 0.0], [0.0, r0 * n0, 0.0]
+    body = [*r, *q0, *eta, *v, *omega0, *eta_dot]
+    reference = [*r, *q0, *v, *omega0]
+    return np.array(body + reference + [0.0, 0.0, 0.0]) / scales
+
+
+def flown_cost(p: dict, integrator, z0, scales, parameters, gains, structural_mass):
+    """`(J, the scaled final state)` as MX expressions: the pieces flown in turn from the
+    scaled state `z0` with the beam `parameters` and `gains`, then J = mass_weight *
+    `structural_mass` + 1/2 (w_Q Q + w_R R + w_S S)."""
+    z = ca.DM(z0)
+    for length, alpha, rate0, change in slew_pieces(p):
+        z = integrator(x0=z, p=ca.vertcat(parameters, gains, alpha, rate0, change, length))["xf"]
+    integrals = z[-3:] * ca.DM(scales[-3:])
+    j = p["mass_weight"] * structural_mass + 0.5 * (
+        p["w_q"] * integrals[0] + p["w_r"] * integrals[1] + p["w_s"] * integrals[2]
+    )
+    return j, z
 
 
 class CasadiSpatialPeer:
@@ -477,12 +573,7 @@ class CasadiSpatialPeer:
         atol: float | None = None,
         max_num_steps: int = 200_000,
     ):
-        if method not in _CVODES_METHODS:
-            raise ValueError(f"method must be one of {list(_CVODES_METHODS)}, got {method!r}.")
-        if not p["geometric_stiffening"]:
-            raise ValueError(
-                "The CasADi peer models geometric stiffening; use numbers that keep it."
-            )
+        opts = cvodes_options(p, method, rtol, atol, max_num_steps)
         self.p = p
         self.fea_v = BeamFEA(p)
         self.fea_w = BeamFEA(
@@ -500,25 +591,7 @@ class CasadiSpatialPeer:
         self.points_w, _ = point_data(p, self.fea_w)
         dae, self.scales, self.diagnostics = vector_field(p, self.nv, self.nw, x_points)
         self.x_points = x_points
-        t_m, t_f = p["slew_time"], p["t_final"]
-        a = 4 * p["slew_angle"] / t_m**2
-        half = 0.5 * t_m
-        # (duration, alpha, rate at the start, change of the rate over the piece)
-        self.pieces = [(half, a, 0.0, a * half), (half, -a, a * half, -a * half)]
-        if t_f > t_m:
-            self.pieces.append((t_f - t_m, 0.0, 0.0, 0.0))
-        opts = {
-            "abstol": p["atol"] if atol is None else atol,
-            "reltol": p["rtol"] if rtol is None else rtol,
-            "max_num_steps": max_num_steps,
-            **_CVODES_METHODS[method],
-        }
-        self._integrator = ca.integrator("cvodes", "cvodes", dae, 0.0, 1.0, opts)
-        gamma = ca.MX.sym("gamma", self.n_design)
-        j, zf = self.objective(gamma, final_state=True)
-        self.cost = ca.Function("J", [gamma], [j])
-        self.final_state = ca.Function("final_state", [gamma], [zf * ca.DM(self.scales)])
-        self.value_and_grad = ca.Function("J_grad", [gamma], [j, ca.gradient(j, gamma)])
+        compile_peer(self, dae, opts)
         self._forward = None
 
     def forward_gradient(self, gamma):
@@ -532,22 +605,10 @@ class CasadiSpatialPeer:
         return self._forward(gamma)
 
     def initial_state(self) -> np.ndarray:
-        """The scaled state at t = 0: A* on the circular orbit at R0 N1 (E(0) = N), attitude
-        (roll0, pitch0, theta0) 3-2-1 relative to E, body rates relative to E plus E's own."""
+        """The scaled state at t = 0 (`initial_state`), the beam at eta0, eta_rate0."""
         p = self.p
-        r0 = p["orbit_radius"]
-        n0 = math.sqrt(p["mu"] / r0**3)
-        c_eb = euler321_matrix(p["roll0"], p["pitch0"], p["theta0"])
-        q0 = quaternion_of_matrix(c_eb)
-        omega0 = c_eb.T @ np.array([0.0, 0.0, n0]) + np.array(
-            [p["roll_rate0"], p["pitch_rate0"], p["theta_rate0"]]
-        )
-        r, v = [r0, 0.0, 0.0], [0.0, r0 * n0, 0.0]
-        eta = [*p["eta0"], *p["eta0_out"]]
-        eta_dot = [*p["eta_rate0"], *p["eta_rate0_out"]]
-        body = [*r, *q0, *eta, *v, *omega0, *eta_dot]
-        reference = [*r, *q0, *v, *omega0]
-        return np.array(body + reference + [0.0, 0.0, 0.0]) / self.scales
+        eta, eta_dot = [*p["eta0"], *p["eta0_out"]], [*p["eta_rate0"], *p["eta_rate0_out"]]
+        return initial_state(p, eta, eta_dot, self.scales)
 
     def beam_parameters(self, xi):
         """The ODE's beam parameters [beam_v, beam_w] of areas xi (MX or numbers)."""
@@ -558,15 +619,9 @@ class CasadiSpatialPeer:
         state with `final_state`)."""
         p, n = self.p, self.n_sections
         xi, gains = gamma[:n], gamma[n:]
-        beam = self.beam_parameters(xi)
-        z = ca.DM(self.initial_state())
-        for length, alpha, rate0, change in self.pieces:
-            z = self._integrator(x0=z, p=ca.vertcat(beam, gains, alpha, rate0, change, length))[
-                "xf"
-            ]
-        integrals = z[-3:] * ca.DM(self.scales[-3:])
         beam_mass = p["density"] * p["area_ref"] * p["beam_length"] / n * ca.sum1(xi)
-        j = p["mass_weight"] * beam_mass + 0.5 * (
-            p["w_q"] * integrals[0] + p["w_r"] * integrals[1] + p["w_s"] * integrals[2]
+        z0 = self.initial_state()
+        j, z = flown_cost(
+            p, self._integrator, z0, self.scales, self.beam_parameters(xi), gains, beam_mass
         )
         return (j, z) if final_state else j
