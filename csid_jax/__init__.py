@@ -120,6 +120,7 @@ from ._scenario._design_file import SavedDesign as SavedDesign
 from ._scenario._design_file import load_design as load_design
 from ._scenario._design_file import save_design as save_design
 from ._scenario._scenario import EARTH_RADIUS as EARTH_RADIUS
+from ._scenario._scenario import FIELD_UNITS as FIELD_UNITS
 from ._scenario._scenario import SOLVERS as SOLVERS
 from ._scenario._scenario import Scenario as Scenario
 from ._scenario._scenario import initial_design as initial_design

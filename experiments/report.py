@@ -238,35 +238,7 @@ def _failures(failed: dict) -> list[str]:
 
 # Every field's unit, both models ("" for a dimensionless or static one); the angles
 # (rad) are also given in degrees.
-_UNITS = {
-    "mu": "m^3/s^2",
-    "orbit_radius": "m",
-    "hub_mass": "kg",
-    "hub_inertia": "kg m^2",
-    "hub_radius": "m",
-    "beam_length": "m",
-    "area_ref": "m^2",
-    "density": "kg/m^3",
-    "youngs_modulus": "Pa",
-    "inertia_ref": "m^4",
-    "theta0": "rad",
-    "theta_rate0": "rad/s",
-    "eta0": "m kg^(1/2)",
-    "eta_rate0": "m kg^(1/2)/s",
-    "slew_angle": "rad",
-    "slew_time": "s",
-    "t_final": "s",
-    "mass_weight": "1/kg",
-    "hub_inertia_1": "kg m^2",
-    "hub_inertia_2": "kg m^2",
-    "roll0": "rad",
-    "pitch0": "rad",
-    "roll_rate0": "rad/s",
-    "pitch_rate0": "rad/s",
-    "slew_axis": "hub axes (a1, a2, a3), normalised",
-    "eta0_out": "m kg^(1/2)",
-    "eta_rate0_out": "m kg^(1/2)/s",
-}
+_UNITS = {**cj.FIELD_UNITS, "slew_axis": "hub axes (a1, a2, a3), normalised"}
 _ANGLES = ("theta0", "slew_angle", "roll0", "pitch0")
 _MODELS = {
     "planar": "csid_jax.Scenario, the planar model",

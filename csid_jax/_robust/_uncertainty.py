@@ -19,38 +19,13 @@ from scipy import stats
 from scipy.stats import qmc
 
 from .._model import model_names
-from .._scenario._scenario import _FLOATS, EARTH_RADIUS, Scenario, _is_concrete
+from .._scenario._scenario import _FLOATS, EARTH_RADIUS, FIELD_UNITS, Scenario, _is_concrete
 from .._scenario._scenario_file import read_toml
 
 DISTRIBUTIONS = ("normal", "uniform", "lognormal")
 SAMPLING = ("sobol", "lhs", "random")
 # The rules of the scalar floats a distribution may vary, and the least value each allows.
 _LOWER = {"positive": 0.0, "non-negative": 0.0, "finite": -math.inf, "poisson": -1.0}
-# The SI unit of each scalar float, for messages and summaries (absent: dimensionless).
-_UNITS = {
-    "mu": "m^3/s^2",
-    "orbit_radius": "m",
-    "hub_mass": "kg",
-    "hub_inertia": "kg m^2",
-    "hub_radius": "m",
-    "beam_length": "m",
-    "area_ref": "m^2",
-    "density": "kg/m^3",
-    "youngs_modulus": "Pa",
-    "inertia_ref": "m^4",
-    "theta0": "rad",
-    "theta_rate0": "rad/s",
-    "slew_angle": "rad",
-    "slew_time": "s",
-    "t_final": "s",
-    "mass_weight": "1/kg",
-    "hub_inertia_1": "kg m^2",
-    "hub_inertia_2": "kg m^2",
-    "roll0": "rad",
-    "pitch0": "rad",
-    "roll_rate0": "rad/s",
-    "pitch_rate0": "rad/s",
-}
 # The widest lognormal spread (std of ln(value)) taken: at 2 the 1st and 99th percentiles
 # of the factor exp(spread Z) are 1/105 and 105 times the median (see `Uncertain`).
 _MAX_LOG_SPREAD = 2.0
@@ -59,7 +34,7 @@ _Z99 = float(stats.norm.ppf(0.99))  # 2.326
 
 def _quantity(name: str, value: float) -> str:
     """`value` with `name`'s SI unit."""
-    return f"{value:.6g} {_UNITS.get(name, '')}".rstrip()
+    return f"{value:.6g} {FIELD_UNITS.get(name, '')}".rstrip()
 
 
 def _exp_text(x: float) -> str:
@@ -269,7 +244,10 @@ class Uncertainty:
         ]
         return "\n".join(
             [f"Uncertainty: {n} field{'s' * (n != 1)}, {dependence}"]
-            + [f"  {name}: {u.describe(_UNITS.get(name, ''))}" for name, u in self.fields.items()]
+            + [
+                f"  {name}: {u.describe(FIELD_UNITS.get(name, ''))}"
+                for name, u in self.fields.items()
+            ]
             + ([f"  correlation: {', '.join(pairs)}"] if pairs else [])
         )
 

@@ -29,6 +29,41 @@ EARTH_RADIUS = 6_378_137.0
 `Scenario.altitude` measure the orbit from it. The nominal orbit radius, 6 778 137 m, is a
 400 km orbit."""
 
+FIELD_UNITS: Mapping[str, str] = MappingProxyType(
+    {
+        "mu": "m^3/s^2",
+        "orbit_radius": "m",
+        "hub_mass": "kg",
+        "hub_inertia": "kg m^2",
+        "hub_radius": "m",
+        "beam_length": "m",
+        "area_ref": "m^2",
+        "density": "kg/m^3",
+        "youngs_modulus": "Pa",
+        "inertia_ref": "m^4",
+        "theta0": "rad",
+        "theta_rate0": "rad/s",
+        "eta0": "m kg^(1/2)",
+        "eta_rate0": "m kg^(1/2)/s",
+        "slew_angle": "rad",
+        "slew_time": "s",
+        "t_final": "s",
+        "mass_weight": "1/kg",
+        "hub_inertia_1": "kg m^2",
+        "hub_inertia_2": "kg m^2",
+        "roll0": "rad",
+        "pitch0": "rad",
+        "roll_rate0": "rad/s",
+        "pitch_rate0": "rad/s",
+        "eta0_out": "m kg^(1/2)",
+        "eta_rate0_out": "m kg^(1/2)/s",
+    }
+)
+"""The SI unit of each dimensional float field of [`csid_jax.Scenario`][] and
+[`csid_jax.SpatialScenario`][], by name (read-only). Not listed: J's weights and the
+tolerances (their units follow the terms and states they weight), ratios, and fields that
+are not floats. The uncertainty summaries and the sweep's report print these."""
+
 SOLVERS: Mapping[str, type[diffrax.AbstractSolver]] = MappingProxyType(
     {"dopri8": diffrax.Dopri8, "tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5}
 )
