@@ -289,10 +289,13 @@ def test_own_spacecraft_through_the_sweep_and_through_the_api_is_the_same_proble
         assert swept.run.labels["base_scenario"][w] == swept.run.scenario[w]
     assert swept.final["J0"] == pytest.approx(111.73, rel=1e-9)
     assert swept.run.scenario["reference"] == "design"
-    # The same run (the worker runs XLA with configure_cpu's flags, this process without:
-    # the last digits of z differ).
+    # The same run, compiled apart (the sweep's worker and this process): round-off moves
+    # the last digits of z, and a step that one solve accepts at the error threshold and
+    # the other rejects then moves J by up to the solver's tolerance, rtol = atol = 1e-7
+    # (a CI run measured 1.3e-9 at the second iteration). Another problem moves J by far
+    # more (the start gains or weights: 1e-3 and above).
     np.testing.assert_allclose(
-        [h["f"] for h in swept.record["history"]], [h["f"] for h in record["history"]], rtol=1e-9
+        [h["f"] for h in swept.record["history"]], [h["f"] for h in record["history"]], rtol=1e-7
     )
     np.testing.assert_allclose(
         swept.record["state"]["z"], record["state"]["z"], rtol=1e-7, atol=1e-12
