@@ -23,6 +23,21 @@ def central_difference(f, x, i, rel_step=1e-5):
 SHORT_MANOEUVRE = dict(n_modes=2, t_final=40.0, slew_time=30.0)
 
 
+# The protocol battery's 3-D toy (tests/test_protocol.py): 3 sections of one element, 2
+# modes a plane, an 8 s manoeuvre about a non-principal axis.
+TOY_3D = dict(
+    n_sections=3,
+    elements_per_section=1,
+    n_modes=2,
+    n_modes_out=2,
+    t_final=8.0,
+    slew_time=6.0,
+    slew_axis=(0.2, 0.3, 1.0),
+)
+# The same with a hub of unequal inertias, for the appendage tests and their CasADi peer.
+SMALL_3D = TOY_3D | dict(hub_inertia_1=110.0, hub_inertia_2=120.0)
+
+
 def run_study(study, folder, plan, scenario=None):
     """Run `study` (`experiments.studies.<name>`) under `plan` (the tests' reduced
     `study.Plan`) for `scenario` (default the paper's spacecraft) on a one-worker Dask

@@ -23,7 +23,7 @@ from jaxtyping import Array, Float
 
 import csid_jax as cj
 
-from .helpers import central_difference
+from .helpers import TOY_3D, central_difference
 
 
 class RigidScenario(cj.Scenario):
@@ -245,29 +245,15 @@ TOYS = {
     "planar": cj.Scenario(
         n_sections=3, elements_per_section=1, n_modes=2, t_final=8.0, slew_time=6.0
     ),
-    "spatial": cj.SpatialScenario(
-        n_sections=3,
-        elements_per_section=1,
-        n_modes=2,
-        n_modes_out=2,
-        t_final=8.0,
-        slew_time=6.0,
-        slew_axis=(0.2, 0.3, 1.0),
-    ),  # fmt: skip
+    "spatial": cj.SpatialScenario(**TOY_3D),  # tests/helpers.py
     "rigid": SCENARIO,
     "appendages": cj.AppendageScenario(
         (
             cj.Appendage("wing+", mount=(0.0, 1.0, 0.0), axis=(0.0, 1.0, 0.0), areas="wings"),
             cj.Appendage("wing-", mount=(0.0, -1.0, 0.0), axis=(0.0, -1.0, 0.0), areas="wings"),
         ),
-        n_sections=3,
-        elements_per_section=1,
-        n_modes=2,
-        n_modes_out=2,
-        t_final=8.0,
-        slew_time=6.0,
-        slew_axis=(0.2, 0.3, 1.0),
-    ),  # fmt: skip (two mirrored wings sharing one set of 3 areas)
+        **TOY_3D,
+    ),  # two mirrored wings sharing one set of 3 areas
 }
 
 
