@@ -25,6 +25,7 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 import csid_jax as cj
 
@@ -171,13 +172,60 @@ def appendage_scenario(count: int) -> cj.AppendageScenario:
     return cj.AppendageScenario(appendages, slew_axis=jnp.array([0.3, -0.5, 1.0]))
 
 
+APPENDAGE_TIP_RATE_GAIN = 0.045
+"""G4 (N s/m) of `appendage_design`: within the bound N G4 l^2 / 4 <= G2 for N = 3 tip-rate
+loops of arm l = r + L = 21 m and the paper's G2 = 15 N m s/rad (docs/appendages.md,
+"Several tip actuators")."""
+
+
+def appendage_design(gamma) -> jnp.ndarray:
+    """The design of `measure_appendages`: `gamma`'s areas and hub gains (G1, G2), no tip
+    position feedback (G3 = 0) and G4 = `APPENDAGE_TIP_RATE_GAIN`, so that no flexible mode
+    grows with 1, 2 or 3 tip-actuated copies of the beam (three are barely damped). With
+    the paper's G3, G4 a mode of two and of three copies grows, and the benchmark timed a
+    diverging flight (docs/appendages.md, "Several tip actuators")."""
+    gamma = jnp.asarray(gamma)
+    return gamma.at[-2:].set(jnp.array([0.0, APPENDAGE_TIP_RATE_GAIN]))
+
+
+def flexible_eigenvalues(gamma, scenario: cj.Scenario) -> np.ndarray:
+    """Eigenvalues (1/s) of the closed loop's Jacobian at its initial state, those with
+    |lambda| > 0.1 rad/s: the flexible modes and the quaternions' norm (-0.2 1/s, each
+    pulled back to 1 at 0.1 1/s), not the orbit's nor the rigid attitude loop's
+    (sqrt(G1 / I), about 0.03-0.05 rad/s on the paper's spacecraft)."""
+    field = cj.closed_loop(gamma, scenario)
+    y0 = cj.initial_state(scenario)
+    eigenvalues = np.linalg.eigvals(np.asarray(jax.jacfwd(lambda y: field(0.0, y, None))(y0)))
+    return eigenvalues[np.abs(eigenvalues) > 0.1]
+
+
+def least_damping(gamma, scenario: cj.Scenario) -> tuple[float, float]:
+    """`(zeta, |lambda| rad/s)` of the least damped of `flexible_eigenvalues`; zeta < 0
+    is a growing mode."""
+    eigenvalues = flexible_eigenvalues(gamma, scenario)
+    zeta = -eigenvalues.real / np.abs(eigenvalues)
+    least = int(np.argmin(zeta))
+    return float(zeta[least]), float(np.abs(eigenvalues[least]))
+
+
 def measure_appendages(gamma, repeats: int, counts=(1, 2, 3)) -> dict:
-    """J and its gradient with 1, 2, 3 appendages (`appendage_scenario`), timed in the
-    same interleaved rounds: `<N>.J_over_one`, `<N>.grad_over_one`, and the cost per step
-    over one appendage's (`<N>.step_over_one`: the vector field's growth, without the
-    change in step count)."""
+    """J and its gradient with 1, 2, 3 appendages (`appendage_scenario`) at
+    `appendage_design(gamma)`, timed in the same interleaved rounds: `<N>.J_over_one`,
+    `<N>.grad_over_one`, the cost per step over one appendage's (`<N>.step_over_one`:
+    the vector field's growth, without the change in step count), and the flight's
+    stability: `<N>.least_damping_ratio` (with its `least_damped_rad_s`) and
+    `<N>.max_tip_m`, the largest tip deflection |(v, w)| over the flight (sampled every
+    0.5 s); the same three with `gamma`'s own tip gains in `<N>.own_tip_gains`."""
+    given, gamma = jnp.asarray(gamma), appendage_design(gamma)
     J = eqx.filter_jit(cj.performance_index)
     steps = eqx.filter_jit(lambda g, s: cj.cost_breakdown(g, s).num_steps)
+    tips = eqx.filter_jit(
+        lambda g, s: jnp.max(
+            jnp.linalg.norm(
+                cj.simulate(g, s, jnp.linspace(0.0, s.t_final, 361)).tip_deflection, axis=-1
+            )
+        )
+    )
     scenarios = {n: appendage_scenario(n) for n in counts}
     out: dict = {str(n): {} for n in counts}
     calls = {}
@@ -187,6 +235,15 @@ def measure_appendages(gamma, repeats: int, counts=(1, 2, 3)) -> dict:
         part["compile_grad_s"] = compile_time(grad, gamma, scenario)
         part["num_steps"] = int(steps(gamma, scenario))
         part["n_modes"] = int(cj.closed_loop(gamma, scenario).flexible.n_modes)
+        part["least_damping_ratio"], part["least_damped_rad_s"] = least_damping(gamma, scenario)
+        part["max_tip_m"] = float(tips(gamma, scenario))
+        # The same flight with the given design's own tip gains (the paper's G3, G4).
+        zeta, frequency = least_damping(given, scenario)
+        part["own_tip_gains"] = {
+            "least_damping_ratio": zeta,
+            "least_damped_rad_s": frequency,
+            "max_tip_m": float(tips(given, scenario)),
+        }
         calls[f"{n}.J_s"] = (J, (gamma, scenario))
         calls[f"{n}.grad_s"] = (grad, (gamma, scenario))
     for name, seconds in best_times(calls, repeats).items():
@@ -590,7 +647,10 @@ def main(argv=None):
                 f"{n} appendage(s), {part['n_modes']} modes: J {part['J_s'] * 1e3:.0f} ms "
                 f"({part['num_steps']} steps), {part['J_over_one']:.2f} of one appendage's "
                 f"(per step {part['step_over_one']:.2f}); gradient {part['grad_s'] * 1e3:.0f} ms, "
-                f"{part['grad_over_one']:.2f} of one's"
+                f"{part['grad_over_one']:.2f} of one's; least damping ratio "
+                f"{part['least_damping_ratio']:.4f} at {part['least_damped_rad_s']:.3f} rad/s, "
+                f"largest tip {part['max_tip_m'] * 100:.2f} cm (with the design's own tip gains: "
+                f"{part['own_tip_gains']['least_damping_ratio']:.4f}, {part['own_tip_gains']['max_tip_m']:.3g} m)"
             )
         three = result["appendages"]["3"]["J_over_one"]
         print(

@@ -19,23 +19,11 @@ import scipy.linalg
 import scipy.optimize
 
 import csid_jax as cj
+from benchmarks.simulation import flexible_eigenvalues
 from csid_jax._scenario._scenario import PAPER_GAINS
 
-from .helpers import central_difference
+from .helpers import SMALL_3D, central_difference
 
-# A small spacecraft (3 sections of one element, 2 modes a plane, an 8 s manoeuvre) about
-# a non-principal axis, with a hub of unequal inertias, in orbit.
-SMALL = dict(
-    n_sections=3,
-    elements_per_section=1,
-    n_modes=2,
-    n_modes_out=2,
-    t_final=8.0,
-    slew_time=6.0,
-    slew_axis=(0.2, 0.3, 1.0),
-    hub_inertia_1=110.0,
-    hub_inertia_2=120.0,
-)
 GAINS = jnp.array([1.5, 15.0, 2.0, 3.0])
 
 
@@ -50,7 +38,7 @@ def test_one_appendage_at_todays_mount_has_todays_vector_field():
     """The default appendage (and the same one given explicitly) is the one-beam 3-D
     model: the same layout and initial state, and the same vector field, bit for bit,
     at states off the equilibrium."""
-    kw = dict(SMALL, eta0=(0.01, 0.0), eta_rate0_out=(0.0, 0.002))
+    kw = dict(SMALL_3D, eta0=(0.01, 0.0), eta_rate0_out=(0.0, 0.002))
     one_beam = cj.SpatialScenario(**kw)
     gamma = _design(one_beam)
     explicit = cj.Appendage(
@@ -63,7 +51,7 @@ def test_one_appendage_at_todays_mount_has_todays_vector_field():
     reference = cj.closed_loop(gamma, one_beam)
     y0 = cj.initial_state(one_beam)
     state = y0 + 1e-3 * cj.state_scales(one_beam) * jnp.sin(1.3 * jnp.arange(y0.shape[0]))
-    for scenario in (cj.AppendageScenario(**kw), cj.AppendageScenario((explicit,), **SMALL)):
+    for scenario in (cj.AppendageScenario(**kw), cj.AppendageScenario((explicit,), **SMALL_3D)):
         assert scenario.design.names[:3] == ("beam.xi_1", "beam.xi_2", "beam.xi_3")
         np.testing.assert_array_equal(cj.initial_state(scenario), y0)
         np.testing.assert_array_equal(cj.state_scales(scenario), cj.state_scales(one_beam))
@@ -77,7 +65,7 @@ def test_one_appendage_at_todays_mount_gives_todays_j_and_gradient():
     """J and its gradient through the solve: the fields are equal bit for bit (above), so
     what differs is XLA's compilation of two programs of different structure (its fusion
     and rounding), which the solve carries to ~1e-12."""
-    kw = dict(SMALL, eta0=(0.01, 0.0), eta_rate0_out=(0.0, 0.002))
+    kw = dict(SMALL_3D, eta0=(0.01, 0.0), eta_rate0_out=(0.0, 0.002))
     one_beam, appendages = cj.SpatialScenario(**kw), cj.AppendageScenario(**kw)
     gamma = _design(one_beam)
     value_and_grad = jax.jit(jax.value_and_grad(cj.performance_index))
@@ -221,7 +209,7 @@ def test_mirrored_wings_slewed_about_the_mirror_axis_stay_mirrored():
     """Two mirrored wings slewed about a3 (no gravity, so nothing breaks the symmetry):
     the hub does not translate, the wings' modal states are equal, and nothing moves out
     of the a1-a2 plane, all to 1e-12."""
-    kw = {k: v for k, v in SMALL.items() if k != "slew_axis"}
+    kw = {k: v for k, v in SMALL_3D.items() if k != "slew_axis"}
     scenario = _mirrored_wings(**kw, mu=0.0, slew_axis=(0.0, 0.0, 1.0))
     gamma = _design(scenario)
     trajectory = cj.simulate(gamma, scenario, jnp.linspace(0.0, 8.0, 17))
@@ -256,7 +244,7 @@ def _three_appendages(**scenario):
 def test_free_flight_conserves_energy_and_angular_momentum():
     """No gravity, no control, every appendage bending in both planes and the hub
     tumbling: energy and angular momentum (about a point 1 m from A*) conserved to 1e-9."""
-    kw = {k: v for k, v in SMALL.items() if k not in ("slew_axis",)}
+    kw = {k: v for k, v in SMALL_3D.items() if k not in ("slew_axis",)}
     scenario = _three_appendages(
         **kw, mu=0.0, orbit_radius=1.0, slew_angle=0.0, theta_rate0=0.02, roll_rate0=0.03,
         rtol=1e-11, atol=1e-11,
@@ -281,14 +269,14 @@ def test_one_appendage_turned_about_the_hub_is_the_same_spacecraft():
     (beam along a1, inertias (J1, J2, J3)) with its hub axes turned by 90 degrees about
     a3: yaw less 90 degrees, the slew axis's components turned, in orbit with exact
     gravity. J is frame-independent, so the two agree."""
-    one_beam = cj.SpatialScenario(**SMALL)
-    k = np.asarray(SMALL["slew_axis"])
+    one_beam = cj.SpatialScenario(**SMALL_3D)
+    k = np.asarray(SMALL_3D["slew_axis"])
     turned = cj.AppendageScenario(
         (cj.Appendage("beam", mount=(0.0, 1.0, 0.0), axis=(0.0, 1.0, 0.0)),),
         **dict(
-            SMALL,
-            hub_inertia_1=SMALL["hub_inertia_2"],
-            hub_inertia_2=SMALL["hub_inertia_1"],
+            SMALL_3D,
+            hub_inertia_1=SMALL_3D["hub_inertia_2"],
+            hub_inertia_2=SMALL_3D["hub_inertia_1"],
             theta0=float(one_beam.theta0) - math.pi / 2,
             slew_axis=(-k[1], k[0], k[2]),
         ),
@@ -302,7 +290,7 @@ def test_gradient_matches_central_differences_and_forward_mode():
     """Appendages of different lengths and materials, a non-principal slew axis, in
     orbit: dJ/dgamma by reverse mode against central differences (1e-5 of its norm) and
     against forward mode along a random direction (1e-9)."""
-    scenario = _three_appendages(**SMALL, rtol=1e-10, atol=1e-10)
+    scenario = _three_appendages(**SMALL_3D, rtol=1e-10, atol=1e-10)
     gamma = _design(scenario)
     j = jax.jit(cj.performance_index)
     reverse = np.asarray(jax.jit(jax.grad(cj.performance_index))(gamma, scenario))
@@ -325,7 +313,7 @@ def test_gradient_matches_central_differences_and_forward_mode():
 
 @pytest.mark.loop
 def test_the_design_layout_names_each_area_set_and_the_mass_sums_them():
-    scenario = _three_appendages(**SMALL)
+    scenario = _three_appendages(**SMALL_3D)
     names = scenario.design.names
     assert names == (
         "wing.xi_1", "wing.xi_2", "wing.xi_3", "panel.xi_1", "panel.xi_2",
@@ -342,7 +330,7 @@ def test_the_design_layout_names_each_area_set_and_the_mass_sums_them():
     np.testing.assert_allclose(float(cj.beam_mass(xi, scenario)), expected, rtol=1e-13)
     field = cj.closed_loop(scenario.design.join(xi, GAINS), scenario)
     np.testing.assert_allclose(float(field.structural_mass()), expected, rtol=1e-12)
-    wings = _mirrored_wings(**SMALL)
+    wings = _mirrored_wings(**SMALL_3D)
     assert wings.design.names[:3] == ("wings.xi_1", "wings.xi_2", "wings.xi_3")
     assert wings.design.size == 3 + 4
     np.testing.assert_allclose(float(cj.beam_mass(np.ones(3), wings)), 2 * rho_a * 20.0, rtol=1e-13)
@@ -537,7 +525,7 @@ def test_an_appendage_follows_the_scenario_fields_it_leaves_out():
     the appendages that leave it out, and not of the one that gives its own."""
     import equinox as eqx
 
-    scenario = _three_appendages(**SMALL)  # the panel gives its density, 1600 kg/m^3
+    scenario = _three_appendages(**SMALL_3D)  # the panel gives its density, 1600 kg/m^3
     assert scenario.appendages[0].density is None and scenario.beams[0].density is not None
     xi = jnp.ones(scenario.design.n_sections)
     denser = eqx.tree_at(lambda s: s.density, scenario, 2.0 * scenario.density)
@@ -555,3 +543,44 @@ def test_an_appendage_follows_the_scenario_fields_it_leaves_out():
     np.testing.assert_allclose(
         float(field.structural_mass()), float(cj.beam_mass(_design(denser)[:8], denser)), rtol=1e-12
     )
+
+
+def test_collocated_tip_loops_on_a_fixed_hub_damp_every_mode():
+    """On a hub of 10^8 kg and 10^8 kg m^2 (it barely moves), each tip-actuated appendage
+    is a clamped beam whose tip force F = -G3 v - G4 dv/dt is collocated with its sensor
+    in both bending planes. The loop is then passive, its power -G4 |dv/dt|^2 (the G3
+    term is a spring to the hub), so every cantilever mode, all of which move the tip, is
+    damped (Balas 1979, "Direct velocity feedback control of large space structures", J.
+    Guidance and Control 2(3)). Two appendages pointing off the hub's axes, one tilted
+    out of the a1-a2 plane, check each one's actuator and sensor directions. Without the
+    tip loop (G3 = G4 = 0) the same modes are undamped. (On a light hub the tip loops
+    need not damp: docs/appendages.md, "Several tip actuators".)"""
+    kw = {k: v for k, v in SMALL_3D.items() if k not in ("hub_inertia_1", "hub_inertia_2")}
+    heavy = dict(hub_mass=100e6, hub_inertia=100e6, hub_inertia_1=110e6, hub_inertia_2=120e6)
+    scenario = cj.AppendageScenario(
+        (
+            cj.Appendage("wing", mount=(0.0, 1.0, 0.1), axis=(0.1, 1.0, 0.0), beam_length=12.0),
+            cj.Appendage(
+                "panel",
+                mount=(0.0, -1.0, 0.0),
+                axis=(0.0, -1.0, 0.2),
+                beam_length=9.0,
+                density=1600.0,
+                youngs_modulus=120e9,
+                n_sections=2,
+            ),
+        ),
+        **kw,
+        **heavy,
+        mu=0.0,
+        slew_angle=0.0,
+    )  # at rest, no gravity: an equilibrium
+    gamma = _design(scenario)
+    damped = flexible_eigenvalues(gamma, scenario)
+    zeta = -damped.real / np.abs(damped)
+    assert np.all(zeta > 0.1), np.sort(zeta)  # measured >= 0.16 (some modes overdamped)
+    undamped = flexible_eigenvalues(gamma.at[-2:].set(0.0), scenario)
+    oscillating = undamped[np.abs(undamped.imag) > 0.1]
+    assert oscillating.size == 2 * 8  # 4 modes an appendage, each a complex pair
+    # Undamped to round-off (measured |Re| <= 1e-13 against |lambda| >= 2 rad/s).
+    assert np.all(np.abs(oscillating.real) <= 1e-8 * np.abs(oscillating)), oscillating

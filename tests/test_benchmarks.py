@@ -38,3 +38,30 @@ def test_accuracy_settings_change_only_the_solver_and_tighten_with_the_tolerance
     (J_loose, n_loose), (J_tight, n_tight) = (_value_and_steps(gamma, s) for s in (loose, tight))
     assert int(n_tight) > int(n_loose)
     assert _relative(J_tight, J_ref) < 0.1 * _relative(J_loose, J_ref)
+
+
+def test_the_appendage_benchmarks_design_and_least_damping():
+    """`appendage_design` replaces the tip gains alone (G3 = 0, G4 the passive bound's),
+    and `least_damping` reads the closed loop's least damped flexible mode: on a hub of
+    10^8 kg at rest one appendage is a clamped beam, undamped without its tip loop (zeta
+    0 to round-off) and damped with it (direct velocity feedback, Balas 1979)."""
+    import jax.numpy as jnp
+
+    import csid_jax as cj
+    from benchmarks.simulation import APPENDAGE_TIP_RATE_GAIN, appendage_design, least_damping
+
+    gamma = cj.initial_design("uniform")
+    design = np.asarray(appendage_design(gamma))
+    np.testing.assert_array_equal(design[:-2], np.asarray(gamma)[:-2])
+    assert design[-2] == 0.0 and design[-1] == APPENDAGE_TIP_RATE_GAIN
+    small = dict(n_sections=3, elements_per_section=1, n_modes=2, n_modes_out=2, mu=0.0)
+    heavy = dict(hub_mass=1e8, hub_inertia=1e8, hub_inertia_1=1e8, hub_inertia_2=1e8)
+    scenario = cj.AppendageScenario(
+        (cj.Appendage("beam", mount=(1.0, 0.0, 0.0), axis=(1.0, 0.0, 0.0)),),
+        **small, **heavy, slew_angle=0.0, t_final=8.0, slew_time=6.0,
+    )  # fmt: skip
+    toy = scenario.design.join(jnp.ones(3), jnp.array([1.5, 15.0, 2.0, 3.0]))
+    zeta, frequency = least_damping(toy, scenario)
+    assert zeta > 0.01 and frequency > 0.1, (zeta, frequency)
+    zeta_open, _ = least_damping(toy.at[-2:].set(0.0), scenario)
+    assert abs(zeta_open) <= 1e-8, zeta_open
