@@ -183,6 +183,30 @@ def rosenbrock(label: str = "CU") -> cj.Problem:
     return cj.Problem(objective, cj.ConstraintSet(label, area_sum=3.0))
 
 
+def vanishing_gain(label: str = "UU") -> cj.Problem:
+    """J = 1/2 |r|^2 with r = (xi - 0.3, ..., 1 + G_1, z_G - 0.2 for the other log-gains):
+    J's infimum lies at G_1 -> 0, where its gradient in z = log G_1 falls as G_1 but the
+    Gauss-Newton curvature (the residual 1 + G_1 is not small) as G_1^2, the pattern of a
+    feedback gain that a design no longer needs (the appendages study's hub and tip
+    gains)."""
+    n = LAYOUT.n_sections
+
+    def residuals(z):
+        return jnp.concatenate([z[:n] - 0.3, 1.0 + jnp.exp(z[n : n + 1]), z[n + 1 :] - 0.2])
+
+    def value(z):
+        r = residuals(z)
+        return 0.5 * r @ r
+
+    @jax.jit
+    def gauss_newton(z):
+        jac = jax.jacfwd(residuals)(z)
+        return jac.T @ jac
+
+    objective = JaxObjective(value, LAYOUT, "vanishing gain", gauss_newton)
+    return cj.Problem(objective, cj.ConstraintSet(label, area_sum=3.0))
+
+
 def rosenbrock_minimum(label: str) -> np.ndarray:
     """(1, 1) for the Rosenbrock pair, 0.3 for the rest, or the lower bound 0.5 of the box
     for the third area."""

@@ -140,6 +140,10 @@ def test_calibrate_weights_refuses_a_scenario_with_nothing_to_calibrate_on(short
         (lambda: cj.ProjectedBFGS(active_tol=-1e-2), "active_tol must be a finite number >= 0"),
         (lambda: cj.ProjectedGaussNewton(damping=np.nan), "ProjectedGaussNewton.damping"),
         (lambda: cj.ProjectedGaussNewton(first_step="0.05"), "ProjectedGaussNewton.first_step"),
+        (
+            lambda: cj.ProjectedGaussNewton(step_limit="trust"),
+            "ProjectedGaussNewton.step_limit must be one of \\('scale', 'levenberg'\\)",
+        ),
     ],
 )
 def test_optimizer_settings_are_checked(make, message):

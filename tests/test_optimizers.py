@@ -231,6 +231,56 @@ def test_gauss_newton_solves_rosenbrock_in_few_iterations(secant):
     assert gn["iteration"] < (bfgs["iteration"] if secant else 10)
 
 
+def test_a_gain_that_j_no_longer_feels_does_not_stall_the_other_variables():
+    # The Gauss-Newton step along log G_1 is -(1 + G_1) / G_1: scaled down as a whole to
+    # max_step, it shrank the areas' exact Newton step by about 2 G_1 each iteration,
+    # and the areas crept. The Levenberg step (More 1983) caps that direction alone: its
+    # lam ~ G_1 / max_step falls with G_1, so the areas converge as Newton's method does,
+    # and log G_1 falls by max_step per iteration until its gradient G_1 (1 + G_1) is below
+    # gtol: about log(2 / gtol) / max_step = 10 iterations. (Scaled as a whole, the
+    # default `step_limit="scale"`, the areas are still at 0.586 after four iterations,
+    # held until G_1 ~ 1e-8.)
+    z0 = np.array([1.0, 1.0, 1.0, -1.0, 0.0, 0.0, 0.0])
+    optimizer = cj.ProjectedGaussNewton(secant=False, damping=0.0, step_limit="levenberg")
+    record = cj.minimize(problems.vanishing_gain(), optimizer, z0, max_iter=50, gtol=1e-8)
+    assert record["reason"] == "gradient tolerance"
+    assert record["iteration"] <= 12
+    fourth = np.array(record["history"][4]["z"])
+    np.testing.assert_allclose(fourth[:3], 0.3, atol=1e-5)
+    np.testing.assert_allclose(fourth[4:], 0.2, atol=1e-5)
+    scaled = cj.minimize(
+        problems.vanishing_gain(),
+        cj.ProjectedGaussNewton(secant=False, damping=0.0),
+        z0,
+        max_iter=4,
+    )
+    assert np.min(scaled["history"][4]["z"][:3]) > 0.5
+    steps = np.diff([h["z"][3] for h in record["history"]])
+    np.testing.assert_allclose(steps[:-1], -optimizer.max_step, rtol=1e-9)
+    z = np.array(record["history"][-1]["z"])
+    np.testing.assert_allclose(z[:3], 0.3, atol=1e-9)
+    np.testing.assert_allclose(z[4:], 0.2, atol=1e-9)
+
+
+def test_the_limited_newton_step_is_newtons_when_short_and_levenbergs_when_capped():
+    from csid_jax._optimizers._line_search import limited_newton
+
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(5, 5))
+    matrix, basis = a @ a.T + 0.1 * np.eye(5), np.linalg.qr(rng.normal(size=(7, 5)))[0]
+    g = rng.normal(size=5)
+    newton = -basis @ np.linalg.solve(matrix, g)
+    cap = float(np.max(np.abs(newton)))
+    np.testing.assert_array_equal(limited_newton(matrix, g, basis, 1.01 * cap), newton)
+    step = limited_newton(matrix, g, basis, 0.1 * cap)
+    np.testing.assert_allclose(np.max(np.abs(step)), 0.1 * cap, rtol=1e-9)
+    # It is -(M + lam I)^-1 g for one lam > 0: M s + g = -lam s, in the basis' coordinates.
+    s = basis.T @ step
+    lam = -(matrix @ s + g) / s
+    np.testing.assert_allclose(lam, lam[0], rtol=1e-5)
+    assert lam[0] > 0 and float(g @ s) < 0
+
+
 def test_gauss_newton_respects_the_box():
     # With the box [0.5, 1.5], sum-free (CU): the minimum (1, 1) is inside; start at a bound.
     problem = problems.rosenbrock("CU")

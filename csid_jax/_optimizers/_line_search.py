@@ -20,6 +20,42 @@ def bounded(d, max_step: float):
     return d * (max_step / size) if size > max_step else d
 
 
+def limited_newton(matrix, gradient, basis, max_step: float):
+    """The step -basis (M + lam I)^-1 gradient, `matrix` M `(k, k)` positive definite
+    (the metric on the free subspace), `basis` `(n, k)`: the Newton step (lam = 0) when
+    no scaled variable changes by more than `max_step`, else the Levenberg step whose
+    largest change is `max_step` (Moré 1983's trust-region step, in the max norm).
+
+    Scaling the Newton step down as a whole ([`bounded`][]) lets one direction of
+    vanishing curvature (a gain that J no longer feels, whose Gauss-Newton curvature
+    falls as G^2 while its gradient falls as G) shrink the step in every other direction
+    with it; lam > 0 caps that direction and keeps the Newton step where the curvature
+    is real."""
+    step = -basis @ np.linalg.solve(matrix, gradient)
+    if float(np.max(np.abs(step), initial=0.0)) <= max_step:
+        return step
+    curvature, vectors = np.linalg.eigh(0.5 * (matrix + matrix.T))
+    along = vectors.T @ gradient
+
+    def largest(lam):
+        return float(np.max(np.abs(basis @ (vectors @ (along / (curvature + lam))))))
+
+    # Bisect log(lam) between a lam whose step is too long and one whose is short enough.
+    low = max(0.0, -float(curvature.min())) + 1e-300
+    high = max(float(np.linalg.norm(gradient)) / max_step, 1e-300) + low
+    while largest(high) > max_step:
+        high *= 4.0
+    for _ in range(60):
+        mid = math.sqrt(max(low, 1e-300) * high)
+        if largest(mid) > max_step:
+            low = mid
+        else:
+            high = mid
+        if high <= low * (1.0 + 1e-12):
+            break
+    return bounded(-basis @ (vectors @ (along / (curvature + high))), max_step)
+
+
 def armijo_backtrack(
     problem: Problem,
     z,

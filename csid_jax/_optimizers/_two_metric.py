@@ -5,8 +5,10 @@
 Areas within epsilon of a bound whose gradient pushes outward take a diagonally scaled
 gradient step (the projection then puts them on the bound); on the remaining free
 subspace (intersected with the tangent space of the mass equality, when the set has
-one) the step is d = -N (N^T H N)^-1 N^T g with H the metric. The trial points
-z(t) = P(z + t d) are accepted by an Armijo test along the projection arc; if d is not a
+one) the step is d = -N (N^T H N)^-1 N^T g with H the metric, scaled down to change no
+scaled variable by more than `max_step`, or with `step_limit="levenberg"`
+d = -N (N^T H N + lam I)^-1 N^T g with the least such lam >= 0 (`limited_newton`). The
+trial points z(t) = P(z + t d) are accepted by an Armijo test along the projection arc; if d is not a
 descent direction or its line search fails, a projected-gradient step with a scaled
 identity metric is tried instead.
 """
@@ -19,7 +21,9 @@ import numpy as np
 
 from .._arguments import check_armijo, check_count, check_positive
 from .._problem._problem import Problem
-from ._line_search import armijo_backtrack, bounded
+from ._line_search import armijo_backtrack, bounded, limited_newton
+
+STEP_LIMITS = ("scale", "levenberg")
 
 
 @dataclasses.dataclass
@@ -31,6 +35,11 @@ class TwoMetricSettings:
     max_backtracks: int = 30
     active_tol: float = 1e-2  # epsilon of the epsilon-active set
     max_step: float = 2.0  # largest change of any scaled variable in one trial
+    # How a quasi-Newton step longer than max_step is shortened: "scale" scales it down
+    # as a whole (the sweep's results), "levenberg" caps it with the least Levenberg
+    # damping (`limited_newton`), so that one direction of vanishing curvature (a gain
+    # that J no longer feels) does not shrink the step in all the others.
+    step_limit: str = "scale"
     # Under the mass equality, judge "pushed towards a bound" by the gradient less its
     # multiplier estimate, not the raw gradient (each optimizer sets its own default).
     multiplier_active_set: bool = False
@@ -42,6 +51,11 @@ def check_settings(settings: TwoMetricSettings) -> None:
     check_positive(settings, "active_tol", zero=True)
     check_armijo(settings)
     check_count(settings, "max_backtracks")
+    if settings.step_limit not in STEP_LIMITS:
+        raise ValueError(
+            f"{type(settings).__name__}.step_limit must be one of {STEP_LIMITS}, "
+            f"got {settings.step_limit!r}."
+        )
 
 
 def identity_scale(g, first_step: float) -> float:
@@ -117,8 +131,12 @@ def two_metric_search(problem: Problem, z, g, f, metric, evaluate, settings: Two
     layout = problem.design
     basis, active, pushed = free_basis(problem, z, g, settings)
     reduced = basis.T @ metric @ basis
-    d = -basis @ np.linalg.solve(reduced, basis.T @ g) if basis.size else np.zeros_like(z)
-    d = bounded(d, settings.max_step)
+    if not basis.size:
+        d = np.zeros_like(z)
+    elif settings.step_limit == "levenberg":
+        d = limited_newton(reduced, basis.T @ g, basis, settings.max_step)
+    else:
+        d = bounded(-basis @ np.linalg.solve(reduced, basis.T @ g), settings.max_step)
     # Epsilon-active areas take a diagonally scaled gradient step, so the projection
     # puts them on their bound (Bertsekas' two-metric method); held still they stall.
     # (Unbounded: the projection stops them at the bound.)

@@ -59,7 +59,9 @@ class Run:
     - `area_sum`: sum(xi) the mass equality fixes (UC, CC); None: the start's. Where the
       areas carry unequal masses (several appendages) the equality is a mass target in
       kg (`csid_jax.ConstraintSet.mass_target`): `beam_mass` kg, None the start's.
-    - `optimizer` (a `csid_jax.OPTIMIZERS` name), `gtol`, `max_iter`: as `csid_jax.minimize`.
+    - `optimizer` (a `csid_jax.OPTIMIZERS` name), `gtol`, `max_iter`: as `csid_jax.minimize`;
+      `optimizer_options`: the optimizer's settings, plain values (`{"step_limit":
+      "levenberg"}`), its defaults where empty.
     - `mass_ray_stop`: stop with `csid_jax.MassRayStop` (UU without a mass term).
     - `robust`: None (the nominal J), or a robust objective as plain values
       ([`robust_objective`][]): `uncertainty` (a `csid_jax.Uncertainty.to_mapping()`),
@@ -79,6 +81,7 @@ class Run:
     area_sum: float | None = None
     beam_mass: float | None = None
     optimizer: str = "gauss-newton"
+    optimizer_options: dict = dataclasses.field(default_factory=dict)
     gtol: float = 1e-3
     max_iter: int = 200
     mass_ray_stop: bool = False
@@ -106,6 +109,10 @@ class Run:
             raise ValueError(
                 f"Run {self.key!r}: unknown optimizer {self.optimizer!r}; one of {sorted(cj.OPTIMIZERS)}."
             )
+        try:
+            cj.OPTIMIZERS[self.optimizer](**self.optimizer_options)
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"Run {self.key!r}: optimizer_options: {error}") from None
         clash = set(self.labels) & (
             {f.name for f in dataclasses.fields(self)} | {"format", "record", "final", "failure"}
         )
@@ -411,7 +418,7 @@ def run(
     problem = cj.Problem(objective, constraint_of(spec, scenario, gamma0))
     record = cj.minimize(
         problem,
-        cj.OPTIMIZERS[spec.optimizer](),
+        cj.OPTIMIZERS[spec.optimizer](**spec.optimizer_options),
         layout.to_scaled(gamma0),
         max_iter=spec.max_iter,
         gtol=spec.gtol,

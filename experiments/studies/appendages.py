@@ -65,6 +65,12 @@ class Plan:
 PLANS = {"full": Plan("full"), "quick": Plan("quick", max_iter=3, points=61)}
 
 
+# The hub and tip gains that the optimum no longer needs fall towards 0 (log G to -inf),
+# where the Gauss-Newton curvature vanishes faster than the gradient: the Levenberg step
+# limit caps those directions alone instead of shrinking the whole step with them
+# (`csid_jax.ProjectedGaussNewton.step_limit`).
+OPTIMIZER_OPTIONS = {"step_limit": "levenberg"}
+
 THREE_D = True  # the CLI's banner: a 3-D study whatever --scenario says
 
 
@@ -175,6 +181,7 @@ def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
             "CC",
             starts[name],
             beam_mass=target if name == "appendages" else None,
+            optimizer_options=OPTIMIZER_OPTIONS,
             gtol=plan.gtol,
             max_iter=plan.max_iter,
         )
