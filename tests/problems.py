@@ -207,6 +207,21 @@ def vanishing_gain(label: str = "UU") -> cj.Problem:
     return cj.Problem(objective, cj.ConstraintSet(label, area_sum=3.0))
 
 
+def pushed_against_its_gradient() -> cj.Problem:
+    """Under CC (sum(xi) = 3): J = 1/2 (xi_1 - 1.4)^2 + 5 (xi_2^2 + xi_3^2) + 1/2 |z_G - 0.2|^2,
+    whose minimum has xi = (1.5, 0.75, 0.75) (xi_1 held on its upper bound by the mass
+    equality: multiplier 7.5, so d J / d xi_1 - 7.5 = -7.4 < 0 pushes it up though
+    d J / d xi_1 = 0.1 > 0) and log-gains 0.2."""
+    n = LAYOUT.n_sections
+
+    def value(z):
+        xi, gains = z[:n], z[n:]
+        return 0.5 * (xi[0] - 1.4) ** 2 + 5.0 * xi[1:] @ xi[1:] + 0.5 * jnp.sum((gains - 0.2) ** 2)
+
+    objective = JaxObjective(value, LAYOUT, "pushed against its gradient")
+    return cj.Problem(objective, cj.ConstraintSet("CC", area_sum=3.0))
+
+
 def rosenbrock_minimum(label: str) -> np.ndarray:
     """(1, 1) for the Rosenbrock pair, 0.3 for the rest, or the lower bound 0.5 of the box
     for the third area."""

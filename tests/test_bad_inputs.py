@@ -144,6 +144,10 @@ def test_calibrate_weights_refuses_a_scenario_with_nothing_to_calibrate_on(short
             lambda: cj.ProjectedGaussNewton(step_limit="trust"),
             "ProjectedGaussNewton.step_limit must be one of \\('scale', 'levenberg'\\)",
         ),
+        (
+            lambda: cj.ProjectedBFGS(multiplier_descent=1),
+            "ProjectedBFGS.multiplier_descent must be True or False",
+        ),
     ],
 )
 def test_optimizer_settings_are_checked(make, message):

@@ -262,6 +262,26 @@ def test_a_gain_that_j_no_longer_feels_does_not_stall_the_other_variables():
     np.testing.assert_allclose(z[4:], 0.2, atol=1e-9)
 
 
+def test_an_area_pushed_onto_its_bound_against_its_raw_gradient_keeps_the_newton_step():
+    # At the areas' constrained minimum (1.5, 0.75, 0.75) the active area's step, its
+    # diagonal step along d J / d xi_1 - multiplier = -7.4 (projected away), has the raw
+    # slope 0.1 x 7.4 > 0, more than the gains' Newton step's -0.16: the raw test g.d < 0
+    # failed, and the fallback identity step moved the gains by 0.2 / 150 an iteration
+    # (its scale is max|g| / first_step = 7.5 / 0.05). Judged by the gradient less the
+    # multiplier, the exact Newton step of the quadratic ends at the minimum at once (to
+    # the metric's floor, 1e-8 x 150, a relative 1.5e-6).
+    z0 = np.array([1.5, 0.75, 0.75, 0.0, 0.0, 0.0, 0.0])
+    settings = dict(secant=False, damping=0.0)
+    judged = cj.ProjectedGaussNewton(**settings, multiplier_descent=True)
+    record = cj.minimize(problems.pushed_against_its_gradient(), judged, z0, max_iter=1, gtol=1e-12)
+    np.testing.assert_allclose(
+        record["history"][1]["z"], [1.5, 0.75, 0.75, 0.2, 0.2, 0.2, 0.2], rtol=2e-6
+    )
+    raw = cj.ProjectedGaussNewton(**settings)
+    record = cj.minimize(problems.pushed_against_its_gradient(), raw, z0, max_iter=1, gtol=1e-12)
+    np.testing.assert_allclose(record["history"][1]["z"][3:], 0.2 / 150, rtol=1e-9)
+
+
 def test_the_limited_newton_step_is_newtons_when_short_and_levenbergs_when_capped():
     from csid_jax._optimizers._line_search import limited_newton
 

@@ -22,8 +22,15 @@ class ProjectedBFGS(TwoMetricSettings, AbstractOptimizer):
     Hessian. The trial points z(t) = P(z + t d) are accepted by an Armijo test along the
     projection arc; if d is not a descent direction or its line search fails, the metric
     restarts from a scaled identity with a projected-gradient step. d is shortened so
-    that no scaled variable moves by more than `max_step`; a failed evaluation (inf) is
-    a rejected trial. `multiplier_active_set` (default False here) judges the active set
+    that no scaled variable moves by more than `max_step`: scaled down as a whole
+    (`step_limit="scale"`, the default) or by the least Levenberg damping lam in
+    d = -N (N^T H N + lam I)^-1 N^T g (`"levenberg"`, for a variable of vanishing
+    curvature, such as a gain that J no longer feels); a failed evaluation (inf) is
+    a rejected trial. d is tested for descent with the gradient, or with
+    `multiplier_descent` (under the mass equality, with `multiplier_active_set`) with
+    the gradient less its multiplier estimate on the areas: an area that this gradient
+    pushes onto its bound may have a raw gradient of the other sign, and the raw test
+    then refuses a good step (the projection takes that area's part away). `multiplier_active_set` (default False here) judges the active set
     under the mass equality by the gradient less its multiplier estimate.
 
     The state's `"hessian"` is the BFGS matrix.

@@ -50,7 +50,11 @@ class ProjectedGaussNewton(TwoMetricSettings, AbstractOptimizer):
     adds mu diag(G) (Levenberg-Marquardt): mu falls by 3 when the model predicted the
     decrease well (ratio > 0.75) and doubles when it did not (< 0.25).
     `multiplier_active_set` (default True here) judges the active set under the mass
-    equality by the gradient less its multiplier estimate.
+    equality by the gradient less its multiplier estimate. `step_limit` and
+    `multiplier_descent` as in [`csid_jax.ProjectedBFGS`][]: `"levenberg"` where a gain
+    tends to 0, whose Gauss-Newton curvature falls as G^2 while its gradient falls as G,
+    and `True` where many areas lie on their bounds under the mass equality (the
+    appendages study takes both).
 
     The state holds G as `"gauss_newton"`, A as `"correction"` and mu as `"damping"`; a
     state saved when G was named `"hessian"` resumes as well.

@@ -40,6 +40,12 @@ class TwoMetricSettings:
     # damping (`limited_newton`), so that one direction of vanishing curvature (a gain
     # that J no longer feels) does not shrink the step in all the others.
     step_limit: str = "scale"
+    # Under the mass equality with `multiplier_active_set`, test the step for descent
+    # with the gradient less its multiplier estimate on the areas, as the active set is
+    # judged: an area pushed onto its bound by that gradient may have a raw gradient of
+    # the other sign, and its (projected-away) step then failed the raw test g.d < 0,
+    # which sent every step to the fallback.
+    multiplier_descent: bool = False
     # Under the mass equality, judge "pushed towards a bound" by the gradient less its
     # multiplier estimate, not the raw gradient (each optimizer sets its own default).
     multiplier_active_set: bool = False
@@ -51,6 +57,11 @@ def check_settings(settings: TwoMetricSettings) -> None:
     check_positive(settings, "active_tol", zero=True)
     check_armijo(settings)
     check_count(settings, "max_backtracks")
+    if not isinstance(settings.multiplier_descent, bool):
+        raise ValueError(
+            f"{type(settings).__name__}.multiplier_descent must be True or False, "
+            f"got {settings.multiplier_descent!r}."
+        )
     if settings.step_limit not in STEP_LIMITS:
         raise ValueError(
             f"{type(settings).__name__}.step_limit must be one of {STEP_LIMITS}, "
@@ -143,7 +154,8 @@ def two_metric_search(problem: Problem, z, g, f, metric, evaluate, settings: Two
     diagonal = np.maximum(layout.areas(np.diag(metric)), 1e-12 * np.max(np.abs(np.diag(metric))))
     d = layout.join(np.where(active, -pushed / diagonal, layout.areas(d)), layout.gains(d))
     accepted = None
-    if float(g @ d) < 0:
+    slope = g if not settings.multiplier_descent else layout.join(pushed, layout.gains(g))
+    if float(slope @ d) < 0:
         accepted = armijo_backtrack(
             problem,
             z,

@@ -65,11 +65,13 @@ class Plan:
 PLANS = {"full": Plan("full"), "quick": Plan("quick", max_iter=3, points=61)}
 
 
-# The hub and tip gains that the optimum no longer needs fall towards 0 (log G to -inf),
-# where the Gauss-Newton curvature vanishes faster than the gradient: the Levenberg step
-# limit caps those directions alone instead of shrinking the whole step with them
-# (`csid_jax.ProjectedGaussNewton.step_limit`).
-OPTIMIZER_OPTIONS = {"step_limit": "levenberg"}
+# Gains that the optimum no longer needs fall towards 0 (log G to -inf), where the
+# Gauss-Newton curvature vanishes faster than the gradient: the Levenberg step limit caps
+# those directions alone instead of shrinking the whole step with them. With most areas
+# on their bounds under the mass target, the step's descent is judged by the gradient
+# less its multiplier, as the active set is (`csid_jax.ProjectedGaussNewton`'s
+# `step_limit` and `multiplier_descent`).
+OPTIMIZER_OPTIONS = {"step_limit": "levenberg", "multiplier_descent": True}
 
 THREE_D = True  # the CLI's banner: a 3-D study whatever --scenario says
 
@@ -127,8 +129,13 @@ def calibration(spec: dict) -> dict:
 
 def flight(spec: dict) -> dict:
     """The task of one flight: J's terms of design `spec["gamma"]` in `spec["scenario"]`,
-    and at `spec["points"]` times `t` (s) the largest tip deflection |(v, w)| of each
-    appendage (m) and the attitude error |phi| (rad)."""
+    at `spec["points"]` times `t` (s) the largest tip deflection |(v, w)| of each
+    appendage (m) and the attitude error |phi| (rad), and the least damping ratio
+    `least_damping_ratio` of the closed loop's eigenvalues of |lambda| > 0.1 rad/s (the
+    flexible modes, not the rigid attitude loop nor the orbit) at the initial
+    equilibrium, with its `least_damped_rad_s` |lambda|: J over a 90 s flight does not
+    see a mode that grows slowly."""
+    import jax
     import jax.numpy as jnp
 
     scenario = cj.scenario_from_mapping(spec["scenario"], "appendages flight")
@@ -144,6 +151,12 @@ def flight(spec: dict) -> dict:
     out["t"] = np.asarray(ts).tolist()
     out["tip"] = np.linalg.norm(tip, axis=-1).T.tolist()  # (appendages, times)
     out["phi"] = np.linalg.norm(np.asarray(tr.attitude_error), axis=1).tolist()
+    field, y0 = cj.closed_loop(gamma, scenario), cj.initial_state(scenario)
+    eigenvalues = np.linalg.eigvals(np.asarray(jax.jacfwd(lambda y: field(0.0, y, None))(y0)))
+    flexible = eigenvalues[np.abs(eigenvalues) > 0.1]
+    zeta = -flexible.real / np.abs(flexible)
+    out["least_damping_ratio"] = float(zeta.min())
+    out["least_damped_rad_s"] = float(np.abs(flexible[np.argmin(zeta)]))
     return out
 
 
@@ -195,6 +208,7 @@ def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
             "scenario": worlds[name],
             "gamma": designs[name].gamma,
             "points": plan.points,
+            "damping": True,  # the flight reports its least damping (a new key: no old value)
         }
         for name in designs
     ]
@@ -294,19 +308,27 @@ def _markdown(data: dict, figures: list[Path]) -> str:
         "Both spacecraft under CC with the beam mass fixed at "
         f"{data['beam_mass_target']:.3g} kg, from the uniform areas, the weights of J calibrated on the "
         f"appendage spacecraft for both (w_Q = {data['weights']['w_q']:.4g}, w_R = {data['weights']['w_r']:.4g}, "
-        f"w_S = {data['weights']['w_s']:.4g}); gauss-newton, gtol {data['gtol']:g}, at most "
-        f"{data['max_iter']} iterations.",
+        f"w_S = {data['weights']['w_s']:.4g}); gauss-newton with the Levenberg step limit, gtol "
+        f"{data['gtol']:g}, at most {data['max_iter']} iterations. The least damping ratio is "
+        "that of the optimum's closed-loop eigenvalues above 0.1 rad/s (the flexible modes) at "
+        "the initial equilibrium; below 0 a mode grows.",
         "",
-        "| spacecraft | J0 | Jf | iterations | stop | mass per area set at the optimum (uniform), kg | G1, G2, G3, G4 |",
-        "|---|---|---|---|---|---|---|",
+        "| spacecraft | J0 | Jf | iterations | stop | mass per area set at the optimum (uniform), kg | G1, G2, G3, G4 | least damping ratio (rad/s) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name, d in data["designs"].items():
         masses = ", ".join(
             f"{k} {v:.3f} ({d['mass_uniform'][k]:.3f})" for k, v in d["mass"].items()
         )
         gains = ", ".join(f"{g:.4g}" for g in d["gains"])
+        f = data["flights"].get(name, {})
+        damping = (
+            f"{f['least_damping_ratio']:.2g} ({f['least_damped_rad_s']:.3g})"
+            if "least_damping_ratio" in f
+            else "-"
+        )
         lines.append(
-            f"| {name} | {d['J0']:.4f} | {d['Jf']:.4f} | {d['iterations']} | {d['reason']} | {masses} | {gains} |"
+            f"| {name} | {d['J0']:.4f} | {d['Jf']:.4f} | {d['iterations']} | {d['reason']} | {masses} | {gains} | {damping} |"
         )
     lines += [""]
     if data["finding"] is None:
