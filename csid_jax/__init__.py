@@ -31,7 +31,8 @@ Where to start:
 - starting_point(scenario): your own spacecraft's start (starting gains, calibrated
   weights); use Scenario(reference="design") so every design performs the slew, and
   slew_check(gamma, scenario) to see whether a design does.
-- simulate: the trajectory of a design.
+- simulate: the trajectory of a design; linearize: its closed loop's modes (damping
+  ratios, frequencies) about a state of the manoeuvre.
 - Uncertainty, RobustObjective: robust design over sampled spacecraft (the mean of J,
   mean + k std, CVaR, a chance constraint), the samples under jax.vmap.
 - SpatialScenario: the paper's general 3-D system (quaternion attitude, bending in and out
@@ -56,6 +57,7 @@ from ._appendages._trajectory import AppendageTrajectory as AppendageTrajectory
 from ._model import AbstractClosedLoop as AbstractClosedLoop
 from ._model import AbstractStateLayout as AbstractStateLayout
 from ._model import Model as Model
+from ._model import StateGroup as StateGroup
 from ._model import closed_loop as closed_loop
 from ._model import initial_state as initial_state
 from ._model import model_of as model_of
@@ -134,6 +136,8 @@ from ._shared import reference_torque as reference_torque
 from ._shared import relative_gravity as relative_gravity
 from ._solve._discrete_adjoint import DiscreteAdjoint as DiscreteAdjoint
 from ._solve._discrete_adjoint import solve_final_state as solve_final_state
+from ._solve._linearize import Linearization as Linearization
+from ._solve._linearize import linearize as linearize
 from ._solve._simulate import checkpoint_adjoint as checkpoint_adjoint
 from ._solve._simulate import simulate as simulate
 from ._solve._slew import SLEW_MISS_TOLERANCE as SLEW_MISS_TOLERANCE

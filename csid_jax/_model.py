@@ -30,7 +30,7 @@ from __future__ import annotations
 import abc
 import dataclasses
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import equinox as eqx
 from jaxtyping import Array, Float
@@ -51,6 +51,23 @@ class AbstractStateLayout(eqx.Module):
     @abc.abstractmethod
     def costs(self) -> slice:
         """The three running integrals of J, `[Q, R, S]` (unweighted), last in the state."""
+
+
+class StateGroup(NamedTuple):
+    """Some of a spacecraft's own states that name a mode of its linearization.
+
+    - `name`: "attitude", "orbit", "in-plane 1", ...
+    - `states`: indices into the state vector (coordinates and their rates).
+    - `flexible`: a beam mode's coordinate and rate.
+    - `inertia`: the weight of these coordinates in an eigenvector, so that the parts
+      compare as kinetic energies 1/2 inertia |rate|^2: kg for a translation, kg m^2 for
+      a rotation, 1 for a mass-normalized modal coordinate (a number or a JAX scalar).
+    """
+
+    name: str
+    states: tuple[int, ...]
+    flexible: bool
+    inertia: Any = 1.0
 
 
 class AbstractClosedLoop(eqx.Module):
@@ -85,6 +102,16 @@ class AbstractClosedLoop(eqx.Module):
     def fastest_mode(self) -> Float[Array, ""]:
         """The highest natural frequency the field keeps, rad/s (the stiffness diagnosis
         compares the feedback's rates with it)."""
+
+    def state_groups(self) -> tuple[StateGroup, ...]:
+        """The spacecraft's own states (not its rigid reference's nor J's integrals), in
+        [`csid_jax.StateGroup`][]s: [`csid_jax.linearize`][] takes the Jacobian over
+        these states and labels each mode by the group that dominates it. A model that
+        does not define it gets everything but the linearization."""
+        raise TypeError(
+            f"{type(self).__name__} does not define state_groups(), which csid_jax.linearize needs: "
+            "return the spacecraft's own states as csid_jax.StateGroup's (csid_jax/_model.py)."
+        )
 
 
 def _switches(scenario: Scenario) -> Float[Array, " jumps"]:

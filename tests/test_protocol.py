@@ -77,6 +77,9 @@ class RigidClosedLoop(cj.AbstractClosedLoop):
     def fastest_mode(self):
         return jnp.sqrt(self.gains[0] / self.inertia)  # no structure: the attitude loop's
 
+    def state_groups(self):
+        return (cj.StateGroup("attitude", (0, 1), False, self.inertia),)
+
     def __call__(self, t, y, args):
         del args
         torque, t_rb = controls = self.controls(t, y)
@@ -176,6 +179,28 @@ def test_a_third_model_gives_j_its_gradient_and_a_trajectory():
         float(cj.beam_mass(GAMMA[:3], SCENARIO)),
         rtol=1e-9,
     )
+
+
+@pytest.mark.loop
+def test_the_third_models_linearization_is_the_rigid_pd_loop():
+    # I s^2 + G2 s + G1 = 0: s = -zeta w_n +- i w_n sqrt(1 - zeta^2), w_n = sqrt(G1 / I),
+    # zeta = G2 / (2 sqrt(G1 I)) (any text on second-order systems, e.g. Ogata, Modern
+    # Control Engineering, 5th ed., sec. 5-3). The reference is an input: it is held.
+    inertia = _inertia(np.asarray(GAMMA[:3]), SCENARIO, np)
+    g1, g2 = float(GAMMA[3]), float(GAMMA[4])
+    expected = np.roots([inertia, g2, g1])
+    for at in ("initial", "end", 12.5):
+        lin = cj.linearize(GAMMA, SCENARIO, at)
+        assert lin.jacobian.shape == (2, 2)
+        np.testing.assert_allclose(
+            np.sort_complex(np.asarray(lin.eigenvalues)), np.sort_complex(expected), rtol=1e-12
+        )
+        np.testing.assert_allclose(
+            np.asarray(lin.damping_ratios), g2 / (2 * np.sqrt(g1 * inertia)), rtol=1e-12
+        )
+        np.testing.assert_allclose(np.asarray(lin.frequencies), np.sqrt(g1 / inertia), rtol=1e-12)
+        assert lin.labels() == ("rigid: attitude", "rigid: attitude")
+    assert "rigid: attitude" in lin.summary() and "t = 12.5 s" in lin.summary()
 
 
 def test_a_third_model_is_optimized_by_minimize():
@@ -299,6 +324,41 @@ def test_the_closed_loop_and_its_state_agree_on_the_layout(toy):
     assert float(field.fastest_mode()) >= 0.0
     controls = field.controls(0.0, y0)
     assert all(bool(jnp.all(jnp.isfinite(jnp.asarray(c)))) for c in controls)
+
+
+@pytest.mark.loop
+def test_the_linearization_is_the_fields_jacobian_and_names_every_state(toy):
+    gamma = _toy_design(toy)
+    lin = cj.linearize(gamma, toy)
+    field, groups = cj.closed_loop(gamma, toy), lin.groups
+    states = sorted(i for g in groups for i in g.states)
+    # The spacecraft's own states, each in one group: not the reference nor J's integrals.
+    assert len(states) == len(set(states)) == lin.jacobian.shape[0]
+    assert not set(states) & set(range(field.layout.size)[field.layout.costs])
+    # Against central differences of the vector field about the solved state (float64,
+    # step 1e-5 of each state's scale), in scaled units D^-1 A D (D the states' scales, so
+    # metres and radians compare): every entry within 1e-6 of the largest. The
+    # differences' round-off is eps |dy/dt| / h, near 1e-10 of it here.
+    y, t = np.asarray(lin.state), float(lin.t)
+    scales = np.asarray(cj.state_scales(toy))[states]
+    rate = jax.jit(lambda y: field(t, y, None))
+    fd = np.empty(lin.jacobian.shape)
+    for column, i in enumerate(states):
+        h = 1e-5 * scales[column]
+        up, down = y.copy(), y.copy()
+        up[i] += h
+        down[i] -= h
+        fd[:, column] = (np.asarray(rate(up)) - np.asarray(rate(down)))[states] / (2 * h)
+    scaled = np.asarray(lin.jacobian) * scales[None, :] / scales[:, None]
+    fd_scaled = fd * scales[None, :] / scales[:, None]
+    np.testing.assert_allclose(scaled, fd_scaled, rtol=0, atol=1e-6 * np.max(np.abs(scaled)))
+    labels = lin.labels()
+    assert len(labels) == lin.eigenvalues.shape[0]
+    kinds = {g.name: g.flexible for g in groups}
+    assert "attitude" in kinds and not kinds["attitude"]
+    for label in labels:
+        kind, name = label.split(": ", 1)
+        assert kinds[name] == (kind == "flexible")
 
 
 @pytest.mark.loop

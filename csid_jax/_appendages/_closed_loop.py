@@ -39,6 +39,7 @@ def appendage_spacecraft(xi, scenario: AppendageScenario) -> AppendageSpacecraft
         hub_mass=scenario.hub_mass,
         hub_inertia=scenario.hub_inertias,
         actuated=tuple(a.tip_actuator for a in scenario.appendages),
+        names=tuple(a.name for a in scenario.appendages),
     )
 
 

@@ -43,7 +43,8 @@ class AppendageSpacecraft(eqx.Module):
       C_i (appendage to hub axes); `lengths` `(appendages,)`, m; `radii` `(appendages,)`:
       d_i = r_i . a_i, the root's distance along its own axis, m (in the integrals).
     - `hub_mass` (kg), `hub_inertia` `(3,)` (principal, about A*, kg m^2), `mu` (m^3/s^2).
-    - `actuated` (static): which appendages carry a tip actuator.
+    - `actuated` (static): which appendages carry a tip actuator; `names` (static): their
+      names, for the labels of the linearization's modes.
 
     The modal vector eta is every appendage's modes in turn (first family, then second).
     """
@@ -58,11 +59,20 @@ class AppendageSpacecraft(eqx.Module):
     hub_mass: Float[Array, ""]
     hub_inertia: Float[Array, " 3"]
     actuated: tuple[bool, ...] = eqx.field(static=True)
+    names: tuple[str, ...] = eqx.field(static=True, default=())
 
     @property
     def n_modes(self) -> int:
         """Modes of the modal vector eta (every appendage's)."""
         return sum(b.n_modes for b in self.beams)
+
+    def mode_names(self) -> tuple[str, ...]:
+        """Each of eta's modes: its appendage's name (`names`, default "appendage i"),
+        family and number ("wing+ in-plane 1")."""
+        names = self.names or tuple(f"appendage {i + 1}" for i in range(len(self.beams)))
+        return tuple(
+            f"{a} {m}" for a, b in zip(names, self.beams, strict=True) for m in b.mode_names()
+        )
 
     @property
     def modal_frequencies(self) -> Float[Array, " modes"]:

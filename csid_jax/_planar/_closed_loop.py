@@ -9,7 +9,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .._model import AbstractClosedLoop, AbstractStateLayout
+from .._model import AbstractClosedLoop, AbstractStateLayout, StateGroup
 from .._scenario._scenario import Scenario
 from .._shared import nominal_rigid_inertia, reference_torque
 from .._structure._fea import BeamModel, beam_model
@@ -168,6 +168,19 @@ class ClosedLoop(AbstractClosedLoop):
         torque = t_rb - g1 * (q[2] - q_ref[2]) - g2 * (u[2] - u_ref[2])
         force = -g3 * (beam.tip_shape @ q[3:]) - g4 * (beam.tip_shape @ u[3:])
         return torque, t_rb, force
+
+    def state_groups(self) -> tuple[StateGroup, ...]:
+        """The orbit (R, Phi and their rates, weighed by the spacecraft's mass), the
+        attitude (Theta, dTheta: the undeformed inertia about the hub centre) and each
+        beam mode (eta_k, deta_k: "in-plane k")."""
+        n, sc = self.layout.n_dof, self.flexible
+        arm = sc.hub_radius + sc.beam.point_x
+        inertia = sc.hub_inertia + jnp.sum(sc.beam.point_mass * arm**2)
+        return (
+            StateGroup("orbit", (0, 1, n, n + 1), False, sc.hub_mass + sc.beam.mass),
+            StateGroup("attitude", (2, n + 2), False, inertia),
+            *(StateGroup(f"in-plane {k + 1}", (3 + k, n + 3 + k), True) for k in range(n - 3)),
+        )
 
     def residuals(self, t, y, controls=None):
         """The three residual vectors whose squared norms are J's integrands (unweighted):

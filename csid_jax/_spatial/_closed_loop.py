@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .._model import AbstractClosedLoop, AbstractStateLayout
+from .._model import AbstractClosedLoop, AbstractStateLayout, StateGroup
 from .._shared import reference_torque, relative_gravity
 from .._structure._fea import beam_model
 from .._structure._frame import FrameBeam, frame_modes
@@ -203,6 +203,24 @@ class SpatialClosedLoop(AbstractClosedLoop):
     def fastest_mode(self) -> Float[Array, ""]:
         """The highest kept natural frequency, rad/s (the families are concatenated, not sorted)."""
         return jnp.max(self.flexible.modal_frequencies)
+
+    def state_groups(self) -> tuple[StateGroup, ...]:
+        """The translation (delta and its rate, weighed by the spacecraft's mass), the
+        attitude (q and omega: the reference's mean principal inertia, times 4 for the
+        quaternion's half angles) and each beam mode (eta_k and its rate, named by its
+        family: the spacecraft's `mode_names()`)."""
+        nu, sc = self.layout.n_modes, self.flexible
+        rates = 7 + nu
+        mass = sc.hub_mass + sc.structural_mass
+        inertia = 4 * jnp.trace(self.reference_inertia) / 3
+        return (
+            StateGroup("translation", (0, 1, 2, rates, rates + 1, rates + 2), False, mass),
+            StateGroup("attitude", (3, 4, 5, 6, rates + 3, rates + 4, rates + 5), False, inertia),
+            *(
+                StateGroup(name, (7 + k, rates + 6 + k), True)
+                for k, name in enumerate(sc.mode_names())
+            ),
+        )
 
     def controls(self, t, y, errors=None):
         """`(T (3,), T_rb (3,), F (2,))`: hub torque and reference torque in hub axes

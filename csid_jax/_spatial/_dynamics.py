@@ -111,6 +111,18 @@ class SpatialBeam(eqx.Module):
     def n_modes(self) -> int:
         return self.omega.shape[0]
 
+    def mode_names(self) -> tuple[str, ...]:
+        """Each mode's family and number, in eta's order: "in-plane 1", ...,
+        "out-of-plane 1", ..., "axial 1", ..., "torsion 1", ..."""
+        n_out = self.n_modes - self.n_in_plane - self.n_axial - self.n_torsion
+        counts = (
+            ("in-plane", self.n_in_plane),
+            ("out-of-plane", n_out),
+            ("axial", self.n_axial),
+            ("torsion", self.n_torsion),
+        )
+        return tuple(f"{family} {k + 1}" for family, n in counts for k in range(n))
+
     def rigid(self) -> SpatialBeam:
         """The same beam without its modes: the rigid reference's (it keeps the sections'
         polar inertia where the beam has it)."""
@@ -344,6 +356,10 @@ class SpatialSpacecraft(eqx.Module):
     def modal_frequencies(self) -> Float[Array, " modes"]:
         """The natural frequencies of eta's modes, rad/s `(modes,)`."""
         return self.beam.omega
+
+    def mode_names(self) -> tuple[str, ...]:
+        """Each of eta's modes by family and number ([`csid_jax.SpatialBeam.mode_names`][])."""
+        return self.beam.mode_names()
 
     @property
     def structural_mass(self) -> Float[Array, ""]:

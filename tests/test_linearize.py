@@ -1,0 +1,87 @@
+"""`csid_jax.linearize` on the paper's planar spacecraft: the rigid attitude loop against
+its closed form, the least damping ratio's gradient against central differences, and the
+refusals. (The Jacobian against central differences, on every model, and the third
+model's exact PD loop: tests/test_protocol.py.)"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import csid_jax as cj
+
+from .helpers import central_difference
+
+pytestmark = pytest.mark.loop
+
+GAMMA = cj.initial_design("uniform")
+
+
+def test_a_stiff_beam_leaves_the_rigid_pd_loop_of_the_whole_spacecraft():
+    # No gravity (mu = 0) and a beam 10^4 times stiffer: the attitude loop is the rigid
+    # body's, I s^2 + G2 s + G1 = 0 with I the undeformed spacecraft's inertia about its
+    # mass centre (the hub's centre moves freely). A uniform beam of rho A on [r, r + L]:
+    # I = J + rho A ((r + L)^3 - r^3) / 3 - (rho A ((r + L)^2 - r^2) / 2)^2 / (m_h + rho A L).
+    # The beam's modes, now near 140 rad/s, shift the pair by about (0.05 / 140)^2.
+    s = cj.Scenario(mu=0.0, youngs_modulus=7e14)
+    r, length, rho_a = s.hub_radius, s.beam_length, s.density * s.area_ref
+    first = rho_a * ((r + length) ** 2 - r**2) / 2
+    inertia = (
+        s.hub_inertia
+        + rho_a * ((r + length) ** 3 - r**3) / 3
+        - first**2 / (s.hub_mass + rho_a * length)
+    )
+    g1, g2 = float(GAMMA[10]), float(GAMMA[11])
+    lin = cj.linearize(GAMMA, s, "initial")
+    labels = np.array(lin.labels())
+    attitude = np.asarray(lin.eigenvalues)[labels == "rigid: attitude"]
+    np.testing.assert_allclose(
+        np.sort_complex(attitude), np.sort_complex(np.roots([inertia, g2, g1])), rtol=1e-5
+    )
+    assert (labels == "flexible: in-plane 1").sum() == 2
+    # Without gravity nothing holds the hub's centre: the orbit's states drift freely.
+    orbit = np.asarray(lin.eigenvalues)[labels == "rigid: orbit"]
+    assert orbit.size == 4 and np.max(np.abs(orbit)) < 1e-9
+
+
+def test_the_least_damping_ratio_has_the_gradient_of_central_differences():
+    # The paper's spacecraft at rest before the slew: its least damped mode above
+    # 0.01 rad/s is the second bending mode (zeta 0.012 at 4.2 rad/s), well apart from
+    # the others (0.02, 0.23, 0.24), so the ratio is smooth in the design.
+    s = cj.Scenario()
+
+    def least(gamma):
+        return cj.linearize(gamma, s, "initial").least_damping_ratio(above=0.01)
+
+    value, gradient = jax.jit(jax.value_and_grad(least))(GAMMA)
+    assert 0.005 < float(value) < 0.02
+    least_jit = jax.jit(least)
+    for i in (0, 4, 9, 10, 11, 12, 13):
+        fd = central_difference(lambda g: float(least_jit(g)), GAMMA, i)
+        np.testing.assert_allclose(float(gradient[i]), fd, rtol=1e-5, atol=1e-10)
+    # The tip rate gain damps that mode: a larger G4, a larger ratio.
+    assert float(gradient[13]) > 0
+
+
+def test_linearize_refuses_a_time_it_cannot_take_and_says_when_the_solve_failed():
+    s = cj.Scenario(t_final=40.0, slew_time=30.0)
+    for at in ("middle", -1.0, 41.0, True, [1.0]):
+        with pytest.raises(ValueError, match="linearize: at"):
+            cj.linearize(GAMMA, s, at)
+    starved = cj.Scenario(t_final=40.0, slew_time=30.0, max_steps=2)
+    with pytest.raises(Exception, match="step limit"):
+        cj.linearize(GAMMA, starved)
+    lin = cj.linearize(GAMMA, starved, throw=False)
+    assert not bool(lin.succeeded)
+    assert "the solve to this time FAILED" in lin.summary()
+    with pytest.raises(ValueError, match="the solve to that time failed"):
+        lin.labels()
+    # At the initial state nothing is solved: it stands.
+    assert bool(cj.linearize(GAMMA, starved, "initial").succeeded)
+
+
+def test_the_linearization_vmaps_over_designs():
+    s = cj.Scenario()
+    designs = jnp.stack([GAMMA, GAMMA.at[13].mul(2.0)])
+    ratios = jax.vmap(lambda g: cj.linearize(g, s, "initial").least_damping_ratio(0.01))(designs)
+    assert ratios.shape == (2,) and float(ratios[1]) > float(ratios[0])
