@@ -188,24 +188,15 @@ def appendage_design(gamma) -> jnp.ndarray:
     return gamma.at[-2:].set(jnp.array([0.0, APPENDAGE_TIP_RATE_GAIN]))
 
 
-def flexible_eigenvalues(gamma, scenario: cj.Scenario) -> np.ndarray:
-    """Eigenvalues (1/s) of the closed loop's Jacobian at its initial state, those with
-    |lambda| > 0.1 rad/s: the flexible modes and the quaternions' norm (-0.2 1/s, each
-    pulled back to 1 at 0.1 1/s), not the orbit's nor the rigid attitude loop's
-    (sqrt(G1 / I), about 0.03-0.05 rad/s on the paper's spacecraft)."""
-    field = cj.closed_loop(gamma, scenario)
-    y0 = cj.initial_state(scenario)
-    eigenvalues = np.linalg.eigvals(np.asarray(jax.jacfwd(lambda y: field(0.0, y, None))(y0)))
-    return eigenvalues[np.abs(eigenvalues) > 0.1]
-
-
 def least_damping(gamma, scenario: cj.Scenario) -> tuple[float, float]:
-    """`(zeta, |lambda| rad/s)` of the least damped of `flexible_eigenvalues`; zeta < 0
-    is a growing mode."""
-    eigenvalues = flexible_eigenvalues(gamma, scenario)
-    zeta = -eigenvalues.real / np.abs(eigenvalues)
-    least = int(np.argmin(zeta))
-    return float(zeta[least]), float(np.abs(eigenvalues[least]))
+    """`(zeta, |lambda| rad/s)` of the least damped mode above 0.1 rad/s of the closed
+    loop linearized at its initial state (`cj.linearize`): the flexible modes and the
+    quaternions' norm (-0.2 1/s, each pulled back to 1 at 0.1 1/s), not the orbit's nor
+    the rigid attitude loop's (sqrt(G1 / I), about 0.03-0.05 rad/s on the paper's
+    spacecraft); zeta < 0 is a growing mode."""
+    lin = cj.linearize(gamma, scenario, "initial")
+    least = int(lin.least_damped(above=0.1))
+    return float(lin.damping_ratios[least]), float(lin.frequencies[least])
 
 
 def measure_appendages(gamma, repeats: int, counts=(1, 2, 3)) -> dict:
@@ -409,7 +400,6 @@ def measure_cluster(
     `cores`: the cores this process could use before `configure_cpu` pinned it; the
     cluster's processes are started from a thread allowed those (then this thread is
     pinned again), since a child inherits the affinity of the thread that starts it."""
-    import numpy as np
     from distributed import wait
 
     from experiments.engine.cluster import connect

@@ -19,7 +19,6 @@ import scipy.linalg
 import scipy.optimize
 
 import csid_jax as cj
-from benchmarks.simulation import flexible_eigenvalues
 from csid_jax._scenario._scenario import PAPER_GAINS
 
 from .helpers import SMALL_3D, central_difference
@@ -576,10 +575,11 @@ def test_collocated_tip_loops_on_a_fixed_hub_damp_every_mode():
         slew_angle=0.0,
     )  # at rest, no gravity: an equilibrium
     gamma = _design(scenario)
-    damped = flexible_eigenvalues(gamma, scenario)
-    zeta = -damped.real / np.abs(damped)
-    assert np.all(zeta > 0.1), np.sort(zeta)  # measured >= 0.16 (some modes overdamped)
-    undamped = flexible_eigenvalues(gamma.at[-2:].set(0.0), scenario)
+    lin = cj.linearize(gamma, scenario, "initial")
+    flexible = np.array([label.startswith("flexible") for label in lin.labels()])
+    zeta = np.asarray(lin.damping_ratios)[flexible]
+    assert flexible.sum() == 16 and np.all(zeta > 0.1), np.sort(zeta)  # measured >= 0.16
+    undamped = np.asarray(cj.linearize(gamma.at[-2:].set(0.0), scenario, "initial").eigenvalues)
     oscillating = undamped[np.abs(undamped.imag) > 0.1]
     assert oscillating.size == 2 * 8  # 4 modes an appendage, each a complex pair
     # Undamped to round-off (measured |Re| <= 1e-13 against |lambda| >= 2 rad/s).

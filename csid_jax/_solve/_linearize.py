@@ -10,7 +10,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Complex, Float
+from jaxtyping import Array, Bool, Complex, Float, Int
 
 from .._model import StateGroup, closed_loop, initial_state
 from .._scenario._scenario import Scenario
@@ -57,6 +57,11 @@ class Linearization(eqx.Module):
         grows; 0 for lambda = 0, a neutral mode)."""
         size = self.frequencies
         return jnp.where(size > 0, -self.eigenvalues.real / jnp.where(size > 0, size, 1.0), 0.0)
+
+    def least_damped(self, above: float = 0.0) -> Int[Array, ""]:
+        """The index of the least damped mode faster than `above` rad/s (into
+        `eigenvalues`, `labels()`)."""
+        return jnp.argmin(jnp.where(self.frequencies > above, self.damping_ratios, jnp.inf))
 
     def least_damping_ratio(self, above: float = 0.0) -> Float[Array, ""]:
         """The least damping ratio of the modes faster than `above` rad/s (differentiable:

@@ -133,9 +133,8 @@ def flight(spec: dict) -> dict:
     appendage (m) and the attitude error |phi| (rad), and the least damping ratio
     `least_damping_ratio` of the closed loop's eigenvalues of |lambda| > 0.1 rad/s (the
     flexible modes, not the rigid attitude loop nor the orbit) at the initial
-    equilibrium, with its `least_damped_rad_s` |lambda|: J over a 90 s flight does not
-    see a mode that grows slowly."""
-    import jax
+    equilibrium (`csid_jax.linearize`), with its `least_damped_rad_s` |lambda| and its
+    `least_damped_mode` label: J over a 90 s flight does not see a mode that grows slowly."""
     import jax.numpy as jnp
 
     scenario = cj.scenario_from_mapping(spec["scenario"], "appendages flight")
@@ -151,12 +150,11 @@ def flight(spec: dict) -> dict:
     out["t"] = np.asarray(ts).tolist()
     out["tip"] = np.linalg.norm(tip, axis=-1).T.tolist()  # (appendages, times)
     out["phi"] = np.linalg.norm(np.asarray(tr.attitude_error), axis=1).tolist()
-    field, y0 = cj.closed_loop(gamma, scenario), cj.initial_state(scenario)
-    eigenvalues = np.linalg.eigvals(np.asarray(jax.jacfwd(lambda y: field(0.0, y, None))(y0)))
-    flexible = eigenvalues[np.abs(eigenvalues) > 0.1]
-    zeta = -flexible.real / np.abs(flexible)
-    out["least_damping_ratio"] = float(zeta.min())
-    out["least_damped_rad_s"] = float(np.abs(flexible[np.argmin(zeta)]))
+    lin = cj.linearize(gamma, scenario, "initial")
+    least = int(lin.least_damped(above=0.1))
+    out["least_damping_ratio"] = float(lin.damping_ratios[least])
+    out["least_damped_rad_s"] = float(lin.frequencies[least])
+    out["least_damped_mode"] = lin.labels()[least]
     return out
 
 
@@ -208,7 +206,7 @@ def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
             "scenario": worlds[name],
             "gamma": designs[name].gamma,
             "points": plan.points,
-            "damping": True,  # the flight reports its least damping (a new key: no old value)
+            "damping": "linearize",  # the flight reports its least damped mode
         }
         for name in designs
     ]
@@ -313,7 +311,7 @@ def _markdown(data: dict, figures: list[Path]) -> str:
         "that of the optimum's closed-loop eigenvalues above 0.1 rad/s (the flexible modes) at "
         "the initial equilibrium; below 0 a mode grows.",
         "",
-        "| spacecraft | J0 | Jf | iterations | stop | mass per area set at the optimum (uniform), kg | G1, G2, G3, G4 | least damping ratio (rad/s) |",
+        "| spacecraft | J0 | Jf | iterations | stop | mass per area set at the optimum (uniform), kg | G1, G2, G3, G4 | least damping ratio (rad/s, mode) |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for name, d in data["designs"].items():
@@ -323,7 +321,7 @@ def _markdown(data: dict, figures: list[Path]) -> str:
         gains = ", ".join(f"{g:.4g}" for g in d["gains"])
         f = data["flights"].get(name, {})
         damping = (
-            f"{f['least_damping_ratio']:.2g} ({f['least_damped_rad_s']:.3g})"
+            f"{f['least_damping_ratio']:.2g} ({f['least_damped_rad_s']:.3g}, {f.get('least_damped_mode', '?')})"
             if "least_damping_ratio" in f
             else "-"
         )
