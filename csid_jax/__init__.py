@@ -137,7 +137,9 @@ from ._shared import relative_gravity as relative_gravity
 from ._solve._discrete_adjoint import DiscreteAdjoint as DiscreteAdjoint
 from ._solve._discrete_adjoint import solve_final_state as solve_final_state
 from ._solve._linearize import Linearization as Linearization
+from ._solve._linearize import Margins as Margins
 from ._solve._linearize import linearize as linearize
+from ._solve._linearize import loop_margins as loop_margins
 from ._solve._simulate import checkpoint_adjoint as checkpoint_adjoint
 from ._solve._simulate import simulate as simulate
 from ._solve._slew import SLEW_MISS_TOLERANCE as SLEW_MISS_TOLERANCE

@@ -61,7 +61,8 @@ class StateGroup(NamedTuple):
     - `flexible`: a beam mode's coordinate and rate.
     - `inertia`: the weight of these coordinates in an eigenvector, so that the parts
       compare as kinetic energies 1/2 inertia |rate|^2: kg for a translation, kg m^2 for
-      a rotation, 1 for a mass-normalized modal coordinate (a number or a JAX scalar).
+      a rotation, 1 for a mass-normalized modal coordinate: one number (or JAX scalar)
+      for them all, or one per state.
     """
 
     name: str
@@ -111,6 +112,21 @@ class AbstractClosedLoop(eqx.Module):
         raise TypeError(
             f"{type(self).__name__} does not define state_groups(), which csid_jax.linearize needs: "
             "return the spacecraft's own states as csid_jax.StateGroup's (csid_jax/_model.py)."
+        )
+
+    def attitude_feedback(self, t, y) -> Float[Array, " axes"]:
+        """The hub torque the attitude feedback adds at (t, y), N m, `(axes,)` (`()` for
+        one axis): the loop whose margins [`csid_jax.Linearization.margins`][] breaks."""
+        raise TypeError(
+            f"{type(self).__name__} does not define attitude_feedback(t, y) and "
+            "without_attitude_feedback(), which the loop margins need (csid_jax/_model.py)."
+        )
+
+    def without_attitude_feedback(self) -> AbstractClosedLoop:
+        """The same closed loop with the attitude feedback taken out (its gains zero)."""
+        raise TypeError(
+            f"{type(self).__name__} does not define attitude_feedback(t, y) and "
+            "without_attitude_feedback(), which the loop margins need (csid_jax/_model.py)."
         )
 
 

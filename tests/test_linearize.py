@@ -63,6 +63,24 @@ def test_the_least_damping_ratio_has_the_gradient_of_central_differences():
     assert float(gradient[13]) > 0
 
 
+def test_the_attitude_loops_phase_margin_has_the_gradient_of_central_differences():
+    # The paper's spacecraft before the slew, broken at the hub torque: one crossover of
+    # |L| = 1 near the rigid loop's 0.05 rad/s, away from the beam's resonances.
+    s = cj.Scenario()
+
+    def phase_margin(gamma):
+        return cj.linearize(gamma, s, "initial").margins().phase_margin[0]
+
+    value, gradient = jax.jit(jax.value_and_grad(phase_margin))(GAMMA)
+    assert 10.0 < float(value) < 60.0
+    margin_jit = jax.jit(phase_margin)
+    for i in (0, 9, 10, 11, 13):
+        fd = central_difference(lambda g: float(margin_jit(g)), GAMMA, i)
+        np.testing.assert_allclose(float(gradient[i]), fd, rtol=1e-5, atol=1e-8)
+    # More rate gain, more phase margin (the PD zero moves down past the crossover).
+    assert float(gradient[11]) > 0
+
+
 def test_linearize_refuses_a_time_it_cannot_take_and_says_when_the_solve_failed():
     s = cj.Scenario(t_final=40.0, slew_time=30.0)
     for at in ("middle", -1.0, 41.0, True, [1.0]):
@@ -85,3 +103,40 @@ def test_the_linearization_vmaps_over_designs():
     designs = jnp.stack([GAMMA, GAMMA.at[13].mul(2.0)])
     ratios = jax.vmap(lambda g: cj.linearize(g, s, "initial").least_damping_ratio(0.01))(designs)
     assert ratios.shape == (2,) and float(ratios[1]) > float(ratios[0])
+
+
+def _cubic_loop(k):
+    """G(s) = 1 / (s + 1)^3 (controllable canonical form) under u = -k y: (A, B, K)."""
+    a_open = jnp.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-1.0, -3.0, -3.0]])
+    b = jnp.array([[0.0], [0.0], [1.0]])
+    feedback = -k * jnp.array([[1.0, 0.0, 0.0]])
+    return a_open + b @ feedback, b, feedback
+
+
+def test_the_margins_of_k_over_s_plus_one_cubed_are_the_textbook_ones():
+    # L = k / (s + 1)^3: the phase is -180 deg at w = sqrt(3), where |L| = k / 8, so the
+    # gain margin is 8 / k; |L| = 1 at w_c = sqrt(k^(2/3) - 1), the phase margin
+    # 180 - 3 atan(w_c) deg (Ogata, Modern Control Engineering, 5th ed., sec. 7-6).
+    k = 4.0
+    margins = cj.loop_margins(*_cubic_loop(k))
+    w_c = np.sqrt(k ** (2 / 3) - 1)
+    np.testing.assert_allclose(float(margins.gain_margin[0]), 8 / k, rtol=1e-10)
+    np.testing.assert_allclose(float(margins.phase_crossover[0]), np.sqrt(3), rtol=1e-10)
+    np.testing.assert_allclose(float(margins.gain_crossover[0]), w_c, rtol=1e-10)
+    np.testing.assert_allclose(
+        float(margins.phase_margin[0]), 180 - 3 * np.degrees(np.arctan(w_c)), rtol=1e-10
+    )
+    # Differentiable: d PM / dk = -3 (180 / pi) w_c' / (1 + w_c^2), w_c' = k^(-1/3) / (3 w_c);
+    # the gain margin's d(8 / k)/dk = -8 / k^2.
+    d_pm = jax.grad(lambda k: cj.loop_margins(*_cubic_loop(k)).phase_margin[0])(k)
+    d_gm = jax.grad(lambda k: cj.loop_margins(*_cubic_loop(k)).gain_margin[0])(k)
+    w_c_prime = k ** (-1 / 3) / (3 * w_c)
+    np.testing.assert_allclose(float(d_pm), -3 * np.degrees(w_c_prime) / (1 + w_c**2), rtol=1e-8)
+    np.testing.assert_allclose(float(d_gm), -8 / k**2, rtol=1e-8)
+    assert float(margins.lower_gain_margin[0]) == 0.0  # the gain may shrink to nothing
+    # A gain past 8 destabilises it: no upward margin, the gain must shrink to 8 / k, and
+    # the phase margin is negative.
+    unstable = cj.loop_margins(*_cubic_loop(10.0))
+    assert np.isinf(float(unstable.gain_margin[0]))
+    np.testing.assert_allclose(float(unstable.lower_gain_margin[0]), 0.8, rtol=1e-10)
+    assert float(unstable.phase_margin[0]) < 0

@@ -80,6 +80,13 @@ class RigidClosedLoop(cj.AbstractClosedLoop):
     def state_groups(self):
         return (cj.StateGroup("attitude", (0, 1), False, self.inertia),)
 
+    def attitude_feedback(self, t, y):
+        torque, t_rb = self.controls(t, y)
+        return torque - t_rb
+
+    def without_attitude_feedback(self):
+        return eqx.tree_at(lambda f: f.gains, self, jnp.zeros(2))
+
     def __call__(self, t, y, args):
         del args
         torque, t_rb = controls = self.controls(t, y)
@@ -201,6 +208,17 @@ def test_the_third_models_linearization_is_the_rigid_pd_loop():
         np.testing.assert_allclose(np.asarray(lin.frequencies), np.sqrt(g1 / inertia), rtol=1e-12)
         assert lin.labels() == ("rigid: attitude", "rigid: attitude")
     assert "rigid: attitude" in lin.summary() and "t = 12.5 s" in lin.summary()
+    # Broken at the torque, L(s) = (G2 s + G1) / (I s^2): |L| = 1 at
+    # w_c^2 = (G2^2 + sqrt(G2^4 + 4 I^2 G1^2)) / (2 I^2), where the phase margin is
+    # atan(G2 w_c / G1); the phase never reaches -180 deg at a finite w: no gain margin.
+    w_c = np.sqrt((g2**2 + np.sqrt(g2**4 + 4 * inertia**2 * g1**2)) / (2 * inertia**2))
+    margins = lin.margins()
+    np.testing.assert_allclose(np.asarray(lin.input_matrix)[:, 0], [0.0, 1 / inertia], atol=1e-15)
+    np.testing.assert_allclose(float(margins.gain_crossover[0]), w_c, rtol=1e-9)
+    np.testing.assert_allclose(
+        float(margins.phase_margin[0]), np.degrees(np.arctan(g2 * w_c / g1)), rtol=1e-9
+    )
+    assert np.isinf(float(margins.gain_margin[0])) and np.isnan(float(margins.phase_crossover[0]))
 
 
 def test_a_third_model_is_optimized_by_minimize():

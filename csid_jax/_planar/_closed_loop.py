@@ -200,6 +200,15 @@ class ClosedLoop(AbstractClosedLoop):
         """The beam's mass M_B, kg."""
         return self.flexible.beam.mass
 
+    def attitude_feedback(self, t, y):
+        """The attitude feedback's torque T - T_rb (N m): -G1 (attitude error) - G2 (rate error)."""
+        torque, t_rb, _ = self.controls(t, y)
+        return torque - t_rb
+
+    def without_attitude_feedback(self):
+        """The same loop with G1 = G2 = 0 (the tip feedback kept)."""
+        return eqx.tree_at(lambda f: f.gains, self, self.gains.at[:2].set(0.0))
+
     def fastest_mode(self) -> Float[Array, ""]:
         """The beam's highest kept natural frequency, rad/s."""
         return jnp.max(self.flexible.beam.omega)

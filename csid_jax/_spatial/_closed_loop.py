@@ -200,22 +200,32 @@ class SpatialClosedLoop(AbstractClosedLoop):
         """The beam's mass M_B, kg."""
         return self.flexible.structural_mass
 
+    def attitude_feedback(self, t, y):
+        """The attitude feedback's torque T - T_rb `(3,)`, hub axes (N m): -G1 (attitude error) - G2 (rate error)."""
+        torque, t_rb, _ = self.controls(t, y)
+        return torque - t_rb
+
+    def without_attitude_feedback(self):
+        """The same loop with G1 = G2 = 0 (the tip feedback kept)."""
+        return eqx.tree_at(lambda f: f.gains, self, self.gains.at[:2].set(0.0))
+
     def fastest_mode(self) -> Float[Array, ""]:
         """The highest kept natural frequency, rad/s (the families are concatenated, not sorted)."""
         return jnp.max(self.flexible.modal_frequencies)
 
     def state_groups(self) -> tuple[StateGroup, ...]:
         """The translation (delta and its rate, weighed by the spacecraft's mass), the
-        attitude (q and omega: the reference's mean principal inertia, times 4 for the
-        quaternion's half angles) and each beam mode (eta_k and its rate, named by its
+        attitude (q and omega, weighed by the reference's mean principal inertia I: 4 I
+        for q, whose parts are half angles, I for omega) and each beam mode (eta_k and its rate, named by its
         family: the spacecraft's `mode_names()`)."""
         nu, sc = self.layout.n_modes, self.flexible
         rates = 7 + nu
         mass = sc.hub_mass + sc.structural_mass
-        inertia = 4 * jnp.trace(self.reference_inertia) / 3
+        inertia = jnp.trace(self.reference_inertia) / 3
+        attitude = jnp.concatenate([jnp.full(4, 4 * inertia), jnp.full(3, inertia)])
         return (
             StateGroup("translation", (0, 1, 2, rates, rates + 1, rates + 2), False, mass),
-            StateGroup("attitude", (3, 4, 5, 6, rates + 3, rates + 4, rates + 5), False, inertia),
+            StateGroup("attitude", (3, 4, 5, 6, rates + 3, rates + 4, rates + 5), False, attitude),
             *(
                 StateGroup(name, (7 + k, rates + 6 + k), True)
                 for k, name in enumerate(sc.mode_names())
