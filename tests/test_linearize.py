@@ -1,4 +1,5 @@
-"""`csid_jax.linearize` on the paper's planar spacecraft: the rigid attitude loop against
+"""`csid_jax.linearize` on the paper's planar spacecraft (the closed forms and refusals in the
+development loop, the gradients beside): the rigid attitude loop against
 its closed form, the least damping ratio's gradient against central differences, and the
 refusals. (The Jacobian against central differences, on every model, and the third
 model's exact PD loop: tests/test_protocol.py.)"""
@@ -12,11 +13,10 @@ import csid_jax as cj
 
 from .helpers import central_difference
 
-pytestmark = pytest.mark.loop
-
 GAMMA = cj.initial_design("uniform")
 
 
+@pytest.mark.loop
 def test_a_stiff_beam_leaves_the_rigid_pd_loop_of_the_whole_spacecraft():
     # No gravity (mu = 0) and a beam 10^4 times stiffer: the attitude loop is the rigid
     # body's, I s^2 + G2 s + G1 = 0 with I the undeformed spacecraft's inertia about its
@@ -81,6 +81,7 @@ def test_the_attitude_loops_phase_margin_has_the_gradient_of_central_differences
     assert float(gradient[11]) > 0
 
 
+@pytest.mark.loop
 def test_linearize_refuses_a_time_it_cannot_take_and_says_when_the_solve_failed():
     s = cj.Scenario(t_final=40.0, slew_time=30.0)
     for at in ("middle", -1.0, 41.0, True, [1.0]):
@@ -98,11 +99,16 @@ def test_linearize_refuses_a_time_it_cannot_take_and_says_when_the_solve_failed(
     assert bool(cj.linearize(GAMMA, starved, "initial").succeeded)
 
 
-def test_the_linearization_vmaps_over_designs():
-    s = cj.Scenario()
+def test_the_linearization_at_the_slews_end_vmaps_over_designs():
+    # At t = t_m, after a solve: the same modes as before the slew to a few per cent (the
+    # beam still vibrates, and the geometric stiffening follows the spin), and a larger
+    # tip rate gain G4 damps the least damped (second bending) mode more.
+    s = cj.Scenario(t_final=40.0, slew_time=30.0)
     designs = jnp.stack([GAMMA, GAMMA.at[13].mul(2.0)])
-    ratios = jax.vmap(lambda g: cj.linearize(g, s, "initial").least_damping_ratio(0.01))(designs)
+    ratios = jax.vmap(lambda g: cj.linearize(g, s).least_damping_ratio(0.01))(designs)
     assert ratios.shape == (2,) and float(ratios[1]) > float(ratios[0])
+    before = float(cj.linearize(GAMMA, s, "initial").least_damping_ratio(0.01))
+    np.testing.assert_allclose(float(ratios[0]), before, rtol=0.05)
 
 
 def _cubic_loop(k):
@@ -113,6 +119,7 @@ def _cubic_loop(k):
     return a_open + b @ feedback, b, feedback
 
 
+@pytest.mark.loop
 def test_the_margins_of_k_over_s_plus_one_cubed_are_the_textbook_ones():
     # L = k / (s + 1)^3: the phase is -180 deg at w = sqrt(3), where |L| = k / 8, so the
     # gain margin is 8 / k; |L| = 1 at w_c = sqrt(k^(2/3) - 1), the phase margin

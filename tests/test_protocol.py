@@ -344,16 +344,15 @@ def test_the_closed_loop_and_its_state_agree_on_the_layout(toy):
     assert all(bool(jnp.all(jnp.isfinite(jnp.asarray(c)))) for c in controls)
 
 
-@pytest.mark.loop
 def test_the_linearization_is_the_fields_jacobian_and_names_every_state(toy):
     gamma = _toy_design(toy)
-    lin = cj.linearize(gamma, toy)
+    lin = cj.linearize(gamma, toy, "initial")  # at a solved state: tests/test_linearize.py
     field, groups = cj.closed_loop(gamma, toy), lin.groups
     states = sorted(i for g in groups for i in g.states)
     # The spacecraft's own states, each in one group: not the reference nor J's integrals.
     assert len(states) == len(set(states)) == lin.jacobian.shape[0]
     assert not set(states) & set(range(field.layout.size)[field.layout.costs])
-    # Against central differences of the vector field about the solved state (float64,
+    # Against central differences of the vector field about that state (float64,
     # step 1e-5 of each state's scale), in scaled units D^-1 A D (D the states' scales, so
     # metres and radians compare): every entry within 1e-6 of the largest. The
     # differences' round-off is eps |dy/dt| / h, near 1e-10 of it here.
