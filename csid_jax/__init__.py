@@ -77,6 +77,7 @@ from ._optimizers._registry import OPTIMIZERS as OPTIMIZERS
 from ._optimizers._spg import SpectralProjectedGradient as SpectralProjectedGradient
 from ._optimizers._stop import MassRayStop as MassRayStop
 from ._performance._gains import starting_gains as starting_gains
+from ._performance._margin_floor import MarginFloor as MarginFloor
 from ._performance._objective import PerformanceObjective as PerformanceObjective
 from ._performance._performance import CostBreakdown as CostBreakdown
 from ._performance._performance import calibrate_weights as calibrate_weights

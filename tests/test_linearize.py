@@ -147,3 +147,32 @@ def test_the_margins_of_k_over_s_plus_one_cubed_are_the_textbook_ones():
     assert np.isinf(float(unstable.gain_margin[0]))
     np.testing.assert_allclose(float(unstable.lower_gain_margin[0]), 0.8, rtol=1e-10)
     assert float(unstable.phase_margin[0]) < 0
+
+
+def test_a_margin_floor_adds_its_shortfalls_to_j_on_the_papers_spacecraft():
+    # Below both floors at the uniform start: the second and third bending modes
+    # (zeta 0.012, 0.020 < 0.05; the first, 0.23, and the rigid loop, 0.24, above) and the
+    # phase margin (27.7 deg < 30 deg). J + w/2 |r|^2 and its gradient, against the
+    # linearization's own numbers and central differences.
+    s = cj.Scenario(t_final=40.0, slew_time=30.0)
+    floor = cj.MarginFloor(s, min_damping=0.05, min_phase_margin=30.0, above=0.01, weight=100.0)
+    z = s.design.to_scaled(GAMMA)
+    lin = cj.linearize(GAMMA, s, "initial")
+    zeta = np.asarray(lin.damping_ratios)[np.asarray(lin.frequencies) > 0.01]
+    margin = float(lin.margins().phase_margin[0])
+    expected = np.concatenate([np.maximum(0.0, 0.05 - zeta), [(30.0 - margin) / 30.0]])
+    r = np.asarray(floor.shortfalls(z))
+    np.testing.assert_allclose(np.sort(r[r > 0]), np.sort(expected[expected > 0]), rtol=1e-10)
+    assert (r > 0).sum() == 5  # two complex pairs and the phase margin
+    j = float(cj.performance_index(GAMMA, s))
+    np.testing.assert_allclose(float(floor.value(z)), j + 50.0 * float(r @ r), rtol=1e-10)
+    f, g = floor.value_and_grad(z)
+    value = jax.jit(lambda x: floor._penalty(x)[0])
+    _, penalty_gradient, _ = floor._penalty(z)
+    for i in (0, 9, 11, 13):
+        fd = central_difference(lambda x: float(value(x)), jnp.asarray(z), i)
+        np.testing.assert_allclose(float(penalty_gradient[i]), fd, rtol=1e-5, atol=1e-9)
+    _, g_j = jax.value_and_grad(lambda x: cj.performance_index(s.design.from_scaled(x), s))(z)
+    np.testing.assert_allclose(
+        np.asarray(g), np.asarray(g_j) + np.asarray(penalty_gradient), rtol=1e-7, atol=1e-10
+    )

@@ -221,6 +221,40 @@ def test_the_third_models_linearization_is_the_rigid_pd_loop():
     assert np.isinf(float(margins.gain_margin[0])) and np.isnan(float(margins.phase_crossover[0]))
 
 
+def test_a_damping_floor_raises_the_third_models_rigid_loop_damping():
+    # zeta = G2 / (2 sqrt(G1 I)) (the closed form above): below the floor, the penalty is
+    # w/2 x 2 (floor - zeta)^2 (a complex pair), and J + penalty has J's gradient plus
+    # the penalty's; minimized, the floor holds to about |dJ/dz| / w.
+    inertia = _inertia(np.asarray(GAMMA[:3]), SCENARIO, np)
+    zeta = float(GAMMA[4]) / (2 * np.sqrt(float(GAMMA[3]) * inertia))
+    floor = cj.MarginFloor(SCENARIO, min_damping=zeta + 0.2, above=0.0, weight=50.0)
+    z = SCENARIO.design.to_scaled(GAMMA)
+    np.testing.assert_allclose(np.asarray(floor.shortfalls(z)), 0.2, rtol=1e-10)
+    j = float(_J(GAMMA, SCENARIO))
+    np.testing.assert_allclose(float(floor.value(z)), j + 50.0 * 0.2**2, rtol=1e-10)
+    _, gradient = floor.value_and_grad(z)
+    for i in range(z.shape[0]):
+        fd = central_difference(lambda x: float(floor.value(x)), jnp.asarray(z), i)
+        np.testing.assert_allclose(float(gradient[i]), fd, rtol=1e-5, atol=1e-8)
+    # J's own optimum is overdamped (zeta = 1): the floor does not bind there, so J +
+    # penalty, started below the floor, reaches J's infimum as J does.
+    runs = [
+        cj.minimize(
+            cj.Problem(o, cj.ConstraintSet("CU")), cj.ProjectedGaussNewton(), z, max_iter=60
+        )
+        for o in (SCENARIO, floor)
+    ]
+    assert [r.reason for r in runs] == [cj.StopReason.GRADIENT_TOLERANCE] * 2
+    lin = cj.linearize(jnp.asarray(runs[0].gamma), SCENARIO, "initial")
+    assert float(lin.least_damping_ratio()) > floor.min_damping
+    assert runs[0].J < 1e-9 * j and runs[1].J < 1e-9 * j  # both reach J's infimum, 0
+    np.testing.assert_allclose(runs[1]["problem"]["margin_floor"]["min_damping"], zeta + 0.2)
+    with pytest.raises(ValueError, match="MarginFloor.min_damping"):
+        cj.MarginFloor(SCENARIO, min_damping=-0.1)
+    with pytest.raises(ValueError, match="MarginFloor.min_phase_margin"):
+        cj.MarginFloor(SCENARIO, min_phase_margin=200.0)
+
+
 def test_a_third_model_is_optimized_by_minimize():
     problem = cj.Problem(SCENARIO, cj.ConstraintSet("CU"))
     z0 = SCENARIO.design.to_scaled(GAMMA)
