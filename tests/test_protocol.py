@@ -221,7 +221,7 @@ def test_the_third_models_linearization_is_the_rigid_pd_loop():
     assert np.isinf(float(margins.gain_margin[0])) and np.isnan(float(margins.phase_crossover[0]))
 
 
-def test_a_damping_floor_raises_the_third_models_rigid_loop_damping():
+def test_a_damping_floor_on_the_third_model_is_its_closed_form_penalty():
     # zeta = G2 / (2 sqrt(G1 I)) (the closed form above): below the floor, the penalty is
     # w/2 x 2 (floor - zeta)^2 (a complex pair), and J + penalty has J's gradient plus
     # the penalty's; minimized, the floor holds to about |dJ/dz| / w.
