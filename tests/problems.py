@@ -163,12 +163,9 @@ def falling() -> cj.Problem:
     return cj.Problem(JaxObjective(f, LAYOUT, "falling along the mass ray"), cj.ConstraintSet("UU"))
 
 
-def rosenbrock(label: str = "CU") -> cj.Problem:
-    """J = 1/2 |r|^2 with Rosenbrock residuals r = (10 (z1 - z0^2), 1 - z0) on the first
-    two areas, plus residuals z_i - 0.3 for the rest: Gauss-Newton's matrix Dr^T Dr."""
-
-    def residuals(z):
-        return jnp.concatenate([jnp.stack([10 * (z[1] - z[0] ** 2), 1 - z[0]]), z[2:] - 0.3])
+def least_squares(residuals: Callable, name: str, label: str) -> cj.Problem:
+    """J = 1/2 |r(z)|^2 on `LAYOUT` with Gauss-Newton's matrix Dr^T Dr, under the
+    constraint set `label` (sum(xi) = 3 where the mass is fixed)."""
 
     def value(z):
         r = residuals(z)
@@ -179,8 +176,18 @@ def rosenbrock(label: str = "CU") -> cj.Problem:
         jac = jax.jacfwd(residuals)(z)
         return jac.T @ jac
 
-    objective = JaxObjective(value, LAYOUT, "rosenbrock", gauss_newton)
+    objective = JaxObjective(value, LAYOUT, name, gauss_newton)
     return cj.Problem(objective, cj.ConstraintSet(label, area_sum=3.0))
+
+
+def rosenbrock(label: str = "CU") -> cj.Problem:
+    """J = 1/2 |r|^2 with Rosenbrock residuals r = (10 (z1 - z0^2), 1 - z0) on the first
+    two areas, plus residuals z_i - 0.3 for the rest: Gauss-Newton's matrix Dr^T Dr."""
+
+    def residuals(z):
+        return jnp.concatenate([jnp.stack([10 * (z[1] - z[0] ** 2), 1 - z[0]]), z[2:] - 0.3])
+
+    return least_squares(residuals, "rosenbrock", label)
 
 
 def vanishing_gain(label: str = "UU") -> cj.Problem:
@@ -194,17 +201,7 @@ def vanishing_gain(label: str = "UU") -> cj.Problem:
     def residuals(z):
         return jnp.concatenate([z[:n] - 0.3, 1.0 + jnp.exp(z[n : n + 1]), z[n + 1 :] - 0.2])
 
-    def value(z):
-        r = residuals(z)
-        return 0.5 * r @ r
-
-    @jax.jit
-    def gauss_newton(z):
-        jac = jax.jacfwd(residuals)(z)
-        return jac.T @ jac
-
-    objective = JaxObjective(value, LAYOUT, "vanishing gain", gauss_newton)
-    return cj.Problem(objective, cj.ConstraintSet(label, area_sum=3.0))
+    return least_squares(residuals, "vanishing gain", label)
 
 
 def pushed_against_its_gradient() -> cj.Problem:

@@ -27,6 +27,9 @@ def _shortfalls(z, scenario, min_damping, min_phase_margin, above):
     return jnp.concatenate(out)
 
 
+_shortfall_values = eqx.filter_jit(_shortfalls)
+
+
 @eqx.filter_jit
 def _penalty_and_jacobian(z, scenario, floors):
     """`(shortfalls, their Jacobian in z)`."""
@@ -94,14 +97,16 @@ class MarginFloor(PerformanceObjective):
 
     def shortfalls(self, z):
         """r `(modes + axes,)` at scaled design `z` (zero where every floor holds)."""
-        return _penalty_and_jacobian(jnp.asarray(z), self.scenario, self._floors())[0]
+        return _shortfall_values(jnp.asarray(z), self.scenario, *self._floors())
 
     def _penalty(self, z):
         r, jac = _penalty_and_jacobian(jnp.asarray(z), self.scenario, self._floors())
         return 0.5 * self.weight * r @ r, self.weight * jac.T @ r, self.weight * jac.T @ jac
 
     def value(self, z):
-        return super().value(z) + self._penalty(z)[0]
+        # J-only (a line search's trial): the shortfalls without their Jacobian.
+        r = self.shortfalls(z)
+        return super().value(z) + 0.5 * self.weight * r @ r
 
     def value_and_grad(self, z) -> tuple:
         f, g = super().value_and_grad(z)

@@ -65,15 +65,19 @@ class Linearization(eqx.Module):
         size = self.frequencies
         return jnp.where(size > 0, -self.eigenvalues.real / jnp.where(size > 0, size, 1.0), 0.0)
 
+    def _ratios_above(self, above: float) -> Float[Array, " n"]:
+        """The damping ratios of the modes faster than `above` rad/s, inf for the others."""
+        return jnp.where(self.frequencies > above, self.damping_ratios, jnp.inf)
+
     def least_damped(self, above: float = 0.0) -> Int[Array, ""]:
         """The index of the least damped mode faster than `above` rad/s (into
         `eigenvalues`, `labels()`)."""
-        return jnp.argmin(jnp.where(self.frequencies > above, self.damping_ratios, jnp.inf))
+        return jnp.argmin(self._ratios_above(above))
 
     def least_damping_ratio(self, above: float = 0.0) -> Float[Array, ""]:
         """The least damping ratio of the modes faster than `above` rad/s (differentiable:
         the `jax.grad` of an optimizer's damping floor)."""
-        return jnp.min(jnp.where(self.frequencies > above, self.damping_ratios, jnp.inf))
+        return jnp.min(self._ratios_above(above))
 
     def labels(self) -> tuple[str, ...]:
         """Each eigenvalue's label: "rigid: <group>" or "flexible: <group>", the group
@@ -331,11 +335,9 @@ def linearize(
     states = jnp.asarray(states)
     jacobian = jax.jacfwd(lambda x: field(t, x, None))(y)[states][:, states]
     input_matrix = feedback = None
-    breaks = (
-        type(field).without_attitude_feedback is not AbstractClosedLoop.without_attitude_feedback
-    )
-    open_field = field.without_attitude_feedback() if breaks else None
-    if open_field is not None:
+    # Only a model that defines its attitude feedback has a loop to break.
+    if type(field).without_attitude_feedback is not AbstractClosedLoop.without_attitude_feedback:
+        open_field = field.without_attitude_feedback()
         open_jacobian = jax.jacfwd(lambda x: open_field(t, x, None))(y)[states][:, states]
         feedback = jax.jacfwd(lambda x: jnp.atleast_1d(field.attitude_feedback(t, x)))(y)
         feedback = feedback[:, states]
