@@ -29,6 +29,8 @@ from hypothesis import HealthCheck, settings  # noqa: E402
 
 import csid_jax as cj  # noqa: E402
 
+from .peer_process import PeerProcess  # noqa: E402
+
 # equinox reads EQX_ON_ERROR once, when imported; the fixture below changes the value its
 # error_if reads at trace time.
 assert equinox._errors.EQX_ON_ERROR == os.environ["EQX_ON_ERROR"], (
@@ -73,6 +75,13 @@ def nominal():
 def short():
     """A 40 s horizon (covers both torque switches at t_m = 30 s) with tight tolerances."""
     return cj.Scenario(t_final=40.0, slew_time=30.0, rtol=1e-10, atol=1e-10)
+
+
+@pytest.fixture(scope="module")
+def peers():
+    """The module's own process for the CasADi peers' objects (tests/peer_process.py)."""
+    with PeerProcess() as process:
+        yield process
 
 
 @pytest.fixture(autouse=True)

@@ -90,7 +90,12 @@ def _rel(a, b):
     return float(np.linalg.norm(np.asarray(a) - np.asarray(b)) / np.linalg.norm(np.asarray(b)))
 
 
-def test_the_peer_reads_the_scenarios_appendages_and_design():
+def _actuated_levers(peer):
+    """The lever arm of each actuated beam of `peer` (run in the peer's process)."""
+    return [b.lever for b in peer.beams if b.actuated]
+
+
+def test_the_peer_reads_the_scenarios_appendages_and_design(peers):
     """The bridge's numbers: each appendage's frame, beam (its own or the scenario's),
     area set and actuator; the peer's design layout, structural mass and initial state
     are csid_jax's."""
@@ -106,14 +111,14 @@ def test_the_peer_reads_the_scenarios_appendages_and_design():
     assert (boom["density"], boom["n_sections"], wing["density"]) == (1600.0, 2, 2800.0)
     assert (mirrored["areas"], mirrored["n_modes_out"], boom["tip_actuator"]) == ("wing", 1, False)
     assert p["reference"] == "design" and p["mu"] > 0
-    peer = CasadiAppendagePeer(p)
+    peer = peers.build(CasadiAppendagePeer, p)
     gamma = _design(scenario)
     assert peer.n_design == scenario.design.size == 3 + 2 + 4
     assert peer.n_modes == 4 + 4 + 4
     np.testing.assert_allclose(
         float(peer.structural_mass(gamma)), float(cj.beam_mass(gamma[:5], scenario)), rtol=1e-14
     )
-    levers = [b.lever for b in peer.beams if b.actuated]
+    levers = peer.apply(_actuated_levers)
     np.testing.assert_allclose(np.repeat(levers, 2), np.asarray(scenario.lever_arm), rtol=1e-15)
     y0 = np.asarray(cj.initial_state(scenario))
     z0 = peer.initial_state() * peer.scales
@@ -148,13 +153,13 @@ def _turned(q0, rotation):
 
 
 @pytest.mark.parametrize("build", [two_appendages, three_appendages])
-def test_state_rates_errors_and_controls_agree_at_one_state(build):
+def test_state_rates_errors_and_controls_agree_at_one_state(build, peers):
     """At a state off the equilibrium (every appendage bent and moving in both planes,
     attitude and rates off the reference's, both hubs off the circular orbit), in each
     piece of the slew (accelerating, braking, coasting): the peer's state rates, attitude
     errors, torques, tip forces and integrands are csid_jax's vector field's."""
     scenario = build()
-    peer = CasadiAppendagePeer(appendage_numbers_of(scenario))
+    peer = peers.build(CasadiAppendagePeer, appendage_numbers_of(scenario))
     gamma = _design(scenario)
     nu = peer.n_modes
     rng = np.random.default_rng(7)
@@ -228,7 +233,7 @@ def test_state_rates_errors_and_controls_agree_at_one_state(build):
 
 
 @pytest.fixture(scope="module")
-def j_and_gradient():
+def j_and_gradient(peers):
     """`(csid_jax's (J, dJ/dgamma), the peer's)` of the two appendages' slew (the issue's
     check; the three appendages' J and gradient agreed as closely, 1.6e-13 and 2.5e-11,
     and are left to their state-rate check to keep CI's time)."""
@@ -237,7 +242,7 @@ def j_and_gradient():
     gamma = _design(scenario)
     value_and_grad = eqx.filter_jit(jax.value_and_grad(cj.performance_index))
     j, g = value_and_grad(jnp.asarray(gamma), scenario)
-    peer = CasadiAppendagePeer(appendage_numbers_of(build(**PEER_TOL)))
+    peer = peers.build(CasadiAppendagePeer, appendage_numbers_of(build(**PEER_TOL)))
     pj, pg = peer.value_and_grad(gamma)
     return (float(j), np.asarray(g)), (float(pj), np.asarray(pg).ravel())
 

@@ -24,8 +24,8 @@ NUMBERS = parameters.numbers(slew_time=16.0, t_final=24.0)
 
 
 @pytest.fixture(scope="module")
-def peer():
-    return CasadiPeer(NUMBERS)
+def peer(peers):
+    return peers.build(CasadiPeer, NUMBERS)
 
 
 def _rel(a, b):
@@ -72,23 +72,23 @@ def test_casadi_frequencies_match_csid_and_euler_bernoulli():
     assert np.allclose(np.sqrt(lam), np.asarray(cj.beam_modes(uniform, SCENARIO)[0])[:3], rtol=1e-8)
 
 
-def test_changing_the_orbit_changes_the_peers_j(peer):
+def test_changing_the_orbit_changes_the_peers_j(peer, peers):
     """The peer's J depends on mu (the tidal field): a check that the test can fail."""
     import equinox as eqx
     import jax.numpy as jnp
 
     no_orbit = eqx.tree_at(lambda s: s.mu, SCENARIO, jnp.zeros(()))
     gamma = np.asarray(cj.initial_design("tailored"))
-    other = CasadiPeer({**NUMBERS, "mu": 0.0})
+    other = peers.build(CasadiPeer, {**NUMBERS, "mu": 0.0})
     j_orbit, j_free = float(peer.cost(gamma)), float(other.cost(gamma))
     assert j_orbit != j_free
     ours = float(J(gamma, no_orbit))
     assert abs(j_free - ours) <= 1e-6 * abs(ours)
 
 
-def test_the_peer_refuses_a_scenario_without_geometric_stiffening():
+def test_the_peer_refuses_a_scenario_without_geometric_stiffening(peers):
     with pytest.raises(ValueError, match="geometric stiffening"):
-        CasadiPeer({**NUMBERS, "geometric_stiffening": False})
+        peers.build(CasadiPeer, {**NUMBERS, "geometric_stiffening": False})
 
 
 def test_the_case_bridge_gives_the_peer_the_cases_numbers():

@@ -66,7 +66,7 @@ def _csid_at(gamma, scenario, t, y):
     return field(t, y, None), field.errors(t, y), field.controls(t, y)
 
 
-def test_rates_errors_and_controls_agree_at_one_state():
+def test_rates_errors_and_controls_agree_at_one_state(peers):
     """At a perturbed state (beam bent in both planes, attitude and rates off the
     reference's, hub off the circular orbit), in a scenario with J1 != J2 (so the hub's
     gravity-gradient torque acts), an out-of-plane family of its own stiffness and two
@@ -76,7 +76,7 @@ def test_rates_errors_and_controls_agree_at_one_state():
         THREE_AXIS, hub_inertia_1=50.0, hub_inertia_2=80.0, bending_inertia_ratio=1.5, n_modes_out=2
     )
     scenario = cj.SpatialScenario(**values, **CSID_TOL)
-    peer = CasadiSpatialPeer(spatial_numbers_of(scenario))
+    peer = peers.build(CasadiSpatialPeer, spatial_numbers_of(scenario))
     gamma = TAILORED
     nu = scenario.n_modes + scenario.n_modes_out
     rng = np.random.default_rng(5)
@@ -170,8 +170,8 @@ def test_rates_errors_and_controls_agree_at_one_state():
 
 
 @pytest.fixture(scope="module")
-def three_axis_peer():
-    return CasadiSpatialPeer(spatial_numbers(**THREE_AXIS, **PEER_TOL))
+def three_axis_peer(peers):
+    return peers.build(CasadiSpatialPeer, spatial_numbers(**THREE_AXIS, **PEER_TOL))
 
 
 @pytest.mark.slow
@@ -186,16 +186,14 @@ def test_three_axis_slew_j_and_adjoint_gradient_agree(three_axis_peer):
 
 
 @pytest.mark.slow
-def test_planar_motion_gives_the_planar_peers_j():
+def test_planar_motion_gives_the_planar_peers_j(peers):
     """The default SpatialScenario (a slew about a3, no roll or pitch) is the planar
     motion: the 3-D peer's J is the planar CasADi peer's (measured 4e-12) and csid_jax's
     3-D J; the out-of-plane states stay exactly at rest."""
     numbers = spatial_numbers(**PEER_TOL)
-    peer = CasadiSpatialPeer(numbers)
+    peer = peers.build(CasadiSpatialPeer, numbers)
     j3 = float(peer.cost(TAILORED))
-    planar_peer = CasadiPeer(
-        parameters.numbers(**PEER_TOL)
-    )  # kept alive: its functions call its callbacks
+    planar_peer = peers.build(CasadiPeer, parameters.numbers(**PEER_TOL))
     planar = float(planar_peer.cost(TAILORED))
     assert abs(j3 - planar) <= 1e-8 * planar, (j3, planar)
     ours = float(J(TAILORED, cj.SpatialScenario(**CSID_TOL)))
