@@ -118,6 +118,8 @@ from ._robust._uncertainty import paper_uncertainty as paper_uncertainty
 from ._robust._uncertainty import uncertainty_from_mapping as uncertainty_from_mapping
 from ._runtime import XLA_CPU_FLAGS as XLA_CPU_FLAGS
 from ._runtime import configure_cpu as configure_cpu
+from ._saturation import ActuatorLimits as ActuatorLimits
+from ._saturation import saturate as saturate
 from ._scenario._design import DesignLayout as DesignLayout
 from ._scenario._design_file import SavedDesign as SavedDesign
 from ._scenario._design_file import load_design as load_design

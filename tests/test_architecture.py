@@ -151,7 +151,7 @@ def test_each_family_is_a_sub_package_the_rules_see():
     graph = _library_graph()
     for family in (PLANAR, SPATIAL, SOLVE, OPTIMIZERS):
         assert len(list(filter(family, graph))) >= 3, "a family named in the rules is gone"
-    assert not [m for m in graph if "." not in m and m not in {"_model", "_shared", "_arguments", "_runtime"}
+    assert not [m for m in graph if "." not in m and m not in {"_model", "_shared", "_saturation", "_arguments", "_runtime"}
                 and not (ROOT / "csid_jax" / m).is_dir()], "a flat module outside the families"  # fmt: skip
 
 

@@ -8,6 +8,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from .._saturation import ActuatorLimits
 from .._spatial._closed_loop import (
     SpatialClosedLoop,
     SpatialStateLayout,
@@ -77,6 +78,7 @@ def appendage_closed_loop(gamma, scenario: AppendageScenario) -> SpatialClosedLo
         orbit_radius=scenario.orbit_radius,
         layout=SpatialStateLayout(sum(a.n_all_modes for a in scenario.appendages)),
         control_cost=scenario.control_cost,
+        limits=ActuatorLimits.of(scenario),
     )
 
 

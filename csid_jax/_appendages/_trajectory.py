@@ -16,11 +16,13 @@ class AppendageTrajectory(SpatialTrajectory):
     - `eta`, `eta_rate` `(times, modes)`: each appendage's modes in turn;
     - `tip_deflection` `(times, appendages, 2)`: each appendage's tip (v(L), w(L)) in its
       own axes (along its bending direction, and normal to it), m;
-    - `force` `(times, 2 actuated)`: each actuated appendage's tip force (F2, F3), N.
+    - `force`, `commanded_force` `(times, 2 actuated)`: each actuated appendage's tip
+      force (F2, F3), N, applied and commanded.
     """
 
     tip_deflection: Float[Array, "times appendages 2"]
     force: Float[Array, "times forces"]
+    commanded_force: Float[Array, "times forces"]
 
     def __repr__(self) -> str:
         return readable_summary(self, _lines)

@@ -10,6 +10,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .._model import AbstractClosedLoop, AbstractStateLayout, StateGroup
+from .._saturation import ActuatorLimits
 from .._scenario._scenario import Scenario
 from .._shared import nominal_rigid_inertia, reference_torque
 from .._structure._fea import BeamModel, beam_model
@@ -148,7 +149,9 @@ class ClosedLoop(AbstractClosedLoop):
         T = T_rb - G1 (Theta - Theta_ref) - G2 (dTheta - dTheta_ref),
         F = -G3 w(L) - G4 dw(L)/dt.
 
-    `gains` are [G1 (N m/rad), G2 (N m s/rad), G3 (N/m), G4 (N s/m)].
+    `gains` are [G1 (N m/rad), G2 (N m s/rad), G3 (N/m), G4 (N s/m)]. With a
+    `torque_limit` (N m) or `force_limit` (N), T and F are the applied values
+    ([`csid_jax.saturate`][] of the commanded ones, `commanded`).
     """
 
     flexible: FlexibleSpacecraft
@@ -158,9 +161,11 @@ class ClosedLoop(AbstractClosedLoop):
     lever_arm: Float[Array, ""]
     layout: StateLayout
     control_cost: Literal["feedback", "total"] = eqx.field(static=True)
+    limits: ActuatorLimits = eqx.field(default_factory=ActuatorLimits)
 
-    def controls(self, t, y):
-        """`(T, T_rb, F)` at time t (s) and state y: torques N m, force N."""
+    def commanded(self, t, y):
+        """`(T, T_rb, F)` that the feedback asks for at time t (s) and state y: torques
+        N m, force N."""
         q, u, q_ref, u_ref, _ = self.layout.split(y)
         beam = self.flexible.beam
         g1, g2, g3, g4 = self.gains
@@ -168,6 +173,15 @@ class ClosedLoop(AbstractClosedLoop):
         torque = t_rb - g1 * (q[2] - q_ref[2]) - g2 * (u[2] - u_ref[2])
         force = -g3 * (beam.tip_shape @ q[3:]) - g4 * (beam.tip_shape @ u[3:])
         return torque, t_rb, force
+
+    def controls(self, t, y):
+        """`(T, T_rb, F)` applied at time t (s) and state y: the commanded torque and
+        force through the actuators' limits. Torques N m, force N."""
+        return self.limits.applied(*self.commanded(t, y))
+
+    def reference_torque_peak(self) -> Float[Array, ""]:
+        """The largest |T_rb| of the slew, N m: the bang-bang amplitude |T*|."""
+        return jnp.abs(self.torque_amplitude)
 
     def state_groups(self) -> tuple[StateGroup, ...]:
         """The orbit (R, Phi and their rates, weighed by the spacecraft's mass), the
@@ -241,4 +255,5 @@ def planar_closed_loop(gamma: Float[Array, " n_design"], scenario: Scenario) -> 
         lever_arm=scenario.lever_arm,
         layout=StateLayout(scenario.n_modes),
         control_cost=scenario.control_cost,
+        limits=ActuatorLimits.of(scenario),
     )

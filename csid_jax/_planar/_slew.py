@@ -9,7 +9,7 @@ from jaxtyping import Array, Float
 from .._model import closed_loop, initial_state, state_scales
 from .._scenario._scenario import Scenario
 from .._shared import reference_torque, torque_switch_times
-from .._solve._slew import SlewCheck
+from .._solve._slew import SlewCheck, torque_limit_check
 
 
 def planar_slew_check(gamma: Float[Array, " n_design"], scenario: Scenario) -> SlewCheck:
@@ -53,4 +53,5 @@ def planar_slew_check(gamma: Float[Array, " n_design"], scenario: Scenario) -> S
         commanded=scenario.theta0 + scenario.slew_angle,
         reference_end=sol.ys[-1, 2],
         slew_angle=jnp.asarray(scenario.slew_angle),
+        **torque_limit_check(field, scenario),
     )

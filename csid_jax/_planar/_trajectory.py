@@ -16,7 +16,8 @@ class Trajectory(eqx.Module):
 
     `R` (m), `phi`, `theta`, `theta_ref` (rad), `theta_rate`, `theta_ref_rate` (rad/s),
     `eta` `(times, modes)`, `eta_rate`, `tip_deflection` w(L) (m), `torque` T (N m),
-    `reference_torque` T_rb (N m), `force` F (N), `energy` (J: kinetic + elastic +
+    `reference_torque` T_rb (N m), `force` F (N) (T and F as applied: with an actuator
+    limit, `commanded_torque` and `commanded_force` are what the feedback asked), `energy` (J: kinetic + elastic +
     gravitational), `angular_momentum` (kg m^2/s, about the Earth's centre, normal to
     the orbit plane), `costs` `(times, 3)` running unweighted integrals [Q, R, S];
     `num_steps` and `succeeded` of the solve.
@@ -35,6 +36,8 @@ class Trajectory(eqx.Module):
     torque: Float[Array, " times"]
     reference_torque: Float[Array, " times"]
     force: Float[Array, " times"]
+    commanded_torque: Float[Array, " times"]
+    commanded_force: Float[Array, " times"]
     energy: Float[Array, " times"]
     angular_momentum: Float[Array, " times"]
     costs: Float[Array, "times 3"]
@@ -65,6 +68,7 @@ def planar_trajectory(field, ts, ys, sol, succeeded) -> Trajectory:
     """The planar model's [`csid_jax.Trajectory`][] of a solved [`csid_jax.ClosedLoop`][]."""
     q, u, q_ref, u_ref, costs = field.layout.split(ys)
     torque, t_rb, force = jax.vmap(field.controls)(ts, ys)
+    commanded_torque, _, commanded_force = jax.vmap(field.commanded)(ts, ys)
     energy, momentum = jax.vmap(lambda a, b: field.flexible.energy_and_momentum(a, b))(q, u)
     return Trajectory(
         t=ts,
@@ -80,6 +84,8 @@ def planar_trajectory(field, ts, ys, sol, succeeded) -> Trajectory:
         torque=torque,
         reference_torque=t_rb,
         force=force,
+        commanded_torque=commanded_torque,
+        commanded_force=commanded_force,
         energy=energy,
         angular_momentum=momentum,
         costs=costs,

@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .._saturation import DEFAULT_SATURATION_WIDTH
 from ._design import DesignLayout
 
 # Weights calibrated by `csid_jax.calibrate_weights(Scenario())` so that each integral
@@ -57,6 +58,8 @@ FIELD_UNITS: Mapping[str, str] = MappingProxyType(
         "pitch_rate0": "rad/s",
         "eta0_out": "m kg^(1/2)",
         "eta_rate0_out": "m kg^(1/2)/s",
+        "torque_limit": "N m",
+        "force_limit": "N",
     }
 )
 """The SI unit of each dimensional float field of [`csid_jax.Scenario`][] and
@@ -95,6 +98,9 @@ _FLOATS: dict[str, tuple[object, str]] = {
     "w_s": (CALIBRATED_W_S, "non-negative"),
     "rtol": (1e-8, "positive"),
     "atol": (1e-8, "positive"),
+    "torque_limit": (None, "limit"),
+    "force_limit": (None, "limit"),
+    "saturation_width": (DEFAULT_SATURATION_WIDTH, "non-negative"),
 }
 # The static (structural) fields: name -> (default, allowed values or minimum int).
 _STATICS: dict[str, tuple[object, object]] = {
@@ -168,6 +174,21 @@ class Scenario(eqx.Module):
     - `control_cost`: `"feedback"` (R term on T - T_rb, the default) or `"total"`
         (paper-literal: R term on the total torque T).
 
+    **Actuators** (default: ideal, every result as without these fields):
+
+    - `torque_limit`: the hub torque's limit, N m (`None`: none). The 3-D models take one
+        per hub axis, shape `(3,)`, or one number for all three.
+    - `force_limit`: the tip force's limit, N, on each of its components (`None`: none).
+    - `saturation_width`: w in [0, 1), the smooth saturation's half band as a fraction of
+        the limit ([`csid_jax.saturate`][]): a command below (1 - w) limit is applied
+        exactly, one above (1 + w) limit is applied at the limit, the blend between is
+        continuously differentiable and at most w limit / 4 from the hard clip. 0: the
+        hard clip.
+
+    J's control term, the dynamics and `simulate`'s `torque` and `force` are the applied
+    values; `simulate` also returns the commanded ones. [`csid_jax.slew_check`][] warns
+    when the reference torque itself exceeds the limit.
+
     **Solver:**
 
     - `rtol`, `atol`: tolerances of the adaptive step-size controller. `atol` is scaled
@@ -210,6 +231,9 @@ class Scenario(eqx.Module):
     w_s: Float[Array, ""]
     rtol: Float[Array, ""]
     atol: Float[Array, ""]
+    torque_limit: Float[Array, "*axes"] | None
+    force_limit: Float[Array, ""] | None
+    saturation_width: Float[Array, ""]
     n_sections: int = eqx.field(static=True)
     elements_per_section: int = eqx.field(static=True)
     n_modes: int = eqx.field(static=True)
@@ -242,9 +266,11 @@ class Scenario(eqx.Module):
             raise ValueError(
                 f"Scenario.n_modes={self.n_modes} exceeds the {dofs} free degrees of freedom of the beam mesh."
             )
-        for name, (default, _) in _FLOATS.items():
+        for name, (default, rule) in _FLOATS.items():
             value = values.get(name, default)
-            setattr(self, name, np.zeros(self.n_modes) if value is None else value)
+            setattr(
+                self, name, np.zeros(self.n_modes) if value is None and rule == "modes" else value
+            )
         for name, value in self._checked_values().items():
             setattr(self, name, value)
 
@@ -256,13 +282,26 @@ class Scenario(eqx.Module):
         ]
     )
 
+    def limit_shape(self, name: str) -> tuple[int, ...]:
+        """The shape of the actuator limit `name` (`torque_limit`, `force_limit`): `()`
+        here, one hub axis; the 3-D models' torque limit is `(3,)`."""
+        del name
+        return ()
+
     def _checked_values(self) -> dict:
-        values = {
-            name: _check_field(
-                name, getattr(self, name), (self.n_modes,) if rule == "modes" else (), rule
+        values = {}
+        for name, (_, rule) in _FLOATS.items():
+            value = getattr(self, name)
+            if rule == "limit":
+                if value is not None:
+                    shape = self.limit_shape(name)
+                    if np.ndim(value) == 0 and shape:  # one number for every axis
+                        value = jnp.broadcast_to(jnp.asarray(value, dtype=jnp.float64), shape)
+                    values[name] = _check_field(name, value, shape, "positive")
+                continue
+            values[name] = _check_field(
+                name, value, (self.n_modes,) if rule == "modes" else (), rule
             )
-            for name, (_, rule) in _FLOATS.items()
-        }
         mu, radius = values["mu"], values["orbit_radius"]
         if _is_concrete(mu) and _is_concrete(radius) and float(mu) == _FLOATS["mu"][0]:
             if not float(radius) > EARTH_RADIUS:  # the Earth's mu: the orbit must clear it
@@ -369,8 +408,9 @@ class Scenario(eqx.Module):
 
 
 # Exclusive upper bounds beyond a field's rule: a relative tolerance of 1 accepts 100 %
-# errors, and the step-size controller then stalls.
-_BELOW = {"rtol": 1.0}
+# errors, and the step-size controller then stalls; a saturation band of the whole limit
+# would start at zero command.
+_BELOW = {"rtol": 1.0, "saturation_width": 1.0}
 
 
 def _check_field(name: str, value, shape: tuple[int, ...], rule: str) -> Float[Array, ...]:

@@ -234,6 +234,12 @@ def scenario_to_mapping(scenario: Scenario) -> dict:
     out: dict = {} if model == "planar" else {"model": model}
     for name, (_, rule) in floats.items():
         value = getattr(scenario, name)
+        if value is None:  # an actuator without a limit: the field left out
+            continue
+        if rule == "limit":
+            value = np.asarray(value)
+            out[name] = float(value) if value.ndim == 0 else [float(v) for v in value]
+            continue
         out[name] = [float(v) for v in value] if rule in _LISTS else float(value)
     for name in statics:
         out[name] = getattr(scenario, name)
@@ -257,6 +263,8 @@ def _number(key, value, source) -> float:
 def _value(key, value, source, floats, statics):
     if key in floats:
         rule = floats[key][1]
+        if rule == "limit" and isinstance(value, list):  # a 3-D model's torque per axis
+            return [_number(f"{key}[{i}]", v, source) for i, v in enumerate(value)]
         if rule not in _LISTS:
             return _number(key, value, source)
         if not isinstance(value, list):

@@ -31,7 +31,23 @@ def readable_summary(module: eqx.Module, lines) -> str:
     if not concrete or np.ndim(module.num_steps) != 0:
         return eqx.tree_pformat(module)
     first, *rest = lines(module)
-    return "\n".join([f"{name}: {first}", *rest])
+    return "\n".join([f"{name}: {first}", *rest, *_saturation_lines(module)])
+
+
+def _saturation_lines(trajectory) -> list[str]:
+    """A line when an actuator limit cut the commanded torque or force."""
+    pairs = (("torque", "N m"), ("force", "N"))
+    cut = [
+        f"{name} {np.max(np.abs(getattr(trajectory, 'commanded_' + name))):.4g} {unit} "
+        f"(applied at most {np.max(np.abs(getattr(trajectory, name))):.4g} {unit})"
+        for name, unit in pairs
+        if hasattr(trajectory, "commanded_" + name)
+        and np.any(
+            np.asarray(getattr(trajectory, "commanded_" + name))
+            != np.asarray(getattr(trajectory, name))
+        )
+    ]
+    return [f"  actuators saturated: commanded up to {'; '.join(cut)}"] if cut else []
 
 
 # A checkpoint of the solve's carry is ~1 kB for SaveAt(t1=True): 16384 of them cost

@@ -20,6 +20,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from .._model import AbstractClosedLoop, AbstractStateLayout, StateGroup
+from .._saturation import ActuatorLimits
 from .._shared import reference_torque, relative_gravity
 from .._structure._fea import beam_model
 from .._structure._frame import FrameBeam, frame_modes
@@ -141,6 +142,8 @@ class SpatialClosedLoop(AbstractClosedLoop):
     phi the rotation vector from the reference's attitude to the spacecraft's (both
     relative to their own orbital frames), `gains` =
     [G1 (N m/rad), G2 (N m s/rad), G3 (N/m), G4 (N s/m)], the planar gains on every axis.
+    With a `torque_limit` (N m, per hub axis) or `force_limit` (N, per component), T and
+    F are the applied values ([`csid_jax.saturate`][] of the commanded ones, `commanded`).
     """
 
     flexible: SpatialSpacecraft
@@ -154,6 +157,7 @@ class SpatialClosedLoop(AbstractClosedLoop):
     orbit_radius: Float[Array, ""]
     layout: SpatialStateLayout
     control_cost: Literal["feedback", "total"] = eqx.field(static=True)
+    limits: ActuatorLimits = eqx.field(default_factory=ActuatorLimits)
 
     def _body(self, t, delta, q, delta_dot):
         """`(C_NB, C_NE, omega_E (N axes), r_A, v_A)` of one body."""
@@ -232,9 +236,25 @@ class SpatialClosedLoop(AbstractClosedLoop):
             ),
         )
 
+    def reference_torque_peak(self) -> Float[Array, " 3"]:
+        """The largest |T_rb| of the slew on each hub axis, N m. Each component of T_rb
+        is c_a alpha + c_g dtheta^2, monotone in dtheta^2 on each half of the slew, so its
+        extremes lie at t = 0 and on either side of t_m / 2."""
+        a = self.slew_acceleration
+        i_k = self.reference_inertia @ self.slew_axis
+        gyroscopic = (a * 0.5 * self.slew_time) ** 2 * jnp.cross(self.slew_axis, i_k)
+        ends = jnp.stack([a * i_k, a * i_k + gyroscopic, -a * i_k + gyroscopic])
+        return jnp.max(jnp.abs(ends), axis=0)
+
     def controls(self, t, y, errors=None):
-        """`(T (3,), T_rb (3,), F (2,))`: hub torque and reference torque in hub axes
-        (N m), tip force along the deformed tip section's transverse axes (N)."""
+        """`(T (3,), T_rb (3,), F)` applied: the commanded torque and force
+        (`commanded`) through the actuators' limits."""
+        return self.limits.applied(*self.commanded(t, y, errors))
+
+    def commanded(self, t, y, errors=None):
+        """`(T (3,), T_rb (3,), F (2,))` that the feedback asks for: hub torque and
+        reference torque in hub axes (N m), tip force along the deformed tip section's
+        transverse axes (N)."""
         (_, _, eta, _, _, eta_dot), _, _ = self.layout.split(y)
         g1, g2, g3, g4 = self.gains
         t_rb = self.reference_torque(t)
@@ -420,6 +440,7 @@ def spatial_closed_loop(gamma, scenario) -> SpatialClosedLoop:
         orbit_radius=scenario.orbit_radius,
         layout=SpatialStateLayout(_n_modes(scenario)),
         control_cost=scenario.control_cost,
+        limits=ActuatorLimits.of(scenario),
     )
 
 

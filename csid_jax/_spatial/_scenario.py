@@ -125,6 +125,11 @@ class SpatialScenario(Scenario):
         ]
     )
 
+    def limit_shape(self, name: str) -> tuple[int, ...]:
+        """`(3,)` for `torque_limit` (one per hub axis a1, a2, a3), `()` for `force_limit`
+        (each tip-force component)."""
+        return (3,) if name == "torque_limit" else ()
+
     def _checked_values(self) -> dict:
         values = super()._checked_values()
         for name, (_, rule) in _SPATIAL_FLOATS.items():

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 
 from .._model import closed_loop, initial_state
 from .._solve._simulate import solve
-from .._solve._slew import SlewCheck
+from .._solve._slew import SlewCheck, torque_limit_check
 from ._closed_loop import circular_orbit, orbital_frame
 from ._rotation import quat_from_matrix, rotation_matrix, rotation_vector
 from ._scenario import SpatialScenario
@@ -37,4 +37,5 @@ def spatial_slew_check(gamma, scenario: SpatialScenario) -> SlewCheck:
         reference_end=about,
         slew_angle=jnp.asarray(scenario.slew_angle),
         off_axis=jnp.sqrt(jnp.sum((phi - about * k) ** 2)),
+        **torque_limit_check(field, scenario),
     )

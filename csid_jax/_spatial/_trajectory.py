@@ -23,7 +23,9 @@ class SpatialTrajectory(eqx.Module):
     - `eta`, `eta_rate` `(times, modes)`: in-plane modes first, then out-of-plane, then
       the axial and torsion modes where the scenario keeps them.
     - `tip_deflection` `(times, 2)`: (v(L), w(L)), in and out of the orbit plane, m.
-    - `torque`, `reference_torque` `(times, 3)`, hub axes, N m; `force` `(times, 2)`, N.
+    - `torque`, `reference_torque` `(times, 3)`, hub axes, N m; `force` `(times, 2)`, N
+        (T and F as applied; `commanded_torque`, `commanded_force`: what the feedback
+        asked, the same without an actuator limit).
     - `orbit_offset` `(times, 3)`: delta = r_A - r_c, inertial axes, m.
     - `energy` (J) and `angular_momentum` `(times, 3)` (kg m^2/s, inertial axes, about
       the Earth's centre); `costs` `(times, 3)`: the running integrals [Q, R, S].
@@ -41,6 +43,8 @@ class SpatialTrajectory(eqx.Module):
     torque: Float[Array, "times 3"]
     reference_torque: Float[Array, "times 3"]
     force: Float[Array, "times 2"]
+    commanded_torque: Float[Array, "times 3"]
+    commanded_force: Float[Array, "times 2"]
     orbit_offset: Float[Array, "times 3"]
     energy: Float[Array, " times"]
     angular_momentum: Float[Array, "times 3"]
@@ -97,6 +101,7 @@ def spatial_trajectory(
     )(ys)
     errors = jax.vmap(field.errors)(ts, ys)
     torque, t_rb, force = jax.vmap(field.controls)(ts, ys)
+    commanded_torque, _, commanded_force = jax.vmap(field.commanded)(ts, ys)
     sc = field.flexible
 
     def invariants(t, d, qq, dd, w, e, ed):
@@ -117,6 +122,8 @@ def spatial_trajectory(
         torque=torque,
         reference_torque=t_rb,
         force=force,
+        commanded_torque=commanded_torque,
+        commanded_force=commanded_force,
         orbit_offset=delta,
         energy=energy,
         angular_momentum=momentum,
