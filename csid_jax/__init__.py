@@ -157,10 +157,12 @@ from ._spatial._scenario import SpatialScenario as SpatialScenario
 from ._spatial._slew import spatial_slew_check as spatial_slew_check
 from ._spatial._trajectory import SpatialTrajectory as SpatialTrajectory
 from ._structure._fea import BeamModel as BeamModel
+from ._structure._fea import BeamPoint as BeamPoint
 from ._structure._fea import assemble as assemble
 from ._structure._fea import beam_mass as beam_mass
 from ._structure._fea import beam_model as beam_model
 from ._structure._fea import beam_modes as beam_modes
+from ._structure._fea import beam_point as beam_point
 from ._structure._frame import FrameBeam as FrameBeam
 from ._structure._frame import FrameModes as FrameModes
 from ._structure._frame import frame_matrices as frame_matrices

@@ -13,7 +13,7 @@ from .._model import AbstractClosedLoop, AbstractStateLayout, StateGroup
 from .._saturation import ActuatorLimits
 from .._scenario._scenario import Scenario
 from .._shared import nominal_rigid_inertia, reference_torque
-from .._structure._fea import BeamModel, beam_model
+from .._structure._fea import BeamModel, BeamPoint, beam_model, beam_point
 from ._dynamics import FlexibleSpacecraft
 from ._integrals import modal_integrals
 
@@ -98,7 +98,9 @@ def planar_state_scales(scenario: Scenario) -> Float[Array, " state"]:
 
 
 def spacecraft(beam: BeamModel, scenario: Scenario) -> FlexibleSpacecraft:
-    """The [`csid_jax.FlexibleSpacecraft`][] of a beam model in a scenario."""
+    """The [`csid_jax.FlexibleSpacecraft`][] of a beam model in a scenario (its force
+    actuator at `scenario.actuator_position`, the tip by default)."""
+    position = scenario.actuator_position
     return FlexibleSpacecraft(
         beam=beam,
         integrals=modal_integrals(beam, scenario.hub_radius),
@@ -108,6 +110,7 @@ def spacecraft(beam: BeamModel, scenario: Scenario) -> FlexibleSpacecraft:
         hub_radius=scenario.hub_radius,
         beam_length=scenario.beam_length,
         gravity=scenario.gravity,
+        actuator=None if position is None else beam_point(beam, position, scenario.beam_length),
     )
 
 
@@ -147,7 +150,10 @@ class ClosedLoop(AbstractClosedLoop):
     and the integrand of J, under the reference torque and output feedback:
 
         T = T_rb - G1 (Theta - Theta_ref) - G2 (dTheta - dTheta_ref),
-        F = -G3 w(L) - G4 dw(L)/dt.
+        F = -G3 w(x_s) - G4 dw(x_s)/dt,
+
+    w(x_s) the deflection at the sensor (`sensor`; the tip L by default), F acting at the
+    actuator (`flexible.actuator`; the tip by default).
 
     `gains` are [G1 (N m/rad), G2 (N m s/rad), G3 (N/m), G4 (N s/m)]. With a
     `torque_limit` (N m) or `force_limit` (N), T and F are the applied values
@@ -162,16 +168,22 @@ class ClosedLoop(AbstractClosedLoop):
     layout: StateLayout
     control_cost: Literal["feedback", "total"] = eqx.field(static=True)
     limits: ActuatorLimits = eqx.field(default_factory=ActuatorLimits)
+    sensor: BeamPoint | None = None
+
+    @property
+    def sensor_shape(self) -> Float[Array, " modes"]:
+        """Psi at the deflection sensor (the tip, or `sensor`), kg^(-1/2)."""
+        return self.flexible.beam.tip_shape if self.sensor is None else self.sensor.shape
 
     def commanded(self, t, y):
         """`(T, T_rb, F)` that the feedback asks for at time t (s) and state y: torques
         N m, force N."""
         q, u, q_ref, u_ref, _ = self.layout.split(y)
-        beam = self.flexible.beam
+        sensor = self.sensor_shape
         g1, g2, g3, g4 = self.gains
         t_rb = reference_torque(t, self.torque_amplitude, self.slew_time)
         torque = t_rb - g1 * (q[2] - q_ref[2]) - g2 * (u[2] - u_ref[2])
-        force = -g3 * (beam.tip_shape @ q[3:]) - g4 * (beam.tip_shape @ u[3:])
+        force = -g3 * (sensor @ q[3:]) - g4 * (sensor @ u[3:])
         return torque, t_rb, force
 
     def controls(self, t, y):
@@ -247,6 +259,7 @@ def planar_closed_loop(gamma: Float[Array, " n_design"], scenario: Scenario) -> 
     xi = eqx.error_if(xi, ~jnp.all(xi > 0), "gamma: every area ratio xi must be positive.")
     gains = eqx.error_if(gains, ~jnp.all(jnp.isfinite(gains)), "gamma: gains must be finite.")
     beam = beam_model(xi, scenario)
+    sensor = scenario.sensor_position
     return ClosedLoop(
         flexible=spacecraft(beam, scenario),
         gains=gains,
@@ -256,4 +269,5 @@ def planar_closed_loop(gamma: Float[Array, " n_design"], scenario: Scenario) -> 
         layout=StateLayout(scenario.n_modes),
         control_cost=scenario.control_cost,
         limits=ActuatorLimits.of(scenario),
+        sensor=None if sensor is None else beam_point(beam, sensor, scenario.beam_length),
     )

@@ -26,7 +26,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .._shared import PointKinematics, relative_gravity
-from .._structure._fea import BeamModel
+from .._structure._fea import BeamModel, BeamPoint
 from ._integrals import ModalIntegrals
 
 
@@ -147,6 +147,8 @@ class FlexibleSpacecraft(eqx.Module):
     order in |rho|/R ~ 3e-6 (the third order is ~1e-11 of the tidal force, itself ~1e-3
     of the slew torque); `"exact"` sums the exact inverse-square field over the beam's
     mass points, the reference the expansion is tested against.
+
+    `actuator`: the [`csid_jax.BeamPoint`][] where the force F acts (`None`: the tip).
     """
 
     beam: BeamModel
@@ -157,6 +159,7 @@ class FlexibleSpacecraft(eqx.Module):
     hub_radius: Float[Array, ""]
     beam_length: Float[Array, ""]
     gravity: Literal["expanded", "exact"] = eqx.field(static=True, default="expanded")
+    actuator: BeamPoint | None = None
 
     @property
     def n_modes(self) -> int:
@@ -208,18 +211,23 @@ class FlexibleSpacecraft(eqx.Module):
         )
 
     def tip_point(self, eta, eta_dot, psi_dot):
-        """Tip kinematics: `(PointKinematics of the tip, slope dw/dx at the tip (rad))`."""
+        """The force actuator's kinematics (at the tip, or at `actuator`): `(PointKinematics
+        of the point, slope dw/dx there (rad))`."""
         b = self.beam
+        if self.actuator is None:
+            x, shape, stiffening, slope = (
+                self.beam_length,
+                b.tip_shape,
+                b.tip_stiffening,
+                b.tip_slope,
+            )
+        else:
+            a = self.actuator
+            x, shape, stiffening, slope = a.x, a.shape, a.stiffening, a.slope
         kin = point_kinematics(
-            self.hub_radius,
-            self.beam_length[None],
-            b.tip_shape[None],
-            b.tip_stiffening[None],
-            eta,
-            eta_dot,
-            psi_dot,
+            self.hub_radius, x[None], shape[None], stiffening[None], eta, eta_dot, psi_dot
         )
-        return kin, b.tip_slope @ eta
+        return kin, slope @ eta
 
     def mass_matrix_and_forces(self, q, u):
         """Kane's generalized mass matrix M `(3 + modes, 3 + modes)` in the speeds
@@ -329,7 +337,8 @@ class FlexibleSpacecraft(eqx.Module):
         **Arguments:**
 
         - `q`, `u`: coordinates [R (m), Phi (rad), Theta (rad), eta] and their rates.
-        - `torque`: hub torque T about a3, N m. `tip_force`: F along b2 at the tip, N.
+        - `torque`: hub torque T about a3, N m. `tip_force`: F along the deformed beam's
+          normal at the tip (or at `actuator`), N.
 
         **Returns:** d^2 q/dt^2, same shape as `q`.
         """

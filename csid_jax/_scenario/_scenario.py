@@ -60,6 +60,8 @@ FIELD_UNITS: Mapping[str, str] = MappingProxyType(
         "eta_rate0_out": "m kg^(1/2)/s",
         "torque_limit": "N m",
         "force_limit": "N",
+        "actuator_position": "m",
+        "sensor_position": "m",
     }
 )
 """The SI unit of each dimensional float field of [`csid_jax.Scenario`][] and
@@ -101,6 +103,8 @@ _FLOATS: dict[str, tuple[object, str]] = {
     "torque_limit": (None, "limit"),
     "force_limit": (None, "limit"),
     "saturation_width": (DEFAULT_SATURATION_WIDTH, "non-negative"),
+    "actuator_position": (None, "position"),
+    "sensor_position": (None, "position"),
 }
 # The static (structural) fields: name -> (default, allowed values or minimum int).
 _STATICS: dict[str, tuple[object, object]] = {
@@ -189,6 +193,13 @@ class Scenario(eqx.Module):
     values; `simulate` also returns the commanded ones. [`csid_jax.slew_check`][] warns
     when the reference torque itself exceeds the limit.
 
+    - `actuator_position`, `sensor_position`: where the force actuator acts and where the
+        deflection sensor reads, m from the beam root, in (0, `beam_length`] (`None`: the
+        tip, the paper's). Between the nodes the finite elements' Hermite interpolation
+        places them ([`csid_jax.beam_point`][]), so J is differentiable in both. J's
+        control term keeps its weight l = r_h + L on F. The planar model only: the 3-D
+        models refuse them.
+
     **Solver:**
 
     - `rtol`, `atol`: tolerances of the adaptive step-size controller. `atol` is scaled
@@ -234,6 +245,8 @@ class Scenario(eqx.Module):
     torque_limit: Float[Array, "*axes"] | None
     force_limit: Float[Array, ""] | None
     saturation_width: Float[Array, ""]
+    actuator_position: Float[Array, ""] | None
+    sensor_position: Float[Array, ""] | None
     n_sections: int = eqx.field(static=True)
     elements_per_section: int = eqx.field(static=True)
     n_modes: int = eqx.field(static=True)
@@ -292,6 +305,10 @@ class Scenario(eqx.Module):
         values = {}
         for name, (_, rule) in _FLOATS.items():
             value = getattr(self, name)
+            if rule == "position":
+                if value is not None:
+                    values[name] = _check_position(name, value, values["beam_length"])
+                continue
             if rule == "limit":
                 if value is not None:
                     shape = self.limit_shape(name)
@@ -436,6 +453,19 @@ def _check_field(name: str, value, shape: tuple[int, ...], rule: str) -> Float[A
     if name in _BELOW:
         bad = bad | ~jnp.all(array < _BELOW[name])
     return eqx.error_if(array, bad, f"Scenario.{name} is invalid (NaN or out of range).")
+
+
+def _check_position(name: str, value, beam_length) -> Float[Array, ""]:
+    """A distance along the beam in (0, beam_length], m."""
+    x = _check_field(name, value, (), "positive")
+    if _is_concrete(x) and _is_concrete(beam_length):
+        if not float(x) <= float(beam_length):
+            raise ValueError(
+                f"Scenario.{name} = {float(x):g} m lies beyond the beam's tip (beam_length = "
+                f"{float(beam_length):g} m): it is measured from the beam's root."
+            )
+        return x
+    return eqx.error_if(x, x > beam_length, f"Scenario.{name} lies beyond the beam's tip.")
 
 
 # The paper's Table 2: the initial area ratios of its ten sections (root first) and gains.

@@ -100,6 +100,12 @@ class SpatialScenario(Scenario):
             value = spatial.get(name, default)
             setattr(self, name, np.zeros(n_out) if value is None else value)
         super().__init__(**values)  # checks every field, these included (`_checked_values`)
+        for name in ("actuator_position", "sensor_position"):
+            if getattr(self, name) is not None:
+                raise ValueError(
+                    f"{type(self).__name__}.{name}: the 3-D models keep the tip actuator and sensor; "
+                    "placement along the beam is the planar model's (Scenario)."
+                )
         dofs = 2 * self.n_elements
         if self.n_modes_out > dofs:
             raise ValueError(

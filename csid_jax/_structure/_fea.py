@@ -160,6 +160,10 @@ class BeamModel(eqx.Module):
         so that the foreshortening is s(x_k) = 1/2 eta^T G(x_k) eta.
     - `tip_shape`, `tip_slope`: Psi(L), Psi'(L), `(modes,)`. `tip_stiffening`: G(L).
     - `mass`: beam mass M_B, kg.
+    - `nodal_shapes`: the modes' nodal (w, w') `(2 (elements + 1), modes)`, root first
+      (the clamped root's zeros included); `element_stiffening`: G over each whole
+      element `(elements, modes, modes)` (None without geometric stiffening). They give
+      any point of the beam ([`csid_jax.beam_point`][]).
     """
 
     omega: Float[Array, " modes"]
@@ -171,6 +175,8 @@ class BeamModel(eqx.Module):
     tip_slope: Float[Array, " modes"]
     tip_stiffening: Float[Array, "modes modes"]
     mass: Float[Array, ""]
+    nodal_shapes: Float[Array, "dofs modes"] | None = None
+    element_stiffening: Float[Array, "elements modes modes"] | None = None
 
 
 def beam_model(
@@ -219,6 +225,7 @@ def beam_model(
     else:
         point_stiffening = jnp.zeros((n_el * scenario.quadrature_points, nu, nu))
         tip_stiffening = jnp.zeros((nu, nu))
+        whole = None
 
     return BeamModel(
         omega=omega,
@@ -230,7 +237,62 @@ def beam_model(
         tip_slope=full[-1],
         tip_stiffening=tip_stiffening,
         mass=jnp.sum(point_mass),
+        nodal_shapes=full,
+        element_stiffening=whole,
     )
+
+
+class BeamPoint(eqx.Module):
+    """One point of the modal beam, `x` m from the root: `shape` Psi(x) and `slope`
+    Psi'(x) `(modes,)`, `stiffening` G(x) = int_0^x Psi'^T Psi' dx `(modes, modes)` (the
+    foreshortening s(x) = 1/2 eta^T G(x) eta)."""
+
+    x: Float[Array, ""]
+    shape: Float[Array, " modes"]
+    slope: Float[Array, " modes"]
+    stiffening: Float[Array, "modes modes"]
+
+
+def beam_point(beam: BeamModel, x: Float[ArrayLike, ""], beam_length) -> BeamPoint:
+    """The [`csid_jax.BeamPoint`][] of `beam` at `x` in [0, `beam_length`] m: the cubic
+    Hermite interpolation of its nodal mode shapes, as the finite elements define them,
+    so Psi, Psi' and G are continuous in x across element boundaries and differentiable
+    in x (and in the design). At `x = beam_length` it is the tip: Psi(L) and Psi'(L)
+    exactly, G(L) to rounding."""
+    n_el = (beam.nodal_shapes.shape[0] - 2) // 2
+    h = beam_length / n_el
+    x = jnp.asarray(x, dtype=jnp.float64)
+    element = jnp.clip(jnp.floor(x / h), 0, n_el - 1)
+    s = x / h - element  # in [0, 1] on the element, 1 at the tip
+    phi = jax.lax.dynamic_slice_in_dim(beam.nodal_shapes, 2 * element.astype(int), 4)
+    n, dn = _hermite_traced(s, h)
+    if beam.element_stiffening is None:
+        stiffening = jnp.zeros(2 * phi.shape[-1:])
+    else:
+        before = jnp.arange(n_el) < element
+        start = jnp.sum(jnp.where(before[:, None, None], beam.element_stiffening, 0.0), axis=0)
+        _, dn_sub = _hermite_traced(s * _SUB_NODES, h)
+        slopes = dn_sub @ phi  # (3, modes)
+        stiffening = start + s * h * jnp.einsum("k,km,kn->mn", _SUB_WEIGHTS, slopes, slopes)
+    return BeamPoint(x=x, shape=n @ phi, slope=dn @ phi, stiffening=stiffening)
+
+
+def _hermite_traced(s, h):
+    """`_hermite` of traced local coordinates s (any shape)."""
+    n = jnp.stack(
+        [
+            1 - 3 * s**2 + 2 * s**3,
+            (s - 2 * s**2 + s**3) * h,
+            3 * s**2 - 2 * s**3,
+            (-(s**2) + s**3) * h,
+        ],
+        -1,
+    )
+    dn = jnp.stack(
+        [(-6 * s + 6 * s**2) / h, 1 - 4 * s + 3 * s**2, (6 * s - 6 * s**2) / h, -2 * s + 3 * s**2],
+        -1,
+    )
+    return n, dn
 
 
 def beam_mass(xi: Float[ArrayLike, " sections"], scenario: Scenario) -> Float[Array, ""]:

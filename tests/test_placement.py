@@ -1,0 +1,152 @@
+"""Sensor and actuator placement along the beam (`Scenario.actuator_position`,
+`sensor_position`; `cj.beam_point`): the tip is today's model exactly, J is
+differentiable in each position inside an element and across its boundary, collocated
+rate feedback on a clamped beam damps every mode (passivity), and swapping a
+non-collocated pair leaves the closed-loop poles unchanged (Maxwell-Betti reciprocity)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import csid_jax as cj
+
+from .helpers import SHORT_MANOEUVRE, J, grad_J
+
+GAMMA = cj.initial_design("tailored")
+
+
+def _short(**fields):
+    return cj.Scenario(**SHORT_MANOEUVRE, **fields)
+
+
+@pytest.mark.loop
+def test_a_beam_point_is_the_tip_at_l_and_the_mass_points_at_theirs():
+    """At x = L: Psi(L), Psi'(L) and G(L) of the beam model exactly. At the Gauss points:
+    their shapes and stiffening (1e-14). Psi' is dPsi/dx (central differences, 1e-7)."""
+    scenario = cj.Scenario()
+    beam = cj.beam_model(GAMMA[:10], scenario)
+    tip = cj.beam_point(beam, scenario.beam_length, scenario.beam_length)
+    assert jnp.array_equal(tip.shape, beam.tip_shape)
+    assert jnp.array_equal(tip.slope, beam.tip_slope)
+    np.testing.assert_allclose(tip.stiffening, beam.tip_stiffening, rtol=1e-14, atol=0)
+    at = jax.vmap(lambda x: cj.beam_point(beam, x, scenario.beam_length))(beam.point_x)
+    np.testing.assert_allclose(at.shape, beam.point_shape, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(at.stiffening, beam.point_stiffening, rtol=0, atol=1e-14)
+    h = 1e-5
+    for x in (3.3, 11.7):
+        plus, minus = (cj.beam_point(beam, x + d, scenario.beam_length) for d in (h, -h))
+        fd = (plus.shape - minus.shape) / (2 * h)
+        slope = cj.beam_point(beam, x, scenario.beam_length).slope
+        np.testing.assert_allclose(slope, fd, rtol=1e-7, atol=1e-10)
+
+
+@pytest.mark.loop
+def test_a_beam_point_is_smooth_across_an_element_boundary():
+    """Either side of the node at 4 m (1 m elements): Psi, Psi', G and their x-derivatives
+    meet (the Hermite elements' C1 continuity; dG/dx = Psi' Psi'^T)."""
+    scenario = cj.Scenario()
+    beam = cj.beam_model(GAMMA[:10], scenario)
+    length = scenario.beam_length
+
+    def fields(x):
+        p = cj.beam_point(beam, x, length)
+        return jnp.concatenate([p.shape, p.slope, p.stiffening.ravel()])
+
+    left, right = fields(4.0 - 1e-9), fields(4.0 + 1e-9)
+    np.testing.assert_allclose(left, right, rtol=0, atol=1e-9)
+    d_left, d_right = jax.jacfwd(fields)(4.0 - 1e-9), jax.jacfwd(fields)(4.0 + 1e-9)
+    nu = beam.omega.shape[0]
+    np.testing.assert_allclose(d_left[:nu], d_right[:nu], rtol=0, atol=1e-8)  # dPsi/dx
+    np.testing.assert_allclose(d_left[2 * nu :], d_right[2 * nu :], rtol=0, atol=1e-8)
+    slope = cj.beam_point(beam, 4.0, length).slope
+    np.testing.assert_allclose(
+        d_right[2 * nu :].reshape(nu, nu), jnp.outer(slope, slope), rtol=1e-6, atol=1e-12
+    )
+
+
+def test_at_the_tip_the_actuator_and_sensor_give_todays_j_and_gradient():
+    """Both placed at L: J of the tip model (1e-12; measured equal) and dJ/dgamma (1e-9)."""
+    tip = _short()
+    placed = _short(actuator_position=20.0, sensor_position=20.0)
+    assert float(J(GAMMA, placed)) == pytest.approx(float(J(GAMMA, tip)), rel=1e-12)
+    # The placed tip's G(L) sums the elements in another order (1e-16 apart), which the
+    # adaptive solve's gradient feels at ~5e-11.
+    np.testing.assert_allclose(grad_J(GAMMA, placed), grad_J(GAMMA, tip), rtol=1e-9, atol=0)
+
+
+def test_dj_dposition_matches_central_differences_inside_an_element_and_at_a_node():
+    """dJ/dx of the actuator's and of the sensor's position, each on its own, at 12.3 m
+    (inside an element) and at the node at 15 m, against central differences (step 1e-4
+    m, O(h^2) ~ 1e-9 relative; tolerance 1e-5 of the derivative at rtol 1e-11)."""
+    tol = dict(rtol=1e-11, atol=1e-11)
+    for name, other in (("actuator_position", "sensor_position"), ("sensor_position", None)):
+        for x in (12.3, 15.0):
+            fixed = {} if other is None else {other: 17.0}
+
+            def j_at(position, name=name, fixed=fixed):
+                return cj.performance_index(GAMMA, _short(**tol, **fixed, **{name: position}))
+
+            exact = float(jax.grad(j_at)(x))
+            h = 1e-4
+            fd = (float(j_at(x + h)) - float(j_at(x - h))) / (2 * h)
+            assert abs(exact - fd) <= 1e-5 * abs(fd), (name, x, exact, fd)
+
+
+def _flexible_damping(actuator, sensor, rate_gain):
+    """The poles and damping ratios of the flexible modes (above 1e-3 rad/s) of the
+    paper's beam on a hub 10^10 times heavier (a clamped beam), no orbit, rate feedback
+    only on the tip loop (G3 = 0), linearized at rest."""
+    scenario = cj.Scenario(
+        n_modes=3,
+        mu=0.0,
+        slew_angle=0.0,
+        hub_mass=1e12,
+        hub_inertia=1e12,
+        actuator_position=actuator,
+        sensor_position=sensor,
+    )
+    gamma = GAMMA.at[-2:].set(jnp.array([0.0, rate_gain]))
+    lin = cj.linearize(gamma, scenario, at="initial")
+    flexible = np.asarray(lin.frequencies) > 1e-3
+    order = np.argsort(np.asarray(lin.eigenvalues)[flexible])  # real part, then imaginary
+    return (
+        np.asarray(lin.eigenvalues)[flexible][order],
+        np.asarray(lin.damping_ratios)[flexible][order],
+    )
+
+
+def test_collocated_rate_feedback_damps_every_mode_and_a_swapped_pair_keeps_the_poles():
+    """On a clamped beam, F = -G4 dw(x)/dt at the point x where F acts takes energy out
+    at every instant (collocated velocity feedback is passive; Preumont, Vibration
+    Control of Active Structures, 2011, Sec. 13.3): every flexible mode is damped, at
+    the tip and at 6 m, for G4 over two decades. The non-collocated pair (F at the tip,
+    w read at 10 m) and its swap have the same closed-loop poles (1e-9 of their size;
+    measured 2.5e-11, falling as 1 / the hub's mass, whose motion the force also drives):
+    the loop is c^T (M s^2 + K)^-1 b with M and K symmetric (Maxwell-Betti reciprocity).
+    That pair destabilises a mode at these gains, as non-collocated feedback may (Balas
+    1978): the two placements differ."""
+    for x in (20.0, 6.0):
+        for g4 in (0.35, 3.5, 35.0):
+            _, zeta = _flexible_damping(x, x, g4)
+            assert np.all(zeta > 0), (x, g4, zeta)
+    poles, zeta = _flexible_damping(20.0, 10.0, 3.5)
+    swapped, _ = _flexible_damping(10.0, 20.0, 3.5)
+    np.testing.assert_allclose(poles, swapped, rtol=0, atol=1e-9 * np.max(np.abs(poles)))
+    assert np.min(zeta) < 0
+
+
+@pytest.mark.loop
+def test_a_position_off_the_beam_is_refused_and_positions_go_through_scenario_files():
+    with pytest.raises(ValueError, match="actuator_position = 21 m lies beyond the beam's tip"):
+        cj.Scenario(actuator_position=21.0)
+    with pytest.raises(ValueError, match="sensor_position must be positive"):
+        cj.Scenario(sensor_position=0.0)
+    with pytest.raises(ValueError, match="sensor_position must be positive"):
+        cj.Scenario(sensor_position=-3.0)
+    with pytest.raises(ValueError, match="3-D models keep the tip actuator"):
+        cj.SpatialScenario(actuator_position=10.0)
+    mapping = cj.scenario_to_mapping(cj.Scenario(sensor_position=12.5))
+    assert mapping["sensor_position"] == 12.5 and "actuator_position" not in mapping
+    back = cj.scenario_from_mapping(mapping)
+    assert float(back.sensor_position) == 12.5 and back.actuator_position is None
