@@ -14,16 +14,25 @@ from .._solve._linearize import linearize
 from ._objective import PerformanceObjective
 
 
-def _shortfalls(z, scenario, min_damping, min_phase_margin, above):
-    """`(modes + axes,)`: max(0, floor - value) of each damping ratio of a mode above
-    `above` rad/s, and of each axis' phase margin over `min_phase_margin` (deg, scaled
-    to a ratio), at the initial state."""
+def _shortfalls(z, scenario, min_damping, min_phase_margin, above, min_gain_margin=None):
+    """`(modes + axes [+ axes],)`: max(0, floor - value) of each damping ratio of a mode
+    above `above` rad/s, of each axis' phase margin over `min_phase_margin` (deg, scaled
+    to a ratio) and of each axis' gain margin in dB over `min_gain_margin` (dB, scaled to
+    a ratio), at the initial state."""
     lin = linearize(scenario.design.from_scaled(z), scenario, "initial")
     fast = lin.frequencies > above
     out = [jnp.where(fast, jnp.maximum(0.0, min_damping - lin.damping_ratios), 0.0)]
+    if min_phase_margin is not None or min_gain_margin is not None:
+        margins = lin.margins()
     if min_phase_margin is not None:
-        margin = lin.margins().phase_margin
+        margin = margins.phase_margin
         out.append(jnp.maximum(0.0, (min_phase_margin - margin) / min_phase_margin))
+    if min_gain_margin is not None:
+        # No phase crossover: an infinite gain margin, no shortfall (and no NaN gradient).
+        finite = jnp.isfinite(margins.gain_margin)
+        decibels = 20 * jnp.log10(jnp.where(finite, margins.gain_margin, 1.0))
+        short = jnp.maximum(0.0, (min_gain_margin - decibels) / min_gain_margin)
+        out.append(jnp.where(finite, short, 0.0))
     return jnp.concatenate(out)
 
 
@@ -45,7 +54,10 @@ class MarginFloor(PerformanceObjective):
     - max(0, `min_damping` - zeta) for each eigenvalue faster than `above` rad/s (a
       complex pair counts twice);
     - max(0, (`min_phase_margin` - PM) / `min_phase_margin`) for each axis of the
-      attitude loop broken at the hub torque (deg; None: no phase-margin floor).
+      attitude loop broken at the hub torque (deg; None: no phase-margin floor);
+    - max(0, (`min_gain_margin` - GM) / `min_gain_margin`) for each axis' gain margin GM
+      in dB (None: no gain-margin floor; an axis with no phase crossover, an infinite
+      gain margin, has none).
 
     **Why a penalty.** The projected optimizers project onto the areas' box and mass
     equality, which are convex and cheap to project onto. A damping ratio or a margin is
@@ -66,6 +78,7 @@ class MarginFloor(PerformanceObjective):
         min_damping: float = 0.05,
         *,
         min_phase_margin: float | None = None,
+        min_gain_margin: float | None = None,
         above: float = 0.1,
         weight: float = 1e3,
         trial_step_factor: float | None = 2.0,
@@ -87,13 +100,22 @@ class MarginFloor(PerformanceObjective):
             raise ValueError(
                 f"MarginFloor.min_phase_margin must be None or a number of degrees in (0, 180), got {min_phase_margin!r}."
             )
+        if min_gain_margin is not None and (
+            isinstance(min_gain_margin, bool)
+            or not isinstance(min_gain_margin, int | float)
+            or not 0 < min_gain_margin < math.inf
+        ):
+            raise ValueError(
+                f"MarginFloor.min_gain_margin must be None or a positive number of dB, got {min_gain_margin!r}."
+            )
+        self.min_gain_margin = None if min_gain_margin is None else float(min_gain_margin)
         self.min_damping = float(min_damping)
         self.min_phase_margin = None if min_phase_margin is None else float(min_phase_margin)
         self.above = float(above)
         self.weight = float(weight)
 
     def _floors(self) -> tuple:
-        return (self.min_damping, self.min_phase_margin, self.above)
+        return (self.min_damping, self.min_phase_margin, self.above, self.min_gain_margin)
 
     def shortfalls(self, z):
         """r `(modes + axes,)` at scaled design `z` (zero where every floor holds)."""
@@ -130,6 +152,7 @@ class MarginFloor(PerformanceObjective):
             "margin_floor": {
                 "min_damping": self.min_damping,
                 "min_phase_margin": self.min_phase_margin,
+                "min_gain_margin": self.min_gain_margin,
                 "above": self.above,
                 "weight": self.weight,
             },

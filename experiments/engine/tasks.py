@@ -35,8 +35,10 @@ _KEY = re.compile(r"[A-Za-z0-9_.-]+")
 def mapping(scenario: cj.Scenario | None = None, **overrides) -> dict:
     """Every field of `scenario` (default the nominal one) with `overrides` on top, as
     plain values: a [`Run`][]'s `scenario`. **Raises** `ValueError` for an unknown field."""
-    fields = cj.scenario_to_mapping(cj.Scenario() if scenario is None else scenario)
-    unknown = set(overrides) - set(fields)
+    scenario = cj.Scenario() if scenario is None else scenario
+    fields = cj.scenario_to_mapping(scenario)
+    floats, statics = type(scenario).field_rules()  # a field left at None is not in `fields`
+    unknown = set(overrides) - set(fields) - set(floats) - set(statics)
     if unknown:
         raise ValueError(f"Unknown Scenario fields {sorted(unknown)}.")
     # numpy floats to Python floats: the spec must be plain JSON.
@@ -68,6 +70,9 @@ class Run:
       `n_samples`, `method`, `seed`, `statistic` (`{"kind": "mean"}`, `{"kind":
       "mean_std", "k": 2.0}` or `{"kind": "cvar", "alpha": 0.9}`) and optionally `chance`
       (a `csid_jax.ChanceConstraint`'s fields).
+    - `margin_floor`: None, or `csid_jax.MarginFloor`'s floors as plain values
+      (`{"min_damping": 0.05}`, with optionally `min_phase_margin`, `min_gain_margin`,
+      `above`, `weight`): J plus the penalty on the closed loop's margins below them.
     - `labels`: what the run stands for (a sweep case's `case`, `initial`, `index`, ...),
       plain values written with it; they do not change what it computes.
     """
@@ -86,6 +91,7 @@ class Run:
     max_iter: int = 200
     mass_ray_stop: bool = False
     robust: dict | None = None
+    margin_floor: dict | None = None
     labels: dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
@@ -124,6 +130,8 @@ class Run:
             object.__setattr__(self, "gamma0", tuple(float(v) for v in self.gamma0))
         if self.robust is not None:
             _check_robust(self.key, self.robust)
+        if self.margin_floor is not None:
+            _check_margin_floor(self.key, self.margin_floor, self.robust)
 
     def to_json(self) -> dict:
         """The run as plain JSON, its labels beside its fields."""
@@ -224,6 +232,23 @@ def _statistic(table: dict):
     return getattr(cj, _STATISTICS[table["kind"]])(
         **{k: v for k, v in table.items() if k != "kind"}
     )
+
+
+_MARGIN_FLOOR_KEYS = ("min_damping", "min_phase_margin", "min_gain_margin", "above", "weight")
+
+
+def _check_margin_floor(key: str, floors, robust) -> None:
+    """A run's `margin_floor` values, checked where the run is made."""
+    if not isinstance(floors, dict) or set(floors) - set(_MARGIN_FLOOR_KEYS):
+        raise ValueError(
+            f"Run {key!r}: margin_floor must be a table of {', '.join(_MARGIN_FLOOR_KEYS)}, got {floors!r}."
+        )
+    if robust is not None:
+        raise ValueError(f"Run {key!r}: a run takes robust or margin_floor, not both.")
+    try:
+        cj.MarginFloor(cj.Scenario(), **floors)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"Run {key!r}: margin_floor: {error}") from None
 
 
 def robust_objective(scenario: cj.Scenario, robust: dict) -> cj.RobustObjective:
@@ -414,7 +439,12 @@ def run(
     scenario = cj.scenario_from_mapping(spec.scenario, f"run {spec.key}")
     layout = scenario.design
     gamma0 = spec.start(layout, after)
-    objective = scenario if spec.robust is None else robust_objective(scenario, spec.robust)
+    if spec.robust is not None:
+        objective = robust_objective(scenario, spec.robust)
+    elif spec.margin_floor is not None:
+        objective = cj.MarginFloor(scenario, **spec.margin_floor)
+    else:
+        objective = scenario
     problem = cj.Problem(objective, constraint_of(spec, scenario, gamma0))
     record = cj.minimize(
         problem,

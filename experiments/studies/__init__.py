@@ -15,6 +15,9 @@
   fresh samples: the price of robustness against the tail it avoids.
 - `appendages`: a hub with two mirrored wings and a boom co-designed for a 3-axis slew,
   how the optimum shares the beam mass between them, against one beam of the same mass.
+- `actuators`: case 1 under a sweep of hub-torque limits down past the reference
+  torque, the tip actuator and sensor placed along the beam, and re-optimized with a
+  damping floor on every mode; the margins before and after.
 
 Each writes `<out>/<name>/`: `<name>.json`, its figures (`*.png`) and `<name>.md`, a
 markdown section for the README. The optimizations run as Dask tasks (the sweep's own,
@@ -22,4 +25,13 @@ markdown section for the README. The optimizations run as Dask tasks (the sweep'
 each study's `PLANS` holds its full and its `--quick` version.
 """
 
-STUDIES = ("orbit", "pareto", "sensitivity", "paper-check", "slew3d", "robust", "appendages")
+STUDIES = (
+    "orbit",
+    "pareto",
+    "sensitivity",
+    "paper-check",
+    "slew3d",
+    "robust",
+    "appendages",
+    "actuators",
+)

@@ -3,7 +3,7 @@
     python -m experiments.studies NAME [--quick] [--out DIR] [--scheduler ADDRESS | --jobs N]
         [--scenario FILE] [--no-progress]
 
-NAME is orbit, pareto, sensitivity, paper-check, slew3d, robust or appendages (see experiments/studies/__init__.py or
+NAME is orbit, pareto, sensitivity, paper-check, slew3d, robust, appendages or actuators (see experiments/studies/__init__.py or
 the README's "Beyond the paper"). Writes DIR/NAME/: NAME.json, figures NAME_*.png and
 NAME.md (a markdown section with the findings in numbers). Optimizations run as Dask tasks,
 on an embedded cluster of --jobs worker processes or on an existing --scheduler; results of
