@@ -29,7 +29,12 @@ from hypothesis import HealthCheck, settings  # noqa: E402
 
 import csid_jax as cj  # noqa: E402
 
+from . import cache_write  # noqa: E402
 from .peer_process import PeerProcess  # noqa: E402
+
+# JAX's cache writes in a forked child: a rare abort of XLA's serializer loses one cache
+# entry instead of the test worker (tests/cache_write.py).
+cache_write.install()
 
 # equinox reads EQX_ON_ERROR once, when imported; the fixture below changes the value its
 # error_if reads at trace time.

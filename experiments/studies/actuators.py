@@ -56,7 +56,13 @@ class Plan:
 
 PLANS = {
     "full": Plan("full", limits=5, max_iter=100),
-    "quick": Plan("quick", limits=3, positions=(0.5, 0.75, 1.0), max_iter=20),
+    "quick": Plan(
+        "quick",
+        limits=2,
+        positions=(0.5, 1.0),
+        max_iter=3,
+        overrides={"slew_time": 30.0, "t_final": 40.0},
+    ),
 }
 
 
