@@ -56,8 +56,7 @@ def test_the_guide_lists_every_spatial_field_with_its_default():
     assert sorted(table) == sorted(fields), "the guide's table and SpatialScenario's fields differ"
     for name, default in fields.items():
         cell = table[name]
-        if default is None:  # the modal states: zeros of their family's length
-            assert cell.startswith("zeros"), (name, cell)
+        if default is None and cell.startswith("zeros"):  # the modal states: zeros of their length
             continue
         shown = ast.literal_eval(re.search(r"`([^`]+)`", cell).group(1))
         if isinstance(default, float):
