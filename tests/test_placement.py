@@ -29,7 +29,7 @@ def test_a_beam_point_is_the_tip_at_l_and_the_mass_points_at_theirs():
     tip = cj.beam_point(beam, scenario.beam_length, scenario.beam_length)
     assert jnp.array_equal(tip.shape, beam.tip_shape)
     assert jnp.array_equal(tip.slope, beam.tip_slope)
-    np.testing.assert_allclose(tip.stiffening, beam.tip_stiffening, rtol=1e-14, atol=0)
+    assert jnp.array_equal(tip.stiffening, beam.tip_stiffening)
     at = jax.vmap(lambda x: cj.beam_point(beam, x, scenario.beam_length))(beam.point_x)
     np.testing.assert_allclose(at.shape, beam.point_shape, rtol=0, atol=1e-14)
     np.testing.assert_allclose(at.stiffening, beam.point_stiffening, rtol=0, atol=1e-14)
@@ -66,12 +66,14 @@ def test_a_beam_point_is_smooth_across_an_element_boundary():
 
 
 def test_at_the_tip_the_actuator_and_sensor_give_todays_j_and_gradient():
-    """Both placed at L: J of the tip model (1e-12; measured equal) and dJ/dgamma (1e-9)."""
+    """Both placed at L: J of the tip model (1e-12; measured bit for bit) and dJ/dgamma
+    (1e-9; measured 5.2e-11)."""
     tip = _short()
     placed = _short(actuator_position=20.0, sensor_position=20.0)
     assert float(J(GAMMA, placed)) == pytest.approx(float(J(GAMMA, tip)), rel=1e-12)
-    # The placed tip's G(L) sums the elements in another order (1e-16 apart), which the
-    # adaptive solve's gradient feels at ~5e-11.
+    # The gradient reaches G(L)'s derivative in the areas through the last element's own
+    # quadrature instead of the whole beam's sum: equal to rounding, which the areas'
+    # entries (sums of large cancelling terms) carry to 5.2e-11 relative (measured).
     np.testing.assert_allclose(grad_J(GAMMA, placed), grad_J(GAMMA, tip), rtol=1e-9, atol=0)
 
 

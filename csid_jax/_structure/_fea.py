@@ -257,8 +257,8 @@ def beam_point(beam: BeamModel, x: Float[ArrayLike, ""], beam_length) -> BeamPoi
     """The [`csid_jax.BeamPoint`][] of `beam` at `x` in [0, `beam_length`] m: the cubic
     Hermite interpolation of its nodal mode shapes, as the finite elements define them,
     so Psi, Psi' and G are continuous in x across element boundaries and differentiable
-    in x (and in the design). At `x = beam_length` it is the tip: Psi(L) and Psi'(L)
-    exactly, G(L) to rounding."""
+    in x (and in the design). At `x = beam_length` it is the tip's Psi(L), Psi'(L) and
+    G(L) exactly."""
     n_el = (beam.nodal_shapes.shape[0] - 2) // 2
     h = beam_length / n_el
     x = jnp.asarray(x, dtype=jnp.float64)
@@ -274,6 +274,12 @@ def beam_point(beam: BeamModel, x: Float[ArrayLike, ""], beam_length) -> BeamPoi
         _, dn_sub = _hermite_traced(s * _SUB_NODES, h)
         slopes = dn_sub @ phi  # (3, modes)
         stiffening = start + s * h * jnp.einsum("k,km,kn->mn", _SUB_WEIGHTS, slopes, slopes)
+        # At the tip, the value of G(L) itself (summed in the other order it differs by
+        # rounding) with this point's derivatives, in x and in the design: g -
+        # stop_gradient(g) is exactly 0 and carries g's derivative.
+        drift = stiffening - jax.lax.stop_gradient(stiffening)
+        tip = jax.lax.stop_gradient(beam.tip_stiffening) + drift
+        stiffening = jnp.where(x >= beam_length, tip, stiffening)
     return BeamPoint(x=x, shape=n @ phi, slope=dn @ phi, stiffening=stiffening)
 
 
