@@ -125,6 +125,7 @@ nav:
       - Pareto front: studies/pareto/pareto.md
       - 3-D slews: studies/slew3d/slew3d.md
       - Robust design: studies/robust/robust.md
+      - Actuators: studies/actuators/actuators.md
       - The reference slew: studies/reference.md
       - "The reference slew: the report": studies/reference/report.md
   - Performance:
