@@ -52,8 +52,11 @@ def case_run(case_id: str, options: RunOptions) -> Run:
     # A case that starts from case 5 takes its areas on the worker: the uniform ones stand in.
     uniform = np.asarray(cj.initial_design("uniform"))
     areas = LAYOUT.areas(uniform if depends else np.asarray(cj.initial_design(case.initial)))
-    gamma0 = LAYOUT.join(
-        areas, LAYOUT.gains(uniform) if options.start_gains is None else options.start_gains
+    # A --scenario file that designs positions starts them where its fields put them.
+    gamma0 = scenario.design.join(
+        areas,
+        LAYOUT.gains(uniform) if options.start_gains is None else options.start_gains,
+        np.asarray(scenario.starting_positions()),
     )
     return Run(
         key=case_id,

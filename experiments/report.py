@@ -74,6 +74,9 @@ def _model_table(results: dict, present: list[str]) -> list[str]:
         ("Jf", lambda f: f["Jf"]),
     ]
     rows += [(name, lambda f, i=i: f["gains"][i]) for i, name in enumerate(LAYOUT.gain_names)]
+    # A --scenario that designs the actuator's or sensor's position (s = x / L).
+    placed = dict.fromkeys(n for c in present for n in results[c].final.get("positions", {}))
+    rows += [(f"{n} (x/L)", lambda f, n=n: f.get("positions", {}).get(n)) for n in placed]
     for name, get in rows:
         lines.append(
             f"| {name} |" + "|".join(f" {_fmt(get(results[c].final), 4)} " for c in present) + "|"

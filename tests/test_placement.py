@@ -2,7 +2,10 @@
 `sensor_position`; `cj.beam_point`): the tip is today's model exactly, J is
 differentiable in each position inside an element and across its boundary, collocated
 rate feedback on a clamped beam damps every mode (passivity), and swapping a
-non-collocated pair leaves the closed-loop poles unchanged (Maxwell-Betti reciprocity)."""
+non-collocated pair leaves the closed-loop poles unchanged (Maxwell-Betti reciprocity).
+With `Scenario.design_positions` the positions are design variables s = x / L in gamma:
+at s = 1 the tip model again, their derivative the position fields' times L, and the
+optimizers keep them in their box."""
 
 import jax
 import jax.numpy as jnp
@@ -66,15 +69,17 @@ def test_a_beam_point_is_smooth_across_an_element_boundary():
 
 
 def test_at_the_tip_the_actuator_and_sensor_give_todays_j_and_gradient():
-    """Both placed at L: J of the tip model (1e-12; measured bit for bit) and dJ/dgamma
-    (1e-9; measured 5.2e-11)."""
+    """Both placed at L: J of the tip model (1e-12; measured bit for bit) and dJ/dgamma,
+    1e-11 of its norm (measured 4e-13 here) and 1e-9 entry by entry (measured 5e-11)."""
     tip = _short()
     placed = _short(actuator_position=20.0, sensor_position=20.0)
     assert float(J(GAMMA, placed)) == pytest.approx(float(J(GAMMA, tip)), rel=1e-12)
-    # The gradient reaches G(L)'s derivative in the areas through the last element's own
-    # quadrature instead of the whole beam's sum: equal to rounding, which the areas'
-    # entries (sums of large cancelling terms) carry to 5.2e-11 relative (measured).
-    np.testing.assert_allclose(grad_J(GAMMA, placed), grad_J(GAMMA, tip), rtol=1e-9, atol=0)
+    # The actuator's point enters the program by another graph (the interpolation's zero
+    # weights, G(L)'s drift term), which XLA compiles to other roundings of the reverse
+    # pass; the areas' entries, sums of large cancelling terms, carry them furthest.
+    exact, moved = grad_J(GAMMA, tip), grad_J(GAMMA, placed)
+    assert np.linalg.norm(moved - exact) <= 1e-11 * np.linalg.norm(exact)
+    np.testing.assert_allclose(moved, exact, rtol=1e-9, atol=0)
 
 
 def test_dj_dposition_matches_central_differences_inside_an_element_and_at_a_node():
@@ -152,3 +157,92 @@ def test_a_position_off_the_beam_is_refused_and_positions_go_through_scenario_fi
     assert mapping["sensor_position"] == 12.5 and "actuator_position" not in mapping
     back = cj.scenario_from_mapping(mapping)
     assert float(back.sensor_position) == 12.5 and back.actuator_position is None
+
+
+def _placed_design(scenario, areas_and_gains, positions):
+    layout = scenario.design
+    return layout.join(layout.areas(areas_and_gains), layout.gains(areas_and_gains), positions)
+
+
+@pytest.mark.loop
+def test_the_design_layout_carries_positions_after_the_gains_in_their_box():
+    layout = _short(design_positions="both").design
+    assert layout.size == 16 and layout.names[-2:] == ("s_actuator", "s_sensor")
+    assert layout.position_lower == pytest.approx(1 / 20)  # the first node off the root
+    gamma = _placed_design(_short(design_positions="both"), GAMMA, [0.5, 1.0])
+    z = layout.to_scaled(gamma)
+    np.testing.assert_array_equal(layout.positions(z), [0.5, 1.0])  # s is its own scale
+    np.testing.assert_allclose(layout.from_scaled(z), gamma, rtol=1e-15)
+    np.testing.assert_array_equal(layout.gains(gamma), layout.gains(GAMMA))
+    outside = z.copy()
+    outside[-2:] = [-0.3, 1.7]
+    box = cj.ConstraintSet("UU")
+    np.testing.assert_allclose(layout.positions(layout.project(outside, box)), [0.05, 1.0])
+    assert "s_actuator = 0.5" in layout.describe(gamma)
+    with pytest.raises(ValueError, match="positions \\(2,\\)"):
+        layout.join(layout.areas(GAMMA), layout.gains(GAMMA))
+    with pytest.raises(ValueError, match="design_positions must be one of"):
+        cj.Scenario(design_positions="tip")
+    with pytest.raises(ValueError, match="placement along the beam is the planar model's"):
+        cj.SpatialScenario(design_positions="sensor")
+
+
+def test_designed_positions_at_the_tip_are_the_tip_model_and_their_gradient_is_l_dj_dx():
+    """s = 1 for both: J bit for bit and dJ/d(areas, gains) as the tip model's (as the
+    fields at L, above). Inside an element, dJ/ds = L dJ/dx of the position field (1e-9)
+    and matches central differences in s (step 1e-5, O(h^2); 1e-5 of the derivative)."""
+    tol = dict(rtol=1e-11, atol=1e-11)
+    both = _short(design_positions="both", **tol)
+    at_tip = _placed_design(both, GAMMA, [1.0, 1.0])
+    value, gradient = jax.value_and_grad(cj.performance_index)(at_tip, both)
+    tip_value, exact = jax.value_and_grad(cj.performance_index)(GAMMA, _short(**tol))
+    assert float(value) == float(tip_value)
+    assert np.linalg.norm(gradient[:14] - exact) <= 1e-11 * np.linalg.norm(exact)
+
+    s_act, s_sen = 0.615, 0.85  # 12.3 m and 17 m
+    gamma = _placed_design(both, GAMMA, [s_act, s_sen])
+    d_s = jax.grad(cj.performance_index)(gamma, both)[14:]
+    fields = dict(actuator_position=20.0 * s_act, sensor_position=20.0 * s_sen)
+
+    def j_of_x(x, name):
+        return cj.performance_index(GAMMA, _short(**tol, **{**fields, name: x}))
+
+    for k, name in enumerate(("actuator_position", "sensor_position")):
+        d_x = float(jax.grad(j_of_x)(fields[name], name))
+        assert float(d_s[k]) == pytest.approx(20.0 * d_x, rel=1e-9)
+    h = 1e-5
+    for k in range(2):
+        up, down = (gamma.at[14 + k].add(step) for step in (h, -h))
+        fd = (float(J(up, both)) - float(J(down, both))) / (2 * h)
+        assert abs(float(d_s[k]) - fd) <= 1e-5 * abs(fd), (k, float(d_s[k]), fd)
+
+
+@pytest.mark.raises_in_jit
+def test_a_designed_position_outside_its_box_is_refused_naming_the_field():
+    both = _short(design_positions="both")
+    with pytest.raises(Exception, match="design positions s = x / L must lie in"):
+        cj.performance_index(_placed_design(both, GAMMA, [1.2, 1.0]), both)
+
+
+def test_minimize_moves_designed_positions_within_their_box_and_files_keep_them(tmp_path):
+    """From the actuator at 15 m and the sensor at the tip: five SPG iterations lower J,
+    keep s in [1 / n_elements, 1] and report it; a saved design reloads with its layout,
+    and a scenario mapping keeps `design_positions`."""
+    scenario, gamma0 = cj.starting_point(
+        _short(design_positions="both", actuator_position=15.0), calibrate=False
+    )
+    np.testing.assert_array_equal(scenario.design.positions(gamma0), [0.75, 1.0])
+    problem = cj.Problem(scenario, cj.ConstraintSet("UC", area_sum=10.0))
+    record = cj.minimize(
+        problem, cj.OPTIMIZERS["spg"](), scenario.design.to_scaled(gamma0), max_iter=5
+    )
+    assert record.J < record["history"][0]["f"]
+    placed = record.positions
+    assert set(placed) == {"s_actuator", "s_sensor"}
+    assert all(0.05 <= s <= 1.0 for s in placed.values()), placed
+    assert placed != {"s_actuator": 0.75, "s_sensor": 1.0}  # the optimizer moved them
+    assert len(record.gains) == 4 and "positions x / L: s_actuator" in record.summary()
+    saved = cj.load_design(cj.save_design(tmp_path / "d.json", record.gamma, scenario, record))
+    assert saved.scenario.design_positions == "both"
+    np.testing.assert_array_equal(saved.gamma, record.gamma)
+    assert cj.scenario_from_mapping(cj.scenario_to_mapping(scenario)).design_positions == "both"

@@ -110,6 +110,7 @@ def _run(
             optimizer=optimizer.name,
             problem=problem.identity(),
             gains={"names": list(layout.gain_names), "units": list(layout.gain_units)},
+            **({"positions": list(layout.position_names)} if layout.n_positions else {}),
             iteration=0,
             state=opt_state,
             history=[

@@ -19,9 +19,10 @@ class OptimizationRecord(dict):
     and the objective's identity, for the simulated J the scenario's fields; `minimize`
     refuses to resume a record under another problem); `iteration` (completed
     iterations); `state` (the optimizer's); `history` (per iteration `f` = J, `pg_norm`,
-    scaled `z` = [xi, log G], elapsed `time` s); `gamma` (the current design in physical
-    units: xi_1..xi_n, then the gains, for the planar model G1 N m/rad, G2 N m s/rad,
-    G3 N/m, G4 N s/m); `gains` (the layout's gain `names` and `units`); `J`; `beam_mass` kg; `elapsed` s; the counts `n_values` (J-only
+    scaled `z` = [xi, log G, s], elapsed `time` s); `gamma` (the current design in
+    physical units: xi_1..xi_n, then the gains, for the planar model G1 N m/rad,
+    G2 N m s/rad, G3 N/m, G4 N s/m, then any positions s = x / L); `gains` (the layout's
+    gain `names` and `units`); `positions` (the position names, where there are any); `J`; `beam_mass` kg; `elapsed` s; the counts `n_values` (J-only
     evaluations), `n_gradients` (J + gradient), `n_failures`; `failures` (each failed
     trial: `iteration` during which it happened, `why`); `reason` (a
     [`csid_jax.StopReason`][], None while running).
@@ -48,7 +49,13 @@ class OptimizationRecord(dict):
     def gains(self) -> np.ndarray:
         """The gains of `gamma`: for the planar model G1 (N m/rad), G2 (N m s/rad), G3
         (N/m), G4 (N s/m)."""
-        return self.gamma[self.n_sections :]
+        return self.gamma[self.n_sections : len(self.gamma) - len(self.get("positions", ()))]
+
+    @property
+    def positions(self) -> dict[str, float]:
+        """The design positions of `gamma`, name -> s = x / L (empty if none were designed)."""
+        names = self.get("positions", ())
+        return dict(zip(names, self.gamma[len(self.gamma) - len(names) :].tolist(), strict=True))
 
     @property
     def J(self) -> float:
@@ -100,6 +107,13 @@ class OptimizationRecord(dict):
                     else f" (beam mass {self['beam_mass']:.4g} kg)"
                 ),
                 f"  gains: {self._gains_text()}",
+            ]
+            + (
+                ["  positions x / L: " + ", ".join(f"{n} = {s:.4g}" for n, s in placed.items())]
+                if (placed := self.positions)
+                else []
+            )
+            + [
                 f"  evaluations: {self['n_values']} J, {self['n_gradients']} J + gradient, "
                 f"{self['n_failures']} failed trials; {self['elapsed']:.3g} s",
             ]

@@ -108,7 +108,11 @@ def check_run(problem, optimizer, z0, state, max_iter, gtol, callback, stop):
         check_resume(problem, optimizer, state)
         return None, max_iter
     layout = problem.design
-    scaled = f"cj.to_scaled(gamma, {layout.n_sections})"
+    scaled = (
+        "problem.design.to_scaled(gamma)"
+        if layout.n_positions
+        else f"cj.to_scaled(gamma, {layout.n_sections})"
+    )
     if z0 is None:
         raise ValueError(
             f"minimize needs z0, the scaled start [xi, log G] ({scaled} of a design gamma), or state, a record to resume."
@@ -121,7 +125,8 @@ def check_run(problem, optimizer, z0, state, max_iter, gtol, callback, stop):
         ) from None
     if z.ndim != 1 or z.size != layout.size:
         raise ValueError(
-            f"minimize: z0 must have shape ({layout.size},) = n_sections areas + {layout.n_gains} log-gains, "
+            f"minimize: z0 must have shape ({layout.size},) = n_sections areas + {layout.n_gains} log-gains"
+            f"{f' + {layout.n_positions} positions' if layout.n_positions else ''}, "
             f"got {z.shape}; {scaled} scales a design gamma."
         )
     if not np.all(np.isfinite(z)):

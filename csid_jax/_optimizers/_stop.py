@@ -41,7 +41,7 @@ class MassRayStop:
         last = record["history"][-1]
         z = np.array(last["z"])
         layout = self.problem.design
-        heavier = layout.join(layout.areas(z) * self.factor, layout.gains(z))
+        heavier = layout.with_areas(z, layout.areas(z) * self.factor)
         probe = self.problem.value(heavier)
         last["mass_ray"] = {"factor": self.factor, "f": probe}
         return self.name if probe < last["f"] else None

@@ -111,11 +111,13 @@ def free_basis(problem: Problem, z, g, settings: TwoMetricSettings):
             lam = np.linalg.lstsq(normals[:, interior].T, gx[interior], rcond=None)[0]
             gx = gx - normals.T @ lam
     active = ((xi <= lower + eps) & (gx > 0)) | ((xi >= upper - eps) & (gx < 0))
-    free = np.concatenate([~active, np.ones(layout.n_gains, dtype=bool)])
+    # The gains and positions are free: the positions' box is the projection's.
+    n_rest = layout.size - layout.n_sections
+    free = np.concatenate([~active, np.ones(n_rest, dtype=bool)])
     basis = np.eye(len(z))[:, free]
     if problem.constraint.mass_fixed and _plain(problem):
         # Remove the direction that changes sum(xi) over the free areas.
-        normal = np.concatenate([~active, np.zeros(layout.n_gains, dtype=bool)]).astype(float)
+        normal = np.concatenate([~active, np.zeros(n_rest, dtype=bool)]).astype(float)
         if normal.sum() > 0:
             normal /= np.linalg.norm(normal)
             basis = basis - np.outer(normal, normal @ basis)
@@ -124,7 +126,7 @@ def free_basis(problem: Problem, z, g, settings: TwoMetricSettings):
     elif problem.constraint.mass_fixed:
         # Remove the directions that change each equality's sum(w xi) over the free areas.
         normals = np.where(active[None], 0.0, _mass_normals(problem, xi.shape[0]))
-        normals = np.concatenate([normals, np.zeros((normals.shape[0], layout.n_gains))], 1)
+        normals = np.concatenate([normals, np.zeros((normals.shape[0], n_rest))], 1)
         normals = normals[np.linalg.norm(normals, axis=1) > 0]
         if normals.size:
             q, _ = np.linalg.qr(normals.T)
@@ -152,9 +154,9 @@ def two_metric_search(problem: Problem, z, g, f, metric, evaluate, settings: Two
     # puts them on their bound (Bertsekas' two-metric method); held still they stall.
     # (Unbounded: the projection stops them at the bound.)
     diagonal = np.maximum(layout.areas(np.diag(metric)), 1e-12 * np.max(np.abs(np.diag(metric))))
-    d = layout.join(np.where(active, -pushed / diagonal, layout.areas(d)), layout.gains(d))
+    d = layout.with_areas(d, np.where(active, -pushed / diagonal, layout.areas(d)))
     accepted = None
-    slope = g if not settings.multiplier_descent else layout.join(pushed, layout.gains(g))
+    slope = g if not settings.multiplier_descent else layout.with_areas(g, pushed)
     if float(slope @ d) < 0:
         accepted = armijo_backtrack(
             problem,

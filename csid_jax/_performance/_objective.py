@@ -39,8 +39,7 @@ def _scaled_objective(z, scenario, step_budget=None):
 def _scaled_sensitivities(z, scenario):
     layout = scenario.design
     gamma = layout.from_scaled(z)
-    d_gamma_dz = jnp.concatenate([jnp.ones(layout.n_sections), layout.gains(gamma)])
-    out = sensitivities(gamma, scenario, jnp.diag(d_gamma_dz), throw=False)
+    out = sensitivities(gamma, scenario, jnp.diag(layout.scale_jacobian(gamma)), throw=False)
     return out.value, out.gradient, out.gauss_newton, out.num_steps
 
 

@@ -30,7 +30,8 @@ def starting_point(
 
     **Returns:** `(scenario, gamma0)`: the scenario (weights replaced when `calibrate`)
     and the starting design `(n_design,)`, areas then G1 (N m/rad), G2 (N m s/rad),
-    G3 (N/m), G4 (N s/m).
+    G3 (N/m), G4 (N s/m), then any `design_positions` at
+    [`Scenario.starting_positions`][csid_jax.Scenario.starting_positions].
     """
     if initial == "uniform":
         areas = jnp.ones(scenario.design.n_sections)
@@ -46,7 +47,7 @@ def starting_point(
         raise ValueError(
             f"starting_point: initial must be 'uniform' or 'tailored', got {initial!r}."
         )
-    gamma0 = scenario.design.join(areas, starting_gains(scenario))
+    gamma0 = scenario.design.join(areas, starting_gains(scenario), scenario.starting_positions())
     if calibrate:
         scenario = calibrate_weights(scenario, gamma0)
     return scenario, gamma0

@@ -97,10 +97,13 @@ def planar_state_scales(scenario: Scenario) -> Float[Array, " state"]:
     )
 
 
-def spacecraft(beam: BeamModel, scenario: Scenario) -> FlexibleSpacecraft:
-    """The [`csid_jax.FlexibleSpacecraft`][] of a beam model in a scenario (its force
-    actuator at `scenario.actuator_position`, the tip by default)."""
-    position = scenario.actuator_position
+def spacecraft(
+    beam: BeamModel, scenario: Scenario, actuator_position: Float[Array, ""] | None = None
+) -> FlexibleSpacecraft:
+    """The [`csid_jax.FlexibleSpacecraft`][] of a beam model in a scenario, its force
+    actuator at `actuator_position` m (default: `scenario.actuator_position`, the tip if
+    that is None)."""
+    position = scenario.actuator_position if actuator_position is None else actuator_position
     return FlexibleSpacecraft(
         beam=beam,
         integrals=modal_integrals(beam, scenario.hub_radius),
@@ -254,14 +257,15 @@ def planar_closed_loop(gamma: Float[Array, " n_design"], scenario: Scenario) -> 
     gamma = jnp.asarray(gamma)
     if not jnp.issubdtype(gamma.dtype, jnp.floating):
         gamma = gamma.astype(jnp.float64)
-    xi, gains = scenario.design.split(gamma)
+    layout = scenario.design
+    xi, gains = layout.split(gamma)
     xi = eqx.error_if(xi, ~jnp.all(jnp.isfinite(xi)), "gamma: area ratios xi must be finite.")
     xi = eqx.error_if(xi, ~jnp.all(xi > 0), "gamma: every area ratio xi must be positive.")
     gains = eqx.error_if(gains, ~jnp.all(jnp.isfinite(gains)), "gamma: gains must be finite.")
     beam = beam_model(xi, scenario)
-    sensor = scenario.sensor_position
+    actuator, sensor = _design_positions(layout.positions(gamma), scenario)
     return ClosedLoop(
-        flexible=spacecraft(beam, scenario),
+        flexible=spacecraft(beam, scenario, actuator),
         gains=gains,
         torque_amplitude=reference_torque_amplitude(scenario, beam),
         slew_time=scenario.slew_time,
@@ -270,4 +274,22 @@ def planar_closed_loop(gamma: Float[Array, " n_design"], scenario: Scenario) -> 
         control_cost=scenario.control_cost,
         limits=ActuatorLimits.of(scenario),
         sensor=None if sensor is None else beam_point(beam, sensor, scenario.beam_length),
+    )
+
+
+def _design_positions(placed, scenario: Scenario):
+    """`(actuator, sensor)` positions, m (None: the tip): the design's positions `placed`
+    (s = x / L, which must lie in their box) where it designs them, else the scenario's
+    fields."""
+    lower = scenario.design.position_lower
+    inside = (placed >= lower) & (placed <= 1.0)
+    placed = eqx.error_if(
+        placed,
+        ~jnp.all(inside),
+        f"gamma: the design positions s = x / L must lie in [{lower:.6g}, 1] (Scenario.design_positions).",
+    )
+    x = dict(zip(scenario.design.position_names, placed * scenario.beam_length, strict=True))
+    return (
+        x.get("s_actuator", scenario.actuator_position),
+        x.get("s_sensor", scenario.sensor_position),
     )

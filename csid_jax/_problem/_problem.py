@@ -142,11 +142,11 @@ class Problem:
         return {"n_sections": self.n_sections, "constraint": described, **self.objective.identity()}
 
     def project(self, z) -> np.ndarray:
-        """`z` with its areas projected onto `constraint` (the nearest feasible point), the
-        log-gains unchanged."""
+        """`z` with its areas projected onto `constraint` (the nearest feasible point) and
+        its positions onto their box, the log-gains unchanged."""
         z = np.asarray(z, dtype=np.float64)
         xi = np.asarray(_project(self.constraint, jnp.asarray(self.design.areas(z))))
-        return np.concatenate([xi, self.design.gains(z)])
+        return self.design.clip_positions(self.design.with_areas(z, xi))
 
     def _fail(self, why: str) -> None:
         self.n_failures += 1
@@ -165,6 +165,9 @@ class Problem:
             return None
         if np.any(log_gains >= _LOG_MAX):
             self._fail("non-finite design (a gain exp(log G) overflows)")
+            return None
+        if not np.all(np.isfinite(self.design.positions(z))):
+            self._fail("non-finite design: a position s is NaN or inf")
             return None
         try:
             return function(z)

@@ -262,7 +262,7 @@ def _scaled_robust_gauss_newton(z, scenario, samples, statistic, chance):
     samples' gradients `(n, n_z)`: the curvature term with negative weights dropped."""
     layout = scenario.design
     gamma = layout.from_scaled(z)
-    d_gamma_dz = jnp.diag(jnp.concatenate([jnp.ones(layout.n_sections), layout.gains(gamma)]))
+    d_gamma_dz = jnp.diag(layout.scale_jacobian(gamma))
 
     def one(row):
         out = sensitivities(gamma, samples.scenario(scenario, row), d_gamma_dz, throw=False)

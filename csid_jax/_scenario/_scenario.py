@@ -16,7 +16,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from .._saturation import DEFAULT_SATURATION_WIDTH
-from ._design import DesignLayout
+from ._design import POSITION_NAMES, DesignLayout
 
 # Weights calibrated by `csid_jax.calibrate_weights(Scenario())` so that each integral
 # term of J equals 111.73 / 3 at the uniform initial design (docs/model.md). They are
@@ -118,6 +118,7 @@ _STATICS: dict[str, tuple[object, object]] = {
     "solver": ("dopri8", tuple(SOLVERS)),
     "gravity": ("expanded", ("expanded", "exact")),
     "reference": ("nominal", ("nominal", "design")),
+    "design_positions": ("none", tuple(POSITION_NAMES)),
 }
 
 
@@ -199,6 +200,11 @@ class Scenario(eqx.Module):
         places them ([`csid_jax.beam_point`][]), so J is differentiable in both. J's
         control term keeps its weight l = r_h + L on F. The planar model only: the 3-D
         models refuse them.
+    - `design_positions` (static): `"none"` (default), `"actuator"`, `"sensor"` or
+        `"both"`: which of the two positions are design variables. They join gamma after
+        the gains as fractions s = x / L of the beam length, in [1 / n_elements, 1] (from
+        the first node off the clamped root to the tip); gamma's value then replaces the
+        field's, which gives the start ([`csid_jax.starting_point`][]).
 
     **Solver:**
 
@@ -257,6 +263,7 @@ class Scenario(eqx.Module):
     solver: Literal["dopri8", "tsit5", "dopri5"] = eqx.field(static=True)
     gravity: Literal["expanded", "exact"] = eqx.field(static=True)
     reference: Literal["nominal", "design"] = eqx.field(static=True)
+    design_positions: Literal["none", "actuator", "sensor", "both"] = eqx.field(static=True)
 
     def __init__(self, **values):
         unknown = sorted(set(values) - set(_FLOATS) - set(_STATICS))
@@ -399,9 +406,25 @@ class Scenario(eqx.Module):
 
     @property
     def design(self) -> DesignLayout:
-        """The layout of this scenario's design vector gamma: `n_sections` areas, then the
-        four gains G1..G4."""
-        return DesignLayout(self.n_sections)
+        """The layout of this scenario's design vector gamma: `n_sections` areas, the four
+        gains G1..G4, then the `design_positions` (s = x / L), if any."""
+        return DesignLayout(
+            self.n_sections,
+            position_names=POSITION_NAMES[self.design_positions],
+            position_lower=1.0 / self.n_elements,
+        )
+
+    def starting_positions(self) -> Float[Array, " n_positions"]:
+        """The design positions' start s = x / L `(design.n_positions,)`: each field's
+        (`actuator_position`, `sensor_position`) over `beam_length`, 1 (the tip) where it is
+        None, within the layout's box."""
+        fields = {"s_actuator": self.actuator_position, "s_sensor": self.sensor_position}
+        layout = self.design
+        start = [
+            1.0 if fields[n] is None else jnp.asarray(fields[n]) / self.beam_length
+            for n in layout.position_names
+        ]
+        return jnp.clip(jnp.asarray(start, dtype=jnp.float64), layout.position_lower, 1.0)
 
     @property
     def n_design(self) -> int:

@@ -106,6 +106,11 @@ class SpatialScenario(Scenario):
                     f"{type(self).__name__}.{name}: the 3-D models keep the tip actuator and sensor; "
                     "placement along the beam is the planar model's (Scenario)."
                 )
+        if self.design_positions != "none":
+            raise ValueError(
+                f"{type(self).__name__}.design_positions = {self.design_positions!r}: the 3-D models keep "
+                "the tip actuator and sensor; placement along the beam is the planar model's (Scenario)."
+            )
         dofs = 2 * self.n_elements
         if self.n_modes_out > dofs:
             raise ValueError(

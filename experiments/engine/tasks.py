@@ -185,10 +185,14 @@ class Run:
             return np.asarray(self.gamma0, dtype=np.float64)
         if after is None or after.final is None:
             raise ValueError(f"Run {self.key} starts from {self.after}, which has not finished.")
-        gains = (
-            after.final["gains"] if self.warm == "design" else layout.gains(np.asarray(self.gamma0))
+        gamma0 = np.asarray(self.gamma0, dtype=np.float64)
+        if self.warm == "design":
+            gains, positions = after.final["gains"], after.final.get("positions", {}).values()
+        else:
+            gains, positions = layout.gains(gamma0), layout.positions(gamma0)
+        return np.asarray(
+            layout.join(np.asarray(after.final["xi"]), np.asarray(gains), list(positions))
         )
-        return np.asarray(layout.join(np.asarray(after.final["xi"]), np.asarray(gains)))
 
 
 _ROBUST_KEYS = ("uncertainty", "n_samples", "statistic", "method", "seed", "chance")
@@ -296,8 +300,8 @@ class RunResult:
 
     @property
     def gamma(self) -> list[float]:
-        """The final design, physical units: areas, then gains."""
-        return [*self.final["xi"], *self.final["gains"]]
+        """The final design, physical units: areas, gains, then any positions s = x / L."""
+        return [*self.final["xi"], *self.final["gains"], *self.final.get("positions", {}).values()]
 
     def answers(self, run: Run) -> bool:
         """Whether this saved result already answers `run`: finished, and not stopped on
@@ -384,7 +388,8 @@ class Store:
 
 def summary(record: cj.OptimizationRecord, scenario: cj.Scenario) -> dict:
     """A finished record in a few numbers: the final design in physical units (areas
-    `xi`, gains `gains` G1..G4 in N m/rad, N m s/rad, N/m, N s/m), `beam_mass` and
+    `xi`, gains `gains` G1..G4 in N m/rad, N m s/rad, N/m, N s/m, and `positions`, name ->
+    s = x / L, where the layout designs any), `beam_mass` and
     `beam_mass_initial` (at the start) kg, `J0` (at the projected start), `Jf`, the last
     projected-gradient norm `pg_norm`, `iterations`, the stop `reason`, and `slew`
     (where the rigid reference ends, `csid_jax.SlewCheck.to_dict()`, when recorded)."""
@@ -392,6 +397,7 @@ def summary(record: cj.OptimizationRecord, scenario: cj.Scenario) -> dict:
     out = {
         "xi": [float(v) for v in record.xi],
         "gains": [float(v) for v in record.gains],
+        **({"positions": record.positions} if record.positions else {}),
         "beam_mass": record["beam_mass"],
         "beam_mass_initial": float(
             cj.beam_mass(scenario.design.areas(np.asarray(first["z"])), scenario)
