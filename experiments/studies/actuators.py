@@ -11,7 +11,8 @@ sensor, and a damping floor do to the paper's case 1 (CU, a = 0).
    case 1 re-optimized from it under the limit.
 3. Placement: J of the case-1 optimum with the actuator and the sensor together at
    points along the beam, then both positions optimized for that design (L-BFGS-B on
-   dJ/dx, bounds inside the beam), then the design re-optimized at those positions.
+   dJ/dx, bounds inside the beam), then areas, gains and both positions optimized
+   together (`Scenario.design_positions = "both"`) from there.
 4. Case 1 re-optimized with a damping floor on every mode above 0.1 rad/s
    (`csid_jax.MarginFloor`, a penalty), and the margins before and after.
 
@@ -200,12 +201,22 @@ def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
             }
         ],
     )
-    worlds = {
-        **limited,
-        "placed": mapping(
-            base, actuator_position=placed["best"][0], sensor_position=placed["best"][1]
-        ),
-        "damping-floor": case1.scenario,
+    # The positions join the design (s = x / L after the gains), starting at the best
+    # positions for the case-1 design.
+    placed_world = mapping(
+        base,
+        design_positions="both",
+        actuator_position=placed["best"][0],
+        sensor_position=placed["best"][1],
+    )
+    worlds = {**limited, "placed": placed_world, "damping-floor": case1.scenario}
+    starts = {
+        key: tuple(optimum)
+        + tuple(
+            float(s)
+            for s in cj.scenario_from_mapping(scenario, f"actuators {key}").starting_positions()
+        )
+        for key, scenario in worlds.items()
     }
     floor = {
         "min_damping": plan.min_damping,
@@ -217,7 +228,7 @@ def run(client: Client, settings: StudySettings, plan: Plan) -> list[Path]:
             key,
             scenario,
             "CU",
-            tuple(optimum),
+            starts[key],
             area_sum=case1.area_sum,
             gtol=plan.gtol,
             max_iter=plan.max_iter,
@@ -262,6 +273,7 @@ def _design(result) -> dict:
     return {
         "gamma": [float(v) for v in result.gamma],
         **{k: final[k] for k in ("J0", "Jf", "iterations", "reason")},
+        **({"positions": final["positions"]} if "positions" in final else {}),
         "converged": final["reason"] == str(cj.StopReason.GRADIENT_TOLERANCE),
     }
 
@@ -372,9 +384,12 @@ def _markdown(data: dict, figures: list[Path]) -> str:
     ]
     if "placed" in data:
         d = data["placed"]
+        where = d.get("positions", {})
+        at = ", ".join(f"{n} = x / L = {s:.4f}" for n, s in where.items())
         lines.append(
-            f"Re-optimized at those positions: J = {d['Jf']:.4f} ({d['iterations']} iterations, {d['reason']}), "
-            f"against {case1['Jf']:.4f} at the tip."
+            'Areas, gains and both positions optimized together (`design_positions = "both"`, '
+            f"from those positions): J = {d['Jf']:.4f} ({d['iterations']} iterations, {d['reason']}), "
+            f"{at}; against {case1['Jf']:.4f} with both at the tip."
         )
     if "damping-floor" in data:
         d = data["damping-floor"]
