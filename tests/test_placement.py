@@ -246,3 +246,30 @@ def test_minimize_moves_designed_positions_within_their_box_and_files_keep_them(
     assert saved.scenario.design_positions == "both"
     np.testing.assert_array_equal(saved.gamma, record.gamma)
     assert cj.scenario_from_mapping(cj.scenario_to_mapping(scenario)).design_positions == "both"
+
+
+@pytest.mark.loop
+def test_the_sweep_and_runs_start_designed_positions_where_the_scenario_puts_them():
+    """A `--scenario` that designs both positions: case 1's start appends s = 0.6 (the
+    actuator's field, 12 m) and 1 (the tip); a run warm-started on another's design takes
+    its positions, one warm-started on its areas keeps its own."""
+    from experiments.cases import RunOptions, case_run
+    from experiments.engine.tasks import Run, RunResult
+
+    base = cj.scenario_to_mapping(cj.Scenario(design_positions="both", actuator_position=12.0))
+    run = case_run("1", RunOptions(scenario=base))
+    assert len(run.gamma0) == 16 and run.gamma0[-2:] == (0.6, 1.0)
+    layout = cj.scenario_from_mapping(run.scenario).design
+    final = {
+        "xi": [1.1] * 10,
+        "gains": [2.0, 20.0, 0.05, 0.5],
+        "positions": {"s_actuator": 0.7, "s_sensor": 0.9},
+    }
+    after = RunResult(run, record={}, final=final)
+    assert after.gamma[-2:] == [0.7, 0.9]
+    warm_design = Run("b", run.scenario, "CU", None, after="1", warm="design")
+    np.testing.assert_array_equal(
+        warm_design.start(layout, after)[-6:], [2.0, 20.0, 0.05, 0.5, 0.7, 0.9]
+    )
+    warm_areas = Run("c", run.scenario, "CU", run.gamma0, after="1", warm="areas")
+    np.testing.assert_array_equal(warm_areas.start(layout, after)[-2:], [0.6, 1.0])

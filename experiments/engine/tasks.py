@@ -185,10 +185,10 @@ class Run:
             return np.asarray(self.gamma0, dtype=np.float64)
         if after is None or after.final is None:
             raise ValueError(f"Run {self.key} starts from {self.after}, which has not finished.")
-        gamma0 = np.asarray(self.gamma0, dtype=np.float64)
         if self.warm == "design":
             gains, positions = after.final["gains"], after.final.get("positions", {}).values()
         else:
+            gamma0 = np.asarray(self.gamma0, dtype=np.float64)
             gains, positions = layout.gains(gamma0), layout.positions(gamma0)
         return np.asarray(
             layout.join(np.asarray(after.final["xi"]), np.asarray(gains), list(positions))
