@@ -146,7 +146,55 @@ def test_the_margins_of_k_over_s_plus_one_cubed_are_the_textbook_ones():
     unstable = cj.loop_margins(*_cubic_loop(10.0))
     assert np.isinf(float(unstable.gain_margin[0]))
     np.testing.assert_allclose(float(unstable.lower_gain_margin[0]), 0.8, rtol=1e-10)
-    assert float(unstable.phase_margin[0]) < 0
+    w_c = np.sqrt(10.0 ** (2 / 3) - 1)  # arg L = -3 atan(w_c) = -187 deg: 7 deg past -1
+    np.testing.assert_allclose(
+        float(unstable.phase_margin[0]), 180 - 3 * np.degrees(np.arctan(w_c)), rtol=1e-10
+    )
+
+
+def _rigid_and_mode(kp, kd, omega, zeta):
+    """u = -(kp + kd s) q: a rigid body x'' = u driving, through a mode of frequency
+    `omega` (rad/s) and damping `zeta`, the output q it reads (non-collocated), as
+    (A_open + B K, B, K) of `cj.loop_margins`, and L(s) in closed form."""
+    a_open = jnp.array(
+        [[0, 1, 0, 0], [0, 0, 0, 0], [0, 0, 0, 1], [omega**2, 0, -(omega**2), -2 * zeta * omega]]
+    )
+    b = jnp.array([[0.0], [1.0], [0.0], [0.0]])
+    feedback = -jnp.array([[0.0, 0.0, kp, kd]])
+
+    def loop(s):
+        return (kp + kd * s) * omega**2 / (s**2 * (s**2 + 2 * zeta * omega * s + omega**2))
+
+    return (a_open + b @ feedback, b, feedback), loop
+
+
+@pytest.mark.loop
+def test_the_phase_margin_is_the_least_turn_to_minus_one_over_every_crossover():
+    """A rigid PD loop that reads through a light mode: |L| crosses 1 three times, at the
+    second with arg L = +172 deg (a phase lag of 368 deg, past a whole turn). The margin is
+    the least phase change, lag or lead, that puts L on -1: there 7.6 deg of lead, less
+    than the 8.6 deg of lag at the first crossover; a wrapped 180 + arg L would call this
+    stable loop (poles in the left half-plane, numpy) unstable at -7.6 deg. Reference: the
+    closed-form L(j w), its crossovers by brentq (1e-10)."""
+    import scipy.optimize
+
+    system, loop = _rigid_and_mode(kp=0.3, kd=0.1, omega=1.5, zeta=0.05)
+    assert np.max(np.linalg.eigvals(np.asarray(system[0])).real) < 0
+    w = np.logspace(-3, 3, 20001)
+    log_gain = np.log(np.abs(loop(1j * w)))
+    brackets = np.nonzero(np.sign(log_gain[:-1]) != np.sign(log_gain[1:]))[0]
+    crossovers = [
+        scipy.optimize.brentq(lambda x: np.log(np.abs(loop(1j * x))), w[i], w[i + 1], xtol=1e-14)
+        for i in brackets
+    ]
+    phases = np.degrees(np.angle([loop(1j * x) for x in crossovers]))
+    assert len(crossovers) == 3 and phases[1] > 170  # the case this test is for
+    turns = np.minimum(np.abs(180 + phases), np.abs(180 - phases))
+    margins = cj.loop_margins(*system)
+    np.testing.assert_allclose(float(margins.phase_margin[0]), np.min(turns), rtol=1e-8)
+    np.testing.assert_allclose(
+        float(margins.gain_crossover[0]), crossovers[np.argmin(turns)], rtol=1e-8
+    )
 
 
 def test_a_margin_floor_adds_its_shortfalls_to_j_on_the_papers_spacecraft():

@@ -171,8 +171,12 @@ class Margins(eqx.Module):
       below 1 at the phase crossovers; 0 where there is none. (A loop made unstable by
       too much gain, L = k / (s + 1)^3 with k > 8, has only this one, 8 / k, and a
       negative phase margin.)
-    - `phase_margin`: 180 deg + arg L at the gain crossovers (|L| = 1), the least of
-      them, deg; inf where |L| never crosses 1.
+    - `phase_margin`: the least phase change, lag or lead, that puts L on -1 at a gain
+      crossover (|L| = 1): the least |180 deg + arg L| over the crossovers, arg L taken
+      in (-180, 180], deg; inf where |L| never crosses 1. Negative where the closed loop
+      is unstable (an eigenvalue of real part above 1e-6 of the largest |eigenvalue|),
+      as the nominal loop then has no margin to lose. (A crossover beside a flexible
+      mode where arg L is +5 deg is 175 deg from -1, not -175 deg.)
     - `gain_crossover`: that crossover's frequency, rad/s (nan where there is none).
 
     Each is differentiable in the loop's matrices: a crossover is found on the grid,
@@ -234,6 +238,9 @@ def loop_margins(
         frequencies = jnp.logspace(-5.0, 4.0, 4000)
     u_grid = jnp.log(jnp.asarray(frequencies, dtype=jnp.float64))
     n = a_closed.shape[0]
+    # The nominal closed loop's stability sets the phase margin's sign (no derivative).
+    poles = jnp.linalg.eigvals(jax.lax.stop_gradient(a_closed))
+    unstable = jnp.max(poles.real) > 1e-6 * jnp.max(jnp.abs(poles))
 
     def axis_margins(b_i, k_i):
         a_i = a_closed - jnp.outer(b_i, k_i)
@@ -251,8 +258,8 @@ def loop_margins(
 
         u_gain, gain_valid = _crossings(log_gain, u_grid)
         phase = jnp.degrees(jnp.angle(jax.vmap(loop)(u_gain)))  # (-180, 180]
-        margin = jnp.where(gain_valid, 180.0 + phase, jnp.inf)
-        margin = jnp.where(margin > 180.0, margin - 360.0, margin)
+        to_minus_one = jnp.abs(jnp.where(phase > 0.0, phase - 180.0, 180.0 + phase))
+        margin = jnp.where(gain_valid, to_minus_one, jnp.inf)
         best = jnp.argmin(margin)
 
         u_phase, phase_valid = _crossings(imaginary, u_grid)
@@ -270,7 +277,7 @@ def loop_margins(
                 jnp.isfinite(upward[least]), jnp.exp(u_phase[least]), jnp.nan
             ),
             lower_gain_margin=downward[most],
-            phase_margin=margin[best],
+            phase_margin=jnp.where(unstable, -1.0, 1.0) * margin[best],
             gain_crossover=jnp.where(gain_valid[best], jnp.exp(u_gain[best]), jnp.nan),
         )
 
