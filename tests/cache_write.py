@@ -9,6 +9,10 @@ next needed) instead of the worker and every test queued on it. The child shares
 parent's memory copy-on-write, writes the entry and leaves with `os._exit`; one that
 neither finishes nor dies within `TIMEOUT_S` (a lock another thread held at the fork) is
 killed. Each lost entry is said in one line on stderr.
+
+The test processes install it in `conftest.py`; the sweeps, studies, examples and Dask
+workers that tests start in subprocesses install it through
+`tests/subprocess_site/sitecustomize.py`, which `conftest.py` puts on their PYTHONPATH.
 """
 
 from __future__ import annotations
@@ -20,10 +24,8 @@ import sys
 import time
 import warnings
 
-from jax._src import compilation_cache
-
 TIMEOUT_S = 60.0
-_write = compilation_cache.put_executable_and_time
+_write = None  # JAX's own put_executable_and_time, once installed
 
 
 def _write_in_child(cache_key, module_name, executable, backend, compile_time):
@@ -59,6 +61,17 @@ def _write_in_child(cache_key, module_name, executable, backend, compile_time):
         )
 
 
-def install() -> None:
-    """Route JAX's persistent-cache writes in this process through a forked child."""
+def install(compilation_cache=None) -> None:
+    """Route JAX's persistent-cache writes in this process through a forked child
+    (`compilation_cache`: the module `jax._src.compilation_cache`, imported if None). A
+    second install, by this module or a copy of it, changes nothing."""
+    global _write
+    if compilation_cache is None:
+        from jax._src import compilation_cache
+    if getattr(compilation_cache.put_executable_and_time, "writes_in_child", False):
+        return
+    _write = compilation_cache.put_executable_and_time
     compilation_cache.put_executable_and_time = _write_in_child
+
+
+_write_in_child.writes_in_child = True

@@ -21,6 +21,13 @@ os.environ.setdefault(
 )
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
+# The subprocesses that tests start write the cache from a forked child too (below).
+_SUBPROCESS_SITE = str(Path(__file__).resolve().parent / "subprocess_site")
+if _SUBPROCESS_SITE not in os.environ.get("PYTHONPATH", "").split(os.pathsep):
+    os.environ["PYTHONPATH"] = os.pathsep.join(
+        p for p in (_SUBPROCESS_SITE, os.environ.get("PYTHONPATH")) if p
+    )
+os.environ["CSID_TESTS_CACHE_WRITE_IN_CHILD"] = "1"
 
 import equinox  # noqa: E402
 import jax  # noqa: E402
