@@ -399,19 +399,12 @@ def _markdown(data: dict, figures: list[Path]) -> str:
             f"(a penalty of weight 1000 J0): J = {d['flight']['J']:.4f} ({d['iterations']} iterations, "
             f"{d['reason']}); margins {_margins(d['flight'])}.",
         ]
-    stable_but_negative = any(
-        f[at]["zeta"] > 0 and f[at]["phase_margin_deg"] < 0
-        for _, f in _all_flights(data)
-        for at in ("initial", "end")
-    )
-    if stable_but_negative:
-        lines += [
-            "",
-            "A negative phase margin beside a least damping ratio above 0: the closed loop is "
-            "stable, and the loop's gain crossover lies at a bending resonance, where its phase "
-            "passes -360 degrees; in the (-180, 180] convention the margin then reads the distance "
-            "to -1 the long way round. A Nyquist-aware margin (the disk margin) is not computed.",
-        ]
+    lines += [
+        "",
+        "Each phase margin is the least phase change, lag or lead, that puts the attitude loop "
+        "on -1 at any of its gain crossovers (`cj.Margins`); GM none: no phase crossover "
+        "above the loop's gain, which may grow without bound.",
+    ]
     lines += [""] + [f"![{path.stem}]({path.name})" for path in figures]
     if data["failures"]:
         lines += ["", "Failures: " + "; ".join(data["failures"])]
