@@ -273,3 +273,19 @@ def test_the_sweep_and_runs_start_designed_positions_where_the_scenario_puts_the
     )
     warm_areas = Run("c", run.scenario, "CU", run.gamma0, after="1", warm="areas")
     np.testing.assert_array_equal(warm_areas.start(layout, after)[-2:], [0.6, 1.0])
+
+
+def test_gauss_newton_puts_a_position_pushed_out_of_its_box_on_the_bound():
+    """The two-metric step's active set takes the positions too: the actuator at s =
+    0.995, within epsilon (0.01) of the tip and pushed past it by dJ/ds < 0, lands on s = 1
+    exactly in the first iteration, while the rest of the design moves and J falls."""
+    scenario, gamma0 = cj.starting_point(
+        _short(design_positions="actuator", actuator_position=19.9), calibrate=False
+    )
+    assert float(jax.grad(cj.performance_index)(gamma0, scenario)[-1]) < 0
+    problem = cj.Problem(scenario, cj.ConstraintSet("UC", area_sum=10.0))
+    record = cj.minimize(
+        problem, cj.OPTIMIZERS["gauss-newton"](), scenario.design.to_scaled(gamma0), max_iter=2
+    )
+    assert record.J < record["history"][0]["f"]
+    assert record["history"][1]["z"][-1] == 1.0 and record.positions == {"s_actuator": 1.0}

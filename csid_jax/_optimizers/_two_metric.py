@@ -2,8 +2,9 @@
 [`csid_jax.ProjectedBFGS`][] (a BFGS metric) and of [`csid_jax.ProjectedGaussNewton`][]
 (the Gauss-Newton matrix with a secant correction).
 
-Areas within epsilon of a bound whose gradient pushes outward take a diagonally scaled
-gradient step (the projection then puts them on the bound); on the remaining free
+Areas (and design positions) within epsilon of a bound whose gradient pushes outward
+take a diagonally scaled gradient step (the projection then puts them on the bound); on
+the remaining free
 subspace (intersected with the tangent space of the mass equality, when the set has
 one) the step is d = -N (N^T H N)^-1 N^T g with H the metric, scaled down to change no
 scaled variable by more than `max_step`, or with `step_limit="levenberg"`
@@ -92,8 +93,9 @@ def _plain(problem: Problem) -> bool:
 
 
 def free_basis(problem: Problem, z, g, settings: TwoMetricSettings):
-    """`(basis, active, pushed)`: an orthonormal basis of the free subspace, the
-    epsilon-active areas, and the areas' gradient that judged them."""
+    """`(basis, active, pushed, placed)`: an orthonormal basis of the free subspace, the
+    epsilon-active areas, the areas' gradient that judged them, and the epsilon-active
+    positions (against their box [position_lower, 1])."""
     layout = problem.design
     lower, upper = (float(b) for b in problem.constraint.bounds())
     xi, gx = layout.areas(z), layout.areas(g)
@@ -111,9 +113,10 @@ def free_basis(problem: Problem, z, g, settings: TwoMetricSettings):
             lam = np.linalg.lstsq(normals[:, interior].T, gx[interior], rcond=None)[0]
             gx = gx - normals.T @ lam
     active = ((xi <= lower + eps) & (gx > 0)) | ((xi >= upper - eps) & (gx < 0))
-    # The gains and positions are free: the positions' box is the projection's.
+    s, gs = layout.positions(z), layout.positions(g)
+    placed = ((s <= layout.position_lower + eps) & (gs > 0)) | ((s >= 1.0 - eps) & (gs < 0))
     n_rest = layout.size - layout.n_sections
-    free = np.concatenate([~active, np.ones(n_rest, dtype=bool)])
+    free = np.concatenate([~active, np.ones(layout.n_gains, dtype=bool), ~placed])
     basis = np.eye(len(z))[:, free]
     if problem.constraint.mass_fixed and _plain(problem):
         # Remove the direction that changes sum(xi) over the free areas.
@@ -133,7 +136,7 @@ def free_basis(problem: Problem, z, g, settings: TwoMetricSettings):
             basis = basis - q @ (q.T @ basis)
             u, sv, _ = np.linalg.svd(basis, full_matrices=False)
             basis = u[:, sv > 1e-10]
-    return basis, active, gx
+    return basis, active, gx, placed
 
 
 def two_metric_search(problem: Problem, z, g, f, metric, evaluate, settings: TwoMetricSettings):
@@ -142,7 +145,7 @@ def two_metric_search(problem: Problem, z, g, f, metric, evaluate, settings: Two
     accepted point. **Returns:** `(accepted, restarted)`, `accepted` as from
     `armijo_backtrack`, `restarted` True if the fallback step was taken."""
     layout = problem.design
-    basis, active, pushed = free_basis(problem, z, g, settings)
+    basis, active, pushed, placed = free_basis(problem, z, g, settings)
     reduced = basis.T @ metric @ basis
     if not basis.size:
         d = np.zeros_like(z)
@@ -153,8 +156,13 @@ def two_metric_search(problem: Problem, z, g, f, metric, evaluate, settings: Two
     # Epsilon-active areas take a diagonally scaled gradient step, so the projection
     # puts them on their bound (Bertsekas' two-metric method); held still they stall.
     # (Unbounded: the projection stops them at the bound.)
-    diagonal = np.maximum(layout.areas(np.diag(metric)), 1e-12 * np.max(np.abs(np.diag(metric))))
+    floor = 1e-12 * np.max(np.abs(np.diag(metric)))
+    diagonal = np.maximum(layout.areas(np.diag(metric)), floor)
     d = layout.with_areas(d, np.where(active, -pushed / diagonal, layout.areas(d)))
+    if layout.n_positions:  # epsilon-active positions likewise, onto their box
+        scale = np.maximum(layout.positions(np.diag(metric)), floor)
+        moved = np.where(placed, -layout.positions(g) / scale, layout.positions(d))
+        d = np.concatenate([d[: layout.n_sections + layout.n_gains], moved])
     accepted = None
     slope = g if not settings.multiplier_descent else layout.with_areas(g, pushed)
     if float(slope @ d) < 0:
