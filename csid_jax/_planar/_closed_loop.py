@@ -281,6 +281,8 @@ def _design_positions(placed, scenario: Scenario):
     """`(actuator, sensor)` positions, m (None: the tip): the design's positions `placed`
     (s = x / L, which must lie in their box) where it designs them, else the scenario's
     fields."""
+    if not scenario.design.n_positions:
+        return scenario.actuator_position, scenario.sensor_position
     lower = scenario.design.position_lower
     inside = (placed >= lower) & (placed <= 1.0)
     placed = eqx.error_if(

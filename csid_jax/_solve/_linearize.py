@@ -173,8 +173,8 @@ class Margins(eqx.Module):
       negative phase margin.)
     - `phase_margin`: the least phase change, lag or lead, that puts L on -1 at a gain
       crossover (|L| = 1): the least |180 deg + arg L| over the crossovers, arg L taken
-      in (-180, 180], deg; inf where |L| never crosses 1. Negative where the closed loop
-      is unstable (an eigenvalue of real part above 1e-6 of the largest |eigenvalue|),
+      in (-180, 180], deg; inf where |L| never crosses 1. Negative (where finite) where
+      the closed loop is unstable (an eigenvalue of real part above 1e-6 of the largest |eigenvalue|),
       as the nominal loop then has no margin to lose. (A crossover beside a flexible
       mode where arg L is +5 deg is 175 deg from -1, not -175 deg.)
     - `gain_crossover`: that crossover's frequency, rad/s (nan where there is none).
@@ -277,7 +277,7 @@ def loop_margins(
                 jnp.isfinite(upward[least]), jnp.exp(u_phase[least]), jnp.nan
             ),
             lower_gain_margin=downward[most],
-            phase_margin=jnp.where(unstable, -1.0, 1.0) * margin[best],
+            phase_margin=jnp.where(unstable & (margin[best] < jnp.inf), -1.0, 1.0) * margin[best],
             gain_crossover=jnp.where(gain_valid[best], jnp.exp(u_gain[best]), jnp.nan),
         )
 
