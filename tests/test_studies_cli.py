@@ -43,6 +43,15 @@ def test_a_bad_scenario_file_is_refused_before_any_cluster(tmp_path, capsys):
     assert "bad.toml" in err and "hub_mass" in err
 
 
+def test_a_scenario_that_designs_positions_is_refused_by_the_studies(tmp_path, capsys):
+    placed = tmp_path / "placed.toml"
+    placed.write_text('design_positions = "both"\ncalibrate_weights = false\n')
+    assert cli.main(["pareto", "--scenario", str(placed), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "placed.toml" in err and "design_positions = 'both'" in err
+    assert not (tmp_path / "out").exists()
+
+
 def test_a_bad_uncertain_table_is_refused_before_any_cluster(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text(

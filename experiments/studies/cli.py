@@ -159,6 +159,12 @@ def _settings(args, folder: Path) -> StudySettings:
         raise ValueError(
             f"{args.scenario}: the studies start from the paper's designs, n_sections = {LAYOUT.n_sections}."
         )
+    if getattr(scenario, "design_positions", "none") != "none":
+        raise ValueError(
+            f"{args.scenario}: design_positions = {scenario.design_positions!r}: the studies design the "
+            "paper's areas and gains (the actuators study places the actuator and sensor itself; "
+            "python -m experiments.sweep --scenario takes the positions)."
+        )
     return StudySettings(
         folder=folder,
         scenario=scenario,
