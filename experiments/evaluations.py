@@ -17,8 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
+import csid_jax as cj
+
 from .engine.tasks import RunResult
-from .paper import LAYOUT
 
 MASS_RAY_FACTORS = (1.0, 4.0, 16.0, 64.0, 256.0, 1024.0, 4096.0)
 ROOT_SECTIONS = 3  # the mass ray scales the three root areas
@@ -29,10 +30,12 @@ FILE = "evaluations.json"
 
 
 def design(result: RunResult, which: str = "final") -> list[float]:
-    """gamma of a case's initial or final design (areas, then gains; physical units)."""
+    """gamma of a case's initial or final design (areas, gains, then any positions; physical
+    units), in the layout of the case's own scenario."""
     if which == "final":
         return result.gamma
-    return [float(v) for v in LAYOUT.from_scaled(np.array(result.record["history"][0]["z"]))]
+    layout = cj.scenario_from_mapping(result.run.scenario, f"case {result.key}").design
+    return [float(v) for v in layout.from_scaled(np.array(result.record["history"][0]["z"]))]
 
 
 def needed(results: dict[str, RunResult]) -> list[dict]:

@@ -255,6 +255,7 @@ def test_the_sweep_and_runs_start_designed_positions_where_the_scenario_puts_the
     its positions, one warm-started on its areas keeps its own."""
     from experiments.cases import RunOptions, case_run
     from experiments.engine.tasks import Run, RunResult
+    from experiments.evaluations import design
 
     base = cj.scenario_to_mapping(cj.Scenario(design_positions="both", actuator_position=12.0))
     run = case_run("1", RunOptions(scenario=base))
@@ -265,8 +266,11 @@ def test_the_sweep_and_runs_start_designed_positions_where_the_scenario_puts_the
         "gains": [2.0, 20.0, 0.05, 0.5],
         "positions": {"s_actuator": 0.7, "s_sensor": 0.9},
     }
-    after = RunResult(run, record={}, final=final)
+    z0 = layout.to_scaled(np.asarray(run.gamma0))
+    after = RunResult(run, record={"history": [{"z": list(z0)}]}, final=final)
     assert after.gamma[-2:] == [0.7, 0.9]
+    # The sweep's evaluations read a case's start in its own layout, positions included.
+    np.testing.assert_allclose(design(after, "initial"), run.gamma0, rtol=1e-15)
     warm_design = Run("b", run.scenario, "CU", None, after="1", warm="design")
     np.testing.assert_array_equal(
         warm_design.start(layout, after)[-6:], [2.0, 20.0, 0.05, 0.5, 0.7, 0.9]
