@@ -6,6 +6,7 @@ lines off a terminal, the slew check); the benchmarks' flags and JSON."""
 import errno
 import json
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -601,3 +602,30 @@ def test_a_disk_that_fills_mid_run_ends_it_in_one_line_keeping_what_was_written(
     assert all(
         p.stat().st_size > 0 for p in tmp_path.iterdir() if p.is_file()
     )  # never a 0-byte file
+
+
+@pytest.mark.loop
+def test_a_cluster_whose_workers_outlive_dasks_timeout_is_closed_by_killing_them(capsys):
+    """A sweep on a loaded machine lost its finished report to Dask's TimeoutError when a
+    starved worker did not exit in time: now the worker process is killed and the close
+    says so in one line."""
+    worker = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+
+    class Process:
+        pid = worker.pid
+
+    class Nanny:
+        process = type("WorkerProcess", (), {"process": Process})()
+
+    class StuckCluster:
+        workers = {0: Nanny()}
+
+        def close(self):
+            raise TimeoutError
+
+    try:
+        cluster.close_cluster(StuckCluster())
+        assert worker.wait(timeout=10) == -signal.SIGKILL
+    finally:
+        worker.kill()
+    assert "killed 1 worker process(es)" in capsys.readouterr().err

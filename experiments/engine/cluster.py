@@ -26,6 +26,7 @@ import contextlib
 import json
 import logging
 import os
+import signal
 import sys
 import threading
 import time
@@ -288,7 +289,30 @@ def connect(scheduler: str | None, jobs: int, out: Path):
     finally:
         client.close()
         if cluster is not None:
-            cluster.close()
+            close_cluster(cluster)
+
+
+def close_cluster(cluster) -> None:
+    """Close an embedded cluster. A worker process that does not exit within Dask's
+    timeout (starved of CPU on a loaded machine, or inside a long XLA call) is killed and
+    said in one line on stderr, instead of a `TimeoutError` that would lose the finished
+    run's report."""
+    pids = []
+    for nanny in dict(getattr(cluster, "workers", {})).values():
+        pid = getattr(getattr(getattr(nanny, "process", None), "process", None), "pid", None)
+        if pid is not None:
+            pids.append(pid)
+    try:
+        cluster.close()
+    except TimeoutError:  # asyncio.TimeoutError is this one on Python 3.11
+        for pid in pids:
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.kill(pid, signal.SIGKILL)
+        print(
+            f"note: the cluster's workers did not stop within Dask's timeout; killed {len(pids)} "
+            "worker process(es). Every result was already written.",
+            file=sys.stderr,
+        )
 
 
 def check_scheduler(address: str, timeout: float | None = None) -> None:
