@@ -92,6 +92,12 @@ def _plain(problem: Problem) -> bool:
     return getattr(c, "weights", None) is None and not callable(getattr(c, "normals", None))
 
 
+def _pushed_out(x, g, lower, upper, eps):
+    """Bertsekas' epsilon-active entries of `x` in [lower, upper]: within `eps` of a bound
+    and pushed towards it by the gradient `g`."""
+    return ((x <= lower + eps) & (g > 0)) | ((x >= upper - eps) & (g < 0))
+
+
 def free_basis(problem: Problem, z, g, settings: TwoMetricSettings):
     """`(basis, active, pushed, placed)`: an orthonormal basis of the free subspace, the
     epsilon-active areas, the areas' gradient that judged them, and the epsilon-active
@@ -112,9 +118,8 @@ def free_basis(problem: Problem, z, g, settings: TwoMetricSettings):
             normals = _mass_normals(problem, xi.shape[0])
             lam = np.linalg.lstsq(normals[:, interior].T, gx[interior], rcond=None)[0]
             gx = gx - normals.T @ lam
-    active = ((xi <= lower + eps) & (gx > 0)) | ((xi >= upper - eps) & (gx < 0))
-    s, gs = layout.positions(z), layout.positions(g)
-    placed = ((s <= layout.position_lower + eps) & (gs > 0)) | ((s >= 1.0 - eps) & (gs < 0))
+    active = _pushed_out(xi, gx, lower, upper, eps)
+    placed = _pushed_out(layout.positions(z), layout.positions(g), layout.position_lower, 1.0, eps)
     n_rest = layout.size - layout.n_sections
     free = np.concatenate([~active, np.ones(layout.n_gains, dtype=bool), ~placed])
     basis = np.eye(len(z))[:, free]
@@ -156,12 +161,12 @@ def two_metric_search(problem: Problem, z, g, f, metric, evaluate, settings: Two
     # Epsilon-active areas take a diagonally scaled gradient step, so the projection
     # puts them on their bound (Bertsekas' two-metric method); held still they stall.
     # (Unbounded: the projection stops them at the bound.)
-    floor = 1e-12 * np.max(np.abs(np.diag(metric)))
-    diagonal = np.maximum(layout.areas(np.diag(metric)), floor)
-    d = layout.with_areas(d, np.where(active, -pushed / diagonal, layout.areas(d)))
+    diagonal = np.maximum(np.diag(metric), 1e-12 * np.max(np.abs(np.diag(metric))))
+    d = layout.with_areas(d, np.where(active, -pushed / layout.areas(diagonal), layout.areas(d)))
     if layout.n_positions:  # epsilon-active positions likewise, onto their box
-        scale = np.maximum(layout.positions(np.diag(metric)), floor)
-        moved = np.where(placed, -layout.positions(g) / scale, layout.positions(d))
+        moved = np.where(
+            placed, -layout.positions(g) / layout.positions(diagonal), layout.positions(d)
+        )
         d = np.concatenate([d[: layout.n_sections + layout.n_gains], moved])
     accepted = None
     slope = g if not settings.multiplier_descent else layout.with_areas(g, pushed)

@@ -263,7 +263,7 @@ def planar_closed_loop(gamma: Float[Array, " n_design"], scenario: Scenario) -> 
     xi = eqx.error_if(xi, ~jnp.all(xi > 0), "gamma: every area ratio xi must be positive.")
     gains = eqx.error_if(gains, ~jnp.all(jnp.isfinite(gains)), "gamma: gains must be finite.")
     beam = beam_model(xi, scenario)
-    actuator, sensor = _design_positions(layout.positions(gamma), scenario)
+    actuator, sensor = _design_positions(layout, layout.positions(gamma), scenario)
     return ClosedLoop(
         flexible=spacecraft(beam, scenario, actuator),
         gains=gains,
@@ -277,20 +277,19 @@ def planar_closed_loop(gamma: Float[Array, " n_design"], scenario: Scenario) -> 
     )
 
 
-def _design_positions(placed, scenario: Scenario):
-    """`(actuator, sensor)` positions, m (None: the tip): the design's positions `placed`
-    (s = x / L, which must lie in their box) where it designs them, else the scenario's
-    fields."""
-    if not scenario.design.n_positions:
+def _design_positions(layout, placed, scenario: Scenario):
+    """`(actuator, sensor)` positions, m (None: the tip): the positions `placed` (s = x / L,
+    which must lie in their box) that `layout` designs, else the scenario's fields."""
+    if not layout.n_positions:
         return scenario.actuator_position, scenario.sensor_position
-    lower = scenario.design.position_lower
+    lower = layout.position_lower
     inside = (placed >= lower) & (placed <= 1.0)
     placed = eqx.error_if(
         placed,
         ~jnp.all(inside),
         f"gamma: the design positions s = x / L must lie in [{lower:.6g}, 1] (Scenario.design_positions).",
     )
-    x = dict(zip(scenario.design.position_names, placed * scenario.beam_length, strict=True))
+    x = dict(zip(layout.position_names, placed * scenario.beam_length, strict=True))
     return (
         x.get("s_actuator", scenario.actuator_position),
         x.get("s_sensor", scenario.sensor_position),
