@@ -185,14 +185,12 @@ class Run:
             return np.asarray(self.gamma0, dtype=np.float64)
         if after is None or after.final is None:
             raise ValueError(f"Run {self.key} starts from {self.after}, which has not finished.")
-        if self.warm == "design":
-            gains, positions = after.final["gains"], after.final.get("positions", {}).values()
-        else:
-            gamma0 = np.asarray(self.gamma0, dtype=np.float64)
-            gains, positions = layout.gains(gamma0), layout.positions(gamma0)
-        return np.asarray(
-            layout.join(np.asarray(after.final["xi"]), np.asarray(gains), list(positions))
-        )
+        if self.warm == "design":  # its areas, gains and positions
+            gamma = np.asarray(after.gamma, dtype=np.float64)
+        else:  # its areas, this run's gains and positions
+            gamma = layout.with_areas(np.asarray(self.gamma0, dtype=np.float64), after.final["xi"])
+        layout.check(gamma, f"Run {self.key}: its start from {self.after}")
+        return gamma
 
 
 _ROBUST_KEYS = ("uncertainty", "n_samples", "statistic", "method", "seed", "chance")
